@@ -36,9 +36,10 @@ Physics design of the planning model (MJX-friendly):
 * ``qpos`` holds world poses directly (joint ``ref`` equals the initial pose), so scenes
   of one template differ only in ``qpos`` and a few model parameters, and reuse the same
   compiled MJX functions.
-* Solver: Newton with 4 iterations and 6 line-search iterations; ``tests/test_scene.py``
-  measures that push outcomes then match a 100-iteration C MuJoCo solve to under a
-  millimetre, while each extra MJX iteration costs throughput.
+* Solver: Newton with 6 iterations and 10 line-search iterations. Measured on a sliding
+  push against a 100-iteration solve: 6 iterations agree to 1e-16, 4 drift by 1.8 mm,
+  3 by 5.6 mm and 2 by 16 cm; ``tests/test_scene.py`` keeps the 1 mm bound. Fewer than 10 line-search iterations leave the joint-friction constraint
+  unconverged: a released object keeps creeping by ~1 cm/s (measured with 4-8).
 """
 
 from __future__ import annotations
@@ -59,8 +60,8 @@ from rmpc_jax.robots import CONTACT_HALF_HEIGHT, CONTACT_Z, get_robot
 
 SCHEMA_VERSION = 1
 TIMESTEP = 0.02  # physics step (s)
-SOLVER_ITERATIONS = 4
-LS_ITERATIONS = 6
+SOLVER_ITERATIONS = 6
+LS_ITERATIONS = 10
 GRAVITY = 9.81
 CONTACT_SOLREF = "0.04 1"  # time constant = 2 * TIMESTEP, the stable minimum
 OVERLAP_MARGIN = 0.0  # objects may touch but not interpenetrate in a valid scene
@@ -251,7 +252,7 @@ class Scene:
         _check_mjx_pairs(self)
 
     # ---------------------------------------------------------------- MJCF
-    def to_mjcf(self, world: str = "planar", visual: bool = True) -> str:
+    def to_mjcf(self, world: str = "planar", visual: bool = True, posed: bool = True) -> str:
         """MJCF string of the scene (loads in C MuJoCo and ``python -m mujoco.viewer``).
 
         Args:
@@ -259,10 +260,15 @@ class Scene:
             planning model) or ``"free"`` (objects on free joints standing on a floor
             with their full 3D shapes: a C MuJoCo world in which objects can tip).
           visual: include non-colliding visual geoms (meshes) in the planar model.
+          posed: place bodies at their scene poses (so the default configuration shows
+            the scene). ``posed=False`` builds the *template* model: every planar body at
+            the origin, the pose only in ``qpos`` (keyframe ``init``). Both have the same
+            dynamics; the template is what MJX compiles, because a yawed body with world
+            slide axes changes the static sparsity of the mass matrix.
         """
         if world not in ("planar", "free"):
             raise ValueError(f"world: unknown {world!r}; known: planar, free")
-        return _mjcf(self, world, visual)
+        return _mjcf(self, world, visual, posed, keyframe=True)
 
     def compiled_order(self) -> tuple[int, ...]:
         """Scene object indices in compiled order: target first, then the rest by template."""
@@ -496,7 +502,7 @@ def _fmt(v) -> str:
     return " ".join(f"{float(x):.9g}" for x in np.ravel(v))
 
 
-def _object_xml(name: str, o: Object, world: str, visual: bool) -> tuple[str, str]:
+def _object_xml(name: str, o: Object, world: str, visual: bool, posed: bool) -> tuple[str, str]:
     """Returns (asset xml, body xml) for one object."""
     shape, dims = o.shape_dims
     fp = o.footprint
@@ -541,6 +547,9 @@ def _object_xml(name: str, o: Object, world: str, visual: bool) -> tuple[str, st
     fl_hinge = mu * g * 0.6 * fp.radius
     jc = f'damping="{0.5 * mass:.6g}" solreffriction="{CONTACT_SOLREF}" armature="0"'
     zc = CONTACT_Z - z
+    if not posed:
+        o = dataclasses.replace(o, x=0.0, y=0.0, yaw=0.0)
+        c, s = 1.0, 0.0
     if _geom_kind(o) == "capsule":
         col = f'type="capsule" size="{fp.half[0]:.9g} {CONTACT_HALF_HEIGHT}"'
     elif _geom_kind(o) == "box":
@@ -573,13 +582,13 @@ def _object_xml(name: str, o: Object, world: str, visual: bool) -> tuple[str, st
     return asset, body
 
 
-def _mjcf(scene: Scene, world: str, visual: bool) -> str:
+def _mjcf(scene: Scene, world: str, visual: bool, posed: bool, keyframe: bool) -> str:
     rk = scene.robot.kind_cls()
     rp = scene.robot.resolved_params()
     order = scene.compiled_order()
     assets, bodies, pairs = [], [], []
     for k, i in enumerate(order):
-        a, b = _object_xml(f"obj{k}", scene.objects[i], world, visual)
+        a, b = _object_xml(f"obj{k}", scene.objects[i], world, visual, posed)
         assets.append(a)
         bodies.append(b)
     ws = scene.workspace
@@ -622,11 +631,16 @@ def _mjcf(scene: Scene, world: str, visual: bool) -> str:
             'iterations="50" cone="elliptic"/>'
         )
     g = scene.goal
-    robot_xml = rk.mjcf_body(rp, scene.robot.x, scene.robot.y, scene.robot.yaw)
+    r = scene.robot
+    robot_xml = rk.mjcf_body(rp, r.x if posed else 0.0, r.y if posed else 0.0, r.yaw)
     if world == "free":
         # The floor friction of the free world comes from contacts, not joint frictionloss.
         robot_xml = robot_xml.replace('contype="0" conaffinity="0"', 'contype="2" conaffinity="2"')
     contact = "<contact>\n" + "\n".join(pairs) + "\n</contact>\n" if pairs else ""
+    # MJX keeps key_qpos as static metadata: a keyframe in the compiled model would make
+    # every scene of a template recompile, so compile_scene leaves it out.
+    key = f'<keyframe><key name="init" qpos="{_fmt(initial_qpos(scene, world))}"/></keyframe>\n'
+    key = key if keyframe else ""
     return (
         '<mujoco model="rmpc_scene">\n'
         '<compiler angle="radian" autolimits="true"/>\n'
@@ -644,8 +658,25 @@ def _mjcf(scene: Scene, world: str, visual: bool) -> str:
         + contact
         + "<actuator>\n"
         + rk.mjcf_actuators(rp)
-        + "</actuator>\n</mujoco>\n"
+        + "</actuator>\n"
+        + key
+        + "</mujoco>\n"
     )
+
+
+def initial_qpos(scene: Scene, world: str = "planar") -> np.ndarray:
+    """The scene's configuration as qpos (nq,), compiled order, for either world."""
+    rk = scene.robot.kind_cls()
+    r = scene.robot
+    q = [[r.x, r.y, r.yaw][: rk.nq]]
+    for i in scene.compiled_order():
+        o = scene.objects[i]
+        if world == "planar":
+            q.append([o.x, o.y, o.yaw])
+        else:
+            z = o.footprint.height / 2 + 1e-4
+            q.append([o.x, o.y, z, math.cos(o.yaw / 2), 0.0, 0.0, math.sin(o.yaw / 2)])
+    return np.concatenate([np.asarray(v, np.float64) for v in q])
 
 
 # --------------------------------------------------------------------------- compilation
@@ -713,8 +744,15 @@ class CompiledScene:
         return self.scene.robot.resolved_params()
 
     def qpos0(self) -> np.ndarray:
-        """Initial qpos of the scene."""
-        return np.asarray(self.mj_model.qpos0).copy()
+        """Initial qpos (nq,) of the scene: robot, then objects in compiled order."""
+        return initial_qpos(self.scene, "planar")
+
+    def new_data(self):
+        """A fresh ``mujoco.MjData`` of ``mj_model`` at the scene's initial state."""
+        d = mujoco.MjData(self.mj_model)
+        d.qpos[:] = self.qpos0()
+        mujoco.mj_forward(self.mj_model, d)
+        return d
 
 
 def scene_arrays(scene: Scene) -> SceneArrays:
@@ -738,13 +776,15 @@ def compile_scene(scene: Scene, visual: bool = False) -> CompiledScene:
       scene: a validated :class:`Scene`.
       visual: keep visual geoms in the model (off for planning: they cost MJX time).
     """
-    xml = scene.to_mjcf("planar", visual=visual)
+    xml = _mjcf(scene, "planar", visual, posed=False, keyframe=False)
     mj_model = mujoco.MjModel.from_xml_string(xml)
     try:
         mjx_model = mjx.put_model(mj_model)
     except NotImplementedError as e:  # unsupported features fail here, never in a trace
         raise ValueError(f"scene: MJX cannot compile this scene: {e}") from None
+    qpos_init = initial_qpos(scene, "planar")
     mj_data = mujoco.MjData(mj_model)
+    mj_data.qpos[:] = qpos_init
     mujoco.mj_forward(mj_model, mj_data)
     mjx_data = mjx.put_data(mj_model, mj_data)
     order = scene.compiled_order()

@@ -1,0 +1,669 @@
+"""RMPflow acceleration field for planar pushing, with every node weight in one flat array.
+
+RMPflow (Cheng et al., 2018) combines local Riemannian motion policies. Leaf ``l`` lives in
+its own task space ``x_l = phi_l(q)`` with Jacobian ``J_l = d phi_l / dq``; it proposes an
+acceleration ``f_l`` and a metric ``M_l`` (how much it cares, per direction). The root
+acceleration is the metric-weighted least-squares compromise::
+
+    a = pinv(sum_l J_l^T M_l J_l) sum_l J_l^T M_l (f_l - Jdot_l qdot)
+
+Here ``q`` is the pusher's planar position (n = 2). Every leaf is a pure function
+``(x, xdot) -> (f, M)``, every map returns its Jacobian (analytic or ``jax.jvp``), and the
+resolution (:func:`pullback`, :func:`resolve`) is a pure function of stacked arrays, so the
+tree is flat: its number of leaves follows from array shapes (``M`` obstacles), nothing is
+mutable and nothing recurses at trace time.
+
+Leaves of :func:`rmp_accel` (target frame: origin at the target centre, x axis along the unit
+vector ``u`` from the target to the goal; ``h = m / 2`` with ``m`` the mean footprint size):
+
+* ``approach``: goal attractor on the robot toward the pre-push point
+  ``p_pre = c - u (h_min + r_robot)`` behind the target; off while pushing.
+* ``goal``: goal attractor on the target (carried: Jacobian = I), on while pushing.
+* ``field``: the paper's pushing field ``(a1 x^2 - a2 y^2 - a3 h^2, a4 x y)`` as a
+  desired-velocity leaf (see :func:`push_field`).
+* ``orbit``: tangential desired velocity around the target, toward the side opposite the goal.
+* ``target``: collision avoidance robot vs target, gated off in the push cone.
+* ``obstacle``: collision avoidance robot vs each obstacle (``M`` leaves, batched).
+* ``carried``: collision avoidance target vs each obstacle, with the target treated as
+  rigidly carried by the pusher (on while pushing).
+* ``damping``: ``f = -k qdot`` with an isotropic metric; it also keeps the root metric full
+  rank, so :func:`resolve` is an ordinary inverse in practice.
+
+"Pushing" is the smooth gate ``g_push = g_cone * g_contact``: the robot is inside the cone of
+half-angle 20-35 deg behind the target (seen from the goal) and within 6 cm of contact.
+
+All scales, gains, margins and field coefficients live in one ``weights`` array (W,) whose
+layout is :data:`WEIGHT_NAMES`; :func:`default_weights` are the fixed weights of the "RMP"
+baseline and :func:`sample_weights` draws RMPC's K candidates. Units are metres and seconds:
+accelerations are O(0.1-3) m/s^2 and desired speeds 0.2-0.3 m/s, and the caller clips to
+the robot's limits (:data:`MAX_SPEED`, :data:`MAX_ACCEL` for the pusher).
+
+The leaves are designed as ``(f, M)`` pairs directly: the GDS curvature terms of a
+position-dependent metric (``xi`` in the paper) are left out, as in most practical RMP
+implementations; damping keeps the flow stable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = [
+    "DEFAULT_RANGES",
+    "LOG_UNIFORM",
+    "MAX_ACCEL",
+    "MAX_SPEED",
+    "RobotState",
+    "SceneState",
+    "WEIGHT_NAMES",
+    "default_weights",
+    "distance_avoidance",
+    "footprint_sdf",
+    "goal_attractor",
+    "navigation_accel",
+    "pullback",
+    "push_frame",
+    "push_field",
+    "resolve",
+    "rmp_accel",
+    "sample_weights",
+    "soft_normalize",
+    "solve_metric",
+]
+
+# Reference pusher limits (m/s, m/s^2). The field does not clip; the robot layer does.
+MAX_SPEED = 0.3
+MAX_ACCEL = 2.0
+
+# --------------------------------------------------------------------------- weights
+
+# (name, default, low, high, log-uniform?) -- the single source of the weight layout.
+_WEIGHT_TABLE: tuple[tuple[str, float, float, float, bool], ...] = (
+    ("approach_scale", 1.0, 0.2, 5.0, True),  # metric scale of the robot attractor
+    ("approach_gain", 1.0, 0.3, 3.0, True),  # far-field acceleration, m/s^2
+    ("approach_damping", 4.0, 1.5, 10.0, True),  # 1/s; terminal speed = gain / damping
+    ("goal_scale", 1.0, 0.2, 5.0, True),  # metric scale of the target attractor (pushing)
+    ("goal_gain", 1.0, 0.3, 3.0, True),  # m/s^2
+    ("field_scale", 1.0, 0.2, 5.0, True),  # metric scale of the pushing field
+    ("field_speed", 0.25, 0.1, 0.3, False),  # desired speed of the pushing field, m/s
+    ("field_a1", 1.0, 0.5, 2.0, True),  # pushing-field coefficients (paper: all 1)
+    ("field_a2", 1.0, 0.5, 2.0, True),
+    ("field_a3", 1.0, 0.5, 2.0, True),
+    ("field_a4", 1.0, 0.5, 2.0, True),
+    ("orbit_scale", 2.0, 0.4, 10.0, True),  # metric scale of the go-around leaf
+    ("orbit_speed", 0.2, 0.05, 0.3, False),  # tangential speed around the target, m/s
+    ("track_gain", 4.0, 1.5, 10.0, True),  # 1/s, velocity tracking of field and orbit
+    ("target_scale", 1.0, 0.2, 5.0, True),  # metric scale, robot-vs-target avoidance
+    ("target_margin", 0.02, 0.0, 0.05, False),  # m
+    ("obstacle_scale", 1.0, 0.2, 5.0, True),  # metric scale, robot-vs-obstacle avoidance
+    ("obstacle_margin", 0.03, 0.0, 0.08, False),  # m
+    ("carried_scale", 1.0, 0.2, 5.0, True),  # metric scale, target-vs-obstacle avoidance
+    ("carried_margin", 0.03, 0.0, 0.08, False),  # m
+    ("avoid_range", 0.15, 0.06, 0.3, True),  # distance beyond the margin where avoidance ends, m
+    ("avoid_gain", 2.0, 0.5, 5.0, True),  # repulsive acceleration at contact, m/s^2
+    ("avoid_damping", 10.0, 2.0, 20.0, True),  # 1/s, damping of the approach speed
+    ("damping_scale", 0.1, 0.02, 0.5, True),  # metric scale of the damping leaf
+    ("damping_gain", 2.0, 0.5, 5.0, True),  # 1/s
+)
+
+WEIGHT_NAMES: tuple[str, ...] = tuple(row[0] for row in _WEIGHT_TABLE)
+"""Name of each entry of the flat ``weights`` array (W,), in order."""
+
+NUM_WEIGHTS = len(WEIGHT_NAMES)
+
+LOG_UNIFORM: tuple[bool, ...] = tuple(row[4] for row in _WEIGHT_TABLE)
+"""Whether :func:`sample_weights` draws each weight log-uniformly (scales, gains)."""
+
+DEFAULT_RANGES: np.ndarray = np.array([row[2:4] for row in _WEIGHT_TABLE], np.float32)
+"""(W, 2) ``[low, high]`` sampling range of each weight; it contains the default."""
+DEFAULT_RANGES.setflags(write=False)
+
+_DEFAULTS = np.array([row[1] for row in _WEIGHT_TABLE], np.float32)
+_DEFAULTS.setflags(write=False)
+_INDEX = {name: i for i, name in enumerate(WEIGHT_NAMES)}
+
+
+def default_weights() -> jax.Array:
+    """The fixed weights of the "RMP" baseline.
+
+    Returns:
+      (W,) float32, laid out as :data:`WEIGHT_NAMES`.
+    """
+    return jnp.asarray(_DEFAULTS)
+
+
+def sample_weights(
+    key: jax.Array, K: int, ranges: jax.Array | np.ndarray | None = None, include_default=False
+) -> jax.Array:
+    """Draw K weight vectors, log-uniform for scales and gains, uniform for the rest.
+
+    Args:
+      key: PRNG key; the same key gives the same draws.
+      K: number of samples (static).
+      ranges: (W, 2) ``[low, high]`` per weight; :data:`DEFAULT_RANGES` if None. Log-uniform
+        entries (:data:`LOG_UNIFORM`) need ``low > 0``.
+      include_default: if True, row 0 is :func:`default_weights` (so the baseline is always
+        among the candidates) and rows 1.. are random.
+
+    Returns:
+      (K, W) float32.
+    """
+    ranges = jnp.asarray(DEFAULT_RANGES if ranges is None else ranges, jnp.float32)
+    if ranges.shape != (NUM_WEIGHTS, 2):
+        raise ValueError(f"ranges: shape {ranges.shape}; expected ({NUM_WEIGHTS}, 2)")
+    lo, hi = ranges[None, :, 0], ranges[None, :, 1]  # (1, W)
+    log = jnp.asarray(LOG_UNIFORM)[None, :]
+    t = jax.random.uniform(key, (K, NUM_WEIGHTS), jnp.float32)
+    linear = lo + t * (hi - lo)
+    # Non-log entries may have low = 0: keep log() away from them.
+    llo = jnp.log(jnp.where(log, lo, 1.0))
+    lhi = jnp.log(jnp.where(log, hi, 1.0))
+    w = jnp.where(log, jnp.exp(llo + t * (lhi - llo)), linear)
+    if include_default:
+        w = w.at[0].set(default_weights())
+    return w
+
+
+def _unpack(weights: jax.Array) -> dict[str, jax.Array]:
+    """Name -> scalar view of ``weights`` (W,); raises on a wrong shape (static check)."""
+    if weights.shape != (NUM_WEIGHTS,):
+        raise ValueError(
+            f"weights: shape {weights.shape}; expected ({NUM_WEIGHTS},), see rmp.WEIGHT_NAMES"
+        )
+    return {name: weights[i] for name, i in _INDEX.items()}
+
+
+# --------------------------------------------------------------------------- state
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class RobotState:
+    """The pusher's control point.
+
+    Attributes:
+      pos: (2,) position (m).
+      vel: (2,) velocity (m/s).
+      radius: () bounding radius of the pusher footprint (m).
+    """
+
+    pos: jax.Array
+    vel: jax.Array
+    radius: jax.Array
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class SceneState:
+    """What the field needs of the scene; the target is assumed at rest.
+
+    Footprints are rounded boxes ``(hx, hy, r)``: a box is ``(hx, hy, 0)``, a can ``(0, 0, R)``.
+
+    Attributes:
+      target_pose: (3,) ``x, y, yaw`` of the target object.
+      target_shape: (3,) footprint of the target.
+      obstacle_pose: (M, 3) poses of the other objects (M may be 0).
+      obstacle_shape: (M, 3) footprints of the other objects.
+      goal: (2,) goal of the target centre.
+    """
+
+    target_pose: jax.Array
+    target_shape: jax.Array
+    obstacle_pose: jax.Array
+    obstacle_shape: jax.Array
+    goal: jax.Array
+
+
+# --------------------------------------------------------------------------- geometry
+
+_TINY = 1e-12  # squared-norm floor below which a direction is undefined (m^2)
+
+
+def _safe_norm(x: jax.Array) -> jax.Array:
+    """Euclidean norm of ``x`` (d,) with a finite (zero) gradient at 0."""
+    s = jnp.sum(x * x)
+    ok = s > _TINY
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, s, 1.0)), 0.0)
+
+
+def _smoothstep(t: jax.Array) -> jax.Array:
+    """C1 ramp: 0 for t <= 0, 1 for t >= 1, ``3t^2 - 2t^3`` between."""
+    t = jnp.clip(t, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def _perp(v: jax.Array) -> jax.Array:
+    """``v`` (2,) rotated by +90 deg."""
+    return jnp.stack([-v[1], v[0]])
+
+
+def footprint_sdf(point: jax.Array, pose: jax.Array, shape: jax.Array) -> jax.Array:
+    """Signed distance from a point to a rounded-box footprint.
+
+    The footprint is the box of half-extents ``(hx, hy)`` grown by radius ``r``, at ``pose``.
+    The value is exact (negative inside). Gradients are finite everywhere, including the
+    centre, the corners and the boundary (where they are the outward normal; at a tie, such
+    as the centre of a square or a circle, an average of the tied normals).
+
+    Args:
+      point: (2,) query point.
+      pose: (3,) ``x, y, yaw`` of the footprint.
+      shape: (3,) ``hx, hy, r``.
+
+    Returns:
+      () signed distance (m).
+    """
+    c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
+    dx, dy = point[0] - pose[0], point[1] - pose[1]
+    local = jnp.stack([c * dx + s * dy, -s * dx + c * dy])
+    q = jnp.abs(local) - shape[:2]  # (2,)
+    mq = jnp.max(q)
+    # Outside the core box the distance is |max(q, 0)|; inside (or on it) it is max(q).
+    # Branching on mq > 0 keeps the boundary gradient equal to the face normal.
+    core = jnp.where(mq > 0.0, _safe_norm(jnp.maximum(q, 0.0)), mq)
+    return core - shape[2]
+
+
+def _sdf_jet(point, vel, pose, shape):
+    """Distance, gradient, rate and curvature term of :func:`footprint_sdf` along ``vel``.
+
+    Returns:
+      d (), grad (2,), ddot () = grad . vel, curv () = vel^T Hess vel (= Jdot qdot).
+    """
+    f = jax.value_and_grad(lambda p: footprint_sdf(p, pose, shape))
+    (d, g), (dd, hv) = jax.jvp(f, (point,), (vel,))
+    # Near a sharp corner the Hessian grows like 1/distance; the clip keeps it physical.
+    curv = jnp.clip(jnp.dot(vel, hv), -_MAX_CURVATURE, _MAX_CURVATURE)
+    return d, g, dd, curv
+
+
+# --------------------------------------------------------------------------- leaves
+
+_ATTRACTOR_SOFTNESS = 10.0  # 1/m: soft-normalisation length 1/alpha of the attractors
+_ATTRACTOR_SIGMA = 0.1  # m: metric is isotropic within ~sigma of the goal
+_METRIC_FLOOR = 0.05  # isotropic part of the attractor metric far from the goal
+_FIELD_SOFTNESS = 1.0  # soft-normalisation of the dimensionless pushing field
+_AVOID_ZMIN = 0.02  # distance floor as a fraction of avoid_range: caps the metric at ~48x
+_V_OFF = 0.01  # m/s: avoidance metric is zero once receding faster than this
+_V_APPROACH = 0.1  # m/s: approach speed at which the avoidance metric is fully on
+_MAX_CURVATURE = 20.0  # m/s^2: cap on |Jdot qdot| of a distance map
+_COS_CONE_IN = float(np.cos(np.deg2rad(20.0)))  # fully "behind the target" inside this
+_COS_CONE_OUT = float(np.cos(np.deg2rad(35.0)))  # not at all beyond this
+_CONTACT_NEAR = 0.02  # m clearance: contact gate fully on below
+_CONTACT_FAR = 0.06  # m clearance: contact gate off above
+_ORBIT_ANGLE = 0.5  # rad: orbit speed ramps to full beyond this angle from the push axis
+_GOAL_FALLBACK = (1.0, 0.0)  # push direction when the target sits on the goal
+
+
+def soft_normalize(v: jax.Array, alpha: float) -> jax.Array:
+    """RMPflow's soft normalisation ``v / h(|v|)``, ``h(z) = z + log(1 + exp(-2 alpha z)) / alpha``.
+
+    It is ``v / |v|`` for ``|v| >> 1 / alpha`` and ``~ alpha v / log 2`` near 0; finite and
+    smooth at ``v = 0``.
+
+    Args:
+      v: (d,) vector.
+      alpha: () or float, inverse softness (1 / units of ``v``).
+
+    Returns:
+      (d,) vector of norm < 1.
+    """
+    z = _safe_norm(v)
+    return v / (z + jnp.log1p(jnp.exp(-2.0 * alpha * z)) / alpha)
+
+
+def goal_attractor(x, xd, gain, damping, scale):
+    """Goal attractor leaf in the task space ``x = p - p_goal``.
+
+    ``f = -gain s(x) - damping xd`` with ``s`` the soft normalisation (length 0.1 m), so the
+    far-field acceleration is ``gain`` and the terminal speed ``gain / damping``. The metric
+    blends from directional far away to isotropic near the goal::
+
+        M = scale ((1 - b) s s^T + (b + floor) I),   b = exp(-|x|^2 / (2 sigma^2)).
+
+    Args:
+      x: (d,) position relative to the goal (m).
+      xd: (d,) velocity (m/s).
+      gain: () m/s^2.
+      damping: () 1/s.
+      scale: () metric scale.
+
+    Returns:
+      f (d,), M (d, d).
+    """
+    s = soft_normalize(x, _ATTRACTOR_SOFTNESS)
+    f = -gain * s - damping * xd
+    b = jnp.exp(-jnp.sum(x * x) / (2.0 * _ATTRACTOR_SIGMA**2))
+    eye = jnp.eye(x.shape[0], dtype=x.dtype)
+    M = scale * ((1.0 - b) * jnp.outer(s, s) + (b + _METRIC_FLOOR) * eye)
+    return f, M
+
+
+def distance_avoidance(d, dd, scale, gain, damping, reach):
+    """Collision-avoidance leaf in a 1-D distance space (distance minus margin).
+
+    With ``z = max(d / reach, zmin)``: ``w = (1 - z)_+^2 / z`` grows as the distance shrinks
+    and is 0 beyond ``reach``; ``u(dd)`` is a C1 ramp that is 0 while receding (faster than
+    1 cm/s) and 1 when approaching faster than 0.1 m/s. The acceleration repels with
+    ``gain (1 - z)_+^2`` and brakes the approach speed. The floor ``zmin`` keeps everything
+    finite in float32 at zero and negative distance (``w <= 48 scale``).
+
+    Args:
+      d: () distance beyond the margin (m); may be <= 0.
+      dd: () its rate (m/s).
+      scale: () metric scale.
+      gain: () repulsive acceleration at contact (m/s^2).
+      damping: () braking gain on the approach speed (1/s).
+      reach: () distance at which the leaf switches off (m).
+
+    Returns:
+      f (), M ().
+    """
+    z = jnp.maximum(d / reach, _AVOID_ZMIN)
+    near = jnp.maximum(1.0 - z, 0.0)
+    w = near * near / z
+    u = _smoothstep((_V_OFF - dd) / (_V_OFF + _V_APPROACH))
+    f = gain * near * near - damping * near * jnp.minimum(dd, 0.0)
+    return f, scale * w * u
+
+
+def push_field(local: jax.Array, h: jax.Array, a: jax.Array) -> jax.Array:
+    """The paper's local pushing field in the target frame, divided by ``h^2``.
+
+    ``v = (a1 x^2 - a2 y^2 - a3 h^2, a4 x y) / h^2`` with ``h = m / 2`` (half the mean
+    footprint size) and x along the target-to-goal direction. With all ``a_i = 1``:
+
+    * fixed points at ``(-h, 0)`` (a stable node: the push position) and ``(h, 0)``
+      (unstable);
+    * from the sides ``vx = -y^2 - h^2 < 0`` sweeps points backward, and behind the target
+      (``x < 0``) ``vy = x y`` pulls them onto the -x axis, then along it toward ``x = -h``;
+      a robot of radius ``r`` in contact at ``x = -(h + r)`` sees ``vx > 0``: it pushes;
+    * in front (``x > h``, ``y ~ 0``) ``vx > 0`` and ``vy`` has the sign of ``y``: the flow
+      runs away from the target and from the axis. This front region is why
+      :func:`rmp_accel` adds the approach attractor, the orbit leaf and target avoidance.
+
+    Args:
+      local: (2,) point in the target frame (m).
+      h: () half of the target's mean footprint size (m).
+      a: (4,) coefficients ``a1..a4``.
+
+    Returns:
+      (2,) dimensionless field (m/s per m^2 times ``h^2``); it grows quadratically, so
+      callers soft-normalise it.
+    """
+    xs, ys = local[0] / h, local[1] / h
+    return jnp.stack([a[0] * xs * xs - a[1] * ys * ys - a[2], a[3] * xs * ys])
+
+
+# --------------------------------------------------------------------------- resolution
+
+_PINV_RTOL = 1e-6  # relative eigenvalue cutoff of the 2x2 pseudo-inverse (float32)
+
+
+def pullback(J, f, M, Jdot_qdot=None):
+    """Pull L leaves of dimension d back to the root: ``A = sum J^T M J``, ``b = sum J^T M f'``.
+
+    Args:
+      J: (L, d, n) Jacobians.
+      f: (L, d) leaf accelerations.
+      M: (L, d, d) leaf metrics (symmetric PSD).
+      Jdot_qdot: (L, d) curvature terms, subtracted from ``f``; zero if None.
+
+    Returns:
+      A (n, n), b (n,).
+    """
+    if Jdot_qdot is not None:
+        f = f - Jdot_qdot
+    JtM = jnp.einsum("ldn,lde->lne", J, M)  # (L, n, d)
+    A = jnp.einsum("lne,lem->nm", JtM, J)
+    b = jnp.einsum("lne,le->n", JtM, f)
+    return A, b
+
+
+def solve_metric(A: jax.Array, b: jax.Array) -> jax.Array:
+    """``pinv(A) b`` for a symmetric PSD root metric ``A`` (n, n) and force ``b`` (n,).
+
+    For n = 2 (the planar pusher) this is a closed form: the inverse when
+    ``det A > 1e-6 tr(A)^2`` (eigenvalue ratio above ~1e-6, like ``pinv``'s float32 cutoff),
+    ``A / tr(A)^2`` when A has rank 1, and 0 when A is 0. No SVD, no NaN, cheap under vmap.
+    Other n use ``jnp.linalg.pinv``.
+
+    Returns:
+      (n,) root acceleration.
+    """
+    A = 0.5 * (A + A.T)
+    if A.shape[0] != 2:
+        return jnp.linalg.pinv(A, hermitian=True) @ b
+    a, c, o = A[0, 0], A[1, 1], A[0, 1]
+    tr = a + c
+    det = a * c - o * o
+    full = det > _PINV_RTOL * tr * tr
+    rank1 = tr > 1e-30
+    adj = jnp.stack([jnp.stack([c, -o]), jnp.stack([-o, a])])
+    inv_full = adj / jnp.where(full, det, 1.0)
+    safe_tr = jnp.where(rank1, tr, 1.0)
+    inv_rank1 = (A / safe_tr) / safe_tr  # divide twice: tr^2 may underflow
+    P = jnp.where(full, inv_full, jnp.where(rank1, inv_rank1, 0.0))
+    return P @ b
+
+
+def resolve(J, f, M, Jdot_qdot=None):
+    """RMPflow resolution ``pinv(sum J^T M J) sum J^T M (f - Jdot qdot)``.
+
+    Args:
+      J: (L, d, n) Jacobians.
+      f: (L, d) leaf accelerations.
+      M: (L, d, d) leaf metrics.
+      Jdot_qdot: (L, d) or None.
+
+    Returns:
+      (n,) root acceleration.
+    """
+    return solve_metric(*pullback(J, f, M, Jdot_qdot))
+
+
+def _sum_pullbacks(groups):
+    """Sum the pullbacks of leaf groups ``(J, f, M, Jdq)`` of different task dimensions."""
+    parts = [pullback(*g) for g in groups]
+    A = sum(p[0] for p in parts)
+    b = sum(p[1] for p in parts)
+    return A, b
+
+
+def _leaf2(f, M):
+    """A 2-D leaf with identity Jacobian, as a group of one."""
+    eye = jnp.eye(2, dtype=f.dtype)
+    return eye[None], f[None], M[None], None
+
+
+def _leaves1(grad, f, m, curv):
+    """L 1-D leaves ``grad (L, 2), f (L,), m (L,), curv (L,)`` as a group."""
+    return grad[:, None, :], f[:, None], m[:, None, None], curv[:, None]
+
+
+def _obstacle_group(point, vel, obstacle_pose, obstacle_shape, offset, scale, w):
+    """Avoidance leaves of ``point`` vs each obstacle: distance = sdf - offset (M leaves)."""
+    jet = jax.vmap(_sdf_jet, in_axes=(None, None, 0, 0))
+    d, g, dd, curv = jet(point, vel, obstacle_pose, obstacle_shape)  # (M,), (M, 2), ...
+    leaf = jax.vmap(distance_avoidance, in_axes=(0, 0, None, None, None, None))
+    f, m = leaf(d - offset, dd, scale, w["avoid_gain"], w["avoid_damping"], w["avoid_range"])
+    return _leaves1(g, f, m, curv)
+
+
+def _damping_group(vel, w):
+    eye = jnp.eye(2, dtype=vel.dtype)
+    return _leaf2(-w["damping_gain"] * vel, w["damping_scale"] * eye)
+
+
+# --------------------------------------------------------------------------- fields
+
+
+def navigation_accel(
+    robot: RobotState,
+    goal: jax.Array,
+    obstacle_pose: jax.Array,
+    obstacle_shape: jax.Array,
+    weights: jax.Array,
+) -> jax.Array:
+    """Point-to-goal field: approach attractor + obstacle avoidance + damping, no target.
+
+    Uses the ``approach_*``, ``obstacle_*``, ``avoid_*`` and ``damping_*`` weights; useful for
+    moving the pusher to a pose and as the tested core of :func:`rmp_accel`.
+
+    Args:
+      robot: the pusher.
+      goal: (2,) where its position should go.
+      obstacle_pose: (M, 3), M may be 0.
+      obstacle_shape: (M, 3).
+      weights: (W,), see :data:`WEIGHT_NAMES`.
+
+    Returns:
+      (2,) acceleration (m/s^2), not clipped.
+    """
+    w = _unpack(weights)
+    p, v = robot.pos, robot.vel
+    f_att, M_att = goal_attractor(
+        p - goal, v, w["approach_gain"], w["approach_damping"], w["approach_scale"]
+    )
+    groups = [
+        _leaf2(f_att, M_att),
+        _obstacle_group(
+            p,
+            v,
+            obstacle_pose,
+            obstacle_shape,
+            robot.radius + w["obstacle_margin"],
+            w["obstacle_scale"],
+            w,
+        ),
+        _damping_group(v, w),
+    ]
+    return solve_metric(*_sum_pullbacks(groups))
+
+
+def _gates(robot: RobotState, scene: SceneState, u: jax.Array, clearance: jax.Array):
+    """Push-cone gate ``g_cone`` () and push gate ``g_push = g_cone g_contact`` ()."""
+    rel = robot.pos - scene.target_pose[:2]
+    rho = _safe_norm(rel)
+    cos_behind = -jnp.dot(rel, u) / jnp.maximum(rho, 1e-6)
+    g_cone = _smoothstep((cos_behind - _COS_CONE_OUT) / (_COS_CONE_IN - _COS_CONE_OUT))
+    g_contact = 1.0 - _smoothstep((clearance - _CONTACT_NEAR) / (_CONTACT_FAR - _CONTACT_NEAR))
+    return g_cone, g_cone * g_contact
+
+
+def push_frame(scene: SceneState) -> jax.Array:
+    """Unit push direction ``u`` (2,) from the target centre to the goal ((1, 0) if on it)."""
+    to_goal = scene.goal - scene.target_pose[:2]
+    n = _safe_norm(to_goal)
+    fallback = jnp.asarray(_GOAL_FALLBACK, to_goal.dtype)
+    return jnp.where(n > 1e-6, to_goal / jnp.maximum(n, 1e-6), fallback)
+
+
+def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.Array:
+    """The pushing RMPflow: acceleration of the pusher for one robot, scene and weight vector.
+
+    Pure and shape-static (jit it; vmap it over K weight vectors and S scenes of the same M).
+    See the module docstring for the leaves and :data:`WEIGHT_NAMES` for the weights.
+
+    Args:
+      robot: the pusher (pos (2,), vel (2,), radius ()).
+      scene: target, obstacles (M, 3) and goal.
+      weights: (W,).
+
+    Returns:
+      (2,) acceleration (m/s^2), not clipped; finite for any finite input.
+    """
+    w = _unpack(weights)
+    p, v, rp = robot.pos, robot.vel, robot.radius
+    c = scene.target_pose[:2]
+    hx, hy, hr = scene.target_shape[0], scene.target_shape[1], scene.target_shape[2]
+    h = 0.5 * (hx + hy) + hr  # m / 2, half the mean footprint size
+    h_min = jnp.minimum(hx, hy) + hr  # never beyond the face: p_pre is at or inside contact
+    r_bound = jnp.sqrt(hx * hx + hy * hy) + hr  # target bounding radius
+    u = push_frame(scene)
+    u_perp = _perp(u)
+    rel = p - c
+    local = jnp.stack([jnp.dot(rel, u), jnp.dot(rel, u_perp)])
+
+    d_t, n_t, dd_t, curv_t = _sdf_jet(p, v, scene.target_pose, scene.target_shape)
+    clearance = d_t - rp
+    g_cone, g_push = _gates(robot, scene, u, clearance)
+
+    # Approach: robot -> pre-push point; off while pushing so it never holds the robot back.
+    p_pre = c - u * (h_min + rp)
+    f_app, M_app = goal_attractor(
+        p - p_pre, v, w["approach_gain"], w["approach_damping"], w["approach_scale"]
+    )
+    M_app = (1.0 - g_push) * M_app
+
+    # Goal: the carried target -> goal (Jacobian I, target velocity = robot velocity).
+    to_goal = scene.goal - c
+    f_goal, M_goal = goal_attractor(-to_goal, v, w["goal_gain"], w["approach_damping"], 1.0)
+    M_goal = w["goal_scale"] * g_push * M_goal
+
+    # Pushing field: desired velocity, soft-normalised, slowing down as the target nears the
+    # goal so that the push does not overshoot. Its metric is isotropic, so the task-space
+    # rotation to the target frame drops out of the pullback.
+    a = jnp.stack([w["field_a1"], w["field_a2"], w["field_a3"], w["field_a4"]])
+    vf = soft_normalize(push_field(local, h, a), _FIELD_SOFTNESS)
+    slow = _safe_norm(soft_normalize(to_goal, _ATTRACTOR_SOFTNESS))
+    v_des = w["field_speed"] * slow * (vf[0] * u + vf[1] * u_perp)
+    eye = jnp.eye(2, dtype=p.dtype)
+    f_field = w["track_gain"] * (v_des - v)
+    M_field = w["field_scale"] * eye
+
+    # Orbit: tangential speed toward the push axis behind the target, the short way round.
+    # phi is the signed angle from -u to rel; its jump at the front (phi = +-pi) is a split
+    # line, not a trap: both sides move away from it. The tangent is frozen (Jdot = 0).
+    phi = jnp.arctan2(-local[1], -local[0])
+    t_hat = _perp(rel / jnp.maximum(_safe_norm(rel), 1e-6))
+    v_t = -w["orbit_speed"] * jnp.clip(phi / _ORBIT_ANGLE, -1.0, 1.0)
+    f_orb = w["track_gain"] * (v_t - jnp.dot(t_hat, v))
+    m_orb = w["orbit_scale"] * (1.0 - g_cone)
+
+    # Robot vs target: off inside the push cone, where touching the target is the point.
+    f_tgt, m_tgt = distance_avoidance(
+        clearance - w["target_margin"],
+        dd_t,
+        w["target_scale"],
+        w["avoid_gain"],
+        w["avoid_damping"],
+        w["avoid_range"],
+    )
+    m_tgt = (1.0 - g_cone) * m_tgt
+
+    groups = [
+        _leaf2(f_app, M_app),
+        _leaf2(f_goal, M_goal),
+        _leaf2(f_field, M_field),
+        _leaves1(
+            jnp.stack([t_hat, n_t]),
+            jnp.stack([f_orb, f_tgt]),
+            jnp.stack([m_orb, m_tgt]),
+            jnp.stack([jnp.zeros_like(curv_t), curv_t]),
+        ),
+        _obstacle_group(
+            p,
+            v,
+            scene.obstacle_pose,
+            scene.obstacle_shape,
+            rp + w["obstacle_margin"],
+            w["obstacle_scale"],
+            w,
+        ),
+        # Target vs obstacles, target carried rigidly: its position moves with the robot's.
+        _obstacle_group(
+            c,
+            v,
+            scene.obstacle_pose,
+            scene.obstacle_shape,
+            r_bound + w["carried_margin"],
+            g_push * w["carried_scale"],
+            w,
+        ),
+        _damping_group(v, w),
+    ]
+    return solve_metric(*_sum_pullbacks(groups))

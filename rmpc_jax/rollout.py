@@ -1,0 +1,185 @@
+"""The batched MJX look-ahead and the paper's reward.
+
+One look-ahead imagines K futures of horizon H from the same MJX state. Each future is
+driven by a *policy* evaluated on the simulated state at every control step (closed loop
+inside the imagination): for RMPC the policy is the RMPflow field with one sampled weight
+vector, for MPC an open sequence of velocity commands. A control step spans
+``substeps`` physics steps.
+
+Reward (Section 3 of the paper), per control step t::
+
+    r_t = (d_{t-1} - d_t) - sum_{i != target} || p_i^t - p_i^{t-1} ||
+
+with ``d`` the target-goal distance and ``p_i = (x_i, y_i, rho_i * yaw_i)`` an obstacle's
+planar pose. The yaw is weighted by the obstacle's footprint radius ``rho_i``, so a turn is
+counted as the arc length its rim travels and is commensurate with a translation. The
+return is ``R = sum_j gamma^j r_j`` with ``gamma = 0.95`` by default: over H = 20 steps
+the last reward still weighs 0.38, so the score looks across the whole horizon while
+preferring progress made early.
+
+An exploding contact can produce NaN. A rollout with any non-finite state gets return
+``-inf`` (it never wins) and is counted in ``Trajectory.nan``.
+
+Shapes: K samples, H horizon, N objects (target first), nq/nv the model's sizes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+from mujoco import mjx
+
+DEFAULT_GAMMA = 0.95
+DEFAULT_SUBSTEPS = 5
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Trajectory:
+    """Outputs of one look-ahead.
+
+    Attributes:
+      robot: (K, H, nr) robot joint positions after each control step.
+      objects: (K, H, N, 3) object poses ``(x, y, yaw)`` after each control step.
+      actions: (K, H, 4) actions ``(vx, vy, ax, ay)`` taken.
+      rewards: (K, H) per-step rewards ``r_t``.
+      returns: (K,) discounted returns (``-inf`` for rollouts that went non-finite).
+      first_action: (K, 4) the action each rollout takes at its first step.
+      nan: (K,) whether the rollout went non-finite.
+    """
+
+    robot: jax.Array
+    objects: jax.Array
+    actions: jax.Array
+    rewards: jax.Array
+    returns: jax.Array
+    first_action: jax.Array
+    nan: jax.Array
+
+
+# A policy maps (qpos (nq,), qvel (nv,), t (), policy_params) -> action (4,).
+Policy = Callable[[jax.Array, jax.Array, jax.Array, Any], jax.Array]
+# A controller maps (qpos, qvel, action) -> ctrl (nu,).
+Controller = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
+
+
+def object_poses(qpos: jax.Array, object_qpos: jax.Array) -> jax.Array:
+    """Object poses (N, 3) gathered from qpos (nq,) with the address map (N, 3)."""
+    return qpos[object_qpos]
+
+
+def reward(prev: jax.Array, cur: jax.Array, goal: jax.Array, radii: jax.Array) -> jax.Array:
+    """The paper's one-step reward.
+
+    Args:
+      prev: (N, 3) object poses before the step (target first).
+      cur: (N, 3) object poses after the step.
+      goal: (2,) goal of the target.
+      radii: (N,) footprint radii; they weight yaw in the obstacles' pose distance.
+
+    Returns:
+      () ``(d_prev - d_cur) - sum_{i>0} ||p_i - p_i_prev||``.
+    """
+    d_prev = jnp.linalg.norm(prev[0, :2] - goal)
+    d_cur = jnp.linalg.norm(cur[0, :2] - goal)
+    delta = cur[1:] - prev[1:]
+    dyaw = jnp.arctan2(jnp.sin(delta[:, 2]), jnp.cos(delta[:, 2]))
+    disp = jnp.stack([delta[:, 0], delta[:, 1], radii[1:] * dyaw], axis=-1)
+    # sqrt(x + eps) keeps the gradient finite when an obstacle does not move.
+    moved = jnp.sqrt(jnp.sum(disp * disp, axis=-1) + 1e-12) - 1e-6
+    return (d_prev - d_cur) - jnp.sum(moved)
+
+
+def discounted_return(rewards: jax.Array, gamma: float) -> jax.Array:
+    """``sum_j gamma^j r_j`` over the last axis of ``rewards`` (..., H)."""
+    h = rewards.shape[-1]
+    return jnp.sum(rewards * gamma ** jnp.arange(h, dtype=rewards.dtype), axis=-1)
+
+
+def mjx_step(model: Any, data: Any) -> Any:
+    """One ``mjx.step``. MJX itself relies on implicit rank promotion, so it is allowed
+    here and only here; the rest of the package runs under ``rank_promotion="raise"``."""
+    with jax.numpy_rank_promotion("allow"):
+        return mjx.step(model, data)
+
+
+def physics_step(model: Any, data: Any, ctrl: jax.Array, substeps: int):
+    """Apply ``ctrl`` and advance ``substeps`` MJX steps."""
+    data = data.replace(ctrl=ctrl)
+    return jax.lax.fori_loop(0, substeps, lambda _, d: mjx_step(model, d), data)
+
+
+def rollout_one(
+    model: Any,
+    data: Any,
+    policy: Policy,
+    controller: Controller,
+    policy_params: Any,
+    object_qpos: jax.Array,
+    robot_qpos: jax.Array,
+    goal: jax.Array,
+    radii: jax.Array,
+    horizon: int,
+    substeps: int = DEFAULT_SUBSTEPS,
+    gamma: float = DEFAULT_GAMMA,
+) -> Trajectory:
+    """One imagined future (unbatched: every output lacks the leading K axis)."""
+
+    def body(carry, t):
+        d, prev = carry
+        u = policy(d.qpos, d.qvel, t, policy_params)
+        d = physics_step(model, d, controller(d.qpos, d.qvel, u), substeps)
+        cur = object_poses(d.qpos, object_qpos)
+        r = reward(prev, cur, goal, radii)
+        ok = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
+        return (d, cur), (d.qpos[robot_qpos], cur, u, r, ok)
+
+    init = (data, object_poses(data.qpos, object_qpos))
+    _, (robot, objects, actions, rewards, ok) = jax.lax.scan(body, init, jnp.arange(horizon))
+    bad = ~jnp.all(ok)
+    ret = jnp.where(bad, -jnp.inf, discounted_return(jnp.nan_to_num(rewards), gamma))
+    return Trajectory(robot, objects, actions, rewards, ret, actions[0], bad)
+
+
+def lookahead(
+    model: Any,
+    data: Any,
+    policy: Policy,
+    controller: Controller,
+    policy_params: Any,
+    object_qpos: jax.Array,
+    robot_qpos: jax.Array,
+    goal: jax.Array,
+    radii: jax.Array,
+    horizon: int,
+    substeps: int = DEFAULT_SUBSTEPS,
+    gamma: float = DEFAULT_GAMMA,
+) -> Trajectory:
+    """K imagined futures at once: the one place where rollouts are batched.
+
+    Args:
+      model: ``mjx.Model`` of the scene (shared by all K).
+      data: ``mjx.Data`` of the current state (shared by all K).
+      policy: see :data:`Policy`; it is evaluated on the simulated state every step.
+      controller: maps an action to actuator controls.
+      policy_params: pytree whose leaves have a leading K axis (weights (K, W), or action
+        sequences (K, H, 2)).
+      object_qpos: (N, 3) qpos addresses of the objects.
+      robot_qpos: (nr,) qpos addresses of the robot.
+      goal: (2,) goal of the target.
+      radii: (N,) footprint radii (yaw weights in the reward).
+      horizon: H, static.
+      substeps: physics steps per control step, static.
+      gamma: discount.
+
+    Returns:
+      A :class:`Trajectory` with leading axis K.
+    """
+    one = lambda p: rollout_one(
+        model, data, policy, controller, p, object_qpos, robot_qpos, goal, radii,
+        horizon, substeps, gamma,
+    )  # fmt: skip
+    return jax.vmap(one)(policy_params)

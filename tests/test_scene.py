@@ -1,0 +1,290 @@
+"""Scene schema, validation, MJCF and MJX compilation, against C MuJoCo."""
+
+import copy
+import json
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from rmpc_jax import library
+from rmpc_jax.rollout import mjx_step
+from rmpc_jax.scene import (
+    HELDOUT_SEED_START,
+    Scene,
+    compile_scene,
+    random_scene,
+)
+
+# MJX runs in float32; C MuJoCo in float64. Over 100 contact-rich steps the two drift by
+# float32 round-off amplified through the contact solver; 2 mm is well below anything that
+# changes a push outcome (the goal tolerance is 50 mm, collision events 2 mm per 0.1 s).
+_PHYSICS_TOL = 2e-3
+
+EXAMPLE = {
+    "version": 1,
+    "workspace": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]},
+    "robot": {"kind": "pusher", "x": -0.8, "y": 0.0, "yaw": 0.0},
+    "objects": [
+        {"category": "cracker_box", "x": 0.0, "y": 0.0, "yaw": 0.3},
+        {"category": "box", "size": [0.1, 0.06, 0.12], "x": 0.4, "y": 0.3, "yaw": 0.0, "mass": 0.2},
+    ],
+    "target": 0,
+    "goal": {"x": 0.6, "y": 0.4, "tolerance": 0.05},
+}
+
+
+def push_scene(obstacle: bool = False) -> Scene:
+    """Pusher behind a sugar box, pushing along +x."""
+    objects = [{"category": "wood_block", "x": 0.0, "y": 0.0, "yaw": 0.0}]
+    if obstacle:
+        objects.append({"category": "tomato_soup_can", "x": 0.3, "y": 0.0, "yaw": 0.0})
+    return Scene.from_dict(
+        {
+            "version": 1,
+            "workspace": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]},
+            "robot": {"kind": "pusher", "x": -0.1, "y": 0.0, "yaw": 0.0},
+            "objects": objects,
+            "target": 0,
+            "goal": {"x": 0.5, "y": 0.0, "tolerance": 0.05},
+        }
+    )
+
+
+def test_example_round_trip():
+    s = Scene.from_json(json.dumps(EXAMPLE))
+    assert Scene.from_json(s.to_json()) == s
+    assert json.loads(s.to_json()) == EXAMPLE
+
+
+def test_random_scene_round_trip_and_determinism():
+    for seed in (0, 1, 2, HELDOUT_SEED_START):
+        a, b = random_scene(seed), random_scene(seed)
+        assert a == b
+        assert a.to_json() == b.to_json()
+        assert Scene.from_json(a.to_json()) == a
+    assert random_scene(0) != random_scene(1)
+
+
+@pytest.mark.parametrize("n", [1, 3, 6])
+def test_random_scene_valid_and_sized(n):
+    s = random_scene(7, num_objects=n)
+    assert len(s.objects) == n
+    s.validate()
+    d = np.hypot(s.objects[0].x - s.goal.x, s.objects[0].y - s.goal.y)
+    assert 0.3 <= d <= 0.55
+
+
+def _bad(mutate, match):
+    raw = copy.deepcopy(EXAMPLE)
+    mutate(raw)
+    with pytest.raises(ValueError, match=match):
+        Scene.from_json(json.dumps(raw))
+
+
+def test_malformed_json():
+    with pytest.raises(ValueError, match="malformed JSON"):
+        Scene.from_json('{"version": 1,')
+
+
+@pytest.mark.parametrize(
+    "path,match",
+    [
+        (("goal",), r"scene\.goal: missing"),
+        (("robot", "x"), r"scene\.robot\.x: missing"),
+        (("objects", 1, "size"), r"scene\.objects\[1\]\.size: missing"),
+        (("objects", 0, "category"), r"scene\.objects\[0\]\.category: missing"),
+    ],
+)
+def test_missing_field(path, match):
+    def mutate(raw):
+        node = raw
+        for k in path[:-1]:
+            node = node[k]
+        del node[path[-1]]
+
+    _bad(mutate, match)
+
+
+def test_unknown_category():
+    _bad(
+        lambda r: r["objects"][0].update(category="mugg"),
+        r"scene\.objects\[0\]\.category: unknown 'mugg'; known: .*cracker_box",
+    )
+
+
+def test_unknown_robot_kind():
+    _bad(lambda r: r["robot"].update(kind="drone"), r"scene\.robot\.kind: unknown 'drone'")
+
+
+def test_non_finite_number():
+    # json.dumps writes NaN/Infinity literals, which Python's json accepts on reading.
+    _bad(lambda r: r["objects"][1].update(x=float("nan")), r"scene\.objects\[1\]\.x: not finite")
+    _bad(lambda r: r["goal"].update(y=float("inf")), r"scene\.goal\.y: not finite")
+
+
+def test_wrong_type():
+    _bad(lambda r: r["objects"][0].update(yaw="0.3"), r"scene\.objects\[0\]\.yaw: expected a number")
+
+
+def test_overlapping_objects():
+    _bad(lambda r: r["objects"][1].update(x=0.05, y=0.02), r"scene\.objects\[0\]: overlaps scene\.objects\[1\]")
+
+
+def test_robot_overlapping_object():
+    _bad(lambda r: r["robot"].update(x=0.0), r"scene\.robot: overlaps scene\.objects\[0\]")
+
+
+def test_object_outside_workspace():
+    _bad(lambda r: r["objects"][1].update(x=0.99), r"scene\.objects\[1\]: footprint lies outside")
+
+
+def test_goal_outside_workspace():
+    _bad(lambda r: r["goal"].update(x=1.5), r"scene\.goal: .* outside the workspace")
+
+
+def test_target_out_of_range():
+    _bad(lambda r: r.update(target=2), r"scene\.target: index 2 out of range for 2 objects")
+
+
+def test_unsupported_mjx_pair():
+    # An exact cylinder against the box bumper has no MJX collision function.
+    _bad(
+        lambda r: r["objects"].append(
+            {"category": "tomato_soup_can", "x": -0.4, "y": -0.5, "collision": "primitive"}
+        ),
+        r"scene\.objects\[2\]\.collision: MJX cannot collide cylinder with box",
+    )
+
+
+def test_unknown_field():
+    _bad(lambda r: r["objects"][0].update(colour="red"), r"scene\.objects\[0\]\.colour: unknown field")
+
+
+def test_side_rest_round_trip_and_footprint():
+    raw = copy.deepcopy(EXAMPLE)
+    raw["objects"][1] = {"category": "tomato_soup_can", "x": 0.4, "y": 0.3, "rest": "side"}
+    s = Scene.from_dict(raw)
+    assert Scene.from_json(s.to_json()) == s
+    fp = s.objects[1].footprint
+    assert fp.kind == "box" and fp.half == pytest.approx((0.033, 0.0505))
+    mujoco.MjModel.from_xml_string(s.to_mjcf("free"))
+
+
+def test_mjcf_loads_and_saves(tmp_path):
+    s = random_scene(3, num_objects=6)
+    for world in ("planar", "free"):
+        path = tmp_path / f"{world}.xml"
+        path.write_text(s.to_mjcf(world))
+        m = mujoco.MjModel.from_xml_path(str(path))
+        assert m.nbody == 2 + len(s.objects)
+
+
+def test_qpos_is_world_pose():
+    s = random_scene(5, num_objects=4)
+    c = compile_scene(s)
+    posed = mujoco.MjModel.from_xml_string(s.to_mjcf("planar"))
+    d = mujoco.MjData(posed)
+    mujoco.mj_forward(posed, d)
+    np.testing.assert_allclose(d.qpos, c.qpos0(), atol=1e-9)
+    for k, i in enumerate(c.order):
+        o = s.objects[i]
+        np.testing.assert_allclose(d.qpos[c.object_qpos[k]], [o.x, o.y, o.yaw], atol=1e-9)
+        body = posed.body(f"obj{k}").id
+        np.testing.assert_allclose(d.xpos[body][:2], [o.x, o.y], atol=1e-9)
+        yaw = np.arctan2(d.xmat[body][3], d.xmat[body][0])
+        assert np.isclose(np.cos(yaw - o.yaw), 1.0)
+
+
+def test_library_meshes_are_small_and_shipped():
+    assert len(library.LIBRARY) >= 10
+    for name, c in library.LIBRARY.items():
+        if c.shape in ("can", "bottle"):
+            v = library.mesh_vertices(name)
+            assert len(v) <= 32
+            # The shipped file matches the deterministic generator.
+            gen = library.mesh_for(c.shape, c.dims).vertices
+            np.testing.assert_allclose(np.sort(v, axis=0), np.sort(gen, axis=0), atol=1e-6)
+
+
+def _step_c(m, d, ctrl, n):
+    out = []
+    for _ in range(n):
+        d.ctrl[:] = ctrl
+        mujoco.mj_step(m, d)
+        out.append(d.qpos.copy())
+    return np.array(out)
+
+
+@pytest.fixture(scope="module")
+def mjx_step_n():
+    """A jitted MJX rollout of fixed controls, shared by the tests below."""
+    traces = []
+
+    def roll(m, d, ctrl):
+        traces.append(1)
+
+        def body(d, _):
+            d = mjx_step(m, d.replace(ctrl=ctrl))
+            return d, d.qpos
+
+        return jax.lax.scan(body, d, None, length=100)[1]
+
+    return jax.jit(roll), traces
+
+
+def test_mjx_matches_c_mujoco_while_pushing(mjx_step_n):
+    roll, _ = mjx_step_n
+    c = compile_scene(push_scene(obstacle=True))
+    ctrl = np.array([0.25, 0.0])
+    ref = _step_c(c.mj_model, c.new_data(), ctrl, 100)
+    got = np.asarray(roll(c.mjx_model, c.mjx_data, jnp.asarray(ctrl, jnp.float32)))
+    # The push really happens: the block moved by more than 10 cm in both engines.
+    assert ref[-1, c.object_qpos[0, 0]] > 0.1
+    err = np.abs(got - ref)
+    assert err.max() < _PHYSICS_TOL, f"max |MJX - C| = {err.max():.2e}"
+
+
+def test_pushed_object_stops_when_push_stops():
+    c = compile_scene(push_scene())
+    d = c.new_data()
+    _step_c(c.mj_model, d, np.array([0.25, 0.0]), 50)
+    x_stop = d.qpos[c.object_qpos[0, 0]]
+    # The robot retreats; the block must come to rest within 0.1 s on table friction.
+    q = _step_c(c.mj_model, d, np.array([-0.1, 0.0]), 50)
+    assert abs(q[5, c.object_qpos[0, 0]] - q[-1, c.object_qpos[0, 0]]) < 1e-4
+    assert q[-1, c.object_qpos[0, 0]] - x_stop < 0.02
+
+
+def test_low_solver_iterations_match_converged_solve():
+    """The measured reason for 4 Newton iterations: outcomes match a 100-iteration solve."""
+    c = compile_scene(push_scene(obstacle=True))
+    ctrl = np.array([0.25, 0.05])
+    low = _step_c(c.mj_model, c.new_data(), ctrl, 100)
+    m_hi = mujoco.MjModel.from_xml_string(c.scene.to_mjcf("planar", visual=False))
+    m_hi.opt.iterations, m_hi.opt.ls_iterations, m_hi.opt.tolerance = 100, 50, 1e-12
+    high = _step_c(m_hi, mujoco.MjData(m_hi), ctrl, 100)
+    # Compare poses as the reward does: yaw weighted by the footprint radius (arc length).
+    w = np.ones(c.mj_model.nq)
+    w[c.object_qpos[:, 2]] = np.asarray(c.arrays.radii)
+    assert np.abs((low - high) * w).max() < 1e-3
+
+
+def test_no_recompile_across_scenes_of_one_template(mjx_step_n):
+    roll, traces = mjx_step_n
+    base = push_scene(obstacle=True)
+    raw = base.to_dict()
+    raw["objects"][0].update(x=0.05, y=0.1, yaw=0.4)
+    raw["objects"][1].update(x=0.35, y=-0.1)
+    raw["goal"].update(x=0.6, y=-0.2)
+    other = Scene.from_dict(raw)
+    assert other.template_key() == base.template_key()
+    ctrl = jnp.array([0.2, 0.0], jnp.float32)
+    c1, c2 = compile_scene(base), compile_scene(other)
+    before = len(traces)
+    roll(c1.mjx_model, c1.mjx_data, ctrl)
+    after_first = len(traces)
+    roll(c2.mjx_model, c2.mjx_data, ctrl)
+    assert len(traces) == after_first <= before + 1
