@@ -136,29 +136,47 @@ def main(argv=None) -> None:
 
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(15, 6.5), width_ratios=(1, 1.35))
     # Left: the paper's field in the target frame, in units of h = m / 2.
-    h = float(0.5 * (scene.target_shape[0] + scene.target_shape[1]) + scene.target_shape[2])
     s = np.linspace(-6.0, 6.0, 121)
     SX, SY = np.meshgrid(s, s)
     a = np.ones(4)
-    V = jax.vmap(lambda q: rmp.push_field(q, 1.0, a))(jnp.asarray(np.stack([SX, SY], -1).reshape(-1, 2)))
+    V = jax.vmap(lambda q: rmp.push_field(q, 1.0, a))(
+        jnp.asarray(np.stack([SX, SY], -1).reshape(-1, 2))
+    )
     V = np.asarray(V).reshape(SX.shape + (2,))
     speed = np.linalg.norm(V, axis=-1)
     ax0.streamplot(SX, SY, V[..., 0], V[..., 1], color=np.log1p(speed), cmap="viridis", density=1.4)
     ax0.add_patch(plt.Circle((0, 0), 1.0, color="tab:red", alpha=0.5))
     ax0.plot([-1, 1], [0, 0], "o", color="k")
     ax0.annotate("push position (-h, 0)", (-1, 0), (-5.5, -1.5), arrowprops={"arrowstyle": "->"})
-    ax0.annotate("unstable (h, 0):\nruns away in front", (1, 0), (2.0, 2.5),
-                 arrowprops={"arrowstyle": "->"})
+    ax0.annotate(
+        "unstable (h, 0):\nruns away in front", (1, 0), (2.0, 2.5), arrowprops={"arrowstyle": "->"}
+    )
     ax0.annotate("goal direction", (5.5, -5.3), (2.5, -5.4), arrowprops={"arrowstyle": "->"})
-    ax0.set(xlim=(-6, 6), ylim=(-6, 6), aspect="equal", xlabel="x / h", ylabel="y / h",
-            title="paper's pushing field (a1..a4 = 1), target frame")
+    ax0.set(
+        xlim=(-6, 6),
+        ylim=(-6, 6),
+        aspect="equal",
+        xlabel="x / h",
+        ylabel="y / h",
+        title="paper's pushing field (a1..a4 = 1), target frame",
+    )
     pbar.update()
 
     # Right: the combined field in the world.
     mag = np.linalg.norm(acc, axis=1)
     dirs = acc / np.maximum(mag, 1e-9)[:, None]
-    q = ax1.quiver(QX, QY, dirs[:, 0].reshape(QX.shape), dirs[:, 1].reshape(QX.shape),
-                   mag.reshape(QX.shape), cmap="viridis", scale=38, width=0.003, headwidth=4, headlength=4.5)
+    q = ax1.quiver(
+        QX,
+        QY,
+        dirs[:, 0].reshape(QX.shape),
+        dirs[:, 1].reshape(QX.shape),
+        mag.reshape(QX.shape),
+        cmap="viridis",
+        scale=38,
+        width=0.003,
+        headwidth=4,
+        headlength=4.5,
+    )
     fig.colorbar(q, ax=ax1, label="|a| at rest (m/s²), arrows normalised")
     fx, fy = np.linspace(lo[0], hi[0], 400), np.linspace(lo[1], hi[1], 320)
     FX, FY = np.meshgrid(fx, fy)
@@ -172,8 +190,14 @@ def main(argv=None) -> None:
     g = np.asarray(scene.goal)
     ax1.plot(g[0], g[1], "*", color="tab:green", ms=18, label="goal")
     ax1.arrow(c[0], c[1], 0.15 * u[0], 0.15 * u[1], width=0.004, color="tab:green")
-    ax1.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), aspect="equal", xlabel="x (m)",
-            ylabel="y (m)", title="rmp_accel at rest (default weights), target fixed")
+    ax1.set(
+        xlim=(lo[0], hi[0]),
+        ylim=(lo[1], hi[1]),
+        aspect="equal",
+        xlabel="x (m)",
+        ylabel="y (m)",
+        title="rmp_accel at rest (default weights), target fixed",
+    )
     ax1.legend(loc="lower left")
     fig.tight_layout()
     fig.savefig(args.out / "motion_field.png", dpi=110)

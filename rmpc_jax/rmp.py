@@ -56,6 +56,7 @@ __all__ = [
     "LOG_UNIFORM",
     "MAX_ACCEL",
     "MAX_SPEED",
+    "NUM_WEIGHTS",
     "RobotState",
     "SceneState",
     "WEIGHT_NAMES",
@@ -262,8 +263,14 @@ def footprint_sdf(point: jax.Array, pose: jax.Array, shape: jax.Array) -> jax.Ar
     q = jnp.abs(local) - shape[:2]  # (2,)
     mq = jnp.max(q)
     # Outside the core box the distance is |max(q, 0)|; inside (or on it) it is max(q).
-    # Branching on mq > 0 keeps the boundary gradient equal to the face normal.
-    core = jnp.where(mq > 0.0, _safe_norm(jnp.maximum(q, 0.0)), mq)
+    # Branching on mq > 0 keeps the boundary gradient equal to the face normal. Outside, the
+    # norm falls back to the largest component where its square would underflow (< 1e-15 m),
+    # so the gradient stays finite and of unit length right up to the boundary.
+    qp = jnp.maximum(q, 0.0)
+    s = jnp.sum(qp * qp)
+    big = s > 1e-30
+    outside = jnp.where(big, jnp.sqrt(jnp.where(big, s, 1.0)), jnp.max(qp))
+    core = jnp.where(mq > 0.0, outside, mq)
     return core - shape[2]
 
 

@@ -123,6 +123,23 @@ class Pusher:
         return jnp.concatenate([v, a])
 
     @staticmethod
+    def command_to_action(p: PusherParams, qpos_r, qvel_r, cmd, dt: float) -> jnp.ndarray:
+        """Track a native command (desired velocity (2,)) within the acceleration limit."""
+        a = _clip_norm((cmd - qvel_r[:2]) / dt, p.max_accel)
+        return jnp.concatenate([_clip_norm(qvel_r[:2] + a * dt, p.max_speed), a])
+
+    @staticmethod
+    def command_scale(p: PusherParams) -> jnp.ndarray:
+        """Typical magnitude of each native command component, for sampling noise (2,)."""
+        return jnp.array([p.max_speed, p.max_speed])
+
+    @staticmethod
+    def clip_command(p: PusherParams, cmd: jnp.ndarray) -> jnp.ndarray:
+        """Project native commands (..., 2) onto the limits."""
+        n = jnp.sqrt(jnp.sum(cmd * cmd, axis=-1, keepdims=True) + 1e-12)
+        return cmd * jnp.minimum(1.0, p.max_speed / n)
+
+    @staticmethod
     def clip_action(p: PusherParams, u: jnp.ndarray) -> jnp.ndarray:
         """Project an action (4,) onto the speed and acceleration limits."""
         return jnp.concatenate([_clip_norm(u[:2], p.max_speed), _clip_norm(u[2:], p.max_accel)])

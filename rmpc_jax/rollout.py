@@ -100,8 +100,10 @@ def discounted_return(rewards: jax.Array, gamma: float) -> jax.Array:
 
 
 def mjx_step(model: Any, data: Any) -> Any:
-    """One ``mjx.step``. MJX itself relies on implicit rank promotion, so it is allowed
-    here and only here; the rest of the package runs under ``rank_promotion="raise"``."""
+    """One ``mjx.step``, with implicit rank promotion allowed for MJX's internals only.
+
+    The rest of the package runs under ``jax_numpy_rank_promotion="raise"``.
+    """
     with jax.numpy_rank_promotion("allow"):
         return mjx.step(model, data)
 

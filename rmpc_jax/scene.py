@@ -33,13 +33,13 @@ Physics design of the planning model (MJX-friendly):
 * Collision geoms are footprint prisms inside one horizontal slab (boxes, and vertical
   capsules for discs) and contacts are explicit ``<pair>`` elements: robot-object and
   object-object. Visual geoms never collide.
-* ``qpos`` holds world poses directly (joint ``ref`` equals the initial pose), so scenes
-  of one template differ only in ``qpos`` and a few model parameters, and reuse the same
-  compiled MJX functions.
+* ``qpos`` holds world poses directly. The compiled template model has every body at the
+  origin and the pose only in ``qpos``, so scenes of one template differ only in ``qpos``
+  and a few model values, and reuse the same compiled MJX functions.
 * Solver: Newton with 6 iterations and 10 line-search iterations. Measured on a sliding
   push against a 100-iteration solve: 6 iterations agree to 1e-16, 4 drift by 1.8 mm,
-  3 by 5.6 mm and 2 by 16 cm; ``tests/test_scene.py`` keeps the 1 mm bound. Fewer than 10 line-search iterations leave the joint-friction constraint
-  unconverged: a released object keeps creeping by ~1 cm/s (measured with 4-8).
+  3 by 5.6 mm and 2 by 16 cm; ``tests/test_scene.py`` keeps the 1 mm bound.
+  Fewer than 10 line-search iterations leave the joint-friction constraint unconverged: a released object keeps creeping by ~1 cm/s (measured with 4-8).
 """
 
 from __future__ import annotations

@@ -1,0 +1,205 @@
+"""Closed-loop episodes: a planner drives a world for up to T control steps.
+
+Two kinds of world:
+
+* ``"mjx"`` (default): the planning model itself, stepped in MJX. The whole episode is one
+  ``lax.scan`` and S scenes of a template run at once with :func:`run_episodes`.
+* a host world (any object with ``reset() -> Observation``, ``step(ctrl) -> Observation``),
+  such as the perturbed C MuJoCo world of ``experiments.sim_eval``; the loop runs in Python
+  around the jitted planner step.
+
+Statistics, as in the paper's evaluation:
+
+* ``success``: the target centre came within the goal tolerance;
+* ``steps``: the trajectory length, i.e. control steps until success (or T);
+* ``collision_events``: control steps (within ``steps``) in which any non-target object
+  moved more than 2 mm or turned more than 2 degrees;
+* ``collision_ratio = collision_events / steps``.
+
+After success the robot is commanded to stop; nothing after success is counted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from rmpc_jax.planners.base import Observation, Planner, SceneParams, scene_params
+from rmpc_jax.rollout import physics_step
+
+MOVE_THRESHOLD = 0.002  # m per control step
+TURN_THRESHOLD = float(np.deg2rad(2.0))  # rad per control step
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class EpisodeLog:
+    """One episode (or S of them, with a leading S axis on every field).
+
+    Attributes:
+      qpos: (T + 1, nq) joint positions, initial state first.
+      actions: (T, 4) executed actions.
+      moved: (T,) whether a non-target object moved beyond the thresholds in that step.
+      success: () reached the goal.
+      steps: () trajectory length (first success step + 1, or T).
+      collision_events: () moved-steps within the trajectory.
+      collision_ratio: () ``collision_events / steps``.
+      final_distance: () target-goal distance at the end of the trajectory.
+      nan_count: () non-finite world states plus planner look-ahead NaNs.
+    """
+
+    qpos: jax.Array
+    actions: jax.Array
+    moved: jax.Array
+    success: jax.Array
+    steps: jax.Array
+    collision_events: jax.Array
+    collision_ratio: jax.Array
+    final_distance: jax.Array
+    nan_count: jax.Array
+
+
+def _moved(prev: jax.Array, cur: jax.Array) -> jax.Array:
+    """Whether any obstacle (rows 1..) of poses (N, 3) moved or turned beyond the thresholds."""
+    d = cur[1:] - prev[1:]
+    trans = jnp.sqrt(jnp.sum(d[:, :2] * d[:, :2], axis=-1))
+    turn = jnp.abs(jnp.arctan2(jnp.sin(d[:, 2]), jnp.cos(d[:, 2])))
+    return jnp.any((trans > MOVE_THRESHOLD) | (turn > TURN_THRESHOLD))
+
+
+def summarize(qpos, actions, goal, tolerance, object_qpos, nan_count) -> EpisodeLog:
+    """Statistics of a logged episode (works on NumPy or JAX arrays of one episode)."""
+    objs = qpos[:, object_qpos]  # (T + 1, N, 3)
+    d = jnp.linalg.norm(objs[:, 0, :2] - goal[None, :], axis=-1)  # (T + 1,)
+    T = actions.shape[0]
+    reached = d[1:] <= tolerance  # (T,)
+    success = jnp.any(reached)
+    steps = jnp.where(success, jnp.argmax(reached) + 1, T)
+    moved = jax.vmap(_moved)(objs[:-1], objs[1:])
+    within = jnp.arange(T) < steps
+    events = jnp.sum(moved & within)
+    final = d[steps]
+    nan = nan_count + jnp.sum(~jnp.all(jnp.isfinite(qpos), axis=-1))
+    return EpisodeLog(
+        qpos, actions, moved, success, steps.astype(jnp.int32), events.astype(jnp.int32),
+        events / steps, final, nan.astype(jnp.int32),
+    )  # fmt: skip
+
+
+def _nan_of(state) -> jax.Array:
+    return getattr(state, "nan_count", jnp.int32(0))
+
+
+def episode_fn(planner: Planner, T: int):
+    """The pure episode ``(params, key) -> EpisodeLog`` in the MJX world (jit or vmap it)."""
+    spec = planner.spec
+    oq = spec.oq()
+
+    def run(params: SceneParams, key: jax.Array) -> EpisodeLog:
+        state = planner.init(key, params)
+        goal, tol = params.arrays.goal, params.arrays.tolerance
+
+        def body(carry, _):
+            d, state, done = carry
+            obs = Observation(d.qpos, d.qvel)
+            u, state = planner.step(state, obs)
+            u = jnp.where(done, jnp.zeros_like(u), u)
+            ctrl = spec.robot.action_to_ctrl(spec.robot_params, u)
+            d = physics_step(params.model, d, ctrl, spec.substeps)
+            reached = jnp.linalg.norm(d.qpos[oq[0, :2]] - goal) <= tol
+            return (d, state, done | reached), (d.qpos, u)
+
+        (_, state, _), (qs, us) = jax.lax.scan(
+            body, (params.data, state, jnp.bool_(False)), None, length=T
+        )
+        qpos = jnp.concatenate([params.data.qpos[None], qs], axis=0)
+        return summarize(qpos, us, goal, tol, oq, _nan_of(state))
+
+    return run
+
+
+def run_episode(compiled, planner: Planner, world: Any = "mjx", T: int = 60, key=None,
+                params: SceneParams | None = None) -> EpisodeLog:
+    """Run one closed-loop episode.
+
+    Args:
+      compiled: the compiled scene (its params are used unless ``params`` is given).
+      planner: from :func:`rmpc_jax.planners.make_planner` for this template.
+      world: ``"mjx"`` or a host world (see the module docstring).
+      T: maximum control steps.
+      key: PRNG key (default ``PRNGKey(0)``).
+      params: traced inputs of another scene of the same template.
+    """
+    key = jax.random.PRNGKey(0) if key is None else key
+    params = scene_params(compiled) if params is None else params
+    if T < 1:
+        raise ValueError(f"T: must be >= 1, got {T}")
+    if isinstance(world, str):
+        if world != "mjx":
+            raise ValueError(f"world: unknown {world!r}; known: 'mjx' or a host world object")
+        return jax.jit(episode_fn(planner, T))(params, key)
+    return run_host_episode(planner, world, T, key, params)
+
+
+def run_host_episode(planner: Planner, world: Any, T: int, key, params: SceneParams,
+                     step_fn=None, on_step=None) -> EpisodeLog:
+    """Run the jitted planner against a host world (e.g. C MuJoCo) in a Python loop.
+
+    ``step_fn`` is a pre-jitted ``planner.step`` to share across episodes; ``on_step``, if
+    given, is called as ``on_step(world, obs)`` before every planner step and may return a
+    replacement observation (used to rebuild the planner's view from perception).
+    """
+    spec = planner.spec
+    step_fn = jax.jit(planner.step) if step_fn is None else step_fn
+    state = planner.init(key, params)
+    goal = np.asarray(params.arrays.goal)
+    tol = float(params.arrays.tolerance)
+    oq = spec.oq()
+    obs = world.reset()
+    qs, us = [np.asarray(world.planar_qpos())], []
+    done = False
+    for _ in range(T):
+        seen = on_step(world, obs) if on_step is not None else obs
+        u, state = step_fn(state, seen)
+        u = np.zeros(4, np.float32) if done else np.asarray(u)
+        obs = world.step(np.asarray(spec.robot.action_to_ctrl(spec.robot_params, jnp.asarray(u))))
+        q = np.asarray(world.planar_qpos())
+        qs.append(q)
+        us.append(u)
+        done = done or bool(np.linalg.norm(q[oq[0, :2]] - goal) <= tol)
+    return summarize(
+        jnp.asarray(np.array(qs)), jnp.asarray(np.array(us)), jnp.asarray(goal), tol, oq,
+        _nan_of(state),
+    )  # fmt: skip
+
+
+def stack_params(params_list: list[SceneParams]) -> SceneParams:
+    """Stack S scenes' params along a new leading axis (they must share a template)."""
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *params_list)
+
+
+def run_episodes(compiled_list, planner: Planner, T: int = 60, key=None, episode=None) -> EpisodeLog:
+    """S episodes of one template at once: ``vmap`` over scenes of the scanned episode.
+
+    Args:
+      compiled_list: S compiled scenes with the same template as ``planner``.
+      planner: the template's planner.
+      T: control steps.
+      key: PRNG key, split per scene.
+      episode: a pre-jitted ``jax.vmap(episode_fn(planner, T))`` to reuse across batches.
+
+    Returns:
+      An :class:`EpisodeLog` with a leading S axis.
+    """
+    templates = {c.template for c in compiled_list}
+    if len(templates) != 1:
+        raise ValueError(f"compiled_list: scenes span {len(templates)} templates; group them first")
+    key = jax.random.PRNGKey(0) if key is None else key
+    keys = jax.random.split(key, len(compiled_list))
+    params = stack_params([scene_params(c) for c in compiled_list])
+    fn = jax.jit(jax.vmap(episode_fn(planner, T))) if episode is None else episode
+    return fn(params, keys)

@@ -1,0 +1,330 @@
+"""A simulated pinhole depth camera: ray casting in C MuJoCo, a noise model, cloud I/O.
+
+The camera casts one ray per pixel with :func:`mujoco.mj_multiRay` (no OpenGL), so
+occlusion comes out of the geometry. :class:`SensorNoise` then corrupts the ideal depth
+the way structured-light and time-of-flight sensors do:
+
+* Gaussian depth noise whose standard deviation grows with depth,
+  ``sigma(z) = sigma0 + sigma2 * (z - 0.4)^2`` (the axial model of Nguyen et al., 2012,
+  for the Kinect);
+* missing returns at grazing incidence: a return is dropped with a probability that
+  ramps from 0 at ``|cos(incidence)| = grazing_hi`` to 1 at ``grazing_lo``, plus a small
+  uniform dropout;
+* quantisation of the depth to ``quantum`` (1 mm: a uint16 millimetre depth image).
+
+Conventions: the camera frame is OpenCV's (x right, y down, z forward), ``rotation`` maps
+camera-frame vectors to the world, and depth is the camera-frame z of a hit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+
+import mujoco
+import numpy as np
+
+MAX_RANGE = 6.0  # m; rays that hit nothing closer than this return nothing
+
+
+@dataclasses.dataclass(frozen=True)
+class Camera:
+    """A pinhole depth camera.
+
+    Attributes:
+      position: (3,) optical centre in the world frame (m).
+      rotation: (3, 3) world-from-camera rotation; columns are the camera x (right),
+        y (down) and z (viewing direction) axes in the world.
+      fx, fy: focal lengths (pixels).
+      cx, cy: principal point (pixels).
+      width, height: resolution (pixels).
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray
+    fx: float = 250.0
+    fy: float = 250.0
+    cx: float = 160.0
+    cy: float = 120.0
+    width: int = 320
+    height: int = 240
+
+    def __post_init__(self):
+        pos = np.asarray(self.position, np.float64)
+        rot = np.asarray(self.rotation, np.float64)
+        if pos.shape != (3,) or not np.all(np.isfinite(pos)):
+            raise ValueError(f"camera.position: expected 3 finite numbers, got {self.position!r}")
+        if rot.shape != (3, 3) or not np.allclose(rot.T @ rot, np.eye(3), atol=1e-6):
+            raise ValueError("camera.rotation: expected a (3, 3) rotation matrix")
+        for name in ("fx", "fy", "width", "height"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"camera.{name}: must be positive, got {getattr(self, name)}")
+        object.__setattr__(self, "position", pos)
+        object.__setattr__(self, "rotation", rot)
+
+    @classmethod
+    def look_at(
+        cls,
+        position,
+        target,
+        up=(0.0, 0.0, 1.0),
+        width: int = 320,
+        height: int = 240,
+        hfov_deg: float = 65.0,
+        roll: float = 0.0,
+    ) -> Camera:
+        """A camera at ``position`` looking at ``target`` with square pixels.
+
+        Args:
+          position: (3,) camera centre (m).
+          target: (3,) point on the optical axis (m).
+          up: (3,) world direction that appears up in the image.
+          width, height: resolution (pixels).
+          hfov_deg: horizontal field of view (degrees).
+          roll: rotation about the optical axis (rad).
+        """
+        pos = np.asarray(position, np.float64)
+        fwd = np.asarray(target, np.float64) - pos
+        if np.linalg.norm(fwd) < 1e-9:
+            raise ValueError("camera.target: must differ from camera.position")
+        fwd /= np.linalg.norm(fwd)
+        right = np.cross(fwd, np.asarray(up, np.float64))
+        if np.linalg.norm(right) < 1e-6:  # looking straight along `up`: pick any right
+            right = np.cross(fwd, [1.0, 0.0, 0.0] if abs(fwd[0]) < 0.9 else [0.0, 1.0, 0.0])
+        right /= np.linalg.norm(right)
+        down = np.cross(fwd, right)
+        c, s = np.cos(roll), np.sin(roll)
+        right, down = c * right + s * down, -s * right + c * down
+        f = width / 2 / np.tan(np.deg2rad(hfov_deg) / 2)
+        return cls(pos, np.stack([right, down, fwd], axis=1), f, f, width / 2, height / 2,
+                   width, height)
+
+    def ray_directions(self) -> np.ndarray:
+        """Unit ray directions (H * W, 3) in the world frame, row-major over pixels."""
+        u = np.arange(self.width) + 0.5
+        v = np.arange(self.height) + 0.5
+        uu, vv = np.meshgrid(u, v)
+        d = np.stack(
+            [(uu - self.cx) / self.fx, (vv - self.cy) / self.fy, np.ones_like(uu)], axis=-1
+        ).reshape(-1, 3)
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        return d @ self.rotation.T
+
+    def world_to_camera(self, points: np.ndarray) -> np.ndarray:
+        """Points (P, 3) from the world into the camera frame."""
+        return (np.asarray(points) - self.position) @ self.rotation
+
+    def camera_to_world(self, points: np.ndarray) -> np.ndarray:
+        """Points (P, 3) from the camera frame into the world."""
+        return np.asarray(points) @ self.rotation.T + self.position
+
+
+@dataclasses.dataclass(frozen=True)
+class SensorNoise:
+    """Depth-sensor corruption (see the module docstring); all zeros is a perfect sensor.
+
+    Attributes:
+      sigma0: depth noise standard deviation at 0.4 m (m).
+      sigma2: growth of the standard deviation with ``(z - 0.4)^2`` (1/m).
+      grazing_lo: returns with ``|cos(incidence)|`` below this are always missing.
+      grazing_hi: returns above this are never dropped for their angle.
+      dropout: probability that any return is missing.
+      quantum: depth quantisation step (m); 0 disables it.
+    """
+
+    sigma0: float = 0.0012
+    sigma2: float = 0.0019
+    grazing_lo: float = 0.08
+    grazing_hi: float = 0.25
+    dropout: float = 0.01
+    quantum: float = 0.001
+
+    @property
+    def is_noiseless(self) -> bool:
+        """Whether this sensor model changes nothing."""
+        return (
+            self.sigma0 == 0 and self.sigma2 == 0 and self.dropout == 0 and self.quantum == 0
+            and self.grazing_lo <= 0 and self.grazing_hi <= 0
+        )
+
+
+NOISELESS = SensorNoise(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class DepthImage:
+    """The ideal depth image of one render, before noise.
+
+    Attributes:
+      depth: (H, W) camera-frame depth of each pixel's hit (m); ``inf`` where nothing is hit.
+      geomid: (H, W) id of the geom hit, -1 where nothing is hit.
+      cos_incidence: (H, W) ``|cos|`` of the angle between the ray and the surface normal.
+    """
+
+    depth: np.ndarray
+    geomid: np.ndarray
+    cos_incidence: np.ndarray
+
+
+def cast_depth(
+    mj_model: mujoco.MjModel,
+    mj_data: mujoco.MjData,
+    camera: Camera,
+    geomgroup=None,
+    exclude_body: int = -1,
+    pixels: np.ndarray | None = None,
+) -> DepthImage:
+    """Cast one ray per pixel against the current geom poses (``mj_data`` after forward).
+
+    Args:
+      mj_model, mj_data: a C MuJoCo model and data whose geom poses are up to date.
+      camera: the camera.
+      geomgroup: (6,) flags of the geom groups that return light, or ``None`` for all.
+      exclude_body: a body id whose geoms are invisible (the robot), or -1.
+      pixels: optional flat pixel indices to cast (others get no hit).
+
+    Returns:
+      The ideal :class:`DepthImage`.
+    """
+    dirs = camera.ray_directions()
+    n = camera.width * camera.height
+    sel = np.arange(n) if pixels is None else np.asarray(pixels, np.int64)
+    vec = np.ascontiguousarray(dirs[sel]).ravel()
+    k = len(sel)
+    gid = np.full(k, -1, np.int32)
+    dist = np.full(k, -1.0)
+    normal = np.zeros(3 * k)
+    group = None if geomgroup is None else np.asarray(geomgroup, np.uint8)
+    if k:
+        mujoco.mj_multiRay(
+            mj_model, mj_data, camera.position, vec, group, 1, int(exclude_body), gid, dist,
+            normal, k, MAX_RANGE,
+        )
+    hit = (gid >= 0) & (dist >= 0)
+    depth = np.full(n, np.inf)
+    geom = np.full(n, -1, np.int32)
+    cos = np.zeros(n)
+    zdir = dirs[sel] @ camera.rotation[:, 2]
+    depth[sel[hit]] = dist[hit] * zdir[hit]
+    geom[sel[hit]] = gid[hit]
+    nrm = normal.reshape(-1, 3)
+    cos[sel[hit]] = np.abs(np.sum(nrm[hit] * dirs[sel][hit], axis=1))
+    shape = (camera.height, camera.width)
+    return DepthImage(depth.reshape(shape), geom.reshape(shape), cos.reshape(shape))
+
+
+def corrupt_depth(
+    image: DepthImage, noise: SensorNoise, rng: np.random.Generator | None
+) -> np.ndarray:
+    """Apply the sensor model to an ideal depth image.
+
+    Args:
+      image: the ideal render.
+      noise: the sensor model.
+      rng: the random generator (may be ``None`` only for a noiseless sensor).
+
+    Returns:
+      (H, W) measured depth (m), ``nan`` for missing returns.
+    """
+    z = np.where(np.isfinite(image.depth), image.depth, np.nan)
+    if noise.is_noiseless:
+        return z
+    if rng is None:
+        raise ValueError("rng: a numpy Generator is required when the sensor is noisy")
+    valid = np.isfinite(z)
+    cos = image.cos_incidence
+    span = max(noise.grazing_hi - noise.grazing_lo, 1e-9)
+    p_drop = np.clip((noise.grazing_hi - cos) / span, 0.0, 1.0)
+    p_drop = 1.0 - (1.0 - p_drop) * (1.0 - noise.dropout)
+    keep = valid & (rng.random(z.shape) >= p_drop)
+    sigma = noise.sigma0 + noise.sigma2 * (np.nan_to_num(z) - 0.4) ** 2
+    z = z + sigma * rng.standard_normal(z.shape)
+    if noise.quantum > 0:
+        z = np.round(z / noise.quantum) * noise.quantum
+    return np.where(keep & (z > 0), z, np.nan)
+
+
+def depth_to_points(depth: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """Back-project a depth image to world points.
+
+    Args:
+      depth: (H, W) depth (m), ``nan`` or ``inf`` where missing.
+      camera: the camera that took it.
+
+    Returns:
+      points (P, 3) float32 in the world frame, and their flat pixel indices (P,).
+    """
+    flat = depth.reshape(-1)
+    idx = np.flatnonzero(np.isfinite(flat))
+    u = idx % camera.width + 0.5
+    v = idx // camera.width + 0.5
+    z = flat[idx]
+    pc = np.stack([(u - camera.cx) / camera.fx * z, (v - camera.cy) / camera.fy * z, z], axis=1)
+    return camera.camera_to_world(pc).astype(np.float32), idx
+
+
+def render_point_cloud(
+    mj_model: mujoco.MjModel,
+    mj_data: mujoco.MjData,
+    camera: Camera,
+    rng: np.random.Generator | None,
+    noise: SensorNoise = SensorNoise(),
+    geomgroup=None,
+    exclude_body: int = -1,
+) -> np.ndarray:
+    """The camera's point cloud of the world in its current state.
+
+    Args:
+      mj_model, mj_data: C MuJoCo model and data (geom poses up to date, e.g. after
+        ``mj_forward``).
+      camera: the camera.
+      rng: numpy random generator for the noise (``None`` allowed only for ``NOISELESS``).
+      noise: the sensor model.
+      geomgroup: (6,) visible geom groups, or ``None`` for all.
+      exclude_body: body id to leave out of the render (the robot), or -1.
+
+    Returns:
+      (P, 3) float32 world-frame points of the valid returns.
+    """
+    image = cast_depth(mj_model, mj_data, camera, geomgroup, exclude_body)
+    points, _ = depth_to_points(corrupt_depth(image, noise, rng), camera)
+    return points
+
+
+def load_point_cloud(path: str | pathlib.Path) -> np.ndarray:
+    """Read a point cloud from ``.npy`` (an (P, 3) array) or ``.ply`` (vertices).
+
+    Returns:
+      (P, 3) float32 points.
+    """
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise ValueError(f"path: no such file {str(path)!r}")
+    suffix = path.suffix.lower()
+    if suffix == ".npy":
+        pts = np.load(path, allow_pickle=False)
+    elif suffix == ".ply":
+        import trimesh
+
+        obj = trimesh.load(path, process=False)
+        pts = np.asarray(obj.vertices)
+    else:
+        raise ValueError(f"path: unsupported point-cloud format {suffix!r}; known: .npy, .ply")
+    pts = np.asarray(pts)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"{path.name}: expected an (P, 3) array of points, got shape {pts.shape}")
+    return pts.astype(np.float32)
+
+
+def save_point_cloud(path: str | pathlib.Path, points: np.ndarray) -> None:
+    """Write points (P, 3) to ``.npy`` or ``.ply``."""
+    path = pathlib.Path(path)
+    points = np.asarray(points, np.float32)
+    if path.suffix.lower() == ".npy":
+        np.save(path, points)
+    elif path.suffix.lower() == ".ply":
+        import trimesh
+
+        trimesh.PointCloud(points).export(path)
+    else:
+        raise ValueError(f"path: unsupported point-cloud format {path.suffix!r}; known: .npy, .ply")

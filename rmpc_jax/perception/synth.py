@@ -1,0 +1,464 @@
+"""Synthetic training and evaluation data: library objects dropped onto a table in C MuJoCo.
+
+Each scene seed builds its own MJCF: a table (a box whose top is the plane z = 0) above a
+floor, and 4-8 library objects on free joints, spawned above the table without overlap in
+a random orientation (mostly near upright or near lying on the side, some tumbling freely),
+with randomised friction and mass. The scene is stepped until every object is at rest;
+then a randomised camera (distance, elevation, azimuth, look-at point, field of view,
+roll and noise level) renders point clouds of it with :mod:`rmpc_jax.perception.sensor`.
+
+Ground truth for every object comes from the settled state: category, planar pose, the
+resting orientation (derived from which body axis ends vertical; ``"other"`` where the
+object rests in a pose the scene schema cannot express: on a box's end, tilted against a
+neighbour, or on top of another object), and its visibility fraction (pixels that see it
+divided by the pixels that would see it with every other object removed).
+
+Everything is deterministic per seed: training uses seeds in ``TRAIN_SEEDS`` and the
+held-out evaluation seeds in ``HELDOUT_SEEDS`` (disjoint).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterator
+
+import mujoco
+import numpy as np
+
+from rmpc_jax import library
+from rmpc_jax.perception import sensor
+
+TRAIN_SEEDS = range(0, 1_000_000)
+HELDOUT_SEED_START = 1_000_000
+HELDOUT_SEEDS = range(HELDOUT_SEED_START, HELDOUT_SEED_START + 100_000)
+
+CATEGORIES: tuple[str, ...] = tuple(library.LIBRARY)
+RESTS = ("upright", "side", "other")
+
+TIMESTEP = 0.004
+TABLE_HALF = (0.75, 0.6)  # table top half extents (m); the top is the plane z = 0
+FLOOR_Z = -0.75
+
+
+@dataclasses.dataclass(frozen=True)
+class DropConfig:
+    """Randomisation ranges of the drop scenes.
+
+    Attributes:
+      num_objects: inclusive range of N.
+      area: (hx, hy) half extents of the area where objects are spawned (m).
+      gap: minimum gap between spawned footprints (m).
+      drop_height: range of the spawn height above the resting height (m).
+      p_upright, p_side: probabilities of spawning near upright / near lying on the side;
+        the rest tumble with a uniformly random orientation.
+      tilt_deg: standard deviation of the tilt away from the intended rest (degrees).
+      friction: range of the sliding friction.
+      mass_scale: range of a factor on every library mass.
+      settle_time: (min, max) simulated seconds before checking rest / giving up.
+      views: camera views rendered per settled scene.
+      camera_distance: range of the camera distance to its look-at point (m).
+      camera_elevation_deg: range of the camera elevation above the table (degrees).
+      hfov_deg: range of the horizontal field of view (degrees).
+      resolution: (width, height) of the depth image.
+      noise_scale: range of a factor on the sensor's noise parameters.
+    """
+
+    num_objects: tuple[int, int] = (4, 8)
+    area: tuple[float, float] = (0.4, 0.3)
+    gap: float = 0.02
+    drop_height: tuple[float, float] = (0.005, 0.08)
+    p_upright: float = 0.5
+    p_side: float = 0.35
+    tilt_deg: float = 6.0
+    friction: tuple[float, float] = (0.4, 1.0)
+    mass_scale: tuple[float, float] = (0.8, 1.25)
+    settle_time: tuple[float, float] = (0.5, 3.0)
+    views: int = 1
+    camera_distance: tuple[float, float] = (0.8, 1.4)
+    camera_elevation_deg: tuple[float, float] = (35.0, 85.0)
+    hfov_deg: tuple[float, float] = (55.0, 70.0)
+    resolution: tuple[int, int] = (320, 240)
+    noise_scale: tuple[float, float] = (0.5, 1.5)
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectTruth:
+    """Ground truth of one settled object.
+
+    Attributes:
+      category: library category.
+      x, y: body centre on the table (m).
+      z: body centre height (m).
+      yaw: planar orientation in the scene convention (rad).
+      rest: ``"upright"``, ``"side"`` or ``"other"`` (not expressible in a scene).
+      on_table: whether it stayed on the table.
+      quat: (4,) settled world orientation (w, x, y, z).
+    """
+
+    category: str
+    x: float
+    y: float
+    z: float
+    yaw: float
+    rest: str
+    on_table: bool
+    quat: tuple[float, float, float, float]
+
+
+@dataclasses.dataclass(frozen=True)
+class DropScene:
+    """A settled drop scene (host side).
+
+    Attributes:
+      seed: its seed.
+      mj_model, mj_data: the C MuJoCo model and its settled data.
+      objects: ground truth of each object; object ``k`` is body ``obj{k}``.
+      geom_object: (ngeom,) object index of each geom, -1 for table and floor.
+      settle_steps: physics steps taken.
+    """
+
+    seed: int
+    mj_model: mujoco.MjModel
+    mj_data: mujoco.MjData
+    objects: tuple[ObjectTruth, ...]
+    geom_object: np.ndarray
+    settle_steps: int
+
+
+@dataclasses.dataclass(frozen=True)
+class SynthSample:
+    """One rendered view of a drop scene.
+
+    Attributes:
+      seed: scene seed.
+      view: view index within the scene.
+      points: (P, 3) float32 world-frame cloud.
+      point_object: (P,) int16 object index of each point, -1 for table and floor.
+      camera: the camera.
+      objects: ground truth of each object.
+      visibility: (N,) visible fraction of each object (0 when out of view).
+      pixels: (N,) pixels that see each object in the ideal render.
+    """
+
+    seed: int
+    view: int
+    points: np.ndarray
+    point_object: np.ndarray
+    camera: sensor.Camera
+    objects: tuple[ObjectTruth, ...]
+    visibility: np.ndarray
+    pixels: np.ndarray
+
+
+# --------------------------------------------------------------------------- the scene
+
+
+def _fmt(v) -> str:
+    return " ".join(f"{float(x):.9g}" for x in np.ravel(v))
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+    ])
+
+
+def _axis_quat(axis, angle: float) -> np.ndarray:
+    axis = np.asarray(axis, np.float64)
+    axis = axis / np.linalg.norm(axis)
+    return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
+
+
+def rest_rotation(rest: str) -> np.ndarray:
+    """(3, 3) rotation of resting orientation ``rest`` before yaw (side: 90 deg about x)."""
+    if rest == "side":
+        return np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    return np.eye(3)
+
+
+def classify_rest(
+    category: str, rot: np.ndarray, z: float, tol_deg: float = 12.0, tol_z: float = 0.015
+) -> tuple[str, float]:
+    """Resting orientation and scene yaw of a settled body.
+
+    Args:
+      category: library category.
+      rot: (3, 3) world rotation of the body.
+      z: body centre height above the table (m).
+      tol_deg: largest tilt of the vertical axis still counted as resting on a face.
+      tol_z: largest deviation from the resting centre height (larger: stacked).
+
+    Returns:
+      ``(rest, yaw)``, rest in :data:`RESTS`.
+    """
+    c = library.LIBRARY[category]
+    sx, sy, _ = c.dims
+    vert = np.abs(rot[2])  # |cos| between each body axis and the world vertical
+    axis = int(np.argmax(vert))
+    cos_tol = math.cos(math.radians(tol_deg))
+    rest = "other"
+    if vert[axis] >= cos_tol:
+        if axis == 2 and not (c.shape == "bottle" and rot[2, 2] < 0):
+            rest = "upright"
+        elif axis == 1 or (axis == 0 and (c.shape == "can" or abs(sx - sy) < 1e-6)):
+            rest = "side"  # cans and square boxes lie the same way on x and y
+    if rest == "upright":
+        yaw = math.atan2(rot[1, 0], rot[0, 0])
+    else:
+        # Side: the scene's Rz(yaw) Rx(pi/2) sends the body z axis to Rz(yaw) (0, -1, 0).
+        yaw = math.atan2(rot[1, 2], rot[0, 2]) + math.pi / 2
+    yaw = (yaw + math.pi) % (2 * math.pi) - math.pi
+    if rest != "other":
+        fp = library.footprint(c.shape, c.dims, rest)
+        if abs(z - fp.height / 2) > tol_z:
+            rest = "other"
+    return rest, yaw
+
+
+def _object_geom(name: str, category: str, mu: float, mass: float) -> tuple[str, str]:
+    c = library.LIBRARY[category]
+    inertia = library.inertia_diag(c.shape, c.dims, mass)
+    inert = f'<inertial pos="0 0 0" mass="{mass:.6g}" diaginertia="{_fmt(inertia)}"/>'
+    if c.shape == "box":
+        asset = ""
+        geom = f'type="box" size="{_fmt(np.array(c.dims) / 2)}"'
+    else:
+        asset = f'<mesh name="{name}_mesh" vertex="{_fmt(library.mesh_vertices(category))}"/>\n'
+        geom = f'type="mesh" mesh="{name}_mesh"'
+    body = (
+        f'<freejoint name="{name}_free"/>{inert}'
+        f'<geom name="{name}_geom" {geom} friction="{mu:.4g} 0.005 0.0001" condim="4"/>'
+    )
+    return asset, body
+
+
+def _spawn(rng: np.random.Generator, cfg: DropConfig):
+    """Categories, spawn positions and orientations, without footprint overlap."""
+    from rmpc_jax.scene import _overlap, _polygon
+
+    n = int(rng.integers(cfg.num_objects[0], cfg.num_objects[1] + 1))
+    spawned, polys = [], []
+    for _ in range(40 * n):
+        if len(spawned) == n:
+            break
+        cat = CATEGORIES[int(rng.integers(len(CATEGORIES)))]
+        c = library.LIBRARY[cat]
+        u = rng.random()
+        mode = "upright" if u < cfg.p_upright else "side" if u < cfg.p_upright + cfg.p_side else "tumble"
+        yaw = float(rng.uniform(-np.pi, np.pi))
+        x = float(rng.uniform(-cfg.area[0], cfg.area[0]))
+        y = float(rng.uniform(-cfg.area[1], cfg.area[1]))
+        if mode == "tumble":
+            # A bounding disc, because the final footprint is unknown.
+            r = 0.5 * float(np.linalg.norm(c.dims))
+            fp = library.Footprint("disc", (r, r), max(c.dims))
+            q = rng.standard_normal(4)
+            q /= np.linalg.norm(q)
+        else:
+            fp = library.footprint(c.shape, c.dims, mode)
+            tilt_axis = np.array([*rng.standard_normal(2), 0.0])
+            tilt = math.radians(cfg.tilt_deg) * float(rng.standard_normal())
+            q_rest = _axis_quat([1, 0, 0], math.pi / 2) if mode == "side" else np.array([1.0, 0, 0, 0])
+            q = _quat_mul(_axis_quat([0, 0, 1], yaw), _quat_mul(_axis_quat(tilt_axis, tilt), q_rest))
+        poly = _polygon(x, y, yaw, fp)
+        if any(_overlap(poly, p, cfg.gap) for p in polys):
+            continue
+        z = (max(c.dims) / 2 if mode == "tumble" else fp.height / 2) + float(
+            rng.uniform(*cfg.drop_height)
+        )
+        spawned.append((cat, np.array([x, y, z]), q))
+        polys.append(poly)
+    return spawned
+
+
+def make_drop_scene(seed: int, config: DropConfig = DropConfig()) -> DropScene:
+    """Drop random library objects onto the table and let them settle.
+
+    Args:
+      seed: the scene seed (training: ``TRAIN_SEEDS``; evaluation: ``HELDOUT_SEEDS``).
+      config: randomisation ranges.
+
+    Returns:
+      The settled :class:`DropScene`.
+    """
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0]))
+    spawned = _spawn(rng, config)
+    assets, bodies = [], []
+    for k, (cat, pos, q) in enumerate(spawned):
+        mu = float(rng.uniform(*config.friction))
+        mass = library.LIBRARY[cat].mass * float(rng.uniform(*config.mass_scale))
+        a, b = _object_geom(f"obj{k}", cat, mu, mass)
+        assets.append(a)
+        bodies.append(f'<body name="obj{k}" pos="{_fmt(pos)}" quat="{_fmt(q)}">{b}</body>\n')
+    tx, ty = TABLE_HALF
+    xml = (
+        '<mujoco model="drop_scene">\n'
+        f'<option timestep="{TIMESTEP}" integrator="implicitfast" solver="Newton" '
+        'iterations="30" cone="elliptic"/>\n'
+        "<asset>\n" + "".join(assets) + "</asset>\n<worldbody>\n"
+        f'<geom name="floor" type="plane" pos="0 0 {FLOOR_Z}" size="3 3 0.1"/>\n'
+        f'<geom name="table" type="box" pos="0 0 -0.02" size="{tx} {ty} 0.02" '
+        'friction="0.8 0.005 0.0001"/>\n' + "".join(bodies) + "</worldbody>\n</mujoco>\n"
+    )
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    chunk = 25
+    steps = 0
+    t_min, t_max = config.settle_time
+    while steps * TIMESTEP < t_max:
+        mujoco.mj_step(m, d, nstep=chunk)
+        steps += chunk
+        if steps * TIMESTEP >= t_min and np.max(np.abs(d.qvel), initial=0.0) < 0.01:
+            break
+    mujoco.mj_forward(m, d)
+    objects = []
+    for k, (cat, _, _) in enumerate(spawned):
+        bid = m.body(f"obj{k}").id
+        pos = d.xpos[bid]
+        rot = d.xmat[bid].reshape(3, 3)
+        rest, yaw = classify_rest(cat, rot, float(pos[2]))
+        on_table = bool(pos[2] > 0 and abs(pos[0]) < tx and abs(pos[1]) < ty)
+        objects.append(
+            ObjectTruth(cat, float(pos[0]), float(pos[1]), float(pos[2]), yaw,
+                        rest if on_table else "other", on_table, tuple(map(float, d.xquat[bid])))
+        )
+    geom_object = np.full(m.ngeom, -1, np.int32)
+    for k in range(len(spawned)):
+        geom_object[m.geom(f"obj{k}_geom").id] = k
+    return DropScene(int(seed), m, d, tuple(objects), geom_object, steps)
+
+
+# --------------------------------------------------------------------------- rendering
+
+
+def random_camera(rng: np.random.Generator, config: DropConfig = DropConfig()) -> sensor.Camera:
+    """A camera looking down at the spawn area from a random pose."""
+    dist = rng.uniform(*config.camera_distance)
+    elev = np.deg2rad(rng.uniform(*config.camera_elevation_deg))
+    az = rng.uniform(-np.pi, np.pi)
+    target = np.array([*rng.uniform(-0.1, 0.1, 2), rng.uniform(0.0, 0.08)])
+    pos = target + dist * np.array([np.cos(elev) * np.cos(az), np.cos(elev) * np.sin(az), np.sin(elev)])
+    w, h = config.resolution
+    return sensor.Camera.look_at(
+        pos, target, width=w, height=h, hfov_deg=float(rng.uniform(*config.hfov_deg)),
+        roll=float(rng.normal(0.0, 0.05)),
+    )
+
+
+def random_noise(rng: np.random.Generator, config: DropConfig = DropConfig()) -> sensor.SensorNoise:
+    """The default sensor model with its noise scaled by a random factor."""
+    base = sensor.SensorNoise()
+    s = float(rng.uniform(*config.noise_scale))
+    return dataclasses.replace(base, sigma0=base.sigma0 * s, sigma2=base.sigma2 * s)
+
+
+def visibility(
+    scene: DropScene, camera: sensor.Camera, image: sensor.DepthImage
+) -> tuple[np.ndarray, np.ndarray]:
+    """Visible fraction and visible pixel count of every object in an ideal render.
+
+    The unoccluded pixel count of object ``k`` comes from re-casting the rays inside its
+    projected bounding box with every other geom made invisible (alpha 0).
+
+    Returns:
+      visibility (N,) in [0, 1], pixels (N,) visible pixel counts.
+    """
+    m, d = scene.mj_model, scene.mj_data
+    n = len(scene.objects)
+    obj_of_pixel = np.where(image.geomid >= 0, scene.geom_object[np.maximum(image.geomid, 0)], -1)
+    seen = np.bincount(obj_of_pixel.ravel() + 1, minlength=n + 1)[1:]
+    vis = np.zeros(n)
+    alpha = m.geom_rgba[:, 3].copy()
+    try:
+        for k in range(n):
+            gid = m.geom(f"obj{k}_geom").id
+            corners = _geom_corners(m, d, gid)
+            pc = camera.world_to_camera(corners)
+            if np.all(pc[:, 2] <= 1e-3):
+                continue
+            pc = pc[pc[:, 2] > 1e-3]
+            u = camera.fx * pc[:, 0] / pc[:, 2] + camera.cx
+            v = camera.fy * pc[:, 1] / pc[:, 2] + camera.cy
+            u0, u1 = np.clip([np.floor(u.min()), np.ceil(u.max())], 0, camera.width).astype(int)
+            v0, v1 = np.clip([np.floor(v.min()), np.ceil(v.max())], 0, camera.height).astype(int)
+            if u1 <= u0 or v1 <= v0:
+                continue
+            uu, vv = np.meshgrid(np.arange(u0, u1), np.arange(v0, v1))
+            pix = (vv * camera.width + uu).ravel()
+            m.geom_rgba[:, 3] = 0.0
+            m.geom_rgba[gid, 3] = 1.0
+            alone = sensor.cast_depth(m, d, camera, pixels=pix)
+            full = int(np.sum(alone.geomid == gid))
+            vis[k] = seen[k] / full if full else 0.0
+    finally:
+        m.geom_rgba[:, 3] = alpha
+    return np.clip(vis, 0.0, 1.0), seen
+
+
+def _geom_corners(m: mujoco.MjModel, d: mujoco.MjData, gid: int) -> np.ndarray:
+    """(8, 3) world corners of a geom's local bounding box."""
+    centre, half = m.geom_aabb[gid, :3], m.geom_aabb[gid, 3:]
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    local = centre + signs * half
+    return local @ d.geom_xmat[gid].reshape(3, 3).T + d.geom_xpos[gid]
+
+
+def render_view(
+    scene: DropScene, view: int, config: DropConfig = DropConfig(), with_visibility: bool = True
+) -> SynthSample:
+    """Render view ``view`` of a settled scene from its randomised camera.
+
+    Args:
+      scene: the settled scene.
+      view: view index (the camera and noise are deterministic per ``(seed, view)``).
+      config: randomisation ranges.
+      with_visibility: compute visibility fractions (costs extra rays).
+    """
+    rng = np.random.default_rng(np.random.SeedSequence([scene.seed, 1, int(view)]))
+    camera = random_camera(rng, config)
+    noise = random_noise(rng, config)
+    image = sensor.cast_depth(scene.mj_model, scene.mj_data, camera)
+    depth = sensor.corrupt_depth(image, noise, rng)
+    points, pix = sensor.depth_to_points(depth, camera)
+    gid = image.geomid.reshape(-1)[pix]
+    point_object = np.where(gid >= 0, scene.geom_object[np.maximum(gid, 0)], -1).astype(np.int16)
+    if with_visibility:
+        vis, seen = visibility(scene, camera, image)
+    else:
+        n = len(scene.objects)
+        seen = np.bincount(point_object.astype(np.int64) + 1, minlength=n + 1)[1:]
+        vis = np.full(n, np.nan)
+    return SynthSample(scene.seed, int(view), points, point_object, camera, scene.objects, vis,
+                       np.asarray(seen))
+
+
+def drop_stream(
+    seed_start: int,
+    config: DropConfig = DropConfig(),
+    with_visibility: bool = True,
+    num_scenes: int | None = None,
+) -> Iterator[SynthSample]:
+    """Stream rendered drop scenes: seeds ``seed_start, seed_start + 1, ...``.
+
+    Args:
+      seed_start: first scene seed.
+      config: randomisation ranges (``config.views`` samples per scene).
+      with_visibility: compute visibility fractions.
+      num_scenes: stop after this many scenes (``None``: unbounded).
+
+    Yields:
+      :class:`SynthSample`, deterministic per seed.
+    """
+    i = 0
+    while num_scenes is None or i < num_scenes:
+        scene = make_drop_scene(seed_start + i, config)
+        for v in range(config.views):
+            yield render_view(scene, v, config, with_visibility)
+        i += 1

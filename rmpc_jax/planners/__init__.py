@@ -1,0 +1,64 @@
+"""Planners: RMPC and its baselines, each an ``(init, step)`` pair built by :func:`make_planner`.
+
+Methods: ``rmpc`` (sampled RMPflow weights + MJX look-ahead), ``rmp`` (fixed weights),
+``mpc`` (sampled command sequences + the same look-ahead), ``open_loop`` (MPC once over the
+whole episode, replayed blindly) and ``direct`` (straight push, obstacles ignored).
+"""
+
+from __future__ import annotations
+
+from rmpc_jax.planners import direct, fixed, mpc, rmpc
+from rmpc_jax.planners.base import (
+    Observation,
+    Planner,
+    SceneParams,
+    Spec,
+    make_spec,
+    observe,
+    scene_params,
+)
+from rmpc_jax.rollout import DEFAULT_SUBSTEPS
+
+METHODS = ("rmpc", "rmp", "mpc", "open_loop", "direct")
+
+_BUILDERS = {
+    "rmpc": rmpc.make,
+    "rmp": fixed.make,
+    "mpc": mpc.make_mpc,
+    "open_loop": mpc.make_open_loop,
+    "direct": direct.make,
+}
+
+__all__ = [
+    "METHODS",
+    "Observation",
+    "Planner",
+    "SceneParams",
+    "Spec",
+    "make_planner",
+    "make_spec",
+    "observe",
+    "scene_params",
+]
+
+
+def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS, **config) -> Planner:
+    """Build planner ``method`` for a compiled scene's template.
+
+    Args:
+      compiled: a :class:`rmpc_jax.scene.CompiledScene`; its params are the default for
+        ``init``; other scenes of the same template pass theirs to ``init(key, params)``.
+      method: one of :data:`METHODS`.
+      substeps: physics steps per control step.
+      **config: method settings, e.g. ``samples`` (K) and ``horizon`` (H) for ``rmpc``.
+
+    Returns:
+      A :class:`Planner` ``(init, step, spec)``.
+    """
+    if method not in _BUILDERS:
+        raise ValueError(f"method: unknown {method!r}; known: {', '.join(METHODS)}")
+    spec = make_spec(compiled, substeps)
+    try:
+        return _BUILDERS[method](spec, scene_params(compiled), **config)
+    except TypeError as e:  # an unknown keyword: name it for the user
+        raise ValueError(f"config: {e}") from None

@@ -1,0 +1,170 @@
+"""What every planner shares: the traced scene inputs, observations and the static spec.
+
+A planner is an ``(init, step)`` pair of pure functions, as in optax::
+
+    planner = make_planner(compiled_scene, "rmpc", samples=64, horizon=20)
+    state = planner.init(key)                       # or init(key, scene_params(other))
+    action, state = planner.step(state, observation)
+
+``action`` is the paper's ``u = (vx, vy, ax, ay)``. Everything that changes from scene to
+scene of one template (the MJX model's values, the goal, footprints, the initial state)
+lives in :class:`SceneParams` inside the state, so jitted planners never recompile between
+scenes of a template. Everything Python branches on (robot kind, K, H, N, substeps) is in
+the static :class:`Spec`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from rmpc_jax import rmp
+from rmpc_jax.rollout import DEFAULT_SUBSTEPS
+from rmpc_jax.scene import TIMESTEP, CompiledScene, SceneArrays
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class SceneParams:
+    """Traced per-scene inputs of a planner.
+
+    Attributes:
+      model: ``mjx.Model`` of the scene's template with this scene's parameters.
+      data: ``mjx.Data`` at the scene's initial state (a template for look-aheads).
+      arrays: goal, tolerance and footprints (:class:`rmpc_jax.scene.SceneArrays`).
+    """
+
+    model: Any
+    data: Any
+    arrays: SceneArrays
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Observation:
+    """What a planner sees each control step: the full joint state.
+
+    Attributes:
+      qpos: (nq,) robot joints, then ``(x, y, yaw)`` of each object, target first.
+      qvel: (nv,) the matching velocities.
+    """
+
+    qpos: jax.Array
+    qvel: jax.Array
+
+
+class Planner(NamedTuple):
+    """A planner: ``state = init(key[, params])``; ``action, state = step(state, obs)``."""
+
+    init: Callable[..., Any]
+    step: Callable[[Any, Observation], tuple[jax.Array, Any]]
+    spec: "Spec"
+
+
+@dataclasses.dataclass(frozen=True)
+class Spec:
+    """Static description of a template, hashable (safe to close over in jitted code).
+
+    Attributes:
+      robot: robot-kind class (:mod:`rmpc_jax.robots`).
+      robot_params: its parameter dataclass.
+      robot_qpos: robot qpos addresses.
+      object_qpos: (N, 3) object qpos addresses as nested tuples.
+      substeps: physics steps per control step.
+    """
+
+    robot: Any
+    robot_params: Any
+    robot_qpos: tuple[int, ...]
+    object_qpos: tuple[tuple[int, int, int], ...]
+    substeps: int = DEFAULT_SUBSTEPS
+
+    @property
+    def dt(self) -> float:
+        """Control period in seconds."""
+        return self.substeps * TIMESTEP
+
+    @property
+    def num_objects(self) -> int:
+        """N."""
+        return len(self.object_qpos)
+
+    def oq(self) -> np.ndarray:
+        """Object qpos addresses (N, 3) as an integer array."""
+        return np.asarray(self.object_qpos, np.int32)
+
+    def rq(self) -> np.ndarray:
+        """Robot qpos addresses (nr,) as an integer array."""
+        return np.asarray(self.robot_qpos, np.int32)
+
+
+def make_spec(compiled: CompiledScene, substeps: int = DEFAULT_SUBSTEPS) -> Spec:
+    """The static spec of a compiled scene's template."""
+    if substeps < 1:
+        raise ValueError(f"substeps: must be >= 1, got {substeps}")
+    return Spec(
+        robot=compiled.robot,
+        robot_params=compiled.robot_params,
+        robot_qpos=tuple(int(i) for i in compiled.robot_qpos),
+        object_qpos=tuple(tuple(int(i) for i in row) for row in compiled.object_qpos),
+        substeps=substeps,
+    )
+
+
+def scene_params(compiled: CompiledScene) -> SceneParams:
+    """The traced inputs of one compiled scene."""
+    return SceneParams(compiled.mjx_model, compiled.mjx_data, compiled.arrays)
+
+
+def observe(compiled_or_data: Any) -> Observation:
+    """Observation of an ``mjx.Data`` (or of a compiled scene's initial state)."""
+    d = getattr(compiled_or_data, "mjx_data", compiled_or_data)
+    return Observation(jnp.asarray(d.qpos), jnp.asarray(d.qvel))
+
+
+def rmp_inputs(spec: Spec, arrays: SceneArrays, qpos: jax.Array, qvel: jax.Array):
+    """RMPflow's view of a joint state: ``(RobotState, SceneState)``."""
+    rq = spec.rq()
+    pos, vel = spec.robot.control_point(qpos[rq], qvel[rq])
+    objs = qpos[spec.oq()]  # (N, 3)
+    robot = rmp.RobotState(pos, vel, arrays.robot_radius)
+    scene = rmp.SceneState(
+        target_pose=objs[0],
+        target_shape=arrays.shapes[0],
+        obstacle_pose=objs[1:],
+        obstacle_shape=arrays.shapes[1:],
+        goal=arrays.goal,
+    )
+    return robot, scene
+
+
+def rmp_policy(spec: Spec, arrays: SceneArrays):
+    """The RMPflow policy ``(qpos, qvel, t, weights (W,)) -> action (4,)`` for look-aheads."""
+
+    def policy(qpos, qvel, t, weights):
+        robot, scene = rmp_inputs(spec, arrays, qpos, qvel)
+        accel = rmp.rmp_accel(robot, scene, weights)
+        return spec.robot.accel_to_action(spec.robot_params, qvel[spec.rq()], accel, spec.dt)
+
+    return policy
+
+
+def controller(spec: Spec):
+    """``(qpos, qvel, action) -> ctrl``: the robot kind's actuator mapping."""
+    return lambda qpos, qvel, u: spec.robot.action_to_ctrl(spec.robot_params, u)
+
+
+def start_data(params: SceneParams, obs: Observation):
+    """An ``mjx.Data`` at the observed state, for a look-ahead."""
+    return params.data.replace(qpos=obs.qpos, qvel=obs.qvel)
+
+
+def check_positive(**kw) -> None:
+    """Raise ``ValueError`` naming the first non-positive integer config field."""
+    for k, v in kw.items():
+        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
+            raise ValueError(f"{k}: must be a positive integer, got {v!r}")
