@@ -83,7 +83,12 @@ def _footprint_contours(ax, X, Y, pose, shape, color, label=None):
 def main(argv=None) -> None:
     """Compute the field and trajectories and write the figure and a JSON summary."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/motion_field"))
+    parser.add_argument(
+        "--out",
+        type=pathlib.Path,
+        default=pathlib.Path("results/motion_field"),
+        help="output folder",
+    )
     parser.add_argument("--grid", type=int, default=29, help="quiver arrows per axis")
     parser.add_argument("--steps", type=int, default=750, help="trajectory length (x 0.02 s)")
     args = parser.parse_args(argv)
@@ -190,6 +195,12 @@ def main(argv=None) -> None:
     g = np.asarray(scene.goal)
     ax1.plot(g[0], g[1], "*", color="tab:green", ms=18, label="goal")
     ax1.arrow(c[0], c[1], 0.15 * u[0], 0.15 * u[1], width=0.004, color="tab:green")
+    # In front of the target the orbit leaf picks a side: a split line, not a trap.
+    split = c[None, :] + np.array([[0.2], [2.0]]) * u[None, :]
+    ax1.plot(split[:, 0], split[:, 1], ":", color="k", lw=1, label="orbit split line")
+    hx, hy, hr = (float(x) for x in scene.target_shape)
+    p_pre = c - u * (min(hx, hy) + hr + ROBOT_RADIUS)
+    ax1.plot(*p_pre, "s", mfc="none", color="k", ms=9, label="pre-push point (attractor)")
     ax1.set(
         xlim=(lo[0], hi[0]),
         ylim=(lo[1], hi[1]),
@@ -198,7 +209,7 @@ def main(argv=None) -> None:
         ylabel="y (m)",
         title="rmp_accel at rest (default weights), target fixed",
     )
-    ax1.legend(loc="lower left")
+    ax1.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     fig.savefig(args.out / "motion_field.png", dpi=110)
     plt.close(fig)

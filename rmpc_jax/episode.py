@@ -177,6 +177,34 @@ def run_host_episode(planner: Planner, world: Any, T: int, key, params: ScenePar
     )  # fmt: skip
 
 
+class MjxWorld:
+    """A host world backed by jitted MJX physics of the planning model itself.
+
+    Lets a Python loop drive a jitted planner step in the ideal world, so that one compiled
+    ``step`` serves both single calls and whole episodes.
+    """
+
+    def __init__(self, params: SceneParams, substeps: int, _physics=None):
+        self.params = params
+        self.substeps = substeps
+        self._physics = _physics or jax.jit(physics_step, static_argnums=3)
+        self.data = params.data
+
+    def reset(self) -> Observation:
+        """Back to the scene's initial state."""
+        self.data = self.params.data
+        return Observation(self.data.qpos, self.data.qvel)
+
+    def step(self, ctrl) -> Observation:
+        """Apply ``ctrl`` for one control step."""
+        self.data = self._physics(self.params.model, self.data, jnp.asarray(ctrl), self.substeps)
+        return Observation(self.data.qpos, self.data.qvel)
+
+    def planar_qpos(self) -> np.ndarray:
+        """Planar joint state (nq,) in the planner's layout."""
+        return np.asarray(self.data.qpos)
+
+
 def stack_params(params_list: list[SceneParams]) -> SceneParams:
     """Stack S scenes' params along a new leading axis (they must share a template)."""
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *params_list)

@@ -13,15 +13,29 @@ resolution (:func:`pullback`, :func:`resolve`) is a pure function of stacked arr
 tree is flat: its number of leaves follows from array shapes (``M`` obstacles), nothing is
 mutable and nothing recurses at trace time.
 
-Leaves of :func:`rmp_accel` (target frame: origin at the target centre, x axis along the unit
-vector ``u`` from the target to the goal; ``h = m / 2`` with ``m`` the mean footprint size):
+Leaves of :func:`rmp_accel` (target frame: origin at the target centre, x axis along the push
+direction ``u``; ``h = m / 2`` with ``m`` the mean footprint size). ``u`` is the unit vector
+from the target to the goal unless obstacles block that straight push; then
+:func:`push_direction` turns it toward a tangent of the blocking obstacles (inflated by the
+target's bounding radius and ``detour_margin``), to the side picked by the geometry and the
+``detour_side`` bias, by the fraction ``detour_gain`` of the tangent angle (at most 25 deg).
+Sampling ``detour_side`` and ``detour_gain`` gives RMPC detours to either side and the
+straight push among its candidates; the approach, orbit, gates and field all follow ``u``,
+so they re-position the pusher as the detour turns and unwinds.
 
 * ``approach``: goal attractor on the robot toward the pre-push point
-  ``p_pre = c - u (h_min + r_robot)`` behind the target; off while pushing.
-* ``goal``: goal attractor on the target (carried: Jacobian = I), on while pushing.
+  ``p_pre = c - u (h_min + r_robot)`` behind the target (``h_min`` the smaller half-size,
+  so ``p_pre`` is at or inside contact); off while pushing. In front of the target its
+  metric keeps only the push-axis component: the sideways pull toward a point hidden behind
+  a flat face would otherwise be a trap.
+* ``goal``: goal attractor on the target (carried: Jacobian = I), on while pushing; its goal
+  is turned with ``u`` (same distance, along ``u``).
 * ``field``: the paper's pushing field ``(a1 x^2 - a2 y^2 - a3 h^2, a4 x y)`` as a
-  desired-velocity leaf (see :func:`push_field`).
-* ``orbit``: tangential desired velocity around the target, toward the side opposite the goal.
+  desired-velocity leaf ``f = k (v_des - qdot)``, soft-normalised to ``field_speed`` and
+  slowed as the target nears the goal; its metric fades with the distance to the target
+  (see :func:`push_field` for its fixed points and its runaway region in front).
+* ``orbit``: tangential desired velocity around the target, the short way round to the side
+  opposite the goal; off in the push cone.
 * ``target``: collision avoidance robot vs target, gated off in the push cone.
 * ``obstacle``: collision avoidance robot vs each obstacle (``M`` leaves, batched).
 * ``carried``: collision avoidance target vs each obstacle, with the target treated as
@@ -66,6 +80,7 @@ __all__ = [
     "goal_attractor",
     "navigation_accel",
     "pullback",
+    "push_direction",
     "push_frame",
     "push_field",
     "resolve",
@@ -85,7 +100,7 @@ MAX_ACCEL = 2.0
 _WEIGHT_TABLE: tuple[tuple[str, float, float, float, bool], ...] = (
     ("approach_scale", 1.0, 0.2, 5.0, True),  # metric scale of the robot attractor
     ("approach_gain", 1.0, 0.3, 3.0, True),  # far-field acceleration, m/s^2
-    ("approach_damping", 4.0, 1.5, 10.0, True),  # 1/s; terminal speed = gain / damping
+    ("approach_damping", 4.0, 1.5, 10.0, True),  # 1/s, both attractors; speed = gain / damping
     ("goal_scale", 1.0, 0.2, 5.0, True),  # metric scale of the target attractor (pushing)
     ("goal_gain", 1.0, 0.3, 3.0, True),  # m/s^2
     ("field_scale", 1.0, 0.2, 5.0, True),  # metric scale of the pushing field
@@ -108,6 +123,9 @@ _WEIGHT_TABLE: tuple[tuple[str, float, float, float, bool], ...] = (
     ("avoid_damping", 10.0, 2.0, 20.0, True),  # 1/s, damping of the approach speed
     ("damping_scale", 0.1, 0.02, 0.5, True),  # metric scale of the damping leaf
     ("damping_gain", 2.0, 0.5, 5.0, True),  # 1/s
+    ("detour_gain", 1.0, 0.0, 1.5, False),  # fraction of the tangent detour (0: straight push)
+    ("detour_side", 0.0, -1.0, 1.0, False),  # side bias of the detour (+1 left, -1 right)
+    ("detour_margin", 0.04, 0.0, 0.12, False),  # clearance of the detour round an obstacle, m
 )
 
 WEIGHT_NAMES: tuple[str, ...] = tuple(row[0] for row in _WEIGHT_TABLE)
@@ -302,7 +320,11 @@ _COS_CONE_OUT = float(np.cos(np.deg2rad(35.0)))  # not at all beyond this
 _CONTACT_NEAR = 0.02  # m clearance: contact gate fully on below
 _CONTACT_FAR = 0.06  # m clearance: contact gate off above
 _ORBIT_ANGLE = 0.5  # rad: orbit speed ramps to full beyond this angle from the push axis
+_COS_FRONT = 0.7  # approach metric: push-axis only within ~45 deg of the front, full at the sides
+_FIELD_REACH = 0.3  # m clearance: the pushing field's metric halves at this distance
 _GOAL_FALLBACK = (1.0, 0.0)  # push direction when the target sits on the goal
+_DETOUR_MAX = float(np.deg2rad(25.0))  # largest turn of the push direction: a flat pusher
+# with friction 0.5 drags the target at most atan(0.5) ~ 27 deg off its face normal
 
 
 def soft_normalize(v: jax.Array, alpha: float) -> jax.Array:
@@ -552,13 +574,19 @@ def navigation_accel(
 
 
 def _gates(robot: RobotState, scene: SceneState, u: jax.Array, clearance: jax.Array):
-    """Push-cone gate ``g_cone`` () and push gate ``g_push = g_cone g_contact`` ()."""
+    """Gates of the pushing state.
+
+    Returns:
+      g_cone () (1 within 20 deg of the push axis behind the target, 0 beyond 35 deg),
+      g_push () = g_cone * g_contact (contact: clearance below 2 cm, off above 6 cm),
+      cos_behind () cosine of the angle between robot - target and -u.
+    """
     rel = robot.pos - scene.target_pose[:2]
     rho = _safe_norm(rel)
     cos_behind = -jnp.dot(rel, u) / jnp.maximum(rho, 1e-6)
     g_cone = _smoothstep((cos_behind - _COS_CONE_OUT) / (_COS_CONE_IN - _COS_CONE_OUT))
     g_contact = 1.0 - _smoothstep((clearance - _CONTACT_NEAR) / (_CONTACT_FAR - _CONTACT_NEAR))
-    return g_cone, g_cone * g_contact
+    return g_cone, g_cone * g_contact, cos_behind
 
 
 def push_frame(scene: SceneState) -> jax.Array:
@@ -567,6 +595,69 @@ def push_frame(scene: SceneState) -> jax.Array:
     n = _safe_norm(to_goal)
     fallback = jnp.asarray(_GOAL_FALLBACK, to_goal.dtype)
     return jnp.where(n > 1e-6, to_goal / jnp.maximum(n, 1e-6), fallback)
+
+
+def push_direction(
+    scene: SceneState, sweep: jax.Array, margin: jax.Array, gain: jax.Array, side: jax.Array
+) -> jax.Array:
+    """Push direction ``u`` (2,): toward the goal, or round the obstacles blocking the way.
+
+    Each obstacle ``i`` is a disc of radius ``R_i = sweep + rho_i + margin`` in the space of
+    the target centre (``rho_i`` its bounding radius, ``sweep`` the half-width swept by the
+    target: :func:`rmp_accel` passes its bounding radius). It blocks the straight push when the segment from the target centre
+    ``c`` to the goal enters the disc; seen from ``c`` at bearing ``alpha_i`` from the goal
+    direction and distance ``d_i``, its tangents are at ``alpha_i +- beta_i``,
+    ``beta_i = asin(min(R_i / d_i, 1))``. Going left must clear every blocking disc,
+    ``psi_L = max_i (alpha_i + beta_i)``, going right ``psi_R = min_i (alpha_i - beta_i)``;
+    the side is left when ``psi_L + psi_R < side (psi_L - psi_R)``, i.e. the shorter way
+    round for ``side = 0`` and always left (right) for ``side = +1 (-1)``. ``u`` is the goal
+    direction turned by ``gain * psi``, clipped to +-25 deg (a flat pusher with friction 0.5
+    drags the target at most ~27 deg off its face normal): with ``gain = 1`` it points along
+    the tangent, the first leg of the shortest path round the disc, and as the target goes
+    round the obstacle the detour unwinds by itself. A blocking weight fades in over the outer
+    quarter of each disc, and out where the goal itself lies within the disc (the detour
+    cannot end there), so ``u`` is continuous except where the side flips.
+
+    Args:
+      scene: target, obstacles (M, 3) and goal (M may be 0).
+      sweep: () half-width swept by the pushed target (m).
+      margin: () clearance added to each disc (m).
+      gain: () fraction of the tangent detour.
+      side: () side bias in [-1, 1].
+
+    Returns:
+      (2,) unit vector; :func:`push_frame` when nothing blocks (or M = 0).
+    """
+    u0 = push_frame(scene)
+    if scene.obstacle_pose.shape[0] == 0:
+        return u0
+    c = scene.target_pose[:2]
+    to_goal = scene.goal - c
+    L = _safe_norm(to_goal)
+    n0 = _perp(u0)
+    o = scene.obstacle_pose[:, :2] - c[None, :]  # (M, 2)
+    s, e = o @ u0, o @ n0  # (M,) along and across the goal direction
+    d = jnp.sqrt(s * s + e * e + 1e-12)
+    oh = scene.obstacle_shape
+    rho = jnp.sqrt(oh[:, 0] ** 2 + oh[:, 1] ** 2) + oh[:, 2]  # (M,) bounding radii
+    R = sweep + rho + margin
+    alpha = jnp.arctan2(e, s)
+    beta = jnp.arcsin(jnp.clip(R / d, 0.0, 1.0))
+    # Distance from the obstacle centre to the segment c -> goal.
+    t = jnp.clip(s / jnp.maximum(L, 1e-6), 0.0, 1.0)
+    gap = jnp.sqrt((s - t * L) ** 2 + e * e + 1e-12)
+    # Where the goal lies within the disc no detour can end: fade out between touching
+    # (target and obstacle bounds) and the disc's radius.
+    touch = jnp.sqrt(scene.target_shape[0] ** 2 + scene.target_shape[1] ** 2)
+    touch = touch + scene.target_shape[2] + rho
+    goal_gap = jnp.sqrt(jnp.sum((scene.goal[None, :] - scene.obstacle_pose[:, :2]) ** 2, -1))
+    reachable = _smoothstep((goal_gap - touch) / jnp.maximum(R - touch, 1e-6))
+    w = (jnp.abs(alpha) < beta) * _smoothstep(4.0 * (R - gap) / R) * reachable  # (M,)
+    psi_l = jnp.max(w * (alpha + beta))  # >= 0: blocked discs have |alpha| < beta
+    psi_r = jnp.min(w * (alpha - beta))  # <= 0
+    left = psi_l + psi_r < side * (psi_l - psi_r)
+    psi = jnp.clip(gain * jnp.where(left, psi_l, psi_r), -_DETOUR_MAX, _DETOUR_MAX)
+    return jnp.cos(psi) * u0 + jnp.sin(psi) * n0
 
 
 def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.Array:
@@ -590,25 +681,34 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
     h = 0.5 * (hx + hy) + hr  # m / 2, half the mean footprint size
     h_min = jnp.minimum(hx, hy) + hr  # never beyond the face: p_pre is at or inside contact
     r_bound = jnp.sqrt(hx * hx + hy * hy) + hr  # target bounding radius
-    u = push_frame(scene)
+    # Push direction: toward the goal, or along a tangent round the obstacles in the way.
+    u = push_direction(scene, r_bound, w["detour_margin"], w["detour_gain"], w["detour_side"])
     u_perp = _perp(u)
     rel = p - c
     local = jnp.stack([jnp.dot(rel, u), jnp.dot(rel, u_perp)])
 
     d_t, n_t, dd_t, curv_t = _sdf_jet(p, v, scene.target_pose, scene.target_shape)
     clearance = d_t - rp
-    g_cone, g_push = _gates(robot, scene, u, clearance)
+    g_cone, g_push, cos_behind = _gates(robot, scene, u, clearance)
 
     # Approach: robot -> pre-push point; off while pushing so it never holds the robot back.
+    # In front of the target the straight line to p_pre runs through it, and the attractor's
+    # sideways pull toward that line, against a flat face, would be a trap; there its metric
+    # keeps only the push-axis component and the orbit leaf picks the way round.
     p_pre = c - u * (h_min + rp)
     f_app, M_app = goal_attractor(
         p - p_pre, v, w["approach_gain"], w["approach_damping"], w["approach_scale"]
     )
-    M_app = (1.0 - g_push) * M_app
+    g_front = _smoothstep(-cos_behind / _COS_FRONT)
+    M_axis = jnp.dot(u, M_app @ u) * jnp.outer(u, u)
+    M_app = (1.0 - g_push) * ((1.0 - g_front) * M_app + g_front * M_axis)
 
     # Goal: the carried target -> goal (Jacobian I, target velocity = robot velocity).
+    # The goal it sees is turned with the push direction (same distance, along u).
     to_goal = scene.goal - c
-    f_goal, M_goal = goal_attractor(-to_goal, v, w["goal_gain"], w["approach_damping"], 1.0)
+    f_goal, M_goal = goal_attractor(
+        -_safe_norm(to_goal) * u, v, w["goal_gain"], w["approach_damping"], 1.0
+    )
     M_goal = w["goal_scale"] * g_push * M_goal
 
     # Pushing field: desired velocity, soft-normalised, slowing down as the target nears the
@@ -620,7 +720,8 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
     v_des = w["field_speed"] * slow * (vf[0] * u + vf[1] * u_perp)
     eye = jnp.eye(2, dtype=p.dtype)
     f_field = w["track_gain"] * (v_des - v)
-    M_field = w["field_scale"] * eye
+    locality = 1.0 / (1.0 + (jnp.maximum(clearance, 0.0) / _FIELD_REACH) ** 2)
+    M_field = w["field_scale"] * locality * eye
 
     # Orbit: tangential speed toward the push axis behind the target, the short way round.
     # phi is the signed angle from -u to rel; its jump at the front (phi = +-pi) is a split

@@ -634,8 +634,8 @@ def _mjcf(scene: Scene, world: str, visual: bool, posed: bool, keyframe: bool) -
     r = scene.robot
     robot_xml = rk.mjcf_body(rp, r.x if posed else 0.0, r.y if posed else 0.0, r.yaw)
     if world == "free":
-        # The floor friction of the free world comes from contacts, not joint frictionloss.
-        robot_xml = robot_xml.replace('contype="0" conaffinity="0"', 'contype="2" conaffinity="2"')
+        # In the free world the bumper collides with every object (it floats 1 cm above the floor).
+        robot_xml = robot_xml.replace('contype="0" conaffinity="0"', 'contype="1" conaffinity="1"')
     contact = "<contact>\n" + "\n".join(pairs) + "\n</contact>\n" if pairs else ""
     # MJX keeps key_qpos as static metadata: a keyframe in the compiled model would make
     # every scene of a template recompile, so compile_scene leaves it out.

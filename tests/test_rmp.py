@@ -296,15 +296,21 @@ def test_obstacle_on_the_line_is_avoided(pose, shape):
 
 
 def test_many_obstacles_stay_finite_and_clear():
+    # 20 obstacles at least 0.3 m apart, so every gap (>= 0.23 m) is wider than the pusher
+    # (0.2 m): opposing 1-D avoidance leaves cannot block motion along a narrower gap.
     rng = np.random.default_rng(3)
-    centres = rng.uniform([-0.2, -0.6], [1.2, 0.6], size=(20, 2))
-    centres = centres[np.linalg.norm(centres, axis=1) > 0.25]  # keep the start free
-    M = len(centres)
-    op = jnp.asarray(np.concatenate([centres, rng.uniform(-3, 3, (M, 1))], 1), jnp.float32)
-    os_ = jnp.asarray(np.tile([0.03, 0.02, 0.0], (M, 1)), jnp.float32)
+    centres = []
+    while len(centres) < 20:
+        c = rng.uniform([-0.3, -0.8], [1.5, 0.8])
+        free = np.linalg.norm(c) > 0.25 and np.linalg.norm(c - [1.0, 0.0]) > 0.2
+        if free and all(np.linalg.norm(c - q) > 0.3 for q in centres):
+            centres.append(c)
+    op = jnp.asarray(np.concatenate([centres, rng.uniform(-3, 3, (20, 1))], 1), jnp.float32)
+    os_ = jnp.asarray(np.tile([0.03, 0.02, 0.0], (20, 1)), jnp.float32)
     P, A = _nav_rollout(jnp.zeros(2), jnp.array([1.0, 0.0]), op, os_, rmp.default_weights())
     assert np.all(np.isfinite(np.asarray(P))) and np.all(np.isfinite(np.asarray(A)))
     assert _clearance(P, op, os_).min() > 0.0
+    assert np.linalg.norm(np.asarray(P[-1]) - [1.0, 0.0]) < 0.01
 
 
 def _push_scenes():
@@ -482,13 +488,60 @@ def test_weights_layout_and_sampling():
     np.testing.assert_array_equal(s, rmp.sample_weights(jax.random.key(5), 4096))  # seeded
     log = np.array(rmp.LOG_UNIFORM)
     # Log-uniform: the median sits at the geometric mean of the range; uniform: arithmetic.
+    # The sample median of 4096 uniform draws has sd (hi - lo) / 128; allow ~3 sd.
     np.testing.assert_allclose(np.median(s[:, log], 0), np.sqrt(lo * hi)[log], rtol=0.1)
-    np.testing.assert_allclose(
-        np.median(s[:, ~log], 0), 0.5 * (lo + hi)[~log], rtol=0.1, atol=0.005
-    )
+    lin_median = np.median(s[:, ~log], 0)
+    assert np.all(np.abs(lin_median - 0.5 * (lo + hi)[~log]) <= 0.025 * (hi - lo)[~log])
     with_default = rmp.sample_weights(jax.random.key(5), 3, include_default=True)
     np.testing.assert_array_equal(with_default[0], d)
     with pytest.raises(ValueError, match="ranges"):
         rmp.sample_weights(jax.random.key(0), 2, ranges=np.zeros((3, 2)))
     with pytest.raises(ValueError, match="WEIGHT_NAMES"):
         rmp.rmp_accel(_robot([0.0, 0.0]), _clutter_scene(), jnp.zeros(3))
+
+
+# --------------------------------------------------------------------------- detour
+
+
+def _detour_scene(obstacle_xy, goal=(1.0, 0.0)):
+    # A can target (R 0.04) at the origin, a can obstacle (R 0.03): disc radius 0.04 + 0.03 + m.
+    return _scene(
+        [0.0, 0.0, 0.0], [0.0, 0.0, 0.04], goal, [[*obstacle_xy, 0.0]], [[0.0, 0.0, 0.03]]
+    )
+
+
+def _angle(u):
+    return float(np.degrees(np.arctan2(u[1], u[0])))
+
+
+def test_push_direction_follows_the_tangent_round_a_blocking_obstacle():
+    margin, R = 0.04, 0.11
+    push = jax.jit(rmp.push_direction)
+    # Obstacle 3 cm left of the line at 0.5 m: tangents at alpha +- beta.
+    alpha, beta = np.arctan2(0.03, 0.5), np.arcsin(R / np.hypot(0.5, 0.03))
+    scene = _detour_scene([0.5, 0.03])
+    right = push(scene, 0.04, margin, 1.0, 0.0)  # the shorter way: away from the obstacle
+    np.testing.assert_allclose(_angle(right), np.degrees(alpha - beta), atol=1e-3)
+    np.testing.assert_allclose(np.linalg.norm(right), 1.0, atol=1e-6)
+    left = push(scene, 0.04, margin, 1.0, 1.0)  # side bias +1: always left
+    np.testing.assert_allclose(_angle(left), np.degrees(alpha + beta), atol=1e-3)
+    half = push(scene, 0.04, margin, 0.5, 0.0)  # gain scales the turn
+    np.testing.assert_allclose(_angle(half), 0.5 * np.degrees(alpha - beta), atol=1e-3)
+    # The turn is capped where a flat pusher could no longer drag the target along.
+    near = push(_detour_scene([0.15, 0.0]), 0.04, margin, 1.0, -1.0)
+    np.testing.assert_allclose(_angle(near), -np.degrees(rmp._DETOUR_MAX), atol=1e-3)
+
+
+@pytest.mark.parametrize(
+    "obstacle_xy, gain",
+    [
+        ([0.5, 0.3], 1.0),  # well off the line
+        ([1.3, 0.0], 1.0),  # beyond the goal
+        ([-0.3, 0.0], 1.0),  # behind the target
+        ([1.02, 0.0], 1.0),  # sits on the goal: no detour can end there
+        ([0.5, 0.0], 0.0),  # blocking, but the detour is switched off
+    ],
+)
+def test_push_direction_is_the_goal_direction_when_nothing_blocks(obstacle_xy, gain):
+    u = rmp.push_direction(_detour_scene(obstacle_xy), 0.04, 0.04, gain, 0.0)
+    np.testing.assert_allclose(u, [1.0, 0.0], atol=1e-6)

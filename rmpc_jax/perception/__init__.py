@@ -1,0 +1,63 @@
+"""Real-to-sim scene recomposition: depth point clouds to library objects to a Scene.
+
+Data flows through the modules in this order:
+
+* ``sensor``  – a simulated pinhole depth camera (``mj_multiRay`` ray casting, noise) and
+  point-cloud I/O;
+* ``synth``   – synthetic scenes: library objects dropped onto a table in C MuJoCo, with
+  ground truth, rendered from randomised cameras;
+* ``segment`` – cloud checks, RANSAC table plane, Euclidean clustering into segments;
+* ``model``   – the PointNet segment classifier (category, resting orientation);
+* ``fit``     – planar pose by fitting the library model to a segment;
+* ``detect``  – :func:`recompose`, :func:`recompose_objects` and the closed-loop
+  :func:`perceive_scene`.
+
+Nothing is loaded at import; the shipped weights (``assets/detector``) are read on the
+first detection.
+"""
+
+from rmpc_jax.perception.detect import (
+    Detection,
+    Detector,
+    load_detector,
+    match_template,
+    perceive_scene,
+    recompose,
+    recompose_objects,
+    yaw_error,
+    yaw_period,
+)
+from rmpc_jax.perception.segment import SegmentConfig, segment_cloud
+from rmpc_jax.perception.sensor import (
+    NOISELESS,
+    Camera,
+    SensorNoise,
+    load_point_cloud,
+    render_point_cloud,
+    save_point_cloud,
+)
+from rmpc_jax.perception.synth import DropConfig, drop_stream, make_drop_scene, render_view
+
+__all__ = [
+    "NOISELESS",
+    "Camera",
+    "Detection",
+    "Detector",
+    "DropConfig",
+    "SegmentConfig",
+    "SensorNoise",
+    "drop_stream",
+    "load_detector",
+    "load_point_cloud",
+    "make_drop_scene",
+    "match_template",
+    "perceive_scene",
+    "recompose",
+    "recompose_objects",
+    "render_point_cloud",
+    "render_view",
+    "save_point_cloud",
+    "segment_cloud",
+    "yaw_error",
+    "yaw_period",
+]

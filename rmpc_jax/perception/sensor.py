@@ -19,6 +19,7 @@ camera-frame vectors to the world, and depth is the camera-frame z of a hit.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import pathlib
 
 import mujoco
@@ -79,7 +80,8 @@ class Camera:
           position: (3,) camera centre (m).
           target: (3,) point on the optical axis (m).
           up: (3,) world direction that appears up in the image.
-          width, height: resolution (pixels).
+          width: horizontal resolution (pixels).
+          height: vertical resolution (pixels).
           hfov_deg: horizontal field of view (degrees).
           roll: rotation about the optical axis (rad).
         """
@@ -99,24 +101,43 @@ class Camera:
         return cls(pos, np.stack([right, down, fwd], axis=1), f, f, width / 2, height / 2,
                    width, height)
 
-    def ray_directions(self) -> np.ndarray:
-        """Unit ray directions (H * W, 3) in the world frame, row-major over pixels."""
-        u = np.arange(self.width) + 0.5
-        v = np.arange(self.height) + 0.5
-        uu, vv = np.meshgrid(u, v)
-        d = np.stack(
-            [(uu - self.cx) / self.fx, (vv - self.cy) / self.fy, np.ones_like(uu)], axis=-1
-        ).reshape(-1, 3)
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
-        return d @ self.rotation.T
+    @functools.cached_property
+    def rays(self) -> np.ndarray:
+        """Unit ray directions (H * W, 3) in the world frame, row-major over pixels (cached)."""
+        d = np.empty((self.height, self.width, 3))
+        d[..., 0] = ((np.arange(self.width) + 0.5 - self.cx) / self.fx)[None, :]
+        d[..., 1] = ((np.arange(self.height) + 0.5 - self.cy) / self.fy)[:, None]
+        d[..., 2] = 1.0
+        d = d.reshape(-1, 3)
+        d /= np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
+        out = _rotate(d, self.rotation)
+        out.flags.writeable = False
+        return out
+
+    @functools.cached_property
+    def ray_depth(self) -> np.ndarray:
+        """Camera-frame z of each unit ray (H * W,): depth = distance * ray_depth (cached)."""
+        out = self.rays @ self.rotation[:, 2]
+        out.flags.writeable = False
+        return out
 
     def world_to_camera(self, points: np.ndarray) -> np.ndarray:
         """Points (P, 3) from the world into the camera frame."""
-        return (np.asarray(points) - self.position) @ self.rotation
+        return _rotate(np.asarray(points) - self.position, self.rotation.T)
 
     def camera_to_world(self, points: np.ndarray) -> np.ndarray:
         """Points (P, 3) from the camera frame into the world."""
-        return np.asarray(points) @ self.rotation.T + self.position
+        return _rotate(np.asarray(points), self.rotation) + self.position
+
+
+def _rotate(points: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """``points @ rot.T`` for (P, 3) points, as three column updates.
+
+    A (P, 3) x (3, 3) product is far slower through BLAS than through broadcasting on a
+    small, busy CPU (measured 35 ms vs 6 ms for 77k points on the 2-core machine).
+    """
+    rot = rot.astype(points.dtype, copy=False)
+    return points[:, 0:1] * rot[:, 0] + points[:, 1:2] * rot[:, 1] + points[:, 2:3] * rot[:, 2]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -177,7 +198,8 @@ def cast_depth(
     """Cast one ray per pixel against the current geom poses (``mj_data`` after forward).
 
     Args:
-      mj_model, mj_data: a C MuJoCo model and data whose geom poses are up to date.
+      mj_model: a C MuJoCo model.
+      mj_data: its data, geom poses up to date (after ``mj_forward`` or ``mj_kinematics``).
       camera: the camera.
       geomgroup: (6,) flags of the geom groups that return light, or ``None`` for all.
       exclude_body: a body id whose geoms are invisible (the robot), or -1.
@@ -186,10 +208,10 @@ def cast_depth(
     Returns:
       The ideal :class:`DepthImage`.
     """
-    dirs = camera.ray_directions()
     n = camera.width * camera.height
     sel = np.arange(n) if pixels is None else np.asarray(pixels, np.int64)
-    vec = np.ascontiguousarray(dirs[sel]).ravel()
+    dirs = camera.rays if pixels is None else camera.rays[sel]
+    vec = np.ascontiguousarray(dirs).ravel()
     k = len(sel)
     gid = np.full(k, -1, np.int32)
     dist = np.full(k, -1.0)
@@ -204,11 +226,11 @@ def cast_depth(
     depth = np.full(n, np.inf)
     geom = np.full(n, -1, np.int32)
     cos = np.zeros(n)
-    zdir = dirs[sel] @ camera.rotation[:, 2]
+    zdir = camera.ray_depth[sel]
     depth[sel[hit]] = dist[hit] * zdir[hit]
     geom[sel[hit]] = gid[hit]
     nrm = normal.reshape(-1, 3)
-    cos[sel[hit]] = np.abs(np.sum(nrm[hit] * dirs[sel][hit], axis=1))
+    cos[sel[hit]] = np.abs(np.einsum("ij,ij->i", nrm[hit], dirs[hit]))
     shape = (camera.height, camera.width)
     return DepthImage(depth.reshape(shape), geom.reshape(shape), cos.reshape(shape))
 
@@ -256,11 +278,9 @@ def depth_to_points(depth: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.n
     """
     flat = depth.reshape(-1)
     idx = np.flatnonzero(np.isfinite(flat))
-    u = idx % camera.width + 0.5
-    v = idx // camera.width + 0.5
-    z = flat[idx]
-    pc = np.stack([(u - camera.cx) / camera.fx * z, (v - camera.cy) / camera.fy * z, z], axis=1)
-    return camera.camera_to_world(pc).astype(np.float32), idx
+    dist = flat[idx] / camera.ray_depth[idx]  # along the unit ray
+    points = camera.position + dist[:, None] * camera.rays[idx]
+    return points.astype(np.float32), idx
 
 
 def render_point_cloud(
@@ -275,8 +295,8 @@ def render_point_cloud(
     """The camera's point cloud of the world in its current state.
 
     Args:
-      mj_model, mj_data: C MuJoCo model and data (geom poses up to date, e.g. after
-        ``mj_forward``).
+      mj_model: a C MuJoCo model.
+      mj_data: its data, geom poses up to date (e.g. after ``mj_forward``).
       camera: the camera.
       rng: numpy random generator for the noise (``None`` allowed only for ``NOISELESS``).
       noise: the sensor model.

@@ -65,8 +65,8 @@ class DropConfig:
     """
 
     num_objects: tuple[int, int] = (4, 8)
-    area: tuple[float, float] = (0.4, 0.3)
-    gap: float = 0.02
+    area: tuple[float, float] = (0.32, 0.24)
+    gap: float = 0.01
     drop_height: tuple[float, float] = (0.005, 0.08)
     p_upright: float = 0.5
     p_side: float = 0.35
@@ -76,7 +76,7 @@ class DropConfig:
     settle_time: tuple[float, float] = (0.5, 3.0)
     views: int = 1
     camera_distance: tuple[float, float] = (0.8, 1.4)
-    camera_elevation_deg: tuple[float, float] = (35.0, 85.0)
+    camera_elevation_deg: tuple[float, float] = (25.0, 75.0)
     hfov_deg: tuple[float, float] = (55.0, 70.0)
     resolution: tuple[int, int] = (320, 240)
     noise_scale: tuple[float, float] = (0.5, 1.5)
@@ -199,15 +199,18 @@ def classify_rest(
     """
     c = library.LIBRARY[category]
     sx, sy, _ = c.dims
-    vert = np.abs(rot[2])  # |cos| between each body axis and the world vertical
-    axis = int(np.argmax(vert))
-    cos_tol = math.cos(math.radians(tol_deg))
+    cos_tol, sin_tol = math.cos(math.radians(tol_deg)), math.sin(math.radians(tol_deg))
     rest = "other"
-    if vert[axis] >= cos_tol:
-        if axis == 2 and not (c.shape == "bottle" and rot[2, 2] < 0):
-            rest = "upright"
-        elif axis == 1 or (axis == 0 and (c.shape == "can" or abs(sx - sy) < 1e-6)):
-            rest = "side"  # cans and square boxes lie the same way on x and y
+    if abs(rot[2, 2]) >= cos_tol:
+        # Upside down is the same rest for boxes and cans, but not for a bottle.
+        rest = "other" if c.shape == "bottle" and rot[2, 2] < 0 else "upright"
+    elif abs(rot[2, 2]) <= sin_tol:
+        # Lying down. Cans and bottles roll onto a facet of their hull about their axis;
+        # boxes lie on a y face ("side") or on an x face, the same only for square boxes.
+        on_y = abs(rot[2, 1]) >= cos_tol
+        on_x = abs(rot[2, 0]) >= cos_tol
+        if c.shape != "box" or on_y or (on_x and abs(sx - sy) < 1e-6):
+            rest = "side"
     if rest == "upright":
         yaw = math.atan2(rot[1, 0], rot[0, 0])
     else:

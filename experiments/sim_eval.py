@@ -1,0 +1,413 @@
+"""The simulation study (paper Sec. 4.2): RMPC against its baselines on held-out scenes.
+
+Run ``python -m experiments.sim_eval`` for the quick default (a few held-out scenes of one
+template, all five methods, ~10 minutes on a 2-core CPU) or ``--scenes 500`` for the full
+held-out set. Results go to ``--out`` (default ``results/<timestamp>``):
+
+* ``episodes.jsonl``: one line per (scene, method), appended and flushed as soon as the
+  episode (or its batch) ends; ``--resume DIR`` skips finished pairs and never duplicates;
+* ``scenes.json``: the evaluated scenes, indexed by the ``scene`` field of each line;
+* ``summary.json``, ``summary.csv``: per-method success, collision ratios, recall at k%;
+* ``recall_collision.png``, ``recall_collision_success.png``, ``trajectories.png``.
+
+Worlds: ``ideal`` steps the planning model itself in MJX (episodes batched over scenes);
+``perturbed`` is C MuJoCo with free 3D objects and +-30% friction and mass, observed with
+pose noise (or, with ``--perception``, through rendered point clouds and recomposition).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime
+import json
+import math
+import os
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+METHODS = ("rmpc", "rmp", "mpc", "open_loop", "direct")
+DEFAULT_SCENES = 3  # quick default, one template: see --single-template
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    """Command-line arguments."""
+    p = argparse.ArgumentParser(prog="python -m experiments.sim_eval", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scenes", type=int, default=None,
+                   help=f"number of held-out scenes (default {DEFAULT_SCENES}, quick run; 500 = full set)")
+    p.add_argument("--scenes-file", type=pathlib.Path, default=None,
+                   help="JSON list of version-1 scenes instead of random held-out scenes")
+    p.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of " + ",".join(METHODS))
+    p.add_argument("--seed", type=int, default=0, help="planner PRNG seed")
+    p.add_argument("--num-objects", type=int, default=3, help="objects per random scene, target included")
+    p.add_argument("--samples", type=int, default=32, help="K, samples per planning step (rmpc, mpc)")
+    p.add_argument("--horizon", type=int, default=15, help="H, look-ahead control steps (rmpc, mpc)")
+    p.add_argument("--steps", type=int, default=80, help="T, control steps per episode (0.1 s each)")
+    p.add_argument("--world", choices=("ideal", "perturbed"), default="ideal")
+    p.add_argument("--perception", action="store_true",
+                   help="perturbed world: rebuild the planner's scene from rendered point clouds")
+    p.add_argument("--batch", type=int, default=1, help="scenes per batched episode call (ideal world)")
+    p.add_argument("--single-template", action=argparse.BooleanOptionalAction, default=None,
+                   help="keep only held-out scenes of the first scene's template "
+                        "(default: on for the quick run, off with --scenes/--scenes-file)")
+    p.add_argument("--out", type=pathlib.Path, default=None, help="output folder (default results/<timestamp>)")
+    p.add_argument("--resume", type=pathlib.Path, default=None, help="continue the run in this folder")
+    args = p.parse_args(argv)
+    methods = tuple(m for m in args.methods.split(",") if m)
+    bad = [m for m in methods if m not in METHODS]
+    if bad:
+        p.error(f"--methods: unknown {bad[0]!r}; known: {', '.join(METHODS)}")
+    args.methods = methods
+    for name in ("samples", "horizon", "steps", "batch", "num_objects"):
+        if getattr(args, name) < 1:
+            p.error(f"--{name.replace('_', '-')}: must be >= 1")
+    if args.scenes is not None and args.scenes < 1:
+        p.error("--scenes: must be >= 1")
+    if args.perception and args.world != "perturbed":
+        p.error("--perception needs --world perturbed")
+    quick = args.scenes is None and args.scenes_file is None
+    if args.single_template is None:
+        args.single_template = quick
+    args.quick = quick
+    return args
+
+
+# ----------------------------------------------------------------------------- scenes
+
+
+def load_scenes(args) -> list[dict]:
+    """The evaluation scenes as ``{"scene": i, "seed": s or None, "obj": Scene}``."""
+    from rmpc_jax.scene import HELDOUT_SEED_START, HELDOUT_SEEDS, Scene, random_scene
+
+    if args.scenes_file is not None:
+        try:
+            raw = json.loads(args.scenes_file.read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise SystemExit(f"--scenes-file: cannot read {args.scenes_file}: {e}") from None
+        if not isinstance(raw, list):
+            raise SystemExit("--scenes-file: expected a JSON list of scenes")
+        items = []
+        for i, r in enumerate(raw):
+            try:
+                items.append({"scene": i, "seed": None, "obj": Scene.from_dict(r)})
+            except ValueError as e:
+                raise SystemExit(f"--scenes-file: scenes[{i}]: {e}") from None
+        return items[: args.scenes] if args.scenes else items
+    n = args.scenes or DEFAULT_SCENES
+    items, seed = [], HELDOUT_SEED_START
+    first_template = None
+    while len(items) < n:
+        if seed >= HELDOUT_SEEDS.stop and not args.single_template:
+            raise SystemExit(f"--scenes: at most {len(HELDOUT_SEEDS)} held-out scenes")
+        s = random_scene(seed, num_objects=args.num_objects)
+        key = s.template_key()
+        first_template = first_template or key
+        if not args.single_template or key == first_template:
+            items.append({"scene": len(items), "seed": seed, "obj": s})
+        seed += 1
+    return items
+
+
+# ----------------------------------------------------------------------------- results
+
+
+def read_done(path: pathlib.Path) -> tuple[list[dict], set]:
+    """Rows already in ``episodes.jsonl`` and their (scene, method) keys.
+
+    A torn last line (an interrupted write) is dropped and cut from the file so that the
+    next append starts on a clean line.
+    """
+    if not path.exists():
+        return [], set()
+    rows, good_bytes = [], 0
+    with open(path, "rb") as f:
+        for line in f:
+            try:
+                rows.append(json.loads(line))
+                good_bytes += len(line)
+            except json.JSONDecodeError:
+                break
+    if good_bytes != path.stat().st_size:
+        with open(path, "r+b") as f:
+            f.truncate(good_bytes)
+    return rows, {(r["scene"], r["method"]) for r in rows}
+
+
+def append_row(path: pathlib.Path, row: dict) -> None:
+    """Append one JSON line and force it to disk."""
+    with open(path, "a") as f:
+        f.write(json.dumps(row) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def episode_row(item, method, world, log, k, compiled, wall) -> dict:
+    """One ``episodes.jsonl`` line from an :class:`EpisodeLog` (or row ``k`` of a batch)."""
+    pick = (lambda x: np.asarray(x)[k]) if k is not None else np.asarray
+    qpos = pick(log.qpos)
+    steps = int(pick(log.steps))
+    oq = compiled.object_qpos
+    rq = compiled.robot_qpos
+    path = qpos[: steps + 1]
+    return {
+        "scene": item["scene"],
+        "seed": item["seed"],
+        "method": method,
+        "world": world,
+        "template": "/".join([compiled.template[0], *compiled.template[1]]),
+        "num_objects": compiled.num_objects,
+        "success": bool(pick(log.success)),
+        "steps": steps,
+        "collision_events": int(pick(log.collision_events)),
+        "collision_ratio": float(pick(log.collision_ratio)),
+        "final_distance": float(pick(log.final_distance)),
+        "nan_count": int(pick(log.nan_count)),
+        "wall_s": round(wall, 3),
+        "order": list(compiled.order),
+        "robot_path": np.round(path[:, rq[:2]], 4).tolist(),
+        "target_path": np.round(path[:, oq[0, :2]], 4).tolist(),
+        "objects_final": np.round(path[-1][oq], 4).tolist(),
+    }
+
+
+def write_summary(out: pathlib.Path, rows: list[dict], methods) -> dict:
+    """``summary.json`` and ``summary.csv``, one entry per method."""
+    from rmpc_jax.metrics import summarize_method
+
+    summary = {m: summarize_method([r for r in rows if r["method"] == m]) for m in methods}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    cols = ["method"] + list(next(iter(summary.values())).keys())
+    with open(out / "summary.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for m, s in summary.items():
+            w.writerow([m] + [s[c] for c in cols[1:]])
+    return summary
+
+
+def format_table(summary: dict) -> str:
+    """A plain-text table of the main numbers."""
+    head = f"{'method':<10} {'trials':>6} {'success':>8} {'coll.mean':>9} {'coll.med':>8} " \
+           f"{'final.d':>8} {'R@0':>5} {'R@10':>5} {'R@30':>5} {'NaN':>4}"
+    lines = [head, "-" * len(head)]
+    for m, s in summary.items():
+        lines.append(
+            f"{m:<10} {s['trials']:>6} {s['success_rate']:>8.2f} {s['collision_ratio_mean']:>9.3f} "
+            f"{s['collision_ratio_median']:>8.3f} {s['final_distance_mean']:>8.3f} "
+            f"{s['all_recall@0']:>5.2f} {s['all_recall@10']:>5.2f} {s['all_recall@30']:>5.2f} "
+            f"{s['nan_count']:>4}"
+        )
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- plots
+
+
+def plot_recall(out: pathlib.Path, rows: list[dict], methods) -> None:
+    """The paper's Figs. 4 and 5: recall against the collision-ratio threshold."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rmpc_jax.metrics import recall_at
+
+    ks = np.linspace(0, 100, 101)
+    for name, only_success, title in (
+        ("recall_collision.png", False, "all trials"),
+        ("recall_collision_success.png", True, "successful trials"),
+    ):
+        fig, ax = plt.subplots(figsize=(4.5, 3.4), dpi=100)
+        for m in methods:
+            r = [x for x in rows if x["method"] == m]
+            if not r:
+                continue
+            rec = recall_at([x["collision_ratio"] for x in r], ks,
+                            [x["success"] for x in r] if only_success else None)
+            ax.plot(ks, list(rec.values()), label=m)
+        ax.set_xlabel("collision ratio threshold k (%)")
+        ax.set_ylabel("recall")
+        ax.set_title(f"Recall at k% collision ratio ({title})", fontsize=9)
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / name)
+        plt.close(fig)
+
+
+def plot_trajectories(out: pathlib.Path, rows: list[dict], scenes: dict, methods, max_scenes=3):
+    """Top-down plots of a few episodes (like the paper's Fig. 6)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.patches as mpatches
+    import matplotlib.pyplot as plt
+
+    ids = sorted({r["scene"] for r in rows})[:max_scenes]
+    if not ids:
+        return
+    fig, axes = plt.subplots(len(ids), len(methods), figsize=(2.6 * len(methods), 2.4 * len(ids)),
+                             dpi=90, squeeze=False)
+    by = {(r["scene"], r["method"]): r for r in rows}
+    for i, sid in enumerate(ids):
+        scene = scenes[sid]
+        for j, m in enumerate(methods):
+            ax = axes[i][j]
+            r = by.get((sid, m))
+            for k, oi in enumerate(scene.compiled_order()):
+                o = scene.objects[oi]
+                fp = o.footprint
+                colour = "tab:red" if k == 0 else "0.5"
+                poses = [(o.x, o.y, o.yaw, "none", colour)]
+                if r is not None:
+                    x, y, yaw = r["objects_final"][k]
+                    poses.append((x, y, yaw, colour, colour))
+                for x, y, yaw, face, edge in poses:
+                    if fp.kind == "disc":
+                        patch = mpatches.Circle((x, y), fp.half[0], fc=face, ec=edge, alpha=0.6)
+                    else:
+                        hx, hy = fp.half
+                        c, s = math.cos(yaw), math.sin(yaw)
+                        corner = (x - c * hx + s * hy, y - s * hx - c * hy)
+                        patch = mpatches.Rectangle(corner, 2 * hx, 2 * hy, angle=math.degrees(yaw),
+                                                   fc=face, ec=edge, alpha=0.6)
+                    ax.add_patch(patch)
+            g = scene.goal
+            ax.add_patch(mpatches.Circle((g.x, g.y), g.tolerance, fc="none", ec="tab:green", lw=1.5))
+            if r is not None:
+                rp, tp = np.array(r["robot_path"]), np.array(r["target_path"])
+                ax.plot(rp[:, 0], rp[:, 1], "b-", lw=1)
+                ax.plot(tp[:, 0], tp[:, 1], "r-", lw=1)
+                ax.set_title(f"{m} s{sid}: {'ok' if r['success'] else 'fail'}, "
+                             f"coll {r['collision_ratio']:.2f}", fontsize=7)
+            ws = scene.workspace
+            ax.set_xlim(*ws.x)
+            ax.set_ylim(*ws.y)
+            ax.set_aspect("equal")
+            ax.tick_params(labelsize=5)
+    fig.tight_layout()
+    fig.savefig(out / "trajectories.png")
+    plt.close(fig)
+
+
+# ----------------------------------------------------------------------------- run
+
+
+def planner_config(method: str, args) -> dict:
+    """Per-method settings from the command line."""
+    if method in ("rmpc", "mpc"):
+        return {"samples": args.samples, "horizon": args.horizon}
+    if method == "open_loop":
+        return {"samples": args.samples, "steps": args.steps}
+    return {}
+
+
+def run(args) -> dict:
+    """Evaluate, writing results as they come; returns the summary."""
+    import jax
+    from tqdm import tqdm
+
+    from rmpc_jax.episode import episode_fn, run_host_episode, stack_params
+    from rmpc_jax.planners import make_planner, scene_params
+    from rmpc_jax.scene import compile_scene
+    from rmpc_jax.worlds import PerturbedWorld
+
+    out = args.resume or args.out or pathlib.Path("results") / datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    out.mkdir(parents=True, exist_ok=True)
+    items = load_scenes(args)
+    scenes = {it["scene"]: it["obj"] for it in items}
+    (out / "scenes.json").write_text(json.dumps([it["obj"].to_dict() for it in items]))
+    (out / "config.json").write_text(json.dumps(
+        {k: (str(v) if isinstance(v, pathlib.Path) else v) for k, v in vars(args).items()}, indent=2))
+    episodes = out / "episodes.jsonl"
+    rows, done = read_done(episodes)
+    groups: dict = {}
+    for it in items:
+        groups.setdefault(it["obj"].template_key(), []).append(it)
+    total = len(items) * len(args.methods)
+    note = " (quick default: first held-out scenes of one template; --scenes 500 for the study)" if args.quick else ""
+    print(f"sim_eval: {len(items)} scenes in {len(groups)} template(s) x {len(args.methods)} methods, "
+          f"world={args.world}, K={args.samples}, H={args.horizon}, T={args.steps}{note}", file=sys.stderr)
+    print(f"sim_eval: writing to {out}", file=sys.stderr)
+    bar = tqdm(total=total, initial=len(done & {(it["scene"], m) for it in items for m in args.methods}),
+               desc="episodes", unit="ep")
+    compiled_cache: dict = {}
+
+    def compiled_of(it):
+        if it["scene"] not in compiled_cache:
+            compiled_cache[it["scene"]] = compile_scene(it["obj"])
+        return compiled_cache[it["scene"]]
+
+    for mi, method in enumerate(args.methods):
+        for tkey, group in groups.items():
+            todo = [it for it in group if (it["scene"], method) not in done]
+            if not todo:
+                continue
+            first = compiled_of(todo[0])
+            planner = make_planner(first, method, **planner_config(method, args))
+            bar.set_postfix_str(f"{method} / {len(tkey[1])} objects: compiling")
+            if args.world == "ideal":
+                ep = jax.jit(jax.vmap(episode_fn(planner, args.steps)))
+                for b in range(0, len(todo), args.batch):
+                    chunk = todo[b : b + args.batch]
+                    # Pad the last chunk to the batch size so that it reuses the compiled call.
+                    padded = chunk + [chunk[-1]] * (args.batch - len(chunk))
+                    comp = [compiled_of(it) for it in padded]
+                    keys = [jax.random.fold_in(jax.random.PRNGKey(args.seed), 1000 * it["scene"] + mi)
+                            for it in padded]
+                    t0 = time.time()
+                    logs = ep(stack_params([scene_params(c) for c in comp]), jax.numpy.stack(keys))
+                    jax.block_until_ready(logs.success)
+                    wall = (time.time() - t0) / len(chunk)
+                    for k, (it, c) in enumerate(zip(chunk, comp[: len(chunk)])):
+                        row = episode_row(it, method, args.world, logs, k, c, wall)
+                        append_row(episodes, row)
+                        rows.append(row)
+                        bar.update(1)
+                    bar.set_postfix_str(f"{method}")
+            else:
+                step = jax.jit(planner.step)
+                hook = None
+                if args.perception:
+                    from rmpc_jax.perception import perception_hook
+
+                    hook = perception_hook
+                for it in todo:
+                    c = compiled_of(it)
+                    rng = np.random.default_rng([args.seed, it["scene"]])
+                    world = PerturbedWorld(c, rng, planner.spec.substeps)
+                    key = jax.random.fold_in(jax.random.PRNGKey(args.seed), 1000 * it["scene"] + mi)
+                    on_step = hook(c, rng) if hook else None
+                    t0 = time.time()
+                    log = run_host_episode(planner, world, args.steps, key, scene_params(c),
+                                           step_fn=step, on_step=on_step)
+                    row = episode_row(it, method, args.world, log, None, c, time.time() - t0)
+                    row["tipped"] = int(world.tipped().sum())
+                    append_row(episodes, row)
+                    rows.append(row)
+                    bar.update(1)
+                    bar.set_postfix_str(f"{method}")
+    bar.close()
+    rows = [r for r in rows if r["scene"] in scenes and r["method"] in args.methods]
+    summary = write_summary(out, rows, args.methods)
+    plot_recall(out, rows, args.methods)
+    plot_trajectories(out, rows, scenes, args.methods)
+    print(format_table(summary))
+    return summary
+
+
+def main(argv=None) -> None:
+    """Entry point."""
+    args = parse_args(argv)
+    t0 = time.time()
+    run(args)
+    print(f"sim_eval: done in {time.time() - t0:.0f} s", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()

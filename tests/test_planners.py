@@ -1,0 +1,188 @@
+"""Planners and closed-loop episodes: contract, behaviour and no-recompile checks."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rmpc_jax import rollout
+from rmpc_jax.episode import (
+    MjxWorld,
+    episode_fn,
+    run_episode,
+    run_episodes,
+    run_host_episode,
+    summarize,
+)
+from rmpc_jax.planners import METHODS, Observation, make_planner, observe, scene_params
+from rmpc_jax.scene import Scene, compile_scene
+
+# Small but real settings: the behaviour tests need the look-ahead to see a push through.
+CONFIG = {
+    "rmpc": dict(samples=16, horizon=12),
+    "rmp": {},
+    "mpc": dict(samples=16, horizon=12),
+    "open_loop": dict(samples=16, steps=20, rounds=1),
+    "direct": {},
+}
+T = 60
+
+
+def line_scene(goal_y=0.0, robot=(-0.3, 0.25), obstacle=None) -> Scene:
+    objects = [{"category": "sugar_box", "x": 0.0, "y": 0.0, "yaw": 0.0}]
+    if obstacle is not None:
+        objects.append({"category": "tomato_soup_can", "x": obstacle[0], "y": obstacle[1]})
+    return Scene.from_dict(
+        {
+            "version": 1,
+            "workspace": {"x": [-0.6, 0.9], "y": [-0.6, 0.6]},
+            "robot": {"kind": "pusher", "x": robot[0], "y": robot[1], "yaw": 0.0},
+            "objects": objects,
+            "target": 0,
+            "goal": {"x": 0.5, "y": goal_y, "tolerance": 0.05},
+        }
+    )
+
+
+@pytest.fixture(scope="module")
+def simple():
+    return compile_scene(line_scene())
+
+
+@pytest.fixture(scope="module")
+def jitted_steps(simple):
+    """One jitted ``step`` per method with a trace counter, shared by the tests."""
+    out = {}
+    for m in METHODS:
+        planner = make_planner(simple, m, **CONFIG[m])
+        traces = []
+
+        def step(state, obs, _p=planner, _t=traces):
+            _t.append(1)
+            return _p.step(state, obs)
+
+        out[m] = (planner, jax.jit(step), traces)
+    return out
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_contract(method, simple, jitted_steps):
+    planner, step, traces = jitted_steps[method]
+    state = planner.init(jax.random.PRNGKey(0))
+    obs = observe(simple)
+    p = simple.robot_params
+    for _ in range(2):
+        u, state = step(state, obs)
+        u = np.asarray(u)
+        assert u.shape == (4,)
+        assert np.all(np.isfinite(u))
+        assert np.linalg.norm(u[:2]) <= p.max_speed * (1 + 1e-5)
+        assert np.linalg.norm(u[2:]) <= p.max_accel * (1 + 1e-5)
+        obs = Observation(obs.qpos + 1e-3, obs.qvel)
+    assert len(traces) == 1, "the second step recompiled"
+
+
+def test_unknown_method_and_config(simple):
+    with pytest.raises(ValueError, match="method: unknown 'rmpcc'"):
+        make_planner(simple, "rmpcc")
+    with pytest.raises(ValueError, match="samples: must be a positive integer"):
+        make_planner(simple, "rmpc", samples=0)
+    with pytest.raises(ValueError, match="config: .*bogus"):
+        make_planner(simple, "rmp", bogus=1)
+
+
+@pytest.fixture(scope="module")
+def simple_logs(simple, jitted_steps):
+    """Closed-loop episodes in the MJX world, reusing the contract tests' compiled steps."""
+    params = scene_params(simple)
+    world = MjxWorld(params, jitted_steps["rmp"][0].spec.substeps)
+    logs = {}
+    for m in METHODS:
+        planner, step, _ = jitted_steps[m]
+        logs[m] = run_host_episode(planner, world, T, jax.random.PRNGKey(0), params, step_fn=step)
+    return logs
+
+
+@pytest.mark.parametrize("method", [m for m in METHODS if m != "open_loop"])
+def test_closed_loop_methods_reach_the_goal(method, simple_logs):
+    log = simple_logs[method]
+    assert bool(log.success), f"{method}: final distance {float(log.final_distance):.3f} m"
+    assert float(log.final_distance) <= 0.05
+    assert int(log.nan_count) == 0
+
+
+def test_open_loop_runs_and_makes_progress(simple_logs, simple):
+    log = simple_logs["open_loop"]
+    d0 = float(np.linalg.norm(simple.qpos0()[simple.object_qpos[0, :2]] - np.array([0.5, 0.0])))
+    assert np.all(np.isfinite(np.asarray(log.qpos)))
+    assert float(log.final_distance) < d0 + 0.05  # it may fail, but it must not blow up
+
+
+@pytest.fixture(scope="module")
+def blocked():
+    """An obstacle (a soup can) on the straight line from the target to the goal."""
+    return compile_scene(line_scene(robot=(-0.3, 0.0), obstacle=(0.25, 0.0)))
+
+
+def test_rmpc_goes_round_an_obstacle_direct_does_not(blocked):
+    direct = run_episode(blocked, make_planner(blocked, "direct"), T=80)
+    assert int(direct.collision_events) > 0
+    rmpc = run_episode(blocked, make_planner(blocked, "rmpc", samples=32, horizon=15), T=80)
+    assert bool(rmpc.success), f"final distance {float(rmpc.final_distance):.3f}"
+    assert int(rmpc.collision_events) == 0
+
+
+def test_embedding_in_user_jit_compiles_once(simple):
+    """User code jits its own function that scans the planner's step."""
+    planner = make_planner(simple, "rmp")
+    traces = []
+
+    @jax.jit
+    def user_rollout(params, key):
+        traces.append(1)
+        state = planner.init(key, params)
+
+        def body(carry, _):
+            d, state = carry
+            u, state = planner.step(state, Observation(d.qpos, d.qvel))
+            ctrl = planner.spec.robot.action_to_ctrl(planner.spec.robot_params, u)
+            d = rollout.physics_step(params.model, d, ctrl, planner.spec.substeps)
+            return (d, state), d.qpos[planner.spec.oq()[0, :2]]
+
+        return jax.lax.scan(body, (params.data, state), None, length=10)[1]
+
+    other = compile_scene(line_scene(goal_y=0.2, robot=(-0.3, -0.2)))
+    a = user_rollout(scene_params(simple), jax.random.PRNGKey(0))
+    b = user_rollout(scene_params(other), jax.random.PRNGKey(1))
+    assert a.shape == b.shape == (10, 2)
+    assert len(traces) == 1
+
+
+def test_batched_episodes_match_single(simple):
+    other = compile_scene(line_scene(goal_y=0.15, robot=(-0.3, -0.25)))
+    planner = make_planner(simple, "direct")
+    batch = run_episodes([simple, other], planner, T=20)
+    assert batch.qpos.shape[0] == 2
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    single = jax.jit(episode_fn(planner, 20))(scene_params(other), keys[1])
+    np.testing.assert_allclose(np.asarray(batch.qpos[1]), np.asarray(single.qpos), atol=1e-5)
+
+
+def test_batched_episodes_reject_mixed_templates(simple, blocked):
+    with pytest.raises(ValueError, match="templates"):
+        run_episodes([simple, blocked], make_planner(simple, "rmp"), T=2)
+
+
+def test_summary_statistics_by_hand():
+    # N = 2 objects, target first; qpos = (robot x, y, target x, y, yaw, obstacle x, y, yaw).
+    q = np.zeros((5, 8), np.float32)
+    q[:, 2] = [0.0, 0.1, 0.2, 0.3, 0.3]  # target moves toward the goal at x = 0.3
+    q[:, 5] = [1.0, 1.0, 1.003, 1.003, 1.003]  # obstacle pushed 3 mm in step 2
+    q[:, 7] = [0.0, 0.05, 0.05, 0.05, 0.05]  # and turned ~2.9 degrees in step 1
+    oq = np.array([[2, 3, 4], [5, 6, 7]])
+    log = summarize(jnp.asarray(q), jnp.zeros((4, 4)), jnp.array([0.3, 0.0]), 0.01, oq, 0)
+    assert bool(log.success)
+    assert int(log.steps) == 3
+    assert int(log.collision_events) == 2
+    assert float(log.collision_ratio) == pytest.approx(2 / 3)
+    assert float(log.final_distance) == pytest.approx(0.0, abs=1e-6)

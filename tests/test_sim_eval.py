@@ -1,0 +1,88 @@
+"""The evaluation command: output schema, resume without loss or duplicates, recall."""
+
+import json
+
+import numpy as np
+import pytest
+
+from experiments import sim_eval
+from rmpc_jax.metrics import recall_at, summarize_method
+
+ROW_KEYS = {
+    "scene", "seed", "method", "world", "template", "num_objects", "success", "steps",
+    "collision_events", "collision_ratio", "final_distance", "nan_count", "wall_s",
+    "robot_path", "target_path", "objects_final", "order",
+}
+ARGS = ["--scenes", "2", "--num-objects", "2", "--steps", "6", "--methods", "rmp,direct"]
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("eval")
+    sim_eval.main(ARGS + ["--out", str(out)])
+    return out
+
+
+def test_outputs_and_schema(tiny_run):
+    lines = (tiny_run / "episodes.jsonl").read_text().splitlines()
+    rows = [json.loads(x) for x in lines]
+    assert len(rows) == 4
+    assert {(r["scene"], r["method"]) for r in rows} == {(s, m) for s in (0, 1) for m in ("rmp", "direct")}
+    for r in rows:
+        assert ROW_KEYS <= set(r)
+        assert 1 <= r["steps"] <= 6
+        assert r["collision_ratio"] == pytest.approx(r["collision_events"] / r["steps"])
+        assert len(r["robot_path"]) == r["steps"] + 1
+    summary = json.loads((tiny_run / "summary.json").read_text())
+    assert set(summary) == {"rmp", "direct"}
+    for s in summary.values():
+        assert s["trials"] == 2
+        for k in (0, 5, 10, 20, 30, 50):
+            assert 0.0 <= s[f"success_recall@{k}"] <= s[f"all_recall@{k}"] <= 1.0
+    assert (tiny_run / "summary.csv").read_text().startswith("method,trials,success_rate")
+    for png in ("recall_collision.png", "recall_collision_success.png", "trajectories.png"):
+        assert (tiny_run / png).stat().st_size > 1000
+    scenes = json.loads((tiny_run / "scenes.json").read_text())
+    assert len(scenes) == 2 and scenes[0]["version"] == 1
+
+
+def test_resume_after_interruption_loses_and_duplicates_nothing(tiny_run, tmp_path):
+    full = (tiny_run / "episodes.jsonl").read_text().splitlines()
+    # An interrupted run: the first three episodes finished, the fourth was cut mid-write.
+    for name in ("scenes.json", "config.json"):
+        (tmp_path / name).write_text((tiny_run / name).read_text())
+    (tmp_path / "episodes.jsonl").write_text("\n".join(full[:3]) + "\n" + full[3][:25])
+    sim_eval.main(ARGS + ["--resume", str(tmp_path)])
+    rows = [json.loads(x) for x in (tmp_path / "episodes.jsonl").read_text().splitlines()]
+    keys = [(r["scene"], r["method"]) for r in rows]
+    assert len(keys) == len(set(keys)) == 4
+    assert (tmp_path / "episodes.jsonl").read_text().splitlines()[:3] == full[:3]
+    # Resuming a finished run adds nothing.
+    sim_eval.main(ARGS + ["--resume", str(tmp_path)])
+    assert len((tmp_path / "episodes.jsonl").read_text().splitlines()) == 4
+
+
+def test_recall_by_hand():
+    # Five trials: collision ratios and successes.
+    ratios = [0.0, 0.04, 0.05, 0.25, 0.6]
+    success = [True, False, True, True, False]
+    r = recall_at(ratios, (0, 5, 10, 20, 30, 50))
+    assert r == {"recall@0": 0.2, "recall@5": 0.6, "recall@10": 0.6, "recall@20": 0.6,
+                 "recall@30": 0.8, "recall@50": 0.8}
+    s = recall_at(ratios, (0, 5, 30, 50), success)
+    assert s == {"recall@0": 0.2, "recall@5": 0.4, "recall@30": 0.6, "recall@50": 0.6}
+    rows = [{"collision_ratio": c, "success": ok, "final_distance": 0.1, "nan_count": 0}
+            for c, ok in zip(ratios, success)]
+    summ = summarize_method(rows)
+    assert summ["success_rate"] == pytest.approx(0.6)
+    assert summ["collision_ratio_median"] == pytest.approx(0.05)
+    assert summ["collision_ratio_mean"] == pytest.approx(np.mean(ratios))
+
+
+def test_bad_arguments():
+    with pytest.raises(SystemExit):
+        sim_eval.parse_args(["--methods", "rmpc,teleport"])
+    with pytest.raises(SystemExit):
+        sim_eval.parse_args(["--samples", "0"])
+    with pytest.raises(SystemExit):
+        sim_eval.parse_args(["--perception"])
