@@ -782,6 +782,14 @@ def compile_scene(scene: Scene, visual: bool = False) -> CompiledScene:
         mjx_model = mjx.put_model(mj_model)
     except NotImplementedError as e:  # unsupported features fail here, never in a trace
         raise ValueError(f"scene: MJX cannot compile this scene: {e}") from None
+    if mj_model.nhfield == 0:
+        # MJX keeps geom bounding radii as static metadata for height-field collision
+        # grids only. With no height field they are unused, but they differ between object
+        # categories and would make every scene of a template recompile: neutralise them.
+        impl = dataclasses.replace(
+            mjx_model._impl, geom_rbound_hfield=np.zeros_like(mjx_model._impl.geom_rbound_hfield)
+        )
+        mjx_model = dataclasses.replace(mjx_model, _impl=impl)
     qpos_init = initial_qpos(scene, "planar")
     mj_data = mujoco.MjData(mj_model)
     mj_data.qpos[:] = qpos_init

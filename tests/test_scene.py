@@ -272,6 +272,25 @@ def test_low_solver_iterations_match_converged_solve():
     assert np.abs((low - high) * w).max() < 1e-3
 
 
+def test_no_recompile_across_random_scenes_of_one_template(mjx_step_n):
+    roll, traces = mjx_step_n
+    first, seed, scenes = None, HELDOUT_SEED_START, []
+    while len(scenes) < 3:  # different categories, poses and goals, same template
+        s = random_scene(seed, num_objects=3)
+        seed += 1
+        first = first or s.template_key()
+        if s.template_key() == first:
+            scenes.append(s)
+    assert len({tuple(o.category for o in s.objects) for s in scenes}) > 1
+    ctrl = jnp.array([0.2, 0.0], jnp.float32)
+    compiled = [compile_scene(s) for s in scenes]
+    roll(compiled[0].mjx_model, compiled[0].mjx_data, ctrl)
+    n = len(traces)
+    for c in compiled[1:]:
+        roll(c.mjx_model, c.mjx_data, ctrl)
+    assert len(traces) == n
+
+
 def test_no_recompile_across_scenes_of_one_template(mjx_step_n):
     roll, traces = mjx_step_n
     base = push_scene(obstacle=True)

@@ -101,16 +101,21 @@ class Camera:
         return cls(pos, np.stack([right, down, fwd], axis=1), f, f, width / 2, height / 2,
                    width, height)
 
+    def pixel_rays(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Unit world-frame directions (K, 3) through pixel coordinates ``u``, ``v`` (K,).
+
+        Pixel ``(i, j)`` spans ``[i, i + 1) x [j, j + 1)``; coordinates outside the image
+        are allowed (rays just beyond its border).
+        """
+        d = np.stack([(u - self.cx) / self.fx, (v - self.cy) / self.fy, np.ones_like(u)], axis=1)
+        d /= np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
+        return _rotate(d, self.rotation)
+
     @functools.cached_property
     def rays(self) -> np.ndarray:
         """Unit ray directions (H * W, 3) in the world frame, row-major over pixels (cached)."""
-        d = np.empty((self.height, self.width, 3))
-        d[..., 0] = ((np.arange(self.width) + 0.5 - self.cx) / self.fx)[None, :]
-        d[..., 1] = ((np.arange(self.height) + 0.5 - self.cy) / self.fy)[:, None]
-        d[..., 2] = 1.0
-        d = d.reshape(-1, 3)
-        d /= np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
-        out = _rotate(d, self.rotation)
+        v, u = np.divmod(np.arange(self.height * self.width), self.width)
+        out = self.pixel_rays(u + 0.5, v + 0.5)
         out.flags.writeable = False
         return out
 
@@ -187,15 +192,42 @@ class DepthImage:
     cos_incidence: np.ndarray
 
 
+def cast_rays(
+    mj_model: mujoco.MjModel,
+    mj_data: mujoco.MjData,
+    origin: np.ndarray,
+    dirs: np.ndarray,
+    geomgroup=None,
+    exclude_body: int = -1,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cast rays (K, 3) from one point with ``mj_multiRay``.
+
+    Returns:
+      distance (K,) (``-1``: no hit), geom id (K,) (``-1``: no hit) and the unit surface
+      normal (K, 3) at each hit.
+    """
+    k = len(dirs)
+    gid = np.full(k, -1, np.int32)
+    dist = np.full(k, -1.0)
+    normal = np.zeros(3 * k)
+    group = None if geomgroup is None else np.asarray(geomgroup, np.uint8)
+    if k:
+        mujoco.mj_multiRay(
+            mj_model, mj_data, np.asarray(origin, np.float64),
+            np.ascontiguousarray(dirs, np.float64).ravel(), group, 1, int(exclude_body), gid,
+            dist, normal, k, MAX_RANGE,
+        )
+    return dist, gid, normal.reshape(k, 3)
+
+
 def cast_depth(
     mj_model: mujoco.MjModel,
     mj_data: mujoco.MjData,
     camera: Camera,
     geomgroup=None,
     exclude_body: int = -1,
-    pixels: np.ndarray | None = None,
 ) -> DepthImage:
-    """Cast one ray per pixel against the current geom poses (``mj_data`` after forward).
+    """Cast one ray per pixel against the current geom poses.
 
     Args:
       mj_model: a C MuJoCo model.
@@ -203,36 +235,18 @@ def cast_depth(
       camera: the camera.
       geomgroup: (6,) flags of the geom groups that return light, or ``None`` for all.
       exclude_body: a body id whose geoms are invisible (the robot), or -1.
-      pixels: optional flat pixel indices to cast (others get no hit).
 
     Returns:
       The ideal :class:`DepthImage`.
     """
-    n = camera.width * camera.height
-    sel = np.arange(n) if pixels is None else np.asarray(pixels, np.int64)
-    dirs = camera.rays if pixels is None else camera.rays[sel]
-    vec = np.ascontiguousarray(dirs).ravel()
-    k = len(sel)
-    gid = np.full(k, -1, np.int32)
-    dist = np.full(k, -1.0)
-    normal = np.zeros(3 * k)
-    group = None if geomgroup is None else np.asarray(geomgroup, np.uint8)
-    if k:
-        mujoco.mj_multiRay(
-            mj_model, mj_data, camera.position, vec, group, 1, int(exclude_body), gid, dist,
-            normal, k, MAX_RANGE,
-        )
+    dist, gid, normal = cast_rays(mj_model, mj_data, camera.position, camera.rays, geomgroup,
+                                  exclude_body)
     hit = (gid >= 0) & (dist >= 0)
-    depth = np.full(n, np.inf)
-    geom = np.full(n, -1, np.int32)
-    cos = np.zeros(n)
-    zdir = camera.ray_depth[sel]
-    depth[sel[hit]] = dist[hit] * zdir[hit]
-    geom[sel[hit]] = gid[hit]
-    nrm = normal.reshape(-1, 3)
-    cos[sel[hit]] = np.abs(np.einsum("ij,ij->i", nrm[hit], dirs[hit]))
+    depth = np.where(hit, dist * camera.ray_depth, np.inf)
+    cos = np.where(hit, np.abs(np.einsum("ij,ij->i", normal, camera.rays)), 0.0)
     shape = (camera.height, camera.width)
-    return DepthImage(depth.reshape(shape), geom.reshape(shape), cos.reshape(shape))
+    return DepthImage(depth.reshape(shape), np.where(hit, gid, -1).reshape(shape),
+                      cos.reshape(shape))
 
 
 def corrupt_depth(

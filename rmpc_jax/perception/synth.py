@@ -367,8 +367,9 @@ def visibility(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Visible fraction and visible pixel count of every object in an ideal render.
 
-    The unoccluded pixel count of object ``k`` comes from re-casting the rays inside its
-    projected bounding box with every other geom made invisible (alpha 0).
+    The unoccluded, untruncated pixel count of object ``k`` comes from re-casting the rays
+    of its projected bounding box, beyond the image border too, with every other geom
+    made invisible (alpha 0): objects cut by the image border count as partly hidden.
 
     Returns:
       visibility (N,) in [0, 1], pixels (N,) visible pixel counts.
@@ -382,23 +383,18 @@ def visibility(
     try:
         for k in range(n):
             gid = m.geom(f"obj{k}_geom").id
-            corners = _geom_corners(m, d, gid)
-            pc = camera.world_to_camera(corners)
-            if np.all(pc[:, 2] <= 1e-3):
-                continue
-            pc = pc[pc[:, 2] > 1e-3]
+            pc = camera.world_to_camera(_geom_corners(m, d, gid))
+            if np.any(pc[:, 2] <= 1e-3):
+                continue  # reaches behind the camera: not a meaningful projection
             u = camera.fx * pc[:, 0] / pc[:, 2] + camera.cx
             v = camera.fy * pc[:, 1] / pc[:, 2] + camera.cy
-            u0, u1 = np.clip([np.floor(u.min()), np.ceil(u.max())], 0, camera.width).astype(int)
-            v0, v1 = np.clip([np.floor(v.min()), np.ceil(v.max())], 0, camera.height).astype(int)
-            if u1 <= u0 or v1 <= v0:
-                continue
-            uu, vv = np.meshgrid(np.arange(u0, u1), np.arange(v0, v1))
-            pix = (vv * camera.width + uu).ravel()
+            uu, vv = np.meshgrid(np.arange(np.floor(u.min()), np.ceil(u.max())) + 0.5,
+                                 np.arange(np.floor(v.min()), np.ceil(v.max())) + 0.5)
             m.geom_rgba[:, 3] = 0.0
             m.geom_rgba[gid, 3] = 1.0
-            alone = sensor.cast_depth(m, d, camera, pixels=pix)
-            full = int(np.sum(alone.geomid == gid))
+            _, hit, _ = sensor.cast_rays(m, d, camera.position,
+                                         camera.pixel_rays(uu.ravel(), vv.ravel()))
+            full = int(np.sum(hit == gid))
             vis[k] = seen[k] / full if full else 0.0
     finally:
         m.geom_rgba[:, 3] = alpha
