@@ -44,6 +44,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of " + ",".join(METHODS))
     p.add_argument("--seed", type=int, default=0, help="planner PRNG seed")
     p.add_argument("--num-objects", type=int, default=3, help="objects per random scene, target included")
+    p.add_argument("--robot", default="pusher", help="robot kind of random scenes (rmpc_jax.robots.ROBOTS)")
     p.add_argument("--samples", type=int, default=32, help="K, samples per planning step (rmpc, mpc)")
     p.add_argument("--horizon", type=int, default=15, help="H, look-ahead control steps (rmpc, mpc)")
     p.add_argument("--steps", type=int, default=80, help="T, control steps per episode (0.1 s each)")
@@ -67,6 +68,10 @@ def parse_args(argv=None) -> argparse.Namespace:
             p.error(f"--{name.replace('_', '-')}: must be >= 1")
     if args.scenes is not None and args.scenes < 1:
         p.error("--scenes: must be >= 1")
+    from rmpc_jax.robots import ROBOTS
+
+    if args.robot not in ROBOTS:
+        p.error(f"--robot: unknown {args.robot!r}; known: {', '.join(ROBOTS)}")
     if args.perception and args.world != "perturbed":
         p.error("--perception needs --world perturbed")
     quick = args.scenes is None and args.scenes_file is None
@@ -103,7 +108,7 @@ def load_scenes(args) -> list[dict]:
     while len(items) < n:
         if seed >= HELDOUT_SEEDS.stop and not args.single_template:
             raise SystemExit(f"--scenes: at most {len(HELDOUT_SEEDS)} held-out scenes")
-        s = random_scene(seed, num_objects=args.num_objects)
+        s = random_scene(seed, num_objects=args.num_objects, robot=args.robot)
         key = s.template_key()
         first_template = first_template or key
         if not args.single_template or key == first_template:
