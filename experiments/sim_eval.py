@@ -52,6 +52,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--perception", action="store_true",
                    help="perturbed world: rebuild the planner's scene from rendered point clouds")
     p.add_argument("--batch", type=int, default=1, help="scenes per batched episode call (ideal world)")
+    p.add_argument("--devices", type=int, default=None,
+                   help="shard each batch of scenes over this many local devices (default 1; "
+                        "0 = all); the batch is rounded up to a multiple of it")
     p.add_argument("--single-template", action=argparse.BooleanOptionalAction, default=None,
                    help="keep only held-out scenes of the first scene's template "
                         "(default: on for the quick run, off with --scenes/--scenes-file)")
@@ -74,6 +77,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         p.error(f"--robot: unknown {args.robot!r}; known: {', '.join(ROBOTS)}")
     if args.perception and args.world != "perturbed":
         p.error("--perception needs --world perturbed")
+    if args.devices is not None and args.devices < 0:
+        p.error("--devices: must be >= 0")
     quick = args.scenes is None and args.scenes_file is None
     if args.single_template is None:
         args.single_template = quick
@@ -317,11 +322,20 @@ def run(args) -> dict:
     import jax
     from tqdm import tqdm
 
-    from rmpc_jax.episode import episode_fn, run_host_episode, stack_params
+    from rmpc_jax.episode import episode_fn, run_host_episode, shard_scenes, stack_params
     from rmpc_jax.planners import make_planner, scene_params
     from rmpc_jax.scene import compile_scene
     from rmpc_jax.worlds import PerturbedWorld
 
+    devices = jax.local_devices()
+    if args.devices:
+        if args.devices > len(devices):
+            raise SystemExit(f"--devices: {args.devices} requested, {len(devices)} available")
+        devices = devices[: args.devices]
+    elif args.devices is None:
+        devices = devices[:1]
+    # Every batch is a multiple of the device count so that it splits evenly.
+    args.batch = -(-args.batch // len(devices)) * len(devices)
     out = args.resume or args.out or pathlib.Path("results") / datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     out.mkdir(parents=True, exist_ok=True)
     items = load_scenes(args)
@@ -338,7 +352,8 @@ def run(args) -> dict:
     note = " (quick default: first held-out scenes of one template; --scenes 500 for the study)" if args.quick else ""
     print(f"sim_eval: {len(items)} scenes in {len(groups)} template(s) x {len(args.methods)} methods, "
           f"world={args.world}, K={args.samples}, H={args.horizon}, T={args.steps}{note}", file=sys.stderr)
-    print(f"sim_eval: writing to {out}", file=sys.stderr)
+    print(f"sim_eval: writing to {out}; devices: {len(devices)} x {devices[0].device_kind}",
+          file=sys.stderr)
     bar = tqdm(total=total, initial=len(done & {(it["scene"], m) for it in items for m in args.methods}),
                desc="episodes", unit="ep")
     compiled_cache: dict = {}
@@ -366,7 +381,10 @@ def run(args) -> dict:
                     keys = [jax.random.fold_in(jax.random.PRNGKey(args.seed), 1000 * it["scene"] + mi)
                             for it in padded]
                     t0 = time.time()
-                    logs = ep(stack_params([scene_params(c) for c in comp]), jax.numpy.stack(keys))
+                    batch_in = (stack_params([scene_params(c) for c in comp]), jax.numpy.stack(keys))
+                    if len(devices) > 1:
+                        batch_in = shard_scenes(batch_in, devices)
+                    logs = ep(*batch_in)
                     jax.block_until_ready(logs.success)
                     wall = (time.time() - t0) / len(chunk)
                     for k, (it, c) in enumerate(zip(chunk, comp[: len(chunk)])):

@@ -5,15 +5,25 @@ A robot kind is one entry in :data:`ROBOTS`. Each kind knows
 * its parameters (a frozen, hashable dataclass, so it can be a static jit argument),
 * its MJCF body and actuators (host side, used by :mod:`rmpc_jax.scene`),
 * how to read its control point ``(pos (2,), vel (2,))`` out of its joint state,
-* how to turn a planar acceleration of that point into the paper's action
-  ``u = (vx, vy, ax, ay)`` and the action into actuator controls (pure JAX).
+* how to turn a planar acceleration of that point into an action ``u`` (4,) and the action
+  into actuator controls (pure JAX), and how to check the action's limits.
 
-Adding a kind (the RC car, say) means adding one class and one registry entry.
+Kinds: ``"pusher"`` (holonomic; ``u = (vx, vy, ax, ay)``, the paper's action) and
+``"rccar"`` (the paper's 1/10-scale RC car; ``u = (v, delta, a, omega)``, see
+:class:`RcCar`). Adding a kind means adding one class and one registry entry.
+
+Every kind has the same static methods: ``half_extents``, ``radius``, ``mjcf_body``,
+``collision_geoms``, ``mjcf_actuators``, ``control_point(qpos_r, qvel_r, p=None)``,
+``accel_to_action(p, qvel_r, accel, dt, qpos_r=None)``, ``command_to_action``,
+``command_scale``, ``clip_command``, ``clip_action``, ``within_limits`` and
+``action_to_ctrl(p, u)``. The trailing ``p``/``qpos_r`` arguments are optional for the
+pusher (which needs neither) and required for the car. An all-zero action stops every kind.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import ClassVar
 
 import jax.numpy as jnp
@@ -111,13 +121,24 @@ class Pusher:
         )
 
     @staticmethod
-    def control_point(qpos_r: jnp.ndarray, qvel_r: jnp.ndarray):
-        """The RMP control point: ``(pos (2,), vel (2,))`` from joint state ``(2,), (2,)``."""
+    def control_point(qpos_r: jnp.ndarray, qvel_r: jnp.ndarray, p: PusherParams | None = None):
+        """The RMP control point: ``(pos (2,), vel (2,))`` from joint state ``(2,), (2,)``.
+
+        ``p`` is accepted for a uniform interface (the car needs it) and unused.
+        """
         return qpos_r[:2], qvel_r[:2]
 
     @staticmethod
-    def accel_to_action(p: PusherParams, qvel_r, accel, dt: float) -> jnp.ndarray:
-        """Clip an acceleration (2,) to the limits and integrate it: ``u = (vx, vy, ax, ay)``."""
+    def heading(qpos_r: jnp.ndarray, scene_yaw: jnp.ndarray) -> jnp.ndarray:
+        """Current yaw of the footprint (): fixed at the scene's yaw for the pusher."""
+        return scene_yaw
+
+    @staticmethod
+    def accel_to_action(p: PusherParams, qvel_r, accel, dt: float, qpos_r=None) -> jnp.ndarray:
+        """Clip an acceleration (2,) to the limits and integrate it: ``u = (vx, vy, ax, ay)``.
+
+        ``qpos_r`` is accepted for a uniform interface (the car needs it) and unused.
+        """
         a = _clip_norm(accel, p.max_accel)
         v = _clip_norm(qvel_r[:2] + a * dt, p.max_speed)
         return jnp.concatenate([v, a])
@@ -145,12 +166,316 @@ class Pusher:
         return jnp.concatenate([_clip_norm(u[:2], p.max_speed), _clip_norm(u[2:], p.max_accel)])
 
     @staticmethod
+    def within_limits(p: PusherParams, u, rtol: float = 1e-5) -> jnp.ndarray:
+        """Whether an action (4,) respects the speed and acceleration limits (bool ())."""
+        u = jnp.asarray(u)
+        return (jnp.linalg.norm(u[:2]) <= p.max_speed * (1 + rtol)) & (
+            jnp.linalg.norm(u[2:]) <= p.max_accel * (1 + rtol)
+        )
+
+    @staticmethod
     def action_to_ctrl(p: PusherParams, u: jnp.ndarray) -> jnp.ndarray:
         """Actuator controls (2,): the commanded velocity."""
         return u[:2]
 
 
-ROBOTS: dict[str, type] = {"pusher": Pusher}
+@dataclasses.dataclass(frozen=True)
+class RcCarParams:
+    """The paper's 1/10-scale RC car: a kinematic bicycle with a flat front bumper.
+
+    Body frame: origin at the centre of the footprint box (``length`` x ``width``), x forward.
+    The rear axle sits ``rear_overhang`` ahead of the rear end, the front axle ``wheelbase``
+    ahead of it; the bumper is the front ``bumper_depth`` of the footprint.
+
+    Attributes:
+      wheelbase: rear-to-front axle distance L (m).
+      length: overall length, bumper included (m).
+      width: chassis width (m).
+      rear_overhang: rear end to rear axle (m).
+      bumper_depth: bumper size along x (m); the bumper is the pushing surface.
+      bumper_width: bumper size along y (m).
+      max_steer: steering-angle limit |delta| (rad); 0.5 rad gives a 0.48 m turning radius.
+      max_speed: longitudinal speed limit |v| (m/s), forward and reverse.
+      max_accel: longitudinal acceleration limit |a| (m/s^2); also bounds the norm of the
+        control-point acceleration taken from RMPflow.
+      reverse_angle: the car reverses only when the desired control-point velocity points
+        more than this angle (rad, in (pi/2, pi]) away from the heading; pi: never.
+      mass: moving mass (kg).
+      kv: longitudinal velocity-actuator gain at the rear axle (N s/m); 0.02 s with ``mass``.
+      kv_lateral: lateral damping of the rear axle (N s/m), the tyres' no-slip constraint.
+      kv_yaw: yaw-rate actuator gain (N m s/rad); ~0.01 s with the default inertia.
+      max_force: force limit of the longitudinal and lateral actuators (N).
+      max_torque: torque limit of the yaw-rate actuator (N m).
+      friction: bumper/chassis-object sliding friction.
+    """
+
+    wheelbase: float = 0.26
+    length: float = 0.30
+    width: float = 0.19
+    rear_overhang: float = 0.02
+    bumper_depth: float = 0.02
+    bumper_width: float = 0.19
+    max_steer: float = 0.5
+    max_speed: float = 0.3
+    max_accel: float = 2.0
+    reverse_angle: float = 2.6
+    mass: float = 1.5
+    kv: float = 75.0
+    kv_lateral: float = 150.0
+    kv_yaw: float = 5.0
+    max_force: float = 30.0
+    max_torque: float = 5.0
+    friction: float = 0.5
+
+    def __post_init__(self):
+        if self.rear_overhang + self.wheelbase > self.length + 1e-9:
+            raise ValueError(
+                "scene.robot: rear_overhang + wheelbase must fit within the length "
+                f"({self.rear_overhang} + {self.wheelbase} > {self.length})"
+            )
+        if self.bumper_depth >= self.length:
+            raise ValueError(
+                f"scene.robot.bumper_depth: must be below the length, got {self.bumper_depth}"
+            )
+        if not self.max_steer < math.pi / 2:
+            raise ValueError(f"scene.robot.max_steer: must be below pi/2, got {self.max_steer}")
+        if not math.pi / 2 < self.reverse_angle <= math.pi:
+            raise ValueError(
+                f"scene.robot.reverse_angle: must lie in (pi/2, pi], got {self.reverse_angle}"
+            )
+
+    @property
+    def rear_axle(self) -> float:
+        """Body-frame x of the rear axle (m, negative)."""
+        return -self.length / 2 + self.rear_overhang
+
+    @property
+    def bumper_x(self) -> float:
+        """Body-frame x of the bumper centre, the control point (m)."""
+        return self.length / 2 - self.bumper_depth / 2
+
+    @property
+    def reach(self) -> float:
+        """Distance d from the rear axle to the control point (m)."""
+        return self.bumper_x - self.rear_axle
+
+    @property
+    def max_yaw_rate(self) -> float:
+        """Largest yaw rate, at full speed and full lock (rad/s)."""
+        return self.max_speed * math.tan(self.max_steer) / self.wheelbase
+
+
+class RcCar:
+    """The ``"rccar"`` kind: a car-like robot driven by (velocity, steering) commands.
+
+    **Model.** A planar base (slide x, slide y, hinge yaw) with ``qpos = (x, y, yaw)``, the
+    world pose of the footprint centre. The body frame has the identity orientation at
+    ``qpos = 0`` and the yaw lives only in ``qpos`` (the scene's yaw goes into the initial
+    qpos), so every scene of one template has the same MJX sparsity. Three velocity
+    actuators realise the kinematic bicycle (rear axle without side slip)::
+
+        ctrl = (v, 0, v tan(delta) / L)
+
+    ``v`` on a site transmission along the body x axis at the rear axle, ``0`` along its
+    body y axis (a stiff lateral damper: the tyres' no-slip constraint) and the yaw rate on
+    the hinge. Site transmissions follow the body frame, so ``action_to_ctrl(p, u)`` needs no
+    state and the nonholonomic constraint holds in every physics substep, not only at each
+    control step (world-frame slide targets ``v (cos yaw, sin yaw)`` would go stale as the
+    car turns within a control step). Collision geoms: the chassis and the bumper, boxes in
+    the shared contact slab.
+
+    **Action** ``u = (v, delta, a, omega)``: rear-axle speed (m/s, signed; negative is
+    reverse), steering angle (rad), the longitudinal acceleration that led to ``v``
+    (m/s^2) and the resulting yaw rate ``omega = v tan(delta) / L`` (rad/s). The zero action
+    stops the car. ``action_to_ctrl`` uses ``(v, delta)`` only, so the physics always obeys
+    the bicycle.
+
+    **Control point** The bumper centre, at distance ``d`` (:attr:`RcCarParams.reach`)
+    ahead of the rear axle. A point ahead of the axle of a unicycle is feedback
+    linearisable (the "point-offset" linearisation: Siciliano et al., *Robotics: Modelling,
+    Planning and Control*, 2009, Sec. 11.6.2; De Luca, Oriolo & Samson, *Feedback control of
+    a nonholonomic car-like robot*, 1998): its velocity in the heading frame is
+    ``(v, d omega)``, so ``v = w . h`` and ``omega = (w . n) / d`` realise any desired point
+    velocity ``w``. The car adds the steering limit ``|omega| <= |v| tan(delta_max) / L``:
+    the reachable point velocities form a double cone of half-angle
+    ``beta = atan(d tan(delta_max) / L)`` around the heading. :meth:`accel_to_action` takes
+    ``w = pdot + a dt`` from RMPflow's acceleration ``a`` of the point and projects it onto
+    that cone (minimum-norm, forward unless ``w`` points more than ``reverse_angle`` behind),
+    with the projection's speed floored at its value for a sideways ``w`` so that the car
+    keeps turning toward a ``w`` behind it instead of stopping; then
+    ``delta = atan(omega L / v)`` and ``v`` is limited by the acceleration and speed limits.
+    """
+
+    name: ClassVar[str] = "rccar"
+    Params: ClassVar[type] = RcCarParams
+    nq: ClassVar[int] = 3
+    nu: ClassVar[int] = 3
+
+    @staticmethod
+    def half_extents(p: RcCarParams) -> tuple[float, float]:
+        """Footprint half extents in the robot frame (the box around chassis and bumper)."""
+        return (p.length / 2, max(p.width, p.bumper_width) / 2)
+
+    @staticmethod
+    def radius(p: RcCarParams) -> float:
+        """Bounding radius of the bumper around the control point (as for the pusher).
+
+        RMPflow and MPC keep a disc of this radius around the control point clear of
+        obstacles; the chassis behind it is checked only by the look-ahead's physics.
+        """
+        return float(np.hypot(p.bumper_depth / 2, p.bumper_width / 2))
+
+    @staticmethod
+    def mjcf_body(p: RcCarParams, x: float, y: float, yaw: float) -> str:
+        """MJCF for the car. Joints use ``ref`` so that qpos is the world pose.
+
+        The body is never rotated: ``yaw`` is a joint, set through qpos (the keyframe and
+        :func:`rmpc_jax.scene.initial_qpos`), so the template and posed models agree and
+        scenes of one template share their MJX sparsity. ``yaw`` is accepted for the
+        interface and unused.
+        """
+        del yaw
+        lc = p.length - p.bumper_depth  # chassis length
+        i_xx = p.mass * (p.width**2 + 0.04**2) / 12
+        i_yy = p.mass * (p.length**2 + 0.04**2) / 12
+        i_zz = p.mass * (p.length**2 + p.width**2) / 12
+        hz = CONTACT_HALF_HEIGHT
+        return (
+            f'<body name="robot" pos="{x:.9g} {y:.9g} {CONTACT_Z}">\n'
+            f'  <joint name="robot_x" type="slide" axis="1 0 0" ref="{x:.9g}"/>\n'
+            f'  <joint name="robot_y" type="slide" axis="0 1 0" ref="{y:.9g}"/>\n'
+            '  <joint name="robot_yaw" type="hinge" axis="0 0 1"/>\n'
+            f'  <inertial pos="0 0 0" mass="{p.mass}" diaginertia="{i_xx:.6g} {i_yy:.6g} {i_zz:.6g}"/>\n'
+            f'  <geom name="robot_chassis" type="box" size="{lc / 2:.9g} {p.width / 2:.9g} {hz}" '
+            f'pos="{-p.bumper_depth / 2:.9g} 0 0" contype="0" conaffinity="0" rgba="0.2 0.3 0.9 1"/>\n'
+            f'  <geom name="robot_bumper" type="box" size="{p.bumper_depth / 2:.9g} '
+            f'{p.bumper_width / 2:.9g} {hz}" pos="{p.bumper_x:.9g} 0 0" contype="0" '
+            'conaffinity="0" rgba="0.1 0.1 0.1 1"/>\n'
+            f'  <site name="robot_rear_axle" pos="{p.rear_axle:.9g} 0 0"/>\n'
+            "</body>\n"
+        )
+
+    @staticmethod
+    def collision_geoms() -> tuple[str, ...]:
+        """Names of the robot geoms that get a contact pair with every object."""
+        return ("robot_bumper", "robot_chassis")
+
+    @staticmethod
+    def mjcf_actuators(p: RcCarParams) -> str:
+        """Rear-axle longitudinal and lateral velocity actuators, and the yaw-rate actuator."""
+        f = f'forcerange="{-p.max_force} {p.max_force}"'
+        w = p.max_yaw_rate
+        return (
+            f'<velocity name="robot_v" site="robot_rear_axle" gear="1 0 0 0 0 0" kv="{p.kv}" '
+            f'ctrlrange="{-p.max_speed} {p.max_speed}" {f}/>\n'
+            f'<velocity name="robot_lateral" site="robot_rear_axle" gear="0 1 0 0 0 0" '
+            f'kv="{p.kv_lateral}" {f}/>\n'
+            f'<velocity name="robot_yaw_rate" joint="robot_yaw" kv="{p.kv_yaw}" '
+            f'ctrlrange="{-w:.9g} {w:.9g}" forcerange="{-p.max_torque} {p.max_torque}"/>\n'
+        )
+
+    @staticmethod
+    def _need(p, what: str):
+        if p is None:
+            raise ValueError(f"RcCar.{what}: the car needs its params and joint positions")
+        return p
+
+    @staticmethod
+    def control_point(qpos_r: jnp.ndarray, qvel_r: jnp.ndarray, p: RcCarParams | None = None):
+        """The bumper centre ``(pos (2,), vel (2,))`` from joint state ``(3,), (3,)``."""
+        p = RcCar._need(p, "control_point")
+        h = jnp.stack([jnp.cos(qpos_r[2]), jnp.sin(qpos_r[2])])
+        n = jnp.stack([-h[1], h[0]])
+        return qpos_r[:2] + p.bumper_x * h, qvel_r[:2] + p.bumper_x * qvel_r[2] * n
+
+    @staticmethod
+    def point_to_command(p: RcCarParams, yaw, w) -> tuple[jnp.ndarray, jnp.ndarray]:
+        """Command ``(v, delta)`` whose control-point velocity is closest to ``w`` (2,).
+
+        See the class docstring: the projection of ``w`` onto the cone of reachable point
+        velocities. The speed ``v`` is not yet limited.
+        """
+        h = jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
+        x = jnp.dot(w, h)  # along the heading
+        y = w[1] * h[0] - w[0] * h[1]  # to the left
+        speed = jnp.sqrt(x * x + y * y + 1e-12)
+        s = jnp.where(jnp.abs(jnp.arctan2(y, x)) > p.reverse_angle, -1.0, 1.0)
+        xs = s * x  # along the driving direction
+        tan_max = math.tan(p.max_steer)
+        beta = math.atan(p.reach * tan_max / p.wheelbase)
+        inside = jnp.abs(y) * p.wheelbase <= xs * p.reach * tan_max
+        ell = jnp.maximum(xs * math.cos(beta) + jnp.abs(y) * math.sin(beta), speed * math.sin(beta))
+        v_s = jnp.where(inside, xs, ell * math.cos(beta))
+        safe_xs = jnp.where(inside, xs, 1.0)
+        d_in = jnp.arctan2(y * p.wheelbase, safe_xs * p.reach)
+        d_s = jnp.clip(
+            jnp.where(inside, d_in, jnp.sign(y) * p.max_steer), -p.max_steer, p.max_steer
+        )
+        return s * v_s, s * d_s
+
+    @staticmethod
+    def _action(p: RcCarParams, qpos_r, qvel_r, v_target, delta, dt: float) -> jnp.ndarray:
+        """``(v, delta, a, omega)`` that moves toward ``v_target`` within the limits."""
+        h = jnp.stack([jnp.cos(qpos_r[2]), jnp.sin(qpos_r[2])])
+        v_now = jnp.dot(qvel_r[:2], h)
+        a = jnp.clip((v_target - v_now) / dt, -p.max_accel, p.max_accel)
+        v = jnp.clip(v_now + a * dt, -p.max_speed, p.max_speed)
+        delta = jnp.clip(delta, -p.max_steer, p.max_steer)
+        return jnp.stack([v, delta, a, v * jnp.tan(delta) / p.wheelbase])
+
+    @staticmethod
+    def accel_to_action(p: RcCarParams, qvel_r, accel, dt: float, qpos_r=None) -> jnp.ndarray:
+        """Map an acceleration (2,) of the control point to ``u = (v, delta, a, omega)``."""
+        RcCar._need(qpos_r, "accel_to_action")
+        _, pdot = RcCar.control_point(qpos_r, qvel_r, p)
+        w = pdot + _clip_norm(accel, p.max_accel) * dt
+        v, delta = RcCar.point_to_command(p, qpos_r[2], w)
+        return RcCar._action(p, qpos_r, qvel_r, v, delta, dt)
+
+    @staticmethod
+    def command_to_action(p: RcCarParams, qpos_r, qvel_r, cmd, dt: float) -> jnp.ndarray:
+        """Track a native command ``(v, delta)`` (2,) within the limits."""
+        return RcCar._action(p, qpos_r, qvel_r, cmd[0], cmd[1], dt)
+
+    @staticmethod
+    def command_scale(p: RcCarParams) -> jnp.ndarray:
+        """Typical magnitude of each native command component ``(v, delta)`` (2,)."""
+        return jnp.array([p.max_speed, p.max_steer])
+
+    @staticmethod
+    def clip_command(p: RcCarParams, cmd: jnp.ndarray) -> jnp.ndarray:
+        """Project native commands (..., 2) ``(v, delta)`` onto the limits."""
+        lim = jnp.array([p.max_speed, p.max_steer], cmd.dtype)
+        return jnp.clip(cmd, -lim, lim)
+
+    @staticmethod
+    def clip_action(p: RcCarParams, u: jnp.ndarray) -> jnp.ndarray:
+        """Project an action (4,) onto the limits; ``omega`` follows from ``(v, delta)``."""
+        v = jnp.clip(u[0], -p.max_speed, p.max_speed)
+        delta = jnp.clip(u[1], -p.max_steer, p.max_steer)
+        a = jnp.clip(u[2], -p.max_accel, p.max_accel)
+        return jnp.stack([v, delta, a, v * jnp.tan(delta) / p.wheelbase])
+
+    @staticmethod
+    def within_limits(p: RcCarParams, u, rtol: float = 1e-5) -> jnp.ndarray:
+        """Whether an action (4,) respects the limits and the bicycle relation (bool ())."""
+        u = jnp.asarray(u)
+        r = 1 + rtol
+        omega = u[0] * jnp.tan(u[1]) / p.wheelbase
+        return (
+            (jnp.abs(u[0]) <= p.max_speed * r)
+            & (jnp.abs(u[1]) <= p.max_steer * r)
+            & (jnp.abs(u[2]) <= p.max_accel * r)
+            & (jnp.abs(u[3] - omega) <= 1e-4 + rtol * jnp.abs(omega))
+        )
+
+    @staticmethod
+    def action_to_ctrl(p: RcCarParams, u: jnp.ndarray) -> jnp.ndarray:
+        """Actuator controls (3,): ``(v, 0, v tan(delta) / L)`` from the action's ``(v, delta)``."""
+        return jnp.stack([u[0], jnp.zeros_like(u[0]), u[0] * jnp.tan(u[1]) / p.wheelbase])
+
+
+ROBOTS: dict[str, type] = {"pusher": Pusher, "rccar": RcCar}
 
 
 def get_robot(kind: str):

@@ -693,6 +693,8 @@ class SceneArrays:
       shapes: (N, 3) footprint ``(hx, hy, r)`` of each object, compiled order (target first).
       radii: (N,) bounding radius of each footprint.
       robot_radius: () bounding radius of the robot footprint.
+      robot_half: (2,) half extents of the robot footprint in the robot's frame.
+      robot_yaw: () the robot's yaw in the scene (fixed for the pusher).
     """
 
     goal: jax.Array
@@ -700,6 +702,8 @@ class SceneArrays:
     shapes: jax.Array
     radii: jax.Array
     robot_radius: jax.Array
+    robot_half: jax.Array
+    robot_yaw: jax.Array
 
 
 @dataclasses.dataclass(frozen=True)
@@ -766,6 +770,8 @@ def scene_arrays(scene: Scene) -> SceneArrays:
         shapes=jnp.array([fp.rmp_shape for fp in fps], jnp.float32),
         radii=jnp.array([fp.radius for fp in fps], jnp.float32),
         robot_radius=jnp.float32(rk.radius(scene.robot.resolved_params())),
+        robot_half=jnp.array(rk.half_extents(scene.robot.resolved_params()), jnp.float32),
+        robot_yaw=jnp.float32(scene.robot.yaw),
     )
 
 

@@ -52,6 +52,7 @@ class Detection:
       score: classifier probability of ``category``.
       fit_rms: RMS distance of the segment's points to the fitted model (m).
       num_points: points in the segment.
+      segment: index of the segment in its :class:`~rmpc_jax.perception.segment.Segments`.
     """
 
     category: str
@@ -62,6 +63,7 @@ class Detection:
     score: float
     fit_rms: float
     num_points: int
+    segment: int = -1
 
     def to_object(self) -> Object:
         """The detection as a scene :class:`~rmpc_jax.scene.Object`."""
@@ -102,11 +104,15 @@ def load_detector(path: str | pathlib.Path = DEFAULT_WEIGHTS) -> Detector:
 
 
 @jax.jit
-def _infer(params, table: fit.ShapeTable, canonical, feats, points, centre, yaw):
-    """Classify and fit S segments (all arrays have a leading S axis)."""
+def _infer(params, table: fit.ShapeTable, canonical, feats, points, centre, yaw, force):
+    """Classify and fit S segments (all arrays have a leading S axis).
+
+    ``force`` (S, 2) holds a (category, rest) index pair to fit instead of the predicted
+    one, or -1 to keep the prediction.
+    """
     cat_logits, rest_logits = model.apply_batch(params, canonical[:, : model.NET_POINTS], feats)
-    cat = jnp.argmax(cat_logits, axis=1)
-    rest = jnp.argmax(rest_logits, axis=1)
+    cat = jnp.where(force[:, 0] >= 0, force[:, 0], jnp.argmax(cat_logits, axis=1))
+    rest = jnp.where(force[:, 1] >= 0, force[:, 1], jnp.argmax(rest_logits, axis=1))
     planes = table.planes[cat, rest]  # (S, F, 4)
     height = table.centre_height[cat, rest]  # (S,)
     points = points[:, : fit.FIT_POINTS]
@@ -122,13 +128,26 @@ def _pad(x: np.ndarray, n: int) -> np.ndarray:
     return np.concatenate([x, np.zeros((n - len(x), *x.shape[1:]), x.dtype)]) if n > len(x) else x
 
 
-def detect_segments(segs: segment.Segments, detector: Detector) -> list[Detection]:
-    """Classify and fit already-cut segments (no clean-up)."""
+def detect_segments(
+    segs: segment.Segments, detector: Detector, force: np.ndarray | None = None
+) -> list[Detection]:
+    """Classify and fit already-cut segments (no clean-up).
+
+    Args:
+      segs: the segments of one cloud (S of them).
+      detector: the detector.
+      force: optional (S, 2) int (category, rest) indices to fit instead of the
+        network's prediction (-1: keep the prediction).
+
+    Returns:
+      One detection per segment, in segment order.
+    """
     s = len(segs)
     if s == 0:
         return []
     n = max(MIN_BATCH, 1 << (s - 1).bit_length())
     feats = model.features(segs.extent, segs.count)
+    force = np.full((s, 2), -1, np.int32) if force is None else np.asarray(force, np.int32)
     out = _infer(
         detector.params,
         fit.shape_table(),
@@ -137,11 +156,12 @@ def detect_segments(segs: segment.Segments, detector: Detector) -> list[Detectio
         _pad(segs.points, n),
         _pad(segs.centre.astype(np.float32), n),
         _pad(segs.yaw.astype(np.float32), n),
+        _pad(force, n),
     )
     cat, rest, score, pose, rms = (np.asarray(a)[:s] for a in out)
     return [
         Detection(synth.CATEGORIES[cat[i]], RESTS[rest[i]], float(pose[i, 0]), float(pose[i, 1]),
-                  float(pose[i, 2]), float(score[i]), float(rms[i]), int(segs.count[i]))
+                  float(pose[i, 2]), float(score[i]), float(rms[i]), int(segs.count[i]), i)
         for i in range(s)
     ]
 
@@ -402,6 +422,38 @@ def recompose(
 # --------------------------------------------------------------------------- closed loop
 
 
+def _assign(template: Scene, detections: list[Detection], max_distance: float) -> list[tuple[int, int]]:
+    """Hungarian pairs (template object, detection) within ``max_distance``.
+
+    A detection of another category costs an extra ``max_distance``.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    if not detections:
+        return []
+    txy = np.array([[o.x, o.y] for o in template.objects])
+    dxy = np.array([[d.x, d.y] for d in detections])
+    dist = np.linalg.norm(txy[:, None, :] - dxy[None, :, :], axis=-1)
+    other = np.array([[o.category != d.category for d in detections] for o in template.objects])
+    feasible = dist <= max_distance
+    rows, cols = linear_sum_assignment(np.where(feasible, dist + max_distance * other, 1e6))
+    return [(int(i), int(j)) for i, j in zip(rows, cols) if feasible[i, j]]
+
+
+def _apply(
+    template: Scene, detections: list[Detection], pairs: list[tuple[int, int]]
+) -> tuple[Scene, np.ndarray]:
+    objs = list(template.objects)
+    matched = np.zeros(len(objs), bool)
+    for i, j in pairs:
+        o, d = objs[i], detections[j]
+        period = yaw_period(o.category, o.rest) if o.category in library.LIBRARY else math.pi
+        yaw = o.yaw if period == 0 else d.yaw + period * round((o.yaw - d.yaw) / period)
+        objs[i] = dataclasses.replace(o, x=d.x, y=d.y, yaw=float(yaw))
+        matched[i] = True
+    return dataclasses.replace(template, objects=tuple(objs)), matched
+
+
 def match_template(
     template: Scene, detections: list[Detection], max_distance: float = 0.1
 ) -> tuple[Scene, np.ndarray]:
@@ -418,28 +470,7 @@ def match_template(
       The updated scene (not re-validated: sensor noise may leave footprints touching or
       interpenetrating by millimetres) and the (N,) bool mask of matched objects.
     """
-    from scipy.optimize import linear_sum_assignment
-
-    objs = list(template.objects)
-    matched = np.zeros(len(objs), bool)
-    if not detections:
-        return template, matched
-    txy = np.array([[o.x, o.y] for o in objs])
-    dxy = np.array([[d.x, d.y] for d in detections])
-    dist = np.linalg.norm(txy[:, None, :] - dxy[None, :, :], axis=-1)
-    other = np.array([[o.category != d.category for d in detections] for o in objs])
-    cost = dist + max_distance * other
-    feasible = dist <= max_distance
-    rows, cols = linear_sum_assignment(np.where(feasible, cost, 1e6))
-    for i, j in zip(rows, cols):
-        if not feasible[i, j]:
-            continue
-        o, d = objs[i], detections[j]
-        period = yaw_period(o.category, o.rest) if o.category in library.LIBRARY else math.pi
-        yaw = o.yaw if period == 0 else d.yaw + period * round((o.yaw - d.yaw) / period)
-        objs[i] = dataclasses.replace(o, x=d.x, y=d.y, yaw=float(yaw))
-        matched[i] = True
-    return dataclasses.replace(template, objects=tuple(objs)), matched
+    return _apply(template, detections, _assign(template, detections, max_distance))
 
 
 def perceive_scene(
@@ -456,6 +487,10 @@ def perceive_scene(
     max_distance: float = 0.1,
 ) -> Scene:
     """One perception step of a closed loop: render, detect, update the template.
+
+    Detections are matched to the template's objects (:func:`match_template`); a matched
+    segment that the network classified differently from its template object is fitted
+    again with the template's model, since the template's categories are known.
 
     Args:
       mj_model: the world (``Scene.to_mjcf("free")``, or a planar model built with
@@ -474,19 +509,32 @@ def perceive_scene(
         position for them to match (m).
 
     Returns:
-      ``template`` with the poses of the detected objects updated (see
-      :func:`match_template`); when the cloud cannot be used (no table, nothing seen)
-      the template is returned unchanged with a warning.
+      ``template`` with the poses of the detected objects updated; when the cloud cannot
+      be used (empty, no table, nothing on it) the template is returned unchanged with a
+      warning.
     """
+    detector = load_detector() if detector is None else detector
     if exclude_body is None:
         exclude_body = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, "robot")
     points = sensor.render_point_cloud(mj_model, mj_data, camera, rng, noise, geomgroup,
                                        exclude_body)
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # an empty view is reported once, below
-            dets = recompose_objects(points, None, detector)
+        segs = segment.segment_cloud(points, detector.segment_config)
     except ValueError as e:
         warnings.warn(f"perceive_scene: keeping the previous poses: {e}", stacklevel=2)
         return template
-    return match_template(template, dets, max_distance)[0]
+    if len(segs) == 0:
+        warnings.warn("perceive_scene: keeping the previous poses: nothing on the table",
+                      stacklevel=2)
+        return template
+    dets = clean_detections(detect_segments(segs, detector), detector)
+    pairs = _assign(template, dets, max_distance)
+    force = np.full((len(segs), 2), -1, np.int32)
+    for i, j in pairs:
+        o, d = template.objects[i], dets[j]
+        if o.category in library.LIBRARY and (o.category, o.rest) != (d.category, d.rest):
+            force[d.segment] = (synth.CATEGORIES.index(o.category), RESTS.index(o.rest))
+    if np.any(force >= 0):
+        refit = detect_segments(segs, detector, force)
+        dets = [refit[d.segment] if force[d.segment, 0] >= 0 else d for d in dets]
+    return _apply(template, dets, pairs)[0]

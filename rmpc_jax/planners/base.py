@@ -6,7 +6,8 @@ A planner is an ``(init, step)`` pair of pure functions, as in optax::
     state = planner.init(key)                       # or init(key, scene_params(other))
     action, state = planner.step(state, observation)
 
-``action`` is the paper's ``u = (vx, vy, ax, ay)``. Everything that changes from scene to
+``action`` is the robot kind's ``u`` (4,): the paper's ``(vx, vy, ax, ay)`` for the pusher,
+``(v, delta, a, omega)`` for the RC car (:mod:`rmpc_jax.robots`). Everything that changes from scene to
 scene of one template (the MJX model's values, the goal, footprints, the initial state)
 lives in :class:`SceneParams` inside the state, so jitted planners never recompile between
 scenes of a template. Everything Python branches on (robot kind, K, H, N, substeps) is in
@@ -129,7 +130,7 @@ def observe(compiled_or_data: Any) -> Observation:
 def rmp_inputs(spec: Spec, arrays: SceneArrays, qpos: jax.Array, qvel: jax.Array):
     """RMPflow's view of a joint state: ``(RobotState, SceneState)``."""
     rq = spec.rq()
-    pos, vel = spec.robot.control_point(qpos[rq], qvel[rq])
+    pos, vel = spec.robot.control_point(qpos[rq], qvel[rq], p=spec.robot_params)
     objs = qpos[spec.oq()]  # (N, 3)
     robot = rmp.RobotState(pos, vel, arrays.robot_radius)
     scene = rmp.SceneState(
@@ -148,7 +149,10 @@ def rmp_policy(spec: Spec, arrays: SceneArrays):
     def policy(qpos, qvel, t, weights):
         robot, scene = rmp_inputs(spec, arrays, qpos, qvel)
         accel = rmp.rmp_accel(robot, scene, weights)
-        return spec.robot.accel_to_action(spec.robot_params, qvel[spec.rq()], accel, spec.dt)
+        rq = spec.rq()
+        return spec.robot.accel_to_action(
+            spec.robot_params, qvel[rq], accel, spec.dt, qpos_r=qpos[rq]
+        )
 
     return policy
 

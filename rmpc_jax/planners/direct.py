@@ -3,6 +3,12 @@
 Recomputed each step: go straight to the pre-push point behind the target on the line
 from the goal through the target; once there (within ``align`` of the line and behind the
 target), drive along the line toward the goal, correcting the lateral offset.
+
+The plan is a desired velocity of the robot's control point. It reaches the robot through
+``accel_to_action`` as the acceleration that attains it in one control step (a P-gain of
+``1 / dt`` on the point velocity), so every robot kind applies its own limits and
+constraints: the holonomic pusher tracks it exactly (as its velocity command), the RC car
+projects it onto the point velocities it can reach (:class:`rmpc_jax.robots.RcCar`).
 """
 
 from __future__ import annotations
@@ -24,17 +30,25 @@ class DirectState:
     params: SceneParams
 
 
+def _clip_norm(v: jax.Array, max_norm) -> jax.Array:
+    """Scale ``v`` (2,) down to norm ``max_norm`` at most; NaN-safe at zero."""
+    n = jnp.sqrt(jnp.sum(v * v) + 1e-12)
+    return v * jnp.minimum(1.0, max_norm / n)
+
+
 def make(spec: Spec, params0: SceneParams, align: float = 0.02, gain: float = 3.0) -> Planner:
-    """Build the direct planner."""
+    """Build the direct planner (``gain``: 1/s on the lateral offset while pushing)."""
     rq = spec.rq()
     oq = spec.oq()
+    rp = spec.robot_params
 
     def init(key, params: SceneParams | None = None) -> DirectState:
         return DirectState(key, params0 if params is None else params)
 
     def step(state: DirectState, obs):
         a = state.params.arrays
-        pos, vel = spec.robot.control_point(obs.qpos[rq], obs.qvel[rq])
+        qr, vr = obs.qpos[rq], obs.qvel[rq]
+        pos, vel = spec.robot.control_point(qr, vr, p=rp)
         target = obs.qpos[oq[0, :2]]
         to_goal = a.goal - target
         dist = jnp.linalg.norm(to_goal)
@@ -45,12 +59,13 @@ def make(spec: Spec, params0: SceneParams, align: float = 0.02, gain: float = 3.
         rel = pos - target
         lateral = jnp.dot(rel, n)
         behind = (jnp.dot(rel, u) < 0.0) & (jnp.abs(lateral) < align + 0.5 * a.radii[0])
-        vmax = spec.robot.command_scale(spec.robot_params)[0]
+        vmax = rp.max_speed
         go = pre - pos
         v_go = vmax * go / jnp.maximum(jnp.linalg.norm(go), 0.05)
         v_push = vmax * jnp.minimum(1.0, dist / 0.1) * u - gain * lateral * n
-        cmd = spec.robot.clip_command(spec.robot_params, jnp.where(behind, v_push, v_go))
-        action = spec.robot.command_to_action(spec.robot_params, obs.qpos[rq], obs.qvel[rq], cmd, spec.dt)
+        v_des = _clip_norm(jnp.where(behind, v_push, v_go), vmax)
+        accel = (v_des - vel) / spec.dt
+        action = spec.robot.accel_to_action(rp, vr, accel, spec.dt, qpos_r=qr)
         return action, state
 
     return Planner(init, step, spec)

@@ -1,0 +1,274 @@
+"""Throughput of the RMPC look-ahead and planner against C MuJoCo and a sequential reference.
+
+``python -m experiments.bench [--out FILE] [--samples K ...] [--horizon H ...]
+[--num-objects N] [--substeps S] [--levers]``
+
+For each configuration (K, H), pairing ``--samples`` and ``--horizon`` element-wise, on one
+random development scene, it prints one JSON object and writes the list to ``--out``:
+
+* ``lookahead_steps_per_s``: physics steps per second inside one jitted RMPC look-ahead
+  (RMPflow field and reward included), ``K * H * S`` over the median call time;
+* ``plan_hz``: jitted ``make_planner(c, "rmpc", samples=K, horizon=H).step`` calls per second;
+* ``c_rollout_steps_per_s``: ``mujoco.rollout.rollout`` of open-loop controls of the same
+  shape (K rollouts of ``H * S`` steps) on ``compiled.mj_model``, one thread per core;
+* ``reference_steps_per_s``: :mod:`experiments.reference_rmpc` (NumPy RMPflow + ``mj_step`` in
+  Python loops), run on ``--reference-samples`` samples and extrapolated per step;
+* ``physics_only_steps_per_s``: the same batched MJX steps with a constant control and no
+  RMPflow or reward, the profile of where the look-ahead's time goes;
+* the ratios of the first to the others, compile seconds and the number of traces.
+
+Every timing is the median of ``--repeats`` calls after a first (compile) call, which is
+dropped. ``--levers`` also times the look-ahead with 4 instead of 6 solver iterations and
+with the obstacle-obstacle contact pairs removed (measurements only: the library's model is
+unchanged).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import pathlib
+import statistics
+import time
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+from mujoco import rollout as mj_rollout
+from tqdm import tqdm
+
+from experiments import reference_rmpc
+from rmpc_jax import rmp
+from rmpc_jax.planners import make_planner, observe
+from rmpc_jax.planners.base import controller, make_spec, rmp_policy, scene_params, start_data
+from rmpc_jax.rollout import DEFAULT_SUBSTEPS, lookahead, physics_step
+from rmpc_jax.scene import CompiledScene, compile_scene, random_scene
+
+DEFAULT_SEED = 0  # development scene (rmpc_jax.scene.DEV_SEEDS)
+
+
+def _timed(fn: Callable[[], Any], repeats: int) -> tuple[float, float]:
+    """``(first_call_s, median_s)`` of ``fn``; the first (compile) call is not in the median."""
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn())
+    first = time.perf_counter() - t0
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        times.append(time.perf_counter() - t0)
+    return first, statistics.median(times)
+
+
+def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: int,
+                 variant: tuple[Any, Any] | None = None):  # fmt: skip
+    """A jitted ``(model, data, weights (K, W)) -> returns (K,)`` RMPC look-ahead and its trace count.
+
+    Args:
+      variant: ``(mjx.Model, mjx.Data)`` to use instead of the compiled scene's (levers).
+
+    Returns:
+      ``(run, traces)``: ``run(weights)`` calls the jitted look-ahead; ``traces()`` is how
+      often it was traced.
+    """
+    spec = make_spec(compiled, substeps)
+    params = scene_params(compiled)
+    if variant is not None:
+        params = dataclasses.replace(params, model=variant[0], data=variant[1])
+    count = [0]
+
+    @jax.jit
+    def f(params, obs, weights):
+        count[0] += 1  # Python side effect: runs once per trace
+        traj = lookahead(
+            params.model, start_data(params, obs), rmp_policy(spec, params.arrays),
+            controller(spec), weights, spec.oq(), spec.rq(), params.arrays.goal,
+            params.arrays.radii, horizon, spec.substeps,
+        )  # fmt: skip
+        return traj.returns
+
+    obs = observe(compiled)
+    return (lambda w: f(params, obs, w)), (lambda: count[0])
+
+
+def physics_only_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: int):
+    """Jitted K x (H * S) batched ``mjx.step`` with a constant control: no RMPflow, no reward."""
+    m, d0 = compiled.mjx_model, compiled.mjx_data
+
+    @jax.jit
+    def f(m, d0, ctrl):  # ctrl (K, nu)
+        def one(c):
+            body = lambda _, d: physics_step(m, d, c, substeps)  # noqa: E731
+            return jax.lax.fori_loop(0, horizon, body, d0).qpos
+
+        return jax.vmap(one)(ctrl)
+
+    ctrl = jnp.full((samples, compiled.mj_model.nu), 0.1, jnp.float32)
+    return lambda: f(m, d0, ctrl)
+
+
+def c_rollout_steps_per_s(compiled: CompiledScene, samples: int, steps: int, repeats: int,
+                          nthread: int, seed: int = 0) -> float:  # fmt: skip
+    """Steps/s of ``mujoco.rollout.rollout``: K open-loop rollouts of ``steps`` steps."""
+    m = compiled.mj_model
+    d = compiled.new_data()
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state0 = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state0, spec)
+    lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
+    ctrl = np.random.default_rng(seed).uniform(lo, hi, (samples, steps, m.nu))
+    datas = [mujoco.MjData(m) for _ in range(max(nthread, 1))]
+    initial = np.tile(state0, (samples, 1))
+    with mj_rollout.Rollout(nthread=nthread if nthread > 1 else 0) as r:
+        run = lambda: r.rollout(m, datas, initial, ctrl)  # noqa: E731
+        _, t = _timed(run, repeats)
+    return samples * steps / t
+
+
+def reference_steps_per_s(compiled: CompiledScene, samples: int, horizon: int, substeps: int,
+                          repeats: int, seed: int = 0) -> float:  # fmt: skip
+    """Steps/s of :func:`experiments.reference_rmpc.lookahead` on ``samples`` samples."""
+    w = np.asarray(rmp.sample_weights(jax.random.PRNGKey(seed), samples, include_default=True))
+    q0, v0 = compiled.qpos0(), np.zeros(compiled.mj_model.nv)
+    run = lambda: reference_rmpc.lookahead(compiled, q0, v0, w, horizon, substeps)  # noqa: E731
+    _, t = _timed(run, repeats)
+    return samples * horizon * substeps / t
+
+
+def variant_model(compiled: CompiledScene, iterations: int | None = None,
+                  prune_obstacle_pairs: bool = False):  # fmt: skip
+    """``(mjx.Model, mjx.Data)`` of the compiled scene with fewer solver iterations or pairs."""
+    if prune_obstacle_pairs:
+        spec = mujoco.MjSpec.from_string(compiled.scene.to_mjcf(visual=False, posed=False))
+        # Slot 0 is the target (obj0); keep robot-object and target-obstacle pairs.
+        for p in list(spec.pairs):
+            if p.geomname1.startswith("obj") and p.geomname1 != "obj0_col":
+                spec.delete(p)
+        m = spec.compile()
+    else:
+        m = mujoco.MjModel.from_xml_string(compiled.scene.to_mjcf(visual=False, posed=False))
+    if iterations is not None:
+        m.opt.iterations = iterations
+    d = mujoco.MjData(m)
+    d.qpos[:] = compiled.qpos0()
+    mujoco.mj_forward(m, d)
+    return mjx.put_model(m), mjx.put_data(m, d)
+
+
+def measure(compiled: CompiledScene, samples: int, horizon: int,
+            substeps: int = DEFAULT_SUBSTEPS, repeats: int = 5, reference_samples: int = 4,
+            levers: bool = False, seed: int = 0) -> dict:  # fmt: skip
+    """All measurements of one configuration (K, H, S) on one compiled scene (a JSON-ready dict)."""
+    K, H, S = samples, horizon, substeps
+    steps = K * H * S
+    weights = rmp.sample_weights(jax.random.PRNGKey(seed), K, include_default=True)
+
+    run, traces = lookahead_fn(compiled, K, H, S)
+    keys = iter(jax.random.split(jax.random.PRNGKey(seed + 1), repeats + 1))
+    # New weights every call: the same compiled function must serve every call.
+    first_la, t_la = _timed(lambda: run(rmp.sample_weights(next(keys), K)), repeats)
+
+    planner = make_planner(compiled, "rmpc", substeps=S, samples=K, horizon=H)
+    plan_traces = [0]
+
+    def counted_step(state, obs):
+        plan_traces[0] += 1
+        return planner.step(state, obs)
+
+    step = jax.jit(counted_step)
+    box = {"state": planner.init(jax.random.PRNGKey(seed)), "obs": observe(compiled)}
+
+    def plan_once():
+        u, box["state"] = step(box["state"], box["obs"])
+        return u
+
+    first_plan, t_plan = _timed(plan_once, repeats)
+
+    _, t_phys = _timed(physics_only_fn(compiled, K, H, S), repeats)
+    nthread = os.cpu_count() or 1
+    c_steps = c_rollout_steps_per_s(compiled, K, H * S, repeats, nthread, seed)
+    c_steps_1 = c_rollout_steps_per_s(compiled, K, H * S, repeats, 1, seed)
+    ref_steps = reference_steps_per_s(compiled, reference_samples, H, S, max(1, repeats // 2), seed)
+    la_steps = steps / t_la
+    dev = jax.devices()[0]
+    out = {
+        "device": dev.device_kind,
+        "platform": dev.platform,
+        "cores": os.cpu_count(),
+        "jax": jax.__version__,
+        "mujoco": mujoco.__version__,
+        "template": [compiled.template[0], list(compiled.template[1])],
+        "K": K,
+        "H": H,
+        "substeps": S,
+        "repeats": repeats,
+        "compile_s": round(first_la - t_la, 2),
+        "compilations": traces(),
+        "plan_compile_s": round(first_plan - t_plan, 2),
+        "plan_compilations": plan_traces[0],
+        "lookahead_s": t_la,
+        "lookahead_steps_per_s": la_steps,
+        "plan_s": t_plan,
+        "plan_hz": 1.0 / t_plan,
+        "physics_only_steps_per_s": steps / t_phys,
+        "rmp_and_reward_fraction": max(0.0, 1.0 - t_phys / t_la),
+        "c_rollout_steps_per_s": c_steps,
+        "c_rollout_nthread": nthread,
+        "c_rollout_1thread_steps_per_s": c_steps_1,
+        "reference_steps_per_s": ref_steps,
+        "reference_samples": reference_samples,
+        "ratio_vs_c_rollout": la_steps / c_steps,
+        "ratio_vs_reference": la_steps / ref_steps,
+    }
+    if levers:
+        for name, kw in {
+            "iterations_4": {"iterations": 4},
+            "no_obstacle_pairs": {"prune_obstacle_pairs": True},
+        }.items():
+            run_v, _ = lookahead_fn(compiled, K, H, S, variant=variant_model(compiled, **kw))
+            _, t_v = _timed(lambda: run_v(weights), repeats)  # noqa: B023
+            _, t_base = _timed(lambda: run(weights), repeats)  # side by side, same load
+            out[f"lever_{name}_speedup"] = t_base / t_v
+            out[f"lever_{name}_steps_per_s"] = steps / t_v
+    return out
+
+
+def main(argv=None) -> None:
+    """Entry point."""
+    p = argparse.ArgumentParser(prog="python -m experiments.bench", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/bench.json"))
+    p.add_argument("--samples", type=int, nargs="+", default=[64, 256], help="K per config")
+    p.add_argument("--horizon", type=int, nargs="+", default=[20, 30], help="H per config")
+    p.add_argument("--num-objects", type=int, default=6, help="N")
+    p.add_argument("--substeps", type=int, default=DEFAULT_SUBSTEPS, help="S")
+    p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="development scene seed")
+    p.add_argument("--repeats", type=int, default=5, help="timed calls after the compile call")
+    p.add_argument("--reference-samples", type=int, default=4)
+    p.add_argument("--levers", action="store_true", help="also time solver/pair levers")
+    args = p.parse_args(argv)
+    if len(args.samples) != len(args.horizon):
+        raise ValueError(
+            f"--samples ({len(args.samples)} values) and --horizon ({len(args.horizon)}) "
+            "pair element-wise: give as many of each"
+        )
+    # No XLA flags are set: the defaults already use every core for XLA:CPU.
+    compiled = compile_scene(random_scene(args.seed, num_objects=args.num_objects))
+    print(json.dumps({"seed": args.seed, "template": compiled.template}))
+    results = []
+    for K, H in tqdm(list(zip(args.samples, args.horizon)), desc="configs", unit="config"):
+        r = measure(compiled, K, H, args.substeps, args.repeats, args.reference_samples,
+                    args.levers, args.seed)  # fmt: skip
+        tqdm.write(json.dumps(r))
+        results.append(r)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=2))
+
+
+if __name__ == "__main__":
+    main()
