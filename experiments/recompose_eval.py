@@ -157,11 +157,16 @@ def per_category(scored: list[dict]) -> list[dict]:
 
 
 def _icp_pose(points: np.ndarray, det: detect.Detection) -> tuple[float, float, float]:
-    """6-DoF trimesh ICP of the library mesh onto a segment, from the segment's principal axes."""
+    """6-DoF trimesh ICP of the library model onto a segment, from the segment's principal axes.
+
+    The model is 3000 points sampled on the mesh surface (trimesh's mesh-query ICP needs
+    ``rtree``, which is not a dependency; it then uses a scipy k-d tree).
+    """
     import trimesh
 
     c = library.LIBRARY[det.category]
     mesh = library.mesh_for(c.shape, c.dims) or trimesh.creation.box(extents=c.dims)
+    surface, _ = trimesh.sample.sample_surface(mesh, 3000, seed=0)
     rest = synth.rest_rotation(det.rest)
     h = det.footprint.height / 2
     init = np.eye(4)
@@ -169,7 +174,8 @@ def _icp_pose(points: np.ndarray, det: detect.Detection) -> tuple[float, float, 
     init[:3, :3] = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]]) @ rest
     init[:3, 3] = [det.x, det.y, h]
     # trimesh aligns a to b: move the mesh's samples onto the points via the inverse.
-    m, _, _ = trimesh.registration.icp(points, mesh, initial=np.linalg.inv(init), max_iterations=10)
+    m, _, _ = trimesh.registration.icp(points, surface, initial=np.linalg.inv(init),
+                                       max_iterations=10)
     pose = np.linalg.inv(m)
     r = pose[:3, :3] @ rest.T
     return float(pose[0, 3]), float(pose[1, 3]), float(math.atan2(r[1, 0], r[0, 0]))

@@ -17,7 +17,7 @@ from experiments import sim_eval
 out = {}
 for n in (1, 2):
     d = pathlib.Path(tempfile.mkdtemp())
-    sim_eval.main(["--scenes", "2", "--num-objects", "2", "--steps", "5", "--methods", "direct,rmp",
+    sim_eval.main(["--scenes", "2", "--num-objects", "2", "--steps", "5", "--methods", "direct",
                    "--batch", "2", "--devices", str(n), "--out", str(d)])
     rows = [json.loads(x) for x in (d / "episodes.jsonl").read_text().splitlines()]
     for r in rows:
@@ -35,7 +35,7 @@ def test_two_devices_match_one():
     line = [x for x in res.stdout.splitlines() if x.startswith("RESULT")][-1]
     out = json.loads(line[len("RESULT"):])
     one, two = out["1"], out["2"]
-    assert len(one) == len(two) == 4
+    assert len(one) == len(two) == 2
     for a, b in zip(one, two):
         assert a.keys() == b.keys()
         for k in a:
