@@ -206,8 +206,17 @@ class MjxWorld:
 
 
 def stack_params(params_list: list[SceneParams]) -> SceneParams:
-    """Stack S scenes' params along a new leading axis (they must share a template)."""
-    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *params_list)
+    """Stack S scenes' params along a new leading axis (they must share a template).
+
+    Leaves are stacked under the first scene's tree structure: MJX keeps NumPy arrays as
+    static metadata, and some JAX versions compare those by identity, not value.
+    """
+    flat = [jax.tree_util.tree_flatten(p) for p in params_list]
+    treedef = flat[0][1]
+    if any(len(leaves) != len(flat[0][0]) for leaves, _ in flat):
+        raise ValueError("params_list: scenes of different templates cannot be stacked")
+    stacked = [jnp.stack(xs) for xs in zip(*(leaves for leaves, _ in flat))]
+    return jax.tree_util.tree_unflatten(treedef, stacked)
 
 
 def shard_scenes(tree, devices=None):
