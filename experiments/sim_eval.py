@@ -111,8 +111,9 @@ def load_scenes(args) -> list[dict]:
     items, seed = [], HELDOUT_SEED_START
     first_template = None
     while len(items) < n:
-        if seed >= HELDOUT_SEEDS.stop and not args.single_template:
-            raise SystemExit(f"--scenes: at most {len(HELDOUT_SEEDS)} held-out scenes")
+        if seed >= HELDOUT_SEEDS.stop:
+            raise SystemExit(f"--scenes: only {len(items)} held-out scenes (of {len(HELDOUT_SEEDS)})"
+                             + (" match the first template" if args.single_template else ""))
         s = random_scene(seed, num_objects=args.num_objects, robot=args.robot)
         key = s.template_key()
         first_template = first_template or key
