@@ -65,16 +65,26 @@ def _timed(fn: Callable[[], Any], repeats: int) -> tuple[float, float]:
     return first, statistics.median(times)
 
 
+def _cache_size(jitted) -> int:
+    """XLA executables held by a jitted function (-1 where this JAX does not say)."""
+    size = getattr(jitted, "_cache_size", None)  # private, but the only per-function count
+    return int(size()) if callable(size) else -1
+
+
 def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: int,
                  variant: tuple[Any, Any] | None = None):  # fmt: skip
-    """A jitted ``(model, data, weights (K, W)) -> returns (K,)`` RMPC look-ahead and its trace count.
+    """A jitted RMPC look-ahead ``weights (K, W) -> returns (K,)`` and its compile counts.
 
     Args:
+      compiled: the scene; its template fixes the compiled function.
+      samples: K (the weights passed in fix it; kept for symmetry with the other timers).
+      horizon: H.
+      substeps: S.
       variant: ``(mjx.Model, mjx.Data)`` to use instead of the compiled scene's (levers).
 
     Returns:
-      ``(run, traces)``: ``run(weights)`` calls the jitted look-ahead; ``traces()`` is how
-      often it was traced.
+      ``(run, counts)``: ``run(weights)`` calls the jitted look-ahead; ``counts()`` is
+      ``(traces, XLA executables in its cache)``.
     """
     spec = make_spec(compiled, substeps)
     params = scene_params(compiled)
@@ -93,7 +103,7 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
         return traj.returns
 
     obs = observe(compiled)
-    return (lambda w: f(params, obs, w)), (lambda: count[0])
+    return (lambda w: f(params, obs, w)), (lambda: (count[0], _cache_size(f)))
 
 
 def physics_only_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: int):
@@ -161,9 +171,12 @@ def variant_model(compiled: CompiledScene, iterations: int | None = None,
 
 
 def measure(compiled: CompiledScene, samples: int, horizon: int,
-            substeps: int = DEFAULT_SUBSTEPS, repeats: int = 5, reference_samples: int = 4,
-            levers: bool = False, seed: int = 0) -> dict:  # fmt: skip
-    """All measurements of one configuration (K, H, S) on one compiled scene (a JSON-ready dict)."""
+            substeps: int = DEFAULT_SUBSTEPS, repeats: int = 3, reference_samples: int = 4,
+            levers: bool = False, seed: int = 0, profile: bool = True) -> dict:  # fmt: skip
+    """All measurements of one configuration (K, H, S) on one compiled scene (a JSON-ready dict).
+
+    ``profile=False`` skips the physics-only timing (one MJX compile less; its keys are NaN).
+    """
     K, H, S = samples, horizon, substeps
     steps = K * H * S
     weights = rmp.sample_weights(jax.random.PRNGKey(seed), K, include_default=True)
@@ -181,7 +194,11 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
         return planner.step(state, obs)
 
     step = jax.jit(counted_step)
-    box = {"state": planner.init(jax.random.PRNGKey(seed)), "obs": observe(compiled)}
+    # Commit the initial state to the device: init()'s uncommitted arrays and step()'s
+    # committed outputs are different jit cache keys, so an uncommitted start would compile
+    # the planner a second time on the second call (measured: docs/benchmarks.md).
+    state0 = jax.device_put(planner.init(jax.random.PRNGKey(seed)), jax.devices()[0])
+    box = {"state": state0, "obs": observe(compiled)}
 
     def plan_once():
         u, box["state"] = step(box["state"], box["obs"])
@@ -189,7 +206,7 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
 
     first_plan, t_plan = _timed(plan_once, repeats)
 
-    _, t_phys = _timed(physics_only_fn(compiled, K, H, S), repeats)
+    t_phys = _timed(physics_only_fn(compiled, K, H, S), repeats)[1] if profile else float("nan")
     nthread = os.cpu_count() or 1
     c_steps = c_rollout_steps_per_s(compiled, K, H * S, repeats, nthread, seed)
     c_steps_1 = c_rollout_steps_per_s(compiled, K, H * S, repeats, 1, seed)
@@ -208,9 +225,11 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
         "substeps": S,
         "repeats": repeats,
         "compile_s": round(first_la - t_la, 2),
-        "compilations": traces(),
+        "compilations": traces()[0],
+        "xla_compilations": traces()[1],
         "plan_compile_s": round(first_plan - t_plan, 2),
         "plan_compilations": plan_traces[0],
+        "plan_xla_compilations": _cache_size(step),
         "lookahead_s": t_la,
         "lookahead_steps_per_s": la_steps,
         "plan_s": t_plan,
@@ -248,7 +267,7 @@ def main(argv=None) -> None:
     p.add_argument("--num-objects", type=int, default=6, help="N")
     p.add_argument("--substeps", type=int, default=DEFAULT_SUBSTEPS, help="S")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="development scene seed")
-    p.add_argument("--repeats", type=int, default=5, help="timed calls after the compile call")
+    p.add_argument("--repeats", type=int, default=3, help="timed calls after the compile call")
     p.add_argument("--reference-samples", type=int, default=4)
     p.add_argument("--levers", action="store_true", help="also time solver/pair levers")
     args = p.parse_args(argv)

@@ -17,8 +17,8 @@ scored against the ground truth:
   (:func:`rmpc_jax.perception.yaw_period`: boxes 180 degrees, upright cans any angle);
   objects resting in no scene orientation (``rest == "other"``) are left out of the
   rest and yaw scores;
-* **FPS** of ``recompose`` (after a warm-up that compiles every batch size), and a
-  per-stage breakdown.
+* **FPS** of ``recompose`` (after a warm-up that compiles every batch size), by wall
+  clock and by process CPU time (the machine may be shared), and a per-stage breakdown.
 
 ``--ablations`` also scores, on the first ``--ablation-scenes`` scenes, the pose without
 the model fit (principal axes only), a 6-DoF trimesh ICP against the library mesh from
@@ -165,7 +165,9 @@ def _icp_pose(points: np.ndarray, det: detect.Detection) -> tuple[float, float, 
     import trimesh
 
     c = library.LIBRARY[det.category]
-    mesh = library.mesh_for(c.shape, c.dims) or trimesh.creation.box(extents=c.dims)
+    mesh = library.mesh_for(c.shape, c.dims)
+    if mesh is None:
+        mesh = trimesh.creation.box(extents=c.dims)
     surface, _ = trimesh.sample.sample_surface(mesh, 3000, seed=0)
     rest = synth.rest_rotation(det.rest)
     h = det.footprint.height / 2
@@ -246,20 +248,22 @@ def main(argv: list[str] | None = None) -> None:
     # Warm-up: compile every batch size the clouds need (brax-style: drop compile runs).
     for s in samples[:20]:
         detect.recompose_objects(s.points, detector=detector)
-    scored, times, fails = [], [], []
+    scored, times, cpu, fails = [], [], [], []
     stage = {"segment": [], "network_and_fit": [], "clean": [], "scene": []}
     for s in tqdm(samples, desc="recompose", unit="scene"):
         dets = detect.recompose_objects(s.points, detector=detector)
         scored.append(score_scene(s, dets, args.min_visibility))
-        best = np.inf
+        best, best_cpu = np.inf, np.inf
         for _ in range(args.fps_repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             try:
                 detect.recompose(s.points, detector=detector)
             except ValueError as e:
                 fails.append(f"{s.seed}: {e}")
             best = min(best, time.perf_counter() - t0)
+            best_cpu = min(best_cpu, time.process_time() - c0)
         times.append(best)
+        cpu.append(best_cpu)
         t0 = time.perf_counter()
         segs = segment.segment_cloud(s.points, detector.segment_config)
         t1 = time.perf_counter()
@@ -287,7 +291,11 @@ def main(argv: list[str] | None = None) -> None:
         "ms_p95": float(1000 * np.quantile(times, 0.95)),
         "ms_by_num_objects": {int(n): float(1000 * np.mean(times[n_obj == n])) for n in np.unique(n_obj)},
         "ms_stage_mean": {k: float(1000 * np.mean(v)) for k, v in stage.items()},
-        "timing": f"best of {args.fps_repeats} calls per cloud, after a warm-up",
+        "cpu_ms_mean": float(1000 * np.mean(cpu)),
+        "fps_cpu_time": float(1.0 / np.mean(cpu)),
+        "timing": f"best of {args.fps_repeats} calls per cloud, after a warm-up; fps_mean is "
+                  "wall clock, fps_cpu_time is process CPU time (what an idle machine would "
+                  "give when other jobs share the cores)",
     }
     result = {
         "machine": {

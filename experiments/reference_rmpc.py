@@ -5,12 +5,17 @@ another, one control step after another, the RMPflow field evaluated leaf by lea
 arrays in Python, and the simulator stepped once per physics step. It is the baseline of
 ``ratio_vs_reference`` in :mod:`experiments.bench`; it is not used by any planner.
 
-:func:`rmp_accel` is a faithful float64 NumPy port of :func:`rmpc_jax.rmp.rmp_accel` (same
-leaves, same gates, same :data:`rmpc_jax.rmp.WEIGHT_NAMES` layout), with the distance jets that
-the JAX version gets from ``jax.value_and_grad`` / ``jax.jvp`` written out analytically.
-``tests/test_bench.py`` checks it against the JAX field on random states. Tie cases of the
-signed distance (a point exactly on a box diagonal or at a centre), where JAX averages the
-tied normals, are not reproduced; random states do not hit them.
+:func:`rmp_accel` is a float64 NumPy port of :func:`rmpc_jax.rmp.rmp_accel` *as it was on
+2026-12-13 before 19:27 UTC* (28 weights; the robot a disc of its bounding radius; distances
+by the point-to-footprint SDF): same leaves, same gates, weights read by name from
+:data:`rmpc_jax.rmp.WEIGHT_NAMES`, the distance jets that the JAX version gets from
+``jax.value_and_grad`` / ``jax.jvp`` written out analytically. Against that version it agreed
+to 1.2e-5 m/s^2 (max over 200 random states, float32 JAX). ``rmp.py`` was then rewritten
+(box robot footprint, smooth footprint-to-footprint distances, ``push_offset``); this port
+does not follow that yet, so it is now *the same leaf structure at a somewhat lower cost per
+call* than the current field (the new distances do more work per leaf), which makes
+``ratio_vs_reference`` a lower bound. Tie cases of the signed distance (a point exactly on a
+box diagonal or at a centre), where JAX averages the tied normals, are not reproduced.
 
 Shapes: M obstacles, W weights, K samples, H horizon, N = M + 1 objects (target first).
 """
@@ -307,9 +312,12 @@ def lookahead(compiled, qpos, qvel, weights, horizon: int, substeps: int, gamma:
 
     Args:
       compiled: a :class:`rmpc_jax.scene.CompiledScene`.
-      qpos: (nq,) start state; qvel: (nv,).
+      qpos: (nq,) start joint positions.
+      qvel: (nv,) start joint velocities.
       weights: (K, W).
-      horizon: H; substeps: physics steps per control step; gamma: discount.
+      horizon: H.
+      substeps: physics steps per control step.
+      gamma: discount.
 
     Returns:
       (K,) discounted returns.

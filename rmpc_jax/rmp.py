@@ -21,16 +21,25 @@ target's bounding radius and ``detour_margin``), to the side picked by the geome
 ``detour_side`` bias, by the fraction ``detour_gain`` of the tangent angle (at most 25 deg).
 Sampling ``detour_side`` and ``detour_gain`` gives RMPC detours to either side and the
 straight push among its candidates; the approach, orbit, gates and field all follow ``u``,
-so they re-position the pusher as the detour turns and unwinds.
+so they re-position the pusher as the detour turns and unwinds. During a detour the flat
+bumper pushes off-centre: the push geometry is built round ``c_v``, the target centre
+shifted toward the turn by ``push_offset`` of the bumper's spare width (its half-width
+across ``u`` less the target's), so the bumper does not sweep into the obstacle.
+
+The robot is a footprint too (:class:`RobotState`: a box of half extents ``half`` at a yaw
+that, for the flat pusher, never changes, or a disc). Clearances between footprints are
+:func:`footprint_distance`, a smooth lower bound that reads 0 in face contact, and reaches
+along a direction are :func:`ray_distance` / :func:`support_distance`.
 
 * ``approach``: goal attractor on the robot toward the pre-push point
-  ``p_pre = c - u (h_min + r_robot)`` behind the target (``h_min`` the smaller half-size,
-  so ``p_pre`` is at or inside contact); off while pushing. In front of the target its
+  ``p_pre = c - u (ray_target(-u) + ray_robot(u))`` behind the target, where the two
+  footprints' boundaries meet on the push axis (at or inside contact); off while pushing. In front of the target its
   metric keeps only the push-axis component: the sideways pull toward a point hidden behind
   a flat face would otherwise be a trap.
 * ``goal``: goal attractor on the target (carried: Jacobian = I), on while pushing; its goal
   is turned with ``u`` (same distance, along ``u``).
-* ``field``: the paper's pushing field ``(a1 x^2 - a2 y^2 - a3 h^2, a4 x y)`` as a
+* ``field``: the paper's pushing field ``(a1 x^2 - a2 y^2 - a3 h^2, a4 x y)`` (evaluated at
+  the disc of the robot's bounding radius behind its leading edge on the push axis) as a
   desired-velocity leaf ``f = k (v_des - qdot)``, soft-normalised to ``field_speed`` and
   slowed as the target nears the goal; its metric fades with the distance to the target
   (see :func:`push_field` for its fixed points and its runaway region in front).
@@ -44,7 +53,8 @@ so they re-position the pusher as the detour turns and unwinds.
   rank, so :func:`resolve` is an ordinary inverse in practice.
 
 "Pushing" is the smooth gate ``g_push = g_cone * g_contact``: the robot is inside the cone of
-half-angle 20-35 deg behind the target (seen from the goal) and within 6 cm of contact.
+half-angle 20-35 deg behind the target (seen from the goal) and within 6 cm of contact
+(footprint to footprint).
 
 All scales, gains, margins and field coefficients live in one ``weights`` array (W,) whose
 layout is :data:`WEIGHT_NAMES`; :func:`default_weights` are the fixed weights of the "RMP"
@@ -86,8 +96,12 @@ __all__ = [
     "resolve",
     "rmp_accel",
     "sample_weights",
+    "footprint_distance",
+    "ray_distance",
+    "robot_footprint",
     "soft_normalize",
     "solve_metric",
+    "support_distance",
 ]
 
 # Reference pusher limits (m/s, m/s^2). The field does not clip; the robot layer does.
@@ -126,6 +140,8 @@ _WEIGHT_TABLE: tuple[tuple[str, float, float, float, bool], ...] = (
     ("detour_gain", 1.0, 0.0, 1.5, False),  # fraction of the tangent detour (0: straight push)
     ("detour_side", 0.0, -1.0, 1.0, False),  # side bias of the detour (+1 left, -1 right)
     ("detour_margin", 0.04, 0.0, 0.12, False),  # clearance of the detour round an obstacle, m
+    ("push_offset", 0.5, 0.0, 0.9, False),  # fraction of the bumper's spare width shifted
+    # away from the obstacles during a detour (0: centred behind the target)
 )
 
 WEIGHT_NAMES: tuple[str, ...] = tuple(row[0] for row in _WEIGHT_TABLE)
@@ -201,17 +217,26 @@ def _unpack(weights: jax.Array) -> dict[str, jax.Array]:
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class RobotState:
-    """The pusher's control point.
+    """The pusher's control point and footprint.
+
+    The footprint is the box of half extents ``half`` at yaw ``yaw``, grown by
+    ``radius - |half|`` (clamped at 0): a box whose ``radius`` is its bounding radius is the
+    box itself (the flat pusher, ``half = (0.03, 0.10)``), and ``half = None`` (or 0) with
+    ``radius`` is a disc.
 
     Attributes:
-      pos: (2,) position (m).
+      pos: (2,) position of the footprint centre (m).
       vel: (2,) velocity (m/s).
-      radius: () bounding radius of the pusher footprint (m).
+      radius: () bounding radius of the footprint (m).
+      half: (2,) half extents in the robot frame (m), or None for a disc.
+      yaw: () yaw of the footprint (rad), or None for 0; the pusher's never changes.
     """
 
     pos: jax.Array
     vel: jax.Array
     radius: jax.Array
+    half: jax.Array | None = None
+    yaw: jax.Array | None = None
 
 
 @jax.tree_util.register_dataclass
@@ -292,6 +317,123 @@ def footprint_sdf(point: jax.Array, pose: jax.Array, shape: jax.Array) -> jax.Ar
     return core - shape[2]
 
 
+def _axes(yaw: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Unit axes ``e1, e2`` (2,) of a frame at ``yaw``."""
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    return jnp.stack([c, s]), jnp.stack([-s, c])
+
+
+def support_distance(direction: jax.Array, shape: jax.Array, yaw: jax.Array) -> jax.Array:
+    """Support distance of a rounded-box footprint: how far it reaches along ``direction``.
+
+    ``h(d) = max_x d . (x - centre) = |d . e1| hx + |d . e2| hy + r`` over the footprint
+    ``(hx, hy, r)`` at ``yaw`` (axes ``e1, e2``). Footprints are centrally symmetric, so
+    ``h(-d) = h(d)``.
+
+    Args:
+      direction: (2,) unit vector.
+      shape: (3,) ``hx, hy, r``.
+      yaw: () yaw of the footprint.
+
+    Returns:
+      () support distance (m).
+    """
+    e1, e2 = _axes(yaw)
+    return (
+        jnp.abs(jnp.dot(direction, e1)) * shape[0]
+        + jnp.abs(jnp.dot(direction, e2)) * shape[1]
+        + shape[2]
+    )
+
+
+def ray_distance(direction: jax.Array, shape: jax.Array, yaw: jax.Array) -> jax.Array:
+    """Distance from a footprint's centre to its boundary along ``direction``.
+
+    ``min(hx / |d . e1|, hy / |d . e2|) + r``: exact for a box (r = 0) and a disc
+    (hx = hy = 0), a lower bound for other rounded boxes. It never exceeds
+    :func:`support_distance`, with equality along an axis.
+
+    Args:
+      direction: (2,) unit vector.
+      shape: (3,) ``hx, hy, r``.
+      yaw: () yaw of the footprint.
+
+    Returns:
+      () distance (m).
+    """
+    e1, e2 = _axes(yaw)
+    # One of |d . e_i| is >= 1/sqrt(2), so the min is finite; the floor keeps the other so.
+    a1 = jnp.maximum(jnp.abs(jnp.dot(direction, e1)), 1e-6)
+    a2 = jnp.maximum(jnp.abs(jnp.dot(direction, e2)), 1e-6)
+    return jnp.minimum(shape[0] / a1, shape[1] / a2) + shape[2]
+
+
+def robot_footprint(robot: RobotState) -> tuple[jax.Array, jax.Array]:
+    """The robot's footprint as a rounded box: ``pose (3,) = (x, y, yaw)``, ``shape (3,)``."""
+    dtype = robot.pos.dtype
+    half = jnp.zeros(2, dtype) if robot.half is None else jnp.asarray(robot.half, dtype)
+    yaw = jnp.zeros((), dtype) if robot.yaw is None else jnp.asarray(robot.yaw, dtype)
+    rounding = jnp.maximum(robot.radius - _safe_norm(half), 0.0)
+    pose = jnp.concatenate([robot.pos, yaw[None]])
+    return pose, jnp.concatenate([half, rounding[None]])
+
+
+_SMAX_T = 0.005  # m: temperature of the conservative soft max in footprint_distance
+
+
+def footprint_distance(pose_a, shape_a, pose_b, shape_b) -> jax.Array:
+    """Conservative, smooth signed distance between two rounded-box footprints.
+
+    Each footprint's signed distance at the other's centre, less the other's support
+    distance along that normal, is a lower bound of the true distance (the second footprint
+    lies beyond the supporting line of the first at its closest point)::
+
+        d_ab = sdf_b(c_a) - h_a(n_b(c_a)),   d_ba = sdf_a(c_b) - h_b(n_a(c_b)).
+
+    The result is the soft maximum ``T logaddexp(d_ab/T, d_ba/T) - T log 2`` (T = 5 mm): equal
+    to ``max(d_ab, d_ba)`` where the two agree and at most ``T log 2`` (3.5 mm) below it
+    elsewhere, so still a lower bound, and smooth. Both bounds are exact for face-to-face
+    contact of aligned boxes (the face under the other's centre) and ``d_ba`` is exact for a box
+    or disc ``a`` against a disc ``b``. The normals are held constant (``stop_gradient``), so
+    the gradient is a blend of the two sdf gradients, finite wherever :func:`footprint_sdf`'s is.
+
+    Args:
+      pose_a: (3,) pose of the first footprint.
+      shape_a: (3,) its ``(hx, hy, r)``.
+      pose_b: (3,) pose of the second.
+      shape_b: (3,) its ``(hx, hy, r)``.
+
+    Returns:
+      () signed distance (m); negative when they overlap.
+    """
+
+    def one_way(pa, sa, pb, sb):
+        d, n = jax.value_and_grad(footprint_sdf)(pa[:2], pb, sb)
+        return d - support_distance(jax.lax.stop_gradient(n), sa, pa[2])
+
+    d_ab = one_way(pose_a, shape_a, pose_b, shape_b)
+    d_ba = one_way(pose_b, shape_b, pose_a, shape_a)
+    return _SMAX_T * (jnp.logaddexp(d_ab / _SMAX_T, d_ba / _SMAX_T) - np.log(2.0))
+
+
+def _jet(fn, point, vel):
+    """Value, gradient, rate and curvature term of the scalar map ``fn`` (2,) -> () along ``vel``.
+
+    Returns:
+      d (), grad (2,), ddot () = grad . vel, curv () = vel^T Hess vel (= Jdot qdot).
+    """
+    (d, g), (dd, hv) = jax.jvp(jax.value_and_grad(fn), (point,), (vel,))
+    # Near a sharp corner the Hessian grows like 1/distance; the clip keeps it physical.
+    curv = jnp.clip(jnp.dot(vel, hv), -_MAX_CURVATURE, _MAX_CURVATURE)
+    return d, g, dd, curv
+
+
+def _pair_jet(pose_a, vel, shape_a, pose_b, shape_b):
+    """:func:`_jet` of :func:`footprint_distance` as footprint ``a`` translates with ``vel``."""
+    fn = lambda p: footprint_distance(jnp.concatenate([p, pose_a[2:]]), shape_a, pose_b, shape_b)  # noqa: E731
+    return _jet(fn, pose_a[:2], vel)
+
+
 def _sdf_jet(point, vel, pose, shape):
     """Distance, gradient, rate and curvature term of :func:`footprint_sdf` along ``vel``.
 
@@ -322,6 +464,7 @@ _CONTACT_FAR = 0.06  # m clearance: contact gate off above
 _ORBIT_ANGLE = 0.5  # rad: orbit speed ramps to full beyond this angle from the push axis
 _COS_FRONT = 0.7  # approach metric: push-axis only within ~45 deg of the front, full at the sides
 _FIELD_REACH = 0.3  # m clearance: the pushing field's metric halves at this distance
+_OFFSET_RAMP = float(np.deg2rad(5.0))  # turn at which the off-centre push is fully on
 _GOAL_FALLBACK = (1.0, 0.0)  # push direction when the target sits on the goal
 _DETOUR_MAX = float(np.deg2rad(25.0))  # largest turn of the push direction: a flat pusher
 # with friction 0.5 drags the target at most atan(0.5) ~ 27 deg off its face normal
@@ -513,12 +656,15 @@ def _leaves1(grad, f, m, curv):
     return grad[:, None, :], f[:, None], m[:, None, None], curv[:, None]
 
 
-def _obstacle_group(point, vel, obstacle_pose, obstacle_shape, offset, scale, w):
-    """Avoidance leaves of ``point`` vs each obstacle: distance = sdf - offset (M leaves)."""
-    jet = jax.vmap(_sdf_jet, in_axes=(None, None, 0, 0))
-    d, g, dd, curv = jet(point, vel, obstacle_pose, obstacle_shape)  # (M,), (M, 2), ...
+def _obstacle_group(pose, shape, vel, obstacle_pose, obstacle_shape, margin, scale, w):
+    """Avoidance leaves of a footprint ``(pose, shape)`` moving with ``vel`` vs each obstacle.
+
+    Distance = :func:`footprint_distance` - margin (M leaves).
+    """
+    jet = jax.vmap(_pair_jet, in_axes=(None, None, None, 0, 0))
+    d, g, dd, curv = jet(pose, vel, shape, obstacle_pose, obstacle_shape)  # (M,), (M, 2), ...
     leaf = jax.vmap(distance_avoidance, in_axes=(0, 0, None, None, None, None))
-    f, m = leaf(d - offset, dd, scale, w["avoid_gain"], w["avoid_damping"], w["avoid_range"])
+    f, m = leaf(d - margin, dd, scale, w["avoid_gain"], w["avoid_damping"], w["avoid_range"])
     return _leaves1(g, f, m, curv)
 
 
@@ -557,14 +703,16 @@ def navigation_accel(
     f_att, M_att = goal_attractor(
         p - goal, v, w["approach_gain"], w["approach_damping"], w["approach_scale"]
     )
+    pose_r, shape_r = robot_footprint(robot)
     groups = [
         _leaf2(f_att, M_att),
         _obstacle_group(
-            p,
+            pose_r,
+            shape_r,
             v,
             obstacle_pose,
             obstacle_shape,
-            robot.radius + w["obstacle_margin"],
+            w["obstacle_margin"],
             w["obstacle_scale"],
             w,
         ),
@@ -573,15 +721,14 @@ def navigation_accel(
     return solve_metric(*_sum_pullbacks(groups))
 
 
-def _gates(robot: RobotState, scene: SceneState, u: jax.Array, clearance: jax.Array):
-    """Gates of the pushing state.
+def _gates(rel: jax.Array, u: jax.Array, clearance: jax.Array):
+    """Gates of the pushing state, for the robot at ``rel`` (2,) from the push centre.
 
     Returns:
       g_cone () (1 within 20 deg of the push axis behind the target, 0 beyond 35 deg),
       g_push () = g_cone * g_contact (contact: clearance below 2 cm, off above 6 cm),
       cos_behind () cosine of the angle between robot - target and -u.
     """
-    rel = robot.pos - scene.target_pose[:2]
     rho = _safe_norm(rel)
     cos_behind = -jnp.dot(rel, u) / jnp.maximum(rho, 1e-6)
     g_cone = _smoothstep((cos_behind - _COS_CONE_OUT) / (_COS_CONE_IN - _COS_CONE_OUT))
@@ -628,9 +775,14 @@ def push_direction(
     Returns:
       (2,) unit vector; :func:`push_frame` when nothing blocks (or M = 0).
     """
+    return _detour(scene, sweep, margin, gain, side)[0]
+
+
+def _detour(scene, sweep, margin, gain, side):
+    """:func:`push_direction` and its turn ``psi`` () (rad, + to the left)."""
     u0 = push_frame(scene)
     if scene.obstacle_pose.shape[0] == 0:
-        return u0
+        return u0, jnp.zeros((), u0.dtype)
     c = scene.target_pose[:2]
     to_goal = scene.goal - c
     L = _safe_norm(to_goal)
@@ -657,7 +809,7 @@ def push_direction(
     psi_r = jnp.min(w * (alpha - beta))  # <= 0
     left = psi_l + psi_r < side * (psi_l - psi_r)
     psi = jnp.clip(gain * jnp.where(left, psi_l, psi_r), -_DETOUR_MAX, _DETOUR_MAX)
-    return jnp.cos(psi) * u0 + jnp.sin(psi) * n0
+    return jnp.cos(psi) * u0 + jnp.sin(psi) * n0, psi
 
 
 def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.Array:
@@ -667,7 +819,7 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
     See the module docstring for the leaves and :data:`WEIGHT_NAMES` for the weights.
 
     Args:
-      robot: the pusher (pos (2,), vel (2,), radius ()).
+      robot: the pusher (pos (2,), vel (2,), radius (), footprint ``half`` (2,), ``yaw`` ()).
       scene: target, obstacles (M, 3) and goal.
       weights: (W,).
 
@@ -676,26 +828,39 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
     """
     w = _unpack(weights)
     p, v, rp = robot.pos, robot.vel, robot.radius
+    pose_r, shape_r = robot_footprint(robot)
     c = scene.target_pose[:2]
     hx, hy, hr = scene.target_shape[0], scene.target_shape[1], scene.target_shape[2]
     h = 0.5 * (hx + hy) + hr  # m / 2, half the mean footprint size
-    h_min = jnp.minimum(hx, hy) + hr  # never beyond the face: p_pre is at or inside contact
     r_bound = jnp.sqrt(hx * hx + hy * hy) + hr  # target bounding radius
     # Push direction: toward the goal, or along a tangent round the obstacles in the way.
-    u = push_direction(scene, r_bound, w["detour_margin"], w["detour_gain"], w["detour_side"])
+    u, psi = _detour(scene, r_bound, w["detour_margin"], w["detour_gain"], w["detour_side"])
     u_perp = _perp(u)
-    rel = p - c
+    # During a detour the flat bumper, wider than the target's back face, pushes off-centre,
+    # shifted away from the obstacles (toward the turn) by a fraction of its spare width, so
+    # that it does not sweep wider than the target on the obstacles' side. The push geometry
+    # (p_pre, cone, field, orbit) is built round the shifted centre c_v.
+    spare = support_distance(u_perp, shape_r, pose_r[2]) - support_distance(
+        u_perp, scene.target_shape, scene.target_pose[2]
+    )
+    toward = jnp.clip(psi / _OFFSET_RAMP, -1.0, 1.0)
+    c_v = c + (w["push_offset"] * jnp.maximum(spare, 0.0) * toward) * u_perp
+    rel = p - c_v
     local = jnp.stack([jnp.dot(rel, u), jnp.dot(rel, u_perp)])
-
-    d_t, n_t, dd_t, curv_t = _sdf_jet(p, v, scene.target_pose, scene.target_shape)
-    clearance = d_t - rp
-    g_cone, g_push, cos_behind = _gates(robot, scene, u, clearance)
+    # Footprint-to-footprint clearance (0 in face contact, whatever the footprints' sizes).
+    clearance, n_t, dd_t, curv_t = _pair_jet(
+        pose_r, v, shape_r, scene.target_pose, scene.target_shape
+    )
+    g_cone, g_push, cos_behind = _gates(rel, u, clearance)
 
     # Approach: robot -> pre-push point; off while pushing so it never holds the robot back.
     # In front of the target the straight line to p_pre runs through it, and the attractor's
     # sideways pull toward that line, against a flat face, would be a trap; there its metric
     # keeps only the push-axis component and the orbit leaf picks the way round.
-    p_pre = c - u * (h_min + rp)
+    # p_pre is where the two footprints' boundaries meet on the push axis (ray distances of
+    # the target along -u and of the robot along u): at or inside contact, for any yaws.
+    reach_r = ray_distance(u, shape_r, pose_r[2])
+    p_pre = c_v - u * (ray_distance(-u, scene.target_shape, scene.target_pose[2]) + reach_r)
     f_app, M_app = goal_attractor(
         p - p_pre, v, w["approach_gain"], w["approach_damping"], w["approach_scale"]
     )
@@ -715,7 +880,11 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
     # goal so that the push does not overshoot. Its metric is isotropic, so the task-space
     # rotation to the target frame drops out of the pullback.
     a = jnp.stack([w["field_a1"], w["field_a2"], w["field_a3"], w["field_a4"]])
-    vf = soft_normalize(push_field(local, h, a), _FIELD_SOFTNESS)
+    # The field sees the robot as the disc of its bounding radius behind its leading edge on
+    # the push axis (the robot itself, for a disc): its push at contact does not depend on
+    # how thin the pusher is along u.
+    local_f = local + jnp.stack([reach_r - rp, jnp.zeros_like(rp)])
+    vf = soft_normalize(push_field(local_f, h, a), _FIELD_SOFTNESS)
     slow = _safe_norm(soft_normalize(to_goal, _ATTRACTOR_SOFTNESS))
     v_des = w["field_speed"] * slow * (vf[0] * u + vf[1] * u_perp)
     eye = jnp.eye(2, dtype=p.dtype)
@@ -754,21 +923,23 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
             jnp.stack([jnp.zeros_like(curv_t), curv_t]),
         ),
         _obstacle_group(
-            p,
+            pose_r,
+            shape_r,
             v,
             scene.obstacle_pose,
             scene.obstacle_shape,
-            rp + w["obstacle_margin"],
+            w["obstacle_margin"],
             w["obstacle_scale"],
             w,
         ),
         # Target vs obstacles, target carried rigidly: its position moves with the robot's.
         _obstacle_group(
-            c,
+            scene.target_pose,
+            scene.target_shape,
             v,
             scene.obstacle_pose,
             scene.obstacle_shape,
-            r_bound + w["carried_margin"],
+            w["carried_margin"],
             g_push * w["carried_scale"],
             w,
         ),

@@ -13,11 +13,11 @@ Kinds: ``"pusher"`` (holonomic; ``u = (vx, vy, ax, ay)``, the paper's action) an
 :class:`RcCar`). Adding a kind means adding one class and one registry entry.
 
 Every kind has the same static methods: ``half_extents``, ``radius``, ``mjcf_body``,
-``collision_geoms``, ``mjcf_actuators``, ``control_point(qpos_r, qvel_r, p=None)``,
-``accel_to_action(p, qvel_r, accel, dt, qpos_r=None)``, ``command_to_action``,
-``command_scale``, ``clip_command``, ``clip_action``, ``within_limits`` and
-``action_to_ctrl(p, u)``. The trailing ``p``/``qpos_r`` arguments are optional for the
-pusher (which needs neither) and required for the car. An all-zero action stops every kind.
+``collision_geoms``, ``mjcf_actuators``, ``control_point(qpos_r, qvel_r)`` (the footprint
+centre), ``heading``, ``accel_to_action(p, qvel_r, accel, dt, qpos_r=None)``,
+``command_to_action``, ``command_scale``, ``clip_command``, ``clip_action``,
+``within_limits`` and ``action_to_ctrl(p, u)``. ``qpos_r`` is optional for the pusher (which
+ignores it) and required for the car. An all-zero action stops every kind.
 """
 
 from __future__ import annotations
@@ -121,11 +121,8 @@ class Pusher:
         )
 
     @staticmethod
-    def control_point(qpos_r: jnp.ndarray, qvel_r: jnp.ndarray, p: PusherParams | None = None):
-        """The RMP control point: ``(pos (2,), vel (2,))`` from joint state ``(2,), (2,)``.
-
-        ``p`` is accepted for a uniform interface (the car needs it) and unused.
-        """
+    def control_point(qpos_r: jnp.ndarray, qvel_r: jnp.ndarray):
+        """The RMP control point: ``(pos (2,), vel (2,))`` from joint state ``(2,), (2,)``."""
         return qpos_r[:2], qvel_r[:2]
 
     @staticmethod
@@ -200,6 +197,8 @@ class RcCarParams:
         control-point acceleration taken from RMPflow.
       reverse_angle: the car reverses only when the desired control-point velocity points
         more than this angle (rad, in (pi/2, pi]) away from the heading; pi: never.
+      turn_speed: fraction of the desired control-point speed at which the car drives while
+        it turns at full lock toward a desired velocity outside its reach (at most 1).
       mass: moving mass (kg).
       kv: longitudinal velocity-actuator gain at the rear axle (N s/m); 0.02 s with ``mass``.
       kv_lateral: lateral damping of the rear axle (N s/m), the tyres' no-slip constraint.
@@ -219,6 +218,7 @@ class RcCarParams:
     max_speed: float = 0.3
     max_accel: float = 2.0
     reverse_angle: float = 2.6
+    turn_speed: float = 0.5
     mass: float = 1.5
     kv: float = 75.0
     kv_lateral: float = 150.0
@@ -232,6 +232,11 @@ class RcCarParams:
             raise ValueError(
                 "scene.robot: rear_overhang + wheelbase must fit within the length "
                 f"({self.rear_overhang} + {self.wheelbase} > {self.length})"
+            )
+        if not self.rear_overhang < self.length / 2:
+            raise ValueError(
+                "scene.robot.rear_overhang: the rear axle must lie behind the centre, got "
+                f"{self.rear_overhang} >= {self.length / 2}"
             )
         if self.bumper_depth >= self.length:
             raise ValueError(
@@ -251,13 +256,13 @@ class RcCarParams:
 
     @property
     def bumper_x(self) -> float:
-        """Body-frame x of the bumper centre, the control point (m)."""
+        """Body-frame x of the bumper centre (m)."""
         return self.length / 2 - self.bumper_depth / 2
 
     @property
     def reach(self) -> float:
-        """Distance d from the rear axle to the control point (m)."""
-        return self.bumper_x - self.rear_axle
+        """Distance b from the rear axle to the control point, the footprint centre (m)."""
+        return -self.rear_axle
 
     @property
     def max_yaw_rate(self) -> float:
@@ -278,32 +283,36 @@ class RcCar:
 
     ``v`` on a site transmission along the body x axis at the rear axle, ``0`` along its
     body y axis (a stiff lateral damper: the tyres' no-slip constraint) and the yaw rate on
-    the hinge. Site transmissions follow the body frame, so ``action_to_ctrl(p, u)`` needs no
+    the hinge. Site transmissions turn with the body, so ``action_to_ctrl(p, u)`` needs no
     state and the nonholonomic constraint holds in every physics substep, not only at each
-    control step (world-frame slide targets ``v (cos yaw, sin yaw)`` would go stale as the
-    car turns within a control step). Collision geoms: the chassis and the bumper, boxes in
-    the shared contact slab.
+    control step (world-frame slide targets ``v (cos yaw, sin yaw)`` computed once per
+    control step would go stale as the car turns within it). Collision geoms: chassis and
+    bumper, boxes in the shared contact slab, each paired with every object.
 
     **Action** ``u = (v, delta, a, omega)``: rear-axle speed (m/s, signed; negative is
     reverse), steering angle (rad), the longitudinal acceleration that led to ``v``
     (m/s^2) and the resulting yaw rate ``omega = v tan(delta) / L`` (rad/s). The zero action
     stops the car. ``action_to_ctrl`` uses ``(v, delta)`` only, so the physics always obeys
-    the bicycle.
+    the bicycle. The native command (MPC) is ``(v, delta)``.
 
-    **Control point** The bumper centre, at distance ``d`` (:attr:`RcCarParams.reach`)
-    ahead of the rear axle. A point ahead of the axle of a unicycle is feedback
-    linearisable (the "point-offset" linearisation: Siciliano et al., *Robotics: Modelling,
-    Planning and Control*, 2009, Sec. 11.6.2; De Luca, Oriolo & Samson, *Feedback control of
-    a nonholonomic car-like robot*, 1998): its velocity in the heading frame is
-    ``(v, d omega)``, so ``v = w . h`` and ``omega = (w . n) / d`` realise any desired point
+    **Control point and mapping.** The control point is the footprint centre, as for the
+    pusher: RMPflow sees the robot as its footprint box at the current yaw
+    (:meth:`heading`), centred on the control point, so the bumper's contact geometry is
+    the footprint's front face. The centre lies ``b`` (:attr:`RcCarParams.reach`) ahead of
+    the rear axle, and a point ahead of the axle of a unicycle is feedback linearisable
+    (the point-offset linearisation: Siciliano et al., *Robotics: Modelling, Planning and
+    Control*, 2009, Sec. 11.6.2; De Luca, Oriolo & Samson, *Feedback control of a
+    nonholonomic car-like robot*, 1998): its velocity in the heading frame is
+    ``(v, b omega)``, so ``v = w . h`` and ``omega = (w . n) / b`` realise any desired point
     velocity ``w``. The car adds the steering limit ``|omega| <= |v| tan(delta_max) / L``:
     the reachable point velocities form a double cone of half-angle
-    ``beta = atan(d tan(delta_max) / L)`` around the heading. :meth:`accel_to_action` takes
-    ``w = pdot + a dt`` from RMPflow's acceleration ``a`` of the point and projects it onto
-    that cone (minimum-norm, forward unless ``w`` points more than ``reverse_angle`` behind),
-    with the projection's speed floored at its value for a sideways ``w`` so that the car
-    keeps turning toward a ``w`` behind it instead of stopping; then
-    ``delta = atan(omega L / v)`` and ``v`` is limited by the acceleration and speed limits.
+    ``beta = atan(b tan(delta_max) / L)`` around the heading. :meth:`accel_to_action` takes
+    ``w = pdot + a dt`` from RMPflow's acceleration ``a`` of the point (norm-clipped to
+    ``max_accel``) and projects it onto that cone (minimum-norm; forward unless ``w`` points
+    more than ``reverse_angle`` behind), with the speed of the projection floored at its
+    value for a sideways ``w``, so that the car keeps turning toward a ``w`` behind it
+    instead of stopping; then ``delta = atan(omega L / v)`` and ``v`` is limited by the
+    acceleration and speed limits (``delta`` is kept: it fixes the path's curvature).
     """
 
     name: ClassVar[str] = "rccar"
@@ -318,21 +327,16 @@ class RcCar:
 
     @staticmethod
     def radius(p: RcCarParams) -> float:
-        """Bounding radius of the bumper around the control point (as for the pusher).
-
-        RMPflow and MPC keep a disc of this radius around the control point clear of
-        obstacles; the chassis behind it is checked only by the look-ahead's physics.
-        """
-        return float(np.hypot(p.bumper_depth / 2, p.bumper_width / 2))
+        """Bounding radius of the footprint."""
+        return float(np.hypot(*RcCar.half_extents(p)))
 
     @staticmethod
     def mjcf_body(p: RcCarParams, x: float, y: float, yaw: float) -> str:
         """MJCF for the car. Joints use ``ref`` so that qpos is the world pose.
 
-        The body is never rotated: ``yaw`` is a joint, set through qpos (the keyframe and
-        :func:`rmpc_jax.scene.initial_qpos`), so the template and posed models agree and
-        scenes of one template share their MJX sparsity. ``yaw`` is accepted for the
-        interface and unused.
+        The body is never rotated: the yaw is a joint, set through qpos (the ``init``
+        keyframe, :func:`rmpc_jax.scene.initial_qpos`), so the template and posed models
+        agree and scenes of one template share their MJX sparsity; ``yaw`` is unused.
         """
         del yaw
         lc = p.length - p.bumper_depth  # chassis length
@@ -375,25 +379,22 @@ class RcCar:
         )
 
     @staticmethod
-    def _need(p, what: str):
-        if p is None:
-            raise ValueError(f"RcCar.{what}: the car needs its params and joint positions")
-        return p
+    def control_point(qpos_r: jnp.ndarray, qvel_r: jnp.ndarray):
+        """The footprint centre ``(pos (2,), vel (2,))`` from joint state ``(3,), (3,)``."""
+        return qpos_r[:2], qvel_r[:2]
 
     @staticmethod
-    def control_point(qpos_r: jnp.ndarray, qvel_r: jnp.ndarray, p: RcCarParams | None = None):
-        """The bumper centre ``(pos (2,), vel (2,))`` from joint state ``(3,), (3,)``."""
-        p = RcCar._need(p, "control_point")
-        h = jnp.stack([jnp.cos(qpos_r[2]), jnp.sin(qpos_r[2])])
-        n = jnp.stack([-h[1], h[0]])
-        return qpos_r[:2] + p.bumper_x * h, qvel_r[:2] + p.bumper_x * qvel_r[2] * n
+    def heading(qpos_r: jnp.ndarray, scene_yaw: jnp.ndarray) -> jnp.ndarray:
+        """Current yaw of the footprint (): the hinge's qpos (world yaw)."""
+        del scene_yaw
+        return qpos_r[2]
 
     @staticmethod
     def point_to_command(p: RcCarParams, yaw, w) -> tuple[jnp.ndarray, jnp.ndarray]:
         """Command ``(v, delta)`` whose control-point velocity is closest to ``w`` (2,).
 
-        See the class docstring: the projection of ``w`` onto the cone of reachable point
-        velocities. The speed ``v`` is not yet limited.
+        The projection of ``w`` onto the cone of reachable point velocities (class
+        docstring); ``v`` is not yet limited.
         """
         h = jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
         x = jnp.dot(w, h)  # along the heading
@@ -404,14 +405,11 @@ class RcCar:
         tan_max = math.tan(p.max_steer)
         beta = math.atan(p.reach * tan_max / p.wheelbase)
         inside = jnp.abs(y) * p.wheelbase <= xs * p.reach * tan_max
-        ell = jnp.maximum(xs * math.cos(beta) + jnp.abs(y) * math.sin(beta), speed * math.sin(beta))
+        ell = jnp.maximum(xs * math.cos(beta) + jnp.abs(y) * math.sin(beta), speed * p.turn_speed)
         v_s = jnp.where(inside, xs, ell * math.cos(beta))
-        safe_xs = jnp.where(inside, xs, 1.0)
-        d_in = jnp.arctan2(y * p.wheelbase, safe_xs * p.reach)
-        d_s = jnp.clip(
-            jnp.where(inside, d_in, jnp.sign(y) * p.max_steer), -p.max_steer, p.max_steer
-        )
-        return s * v_s, s * d_s
+        d_in = jnp.arctan2(y * p.wheelbase, jnp.where(inside, xs, 1.0) * p.reach)
+        d_s = jnp.where(inside, d_in, jnp.sign(y) * p.max_steer)
+        return s * v_s, s * jnp.clip(d_s, -p.max_steer, p.max_steer)
 
     @staticmethod
     def _action(p: RcCarParams, qpos_r, qvel_r, v_target, delta, dt: float) -> jnp.ndarray:
@@ -426,9 +424,9 @@ class RcCar:
     @staticmethod
     def accel_to_action(p: RcCarParams, qvel_r, accel, dt: float, qpos_r=None) -> jnp.ndarray:
         """Map an acceleration (2,) of the control point to ``u = (v, delta, a, omega)``."""
-        RcCar._need(qpos_r, "accel_to_action")
-        _, pdot = RcCar.control_point(qpos_r, qvel_r, p)
-        w = pdot + _clip_norm(accel, p.max_accel) * dt
+        if qpos_r is None:
+            raise ValueError("RcCar.accel_to_action: qpos_r is required (the car's yaw)")
+        w = qvel_r[:2] + _clip_norm(accel, p.max_accel) * dt
         v, delta = RcCar.point_to_command(p, qpos_r[2], w)
         return RcCar._action(p, qpos_r, qvel_r, v, delta, dt)
 

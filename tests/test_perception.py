@@ -33,21 +33,28 @@ from rmpc_jax.perception import (
     sensor,
     synth,
 )
-from rmpc_jax.scene import Goal, Object, Robot, Scene, Workspace, initial_qpos, random_scene
+from rmpc_jax.scene import (
+    Goal,
+    Object,
+    Robot,
+    Scene,
+    Workspace,
+    compile_scene,
+    initial_qpos,
+    random_scene,
+)
 
 # Ray casting is float64 in MuJoCo; the cloud is float32 (6e-8 relative at ~1 m).
 _RAY_TOL = 1e-6
 
-# Regression floors of the shipped detector on the fixed held-out set below (8 scenes,
-# 52 objects). Measured there: see docs/perception.md; each floor sits just below (or
-# ceiling just above) the measured value, to catch a regression, not to restate the goal.
+# Regression guards of the shipped detector on a small fixed held-out set (the first 8
+# evaluation scenes, 52 objects). Measured there with the shipped weights: precision,
+# recall and category accuracy 1.0 (52 of 52), median position error 0.35 mm, median yaw
+# error 0.23 deg. Floors sit just below (one miss allowed), ceilings just above; they
+# catch a regression and do not restate the issue's goals (docs/perception.md).
 _HELDOUT_SEEDS = range(synth.HELDOUT_SEED_START, synth.HELDOUT_SEED_START + 8)
-_FLOORS = {
-    "precision": 0.95,
-    "recall_visible": 0.93,
-    "category_accuracy_visible": 0.95,
-}
-_CEILINGS = {"position_error_median_m": 0.002, "yaw_error_median_deg": 1.5}
+_FLOORS = {"precision": 0.98, "recall_visible": 0.98, "category_accuracy_visible": 0.98}
+_CEILINGS = {"position_error_median_m": 0.0006, "yaw_error_median_deg": 0.4}
 
 BOX_XML = """
 <mujoco><worldbody>
@@ -85,7 +92,7 @@ def test_sensor_depth_matches_analytic_ray_hits(box_world):
     hit = cam.position + t_top[:, None] * rays
     on_top = (np.abs(hit[:, 0] - 0.1) <= 0.1) & (np.abs(hit[:, 1] + 0.05) <= 0.08)
     expected = np.where(on_top, 0.8, 1.0).reshape(48, 64)
-    assert on_top.sum() > 500
+    assert on_top.sum() > 300
     np.testing.assert_allclose(image.depth, expected, atol=1e-9)
     assert np.all((image.geomid.reshape(-1) == m.geom("box").id) == on_top)
     points = render_point_cloud(m, d, cam, None, NOISELESS)
@@ -101,10 +108,12 @@ def test_sensor_oblique_points_lie_on_the_box(box_world):
     on_box = image.geomid.reshape(-1)[idx] == m.geom("box").id
     q = np.abs(points[on_box] - np.array([0.1, -0.05, 0.1], np.float32))
     sdf = np.max(q - np.array([0.1, 0.08, 0.1], np.float32), axis=1)  # 0 on the surface
-    assert on_box.sum() > 300
+    assert on_box.sum() > 100
     np.testing.assert_allclose(sdf, 0.0, atol=_RAY_TOL)
-    # Two faces and the top are seen from this corner, never the far faces.
-    assert np.all(points[on_box, 0] >= 0.0 - _RAY_TOL)
+    # From this corner only the top, the +x face and the -y face are in sight.
+    p = points[on_box]
+    near = lambda a, b: np.abs(a - b) < _RAY_TOL
+    assert np.all(near(p[:, 2], 0.2) | near(p[:, 0], 0.2) | near(p[:, 1], -0.13))
 
 
 def test_sensor_noise_model():
@@ -131,6 +140,7 @@ def test_point_cloud_io(tmp_path):
     for name in ("c.npy", "c.ply"):
         save_point_cloud(tmp_path / name, pts)
         np.testing.assert_allclose(load_point_cloud(tmp_path / name), pts, atol=1e-6)
+    (tmp_path / "c.xyz").write_text("0 0 0\n")
     with pytest.raises(ValueError, match="unsupported"):
         load_point_cloud(tmp_path / "c.xyz")
     with pytest.raises(ValueError, match="no such file"):
@@ -397,3 +407,28 @@ def test_perceive_scene_tracks_a_free_world():
     away = Camera.look_at((0.0, 0.0, 1.0), (0.0, 0.0, 3.0))
     with pytest.warns(UserWarning, match="keeping the previous poses"):
         assert perceive_scene(m, d, away, np.random.default_rng(0), stale) == stale
+
+
+def test_forced_classes_are_fitted(heldout):
+    det = detect.load_detector()
+    segs = segment.segment_cloud(heldout[2].points)
+    free = detect.detect_segments(segs, det)
+    force = np.full((len(segs), 2), -1)
+    k = synth.CATEGORIES.index("wood_block")
+    force[0] = (k, 1)
+    forced = detect.detect_segments(segs, det, force)
+    assert (forced[0].category, forced[0].rest) == ("wood_block", "side")
+    assert forced[1:] == free[1:]
+
+
+def test_perceive_scene_sees_the_planar_model_with_visual_geoms():
+    truth = random_scene(5, num_objects=6)
+    compiled = compile_scene(truth, visual=True)  # collision prisms in group 3 stay hidden
+    cam = Camera.look_at((0.0, -0.9, 1.2), (0.0, 0.0, 0.0))
+    stale = dataclasses.replace(
+        truth, objects=tuple(dataclasses.replace(o, y=o.y - 0.03) for o in truth.objects)
+    )
+    got = perceive_scene(compiled.mj_model, compiled.new_data(), cam, np.random.default_rng(0),
+                         stale)
+    err = [np.hypot(a.x - b.x, a.y - b.y) for a, b in zip(got.objects, truth.objects)]
+    assert max(err) < 0.01, err

@@ -74,9 +74,28 @@ def _integrate(accel_fn, p0, steps, contact=None):
     return P, A
 
 
+_DISC = np.zeros(2, np.float32)  # half extents of a disc robot (its radius is _RP)
+_BUMPER = np.array([0.03, 0.10], np.float32)  # the flat pusher's half extents
+_BUMPER_R = float(np.hypot(*_BUMPER))
+
+
 def _robot(p, v=(0.0, 0.0)):
     return rmp.RobotState(
-        jnp.asarray(p, jnp.float32), jnp.asarray(v, jnp.float32), jnp.float32(_RP)
+        jnp.asarray(p, jnp.float32),
+        jnp.asarray(v, jnp.float32),
+        jnp.float32(_RP),
+        half=jnp.asarray(_DISC),
+        yaw=jnp.float32(0.0),
+    )
+
+
+def _bumper(p, v=(0.0, 0.0), yaw=0.0):
+    return rmp.RobotState(
+        jnp.asarray(p, jnp.float32),
+        jnp.asarray(v, jnp.float32),
+        jnp.float32(_BUMPER_R),
+        half=jnp.asarray(_BUMPER),
+        yaw=jnp.float32(yaw),
     )
 
 
@@ -197,6 +216,110 @@ def test_footprint_sdf_circle_and_rounded_box_analytic():
     )
 
 
+def test_support_and_ray_distance_analytic():
+    shape = jnp.array([0.03, 0.10, 0.0])  # the flat bumper
+    for yaw in (0.0, 0.4, -2.0):
+        e1 = np.array([np.cos(yaw), np.sin(yaw)])
+        e2 = np.array([-np.sin(yaw), np.cos(yaw)])
+        for a in (0.0, 0.3, np.pi / 2, 2.5, -1.0):  # angle of the direction in the robot frame
+            d = np.cos(a) * e1 + np.sin(a) * e2
+            ca, sa = abs(np.cos(a)), abs(np.sin(a))
+            want_h = 0.03 * ca + 0.10 * sa
+            want_ray = min(0.03 / ca if ca > 1e-9 else np.inf, 0.10 / sa if sa > 1e-9 else np.inf)
+            np.testing.assert_allclose(
+                rmp.support_distance(jnp.asarray(d), shape, yaw), want_h, atol=1e-6
+            )
+            np.testing.assert_allclose(
+                rmp.ray_distance(jnp.asarray(d), shape, yaw), want_ray, rtol=1e-5
+            )
+            assert rmp.ray_distance(jnp.asarray(d), shape, yaw) <= want_h + 1e-6
+    # Along the axes both are the half extents; a disc reaches its radius everywhere; a
+    # rounded box adds its rounding.
+    x = jnp.array([1.0, 0.0])
+    np.testing.assert_allclose(rmp.support_distance(x, shape, 0.0), 0.03, atol=1e-7)
+    np.testing.assert_allclose(rmp.ray_distance(x, shape, np.pi / 2), 0.10, rtol=1e-6)
+    diag = jnp.array([1.0, 1.0]) / np.sqrt(2.0)
+    disc = jnp.array([0.0, 0.0, 0.07])
+    np.testing.assert_allclose(rmp.support_distance(diag, disc, 0.3), 0.07, atol=1e-7)
+    np.testing.assert_allclose(rmp.ray_distance(diag, disc, 0.3), 0.07, atol=1e-7)
+    rb = jnp.array([0.05, 0.02, 0.01])
+    np.testing.assert_allclose(
+        rmp.support_distance(diag, rb, 0.0), 0.07 / np.sqrt(2.0) + 0.01, atol=1e-7
+    )
+
+
+def test_robot_footprint_is_a_box_or_a_disc():
+    pose, shape = rmp.robot_footprint(_bumper([0.1, -0.2], yaw=0.5))
+    np.testing.assert_allclose(pose, [0.1, -0.2, 0.5], atol=1e-7)
+    np.testing.assert_allclose(shape, [0.03, 0.10, 0.0], atol=1e-6)  # rounding 0: the box
+    _, shape = rmp.robot_footprint(_robot([0.0, 0.0]))
+    np.testing.assert_allclose(shape, [0.0, 0.0, _RP], atol=1e-7)
+    _, shape = rmp.robot_footprint(rmp.RobotState(jnp.zeros(2), jnp.zeros(2), jnp.float32(_RP)))
+    np.testing.assert_allclose(shape, [0.0, 0.0, _RP], atol=1e-7)  # half = None: a disc
+
+
+# T log 2 of the soft maximum in footprint_distance: its largest underestimate.
+_SMAX_SLACK = rmp._SMAX_T * np.log(2.0) + 1e-6
+
+
+def test_footprint_distance_analytic_and_conservative():
+    bumper = jnp.array([0.03, 0.10, 0.0])
+    sugar = jnp.array([0.0445, 0.019, 0.0])
+    dist = jax.jit(rmp.footprint_distance)
+    # Face contact behind the sugar box reads 0 (the disc of the bounding radius read -0.074).
+    # Both bounds are exact while the bumper's centre is behind the face, and one of them
+    # beyond it (where the soft maximum may read up to its slack low).
+    for y, slack in ((0.0, 0.0), (0.015, 0.0), (-0.08, _SMAX_SLACK)):
+        d = float(dist(jnp.array([-0.0745, y, 0.0]), bumper, jnp.zeros(3), sugar))
+        assert -slack - 1e-6 <= d <= 1e-6, (y, d)
+    # 2 cm behind, and beside it (the long side of the bumper faces the box's long side).
+    d = dist(jnp.array([-0.0945, 0.0, 0.0]), bumper, jnp.zeros(3), sugar)
+    np.testing.assert_allclose(d, 0.02, atol=1e-6)
+    d = dist(jnp.array([0.0, 0.16, 0.0]), bumper, jnp.zeros(3), sugar)
+    np.testing.assert_allclose(d, 0.16 - 0.10 - 0.019, atol=1e-6)
+    # Against a can it is exact up to the soft maximum's slack: bumper face to can.
+    can = jnp.array([0.0, 0.0, 0.033])
+    for y in (0.0, 0.05, 0.09):
+        d = float(dist(jnp.array([-0.1, y, 0.0]), bumper, jnp.zeros(3), can))
+        assert 0.1 - 0.03 - 0.033 - _SMAX_SLACK <= d <= 0.1 - 0.03 - 0.033 + 1e-6, y
+    # Conservative: never above the true distance, sampled densely on both boundaries.
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        pa = np.array([*rng.uniform(-0.3, 0.3, 2), rng.uniform(-3, 3)])
+        pb = np.array([0.0, 0.0, rng.uniform(-3, 3)])
+        sa = np.array([*rng.choice([0.0, 0.03, 0.06], 2), rng.choice([0.0, 0.02])])
+        sb = np.array([*rng.choice([0.0, 0.04, 0.08], 2), rng.choice([0.0, 0.01, 0.03])])
+        d = float(dist(*(jnp.asarray(x, jnp.float32) for x in (pa, sa, pb, sb))))
+        assert d <= _true_distance(pa, sa, pb, sb) + 1e-5, (pa, sa, pb, sb)
+
+
+def _boundary(pose, shape, n=400):
+    """Points (n, 2) on a rounded-box boundary: the core box's boundary, pushed out by r."""
+    t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    d = np.stack([np.cos(t), np.sin(t)], 1)
+    hx, hy, r = shape
+    scale = np.minimum(
+        hx / np.maximum(np.abs(d[:, 0]), 1e-9), hy / np.maximum(np.abs(d[:, 1]), 1e-9)
+    )
+    pts = d * scale[:, None]
+    if r > 0:  # the rounded boundary: every core point grown by r in every direction
+        pts = (pts[::4, None, :] + r * d[None, ::4]).reshape(-1, 2)
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    return pose[:2] + pts @ np.array([[c, s], [-s, c]])
+
+
+def _true_distance(pa, sa, pb, sb):
+    """Brute-force distance between two rounded boxes (>= 0 when apart; -inf overlapping)."""
+    a, b = _boundary(pa, sa), _boundary(pb, sb)
+    sdf = jax.vmap(rmp.footprint_sdf, (0, None, None))
+    inside = np.any(np.asarray(sdf(jnp.asarray(a), pb, sb)) < 0) or np.any(
+        np.asarray(sdf(jnp.asarray(b), pa, sa)) < 0
+    )
+    if inside:
+        return np.inf  # overlapping: any negative reading is fine, skip the bound
+    return float(np.asarray(sdf(jnp.asarray(a), pb, sb)).min())
+
+
 _coord = st.floats(-0.3, 0.3, allow_nan=False)
 _half = st.sampled_from([0.0, 0.03, 0.05, 0.1])
 
@@ -261,7 +384,7 @@ _nav_rollout = jax.jit(
 
 
 def _robot_traced(p, v):
-    return rmp.RobotState(p, v, jnp.float32(_RP))
+    return rmp.RobotState(p, v, jnp.float32(_RP), half=jnp.asarray(_DISC), yaw=jnp.float32(0.0))
 
 
 def _clearance(P, op, os_):
@@ -402,9 +525,19 @@ def _random_states(rng, n):
     opose[6, 0] = tpose[6]
     vel[7] = 0.0
     pos[7] = tpose[7, :2]
+    # Robots 0-7 (the degenerate cases) are discs of radius _RP; the rest alternate between
+    # discs and the flat bumper at random yaws.
+    bumper = (np.arange(n) >= 8) & (np.arange(n) % 2 == 0)
+    half = np.where(bumper[:, None], _BUMPER[None], _DISC[None])
+    radius = np.where(bumper, _BUMPER_R, _RP)
+    yaw = np.where(bumper, rng.uniform(-3, 3, n), 0.0)
     return (
         rmp.RobotState(
-            jnp.asarray(pos, jnp.float32), jnp.asarray(vel, jnp.float32), jnp.full(n, _RP)
+            jnp.asarray(pos, jnp.float32),
+            jnp.asarray(vel, jnp.float32),
+            jnp.asarray(radius, jnp.float32),
+            half=jnp.asarray(half, jnp.float32),
+            yaw=jnp.asarray(yaw, jnp.float32),
         ),
         rmp.SceneState(
             *(jnp.asarray(x, jnp.float32) for x in (tpose, tshape, opose, oshape, goal))

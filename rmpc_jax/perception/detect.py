@@ -403,7 +403,7 @@ def recompose(
     dets = recompose_objects(points, camera, detector, nan_policy)
     ws = Workspace() if workspace is None else workspace
     lo, hi = np.array([ws.x[0], ws.y[0]]), np.array([ws.x[1], ws.y[1]])
-    inside = [d for d in dets if np.all((_poly(d) >= lo) & (_poly(d) <= hi))]
+    inside = [d for d, p in zip(dets, map(_poly, dets)) if np.all((p >= lo) & (p <= hi))]
     if len(inside) < len(dets):
         warnings.warn(f"points: dropped {len(dets) - len(inside)} detections outside the workspace",
                       stacklevel=2)

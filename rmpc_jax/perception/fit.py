@@ -9,8 +9,12 @@ closest face found analytically, so no mesh query is needed, and it vectorises: 
 segments and yaw hypotheses of a cloud are fitted together with ``vmap``.
 
 The principal-axis yaw of a segment is only known up to quarter turns (which side is
-long depends on the category and rest), so the fit starts from four hypotheses
-``yaw0 + k pi / 2`` and keeps the one with the lowest final cost.
+long depends on the category and rest), so the fit screens four hypotheses
+``yaw0 + k pi / 2`` with a few iterations each and refines the cheapest.
+
+Measured on 60 held-out scenes: 2 screening + 6 refining iterations on 128 points give
+the same median errors as 3 + 9 (0.5 mm, 0.3 deg) at two thirds of the time; 256 points
+(with 3 + 9) cost 2.6x as much for a p90 position error of 2.2 instead of 2.7 mm.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from rmpc_jax import library
 from rmpc_jax.perception import synth
 
 NUM_HYPOTHESES = 4
-FIT_POINTS = 128  # of a segment's samples; 256 cost 2.6x more (7.4 vs 2.8 ms for 8 segments)
+FIT_POINTS = 128  # of a segment's samples (see the module docstring)
 ITERATIONS = 8
 SCREEN_ITERATIONS = 2
 ROBUST_SCALE = 0.005  # m, Cauchy scale of the point residuals

@@ -9,8 +9,9 @@ inference so that the network always sees segments made the same way:
    ``max_tilt_deg`` of horizontal, then a least-squares refit on the inliers;
 3. points between ``min_height`` and ``max_height`` above the plane are clustered, either
    by connected components of their occupancy grid on the table (``"grid"``, default:
-   single-linkage clustering at the cell size, ~1 ms) or by DBSCAN (``"dbscan"``, sklearn,
-   on a voxel-downsampled cloud);
+   single-linkage clustering at the cell size, where neighbouring cells whose top heights
+   differ by ``step`` or more stay apart; ~2 ms) or by DBSCAN (``"dbscan"``, sklearn, on
+   a voxel-downsampled cloud; 30x slower and it merges more touching objects);
 4. each cluster with at least ``min_points`` points becomes a segment: ``num_points``
    points sampled from it in the table frame, its principal-axis yaw and the centre of its
    bounding box in that frame, and its canonical copy (centred and turned to the principal
@@ -200,8 +201,8 @@ def fit_plane(points: np.ndarray, config: SegmentConfig, rng: np.random.Generato
     best = int(np.argmax(score))
     if score[best] < max(10, 0.05 * len(sub)):
         raise ValueError(
-            f"points: no table plane found (best near-horizontal plane holds {max(score[best], 0)} "
-            f"of {len(sub)} sampled points)"
+            f"points: no table plane found (best plane within {config.max_tilt_deg:g} deg of "
+            f"horizontal, z up, holds {max(score[best], 0)} of {len(sub)} sampled points)"
         )
     inl = sub[dist[:, best] < config.plane_threshold].astype(np.float64)
     centroid = inl.mean(axis=0)
@@ -211,19 +212,42 @@ def fit_plane(points: np.ndarray, config: SegmentConfig, rng: np.random.Generato
     return Plane(normal, offset, int(round(len(inl) * n_all / len(sub))))
 
 
+def _components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Connected components of an undirected graph of n nodes and edges ``(a, b)`` (E,).
+
+    Union-find with vectorised hooking and pointer jumping: each round hooks every root
+    onto the smallest root it is linked to; a few rounds suffice. For the ~1000-node
+    graphs here it is ~3x faster than ``scipy.sparse.csgraph`` with its input checks.
+
+    Returns:
+      (n,) the smallest node index of each node's component.
+    """
+    parent = np.arange(n)
+    while True:
+        pa, pb = parent[a], parent[b]
+        differ = pa != pb
+        if not differ.any():
+            return parent
+        np.minimum.at(parent, np.maximum(pa[differ], pb[differ]), np.minimum(pa[differ], pb[differ]))
+        while True:
+            jumped = parent[parent]
+            if np.array_equal(jumped, parent):
+                break
+            parent = jumped
+
+
 def _cluster_grid(pts: np.ndarray, config: SegmentConfig) -> np.ndarray:
     """Connected components of the occupied cells of the table grid (8-neighbours).
 
     Two neighbouring cells join only when their top heights differ by less than
     ``config.step``: a low object touching a tall one stays a segment of its own.
-    """
-    from scipy import sparse
-    from scipy.sparse import csgraph
 
+    Returns:
+      (Q,) component label of each point.
+    """
     cell = np.floor(pts[:, :2] / config.cell).astype(np.int64)
-    cell -= cell.min(axis=0)
-    gx, gy = cell.max(axis=0) + 3  # a border of empty cells: no wrap-around below
-    cell += 1
+    cell -= cell.min(axis=0) - 1  # a border of empty cells: no wrap-around below
+    gx, gy = cell.max(axis=0) + 2
     flat = cell[:, 0] * gy + cell[:, 1]
     counts = np.bincount(flat, minlength=gx * gy)
     top = np.full(gx * gy, -np.inf, np.float32)
@@ -237,10 +261,7 @@ def _cluster_grid(pts: np.ndarray, config: SegmentConfig) -> np.ndarray:
         ok = (node[nb] >= 0) & (np.abs(top[nb] - top[occ]) < config.step)
         rows.append(node[occ[ok]])
         cols.append(node[nb[ok]])
-    r = np.concatenate(rows)
-    graph = sparse.coo_matrix((np.ones(len(r), np.int8), (r, np.concatenate(cols))),
-                              shape=(len(occ), len(occ)))
-    _, comp = csgraph.connected_components(graph, directed=False)
+    comp = _components(len(occ), np.concatenate(rows), np.concatenate(cols))
     return np.where(node[flat] >= 0, comp[np.maximum(node[flat], 0)], -1)
 
 
@@ -273,9 +294,10 @@ def segment_cloud(points, config: SegmentConfig = SegmentConfig(), nan_policy: s
     obj = (pts[keep] - origin.astype(np.float32)) @ rot.T.astype(np.float32)
     m = config.num_points
     empty = np.zeros((0, m, 3), np.float32)
+    nothing = Segments(plane, empty, empty, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 3)),
+                       np.zeros(0, np.int64), (), len(pts))
     if len(obj) < config.min_points:
-        return Segments(plane, empty, empty, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 3)),
-                        np.zeros(0, np.int64), (), len(pts))
+        return nothing
     if config.method == "grid":
         labels = _cluster_grid(obj, config)
     else:
@@ -287,8 +309,7 @@ def segment_cloud(points, config: SegmentConfig = SegmentConfig(), nan_policy: s
     start, cnt = start[good], cnt[good]
     s = len(cnt)
     if s == 0:
-        return Segments(plane, empty, empty, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 3)),
-                        np.zeros(0, np.int64), (), len(pts))
+        return nothing
     # M points per segment, drawn with replacement: (S, M) indices into `order`.
     draw = start[:, None] + np.floor(rng.random((s, m)) * cnt[:, None]).astype(np.int64)
     sampled = obj[order[draw]]  # (S, M, 3)

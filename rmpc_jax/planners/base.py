@@ -130,9 +130,15 @@ def observe(compiled_or_data: Any) -> Observation:
 def rmp_inputs(spec: Spec, arrays: SceneArrays, qpos: jax.Array, qvel: jax.Array):
     """RMPflow's view of a joint state: ``(RobotState, SceneState)``."""
     rq = spec.rq()
-    pos, vel = spec.robot.control_point(qpos[rq], qvel[rq], p=spec.robot_params)
+    pos, vel = spec.robot.control_point(qpos[rq], qvel[rq])
     objs = qpos[spec.oq()]  # (N, 3)
-    robot = rmp.RobotState(pos, vel, arrays.robot_radius)
+    robot = rmp.RobotState(
+        pos,
+        vel,
+        arrays.robot_radius,
+        half=arrays.robot_half,
+        yaw=spec.robot.heading(qpos[rq], arrays.robot_yaw),
+    )
     scene = rmp.SceneState(
         target_pose=objs[0],
         target_shape=arrays.shapes[0],

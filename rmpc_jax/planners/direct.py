@@ -48,7 +48,7 @@ def make(spec: Spec, params0: SceneParams, align: float = 0.02, gain: float = 3.
     def step(state: DirectState, obs):
         a = state.params.arrays
         qr, vr = obs.qpos[rq], obs.qvel[rq]
-        pos, vel = spec.robot.control_point(qr, vr, p=rp)
+        pos, vel = spec.robot.control_point(qr, vr)
         target = obs.qpos[oq[0, :2]]
         to_goal = a.goal - target
         dist = jnp.linalg.norm(to_goal)

@@ -71,15 +71,11 @@ def interp_matrix(horizon: int, knots: int) -> np.ndarray:
     return m
 
 
-def mpc_cost(traj: Trajectory, arrays: SceneArrays, cfg: MpcConfig, robot=None) -> jax.Array:
-    """Discounted cost (K,) of look-ahead trajectories (K, H, ...).
-
-    ``robot`` (K, H, 2) is the robot's control point; by default its first two joints (the
-    pusher's position).
-    """
+def mpc_cost(traj: Trajectory, arrays: SceneArrays, cfg: MpcConfig) -> jax.Array:
+    """Discounted cost (K,) of look-ahead trajectories (K, H, ...)."""
     target = traj.objects[:, :, 0, :2]  # (K, H, 2)
     obst = traj.objects[:, :, 1:, :2]  # (K, H, M, 2)
-    robot = traj.robot[:, :, :2] if robot is None else robot  # (K, H, 2)
+    robot = traj.robot[:, :, :2]  # (K, H, 2)
     goal = arrays.goal[None, None, :]
     d = jnp.linalg.norm(target - goal, axis=-1)  # (K, H)
     u = (goal - target) / jnp.maximum(d[..., None], 1e-6)
@@ -116,9 +112,7 @@ def _optimise(spec, cfg, params: SceneParams, data, key, plan, horizon):
         params.model, data, command_policy(spec), controller(spec), seqs, spec.oq(), spec.rq(),
         params.arrays.goal, params.arrays.radii, horizon, spec.substeps, cfg.gamma,
     )  # fmt: skip
-    point = lambda q: spec.robot.control_point(q, jnp.zeros_like(q), p=spec.robot_params)[0]
-    robot = jax.vmap(jax.vmap(point))(traj.robot)  # (K, H, 2)
-    best = jnp.argmin(mpc_cost(traj, params.arrays, cfg, robot))
+    best = jnp.argmin(mpc_cost(traj, params.arrays, cfg))
     pick = jax.tree_util.tree_map(lambda x: x[best], traj)
     return seqs[best], pick, jnp.sum(traj.nan).astype(jnp.int32)
 
