@@ -31,6 +31,8 @@ import numpy as np
 
 METHODS = ("rmpc", "rmp", "mpc", "open_loop", "direct")
 DEFAULT_SCENES = 3  # quick default, one template: see --single-template
+FULL_K, FULL_H = 32, 15  # the study's defaults
+QUICK_K, QUICK_H = 16, 12  # the quick run's, so that it fits ~10 minutes on 2 CPU cores
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -45,8 +47,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0, help="planner PRNG seed")
     p.add_argument("--num-objects", type=int, default=3, help="objects per random scene, target included")
     p.add_argument("--robot", default="pusher", help="robot kind of random scenes (rmpc_jax.robots.ROBOTS)")
-    p.add_argument("--samples", type=int, default=32, help="K, samples per planning step (rmpc, mpc)")
-    p.add_argument("--horizon", type=int, default=15, help="H, look-ahead control steps (rmpc, mpc)")
+    p.add_argument("--samples", type=int, default=None,
+                   help=f"K, samples per planning step (rmpc, mpc); default {FULL_K} ({QUICK_K} in the quick run)")
+    p.add_argument("--horizon", type=int, default=None,
+                   help=f"H, look-ahead control steps (rmpc, mpc); default {FULL_H} ({QUICK_H} in the quick run)")
     p.add_argument("--steps", type=int, default=80, help="T, control steps per episode (0.1 s each)")
     p.add_argument("--world", choices=("ideal", "perturbed"), default="ideal")
     p.add_argument("--perception", action="store_true",
@@ -66,6 +70,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     if bad:
         p.error(f"--methods: unknown {bad[0]!r}; known: {', '.join(METHODS)}")
     args.methods = methods
+    quick = args.scenes is None and args.scenes_file is None
+    if args.samples is None:
+        args.samples = QUICK_K if quick else FULL_K
+    if args.horizon is None:
+        args.horizon = QUICK_H if quick else FULL_H
     for name in ("samples", "horizon", "steps", "batch", "num_objects"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')}: must be >= 1")
@@ -79,7 +88,6 @@ def parse_args(argv=None) -> argparse.Namespace:
         p.error("--perception needs --world perturbed")
     if args.devices is not None and args.devices < 0:
         p.error("--devices: must be >= 0")
-    quick = args.scenes is None and args.scenes_file is None
     if args.single_template is None:
         args.single_template = quick
     args.quick = quick
@@ -309,6 +317,37 @@ def plot_trajectories(out: pathlib.Path, rows: list[dict], scenes: dict, methods
 # ----------------------------------------------------------------------------- run
 
 
+def perception_hook(compiled, rng):
+    """An ``on_step`` that rebuilds the planner's view from a rendered, recomposed cloud.
+
+    The robot's own state comes from proprioception (the world's joints); object poses come
+    from :func:`rmpc_jax.perception.perceive_scene`, tracked from step to step, and object
+    velocities are taken as zero (quasi-static pushing).
+    """
+    import jax.numpy as jnp
+
+    from rmpc_jax.perception import Camera, perceive_scene
+    from rmpc_jax.planners import Observation
+
+    ws = compiled.scene.workspace
+    cx, cy = (ws.x[0] + ws.x[1]) / 2, (ws.y[0] + ws.y[1]) / 2
+    camera = Camera.look_at((cx, cy - 0.9, 1.2), (cx, cy, 0.0))
+    belief = {"scene": compiled.scene}
+    oq = compiled.object_qpos
+
+    def on_step(world, obs):
+        belief["scene"] = perceive_scene(world.model, world.data, camera, rng, belief["scene"])
+        q = np.asarray(world.planar_qpos(), np.float32).copy()
+        v = np.asarray(world.planar_qvel(), np.float32).copy()
+        for k, i in enumerate(compiled.order):
+            o = belief["scene"].objects[i]
+            q[oq[k]] = (o.x, o.y, o.yaw)
+            v[oq[k]] = 0.0
+        return Observation(jnp.asarray(q), jnp.asarray(v))
+
+    return on_step
+
+
 def planner_config(method: str, args) -> dict:
     """Per-method settings from the command line."""
     if method in ("rmpc", "mpc"):
@@ -396,11 +435,7 @@ def run(args) -> dict:
                     bar.set_postfix_str(f"{method}")
             else:
                 step = jax.jit(planner.step)
-                hook = None
-                if args.perception:
-                    from rmpc_jax.perception import perception_hook
-
-                    hook = perception_hook
+                hook = perception_hook if args.perception else None
                 for it in todo:
                     c = compiled_of(it)
                     rng = np.random.default_rng([args.seed, it["scene"]])

@@ -79,6 +79,16 @@ def test_recall_by_hand():
     assert summ["collision_ratio_mean"] == pytest.approx(np.mean(ratios))
 
 
+@pytest.mark.parametrize("extra", [[], ["--perception"]])
+def test_perturbed_world_runs(tmp_path, extra):
+    """The C MuJoCo world (free 3D objects, perturbed physics), with or without perception."""
+    sim_eval.main(["--scenes", "1", "--num-objects", "2", "--steps", "3", "--methods", "direct",
+                   "--world", "perturbed", "--out", str(tmp_path)] + extra)
+    (row,) = [json.loads(x) for x in (tmp_path / "episodes.jsonl").read_text().splitlines()]
+    assert row["world"] == "perturbed" and row["steps"] == 3 and "tipped" in row
+    assert np.all(np.isfinite(row["robot_path"]))
+
+
 def test_bad_arguments():
     with pytest.raises(SystemExit):
         sim_eval.parse_args(["--methods", "rmpc,teleport"])
