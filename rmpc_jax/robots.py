@@ -219,6 +219,7 @@ class RcCarParams:
     max_accel: float = 2.0
     reverse_angle: float = 2.6
     turn_speed: float = 0.5
+    steer_time: float = 0.1
     mass: float = 1.5
     kv: float = 75.0
     kv_lateral: float = 150.0
@@ -426,7 +427,10 @@ class RcCar:
         """Map an acceleration (2,) of the control point to ``u = (v, delta, a, omega)``."""
         if qpos_r is None:
             raise ValueError("RcCar.accel_to_action: qpos_r is required (the car's yaw)")
-        w = qvel_r[:2] + _clip_norm(accel, p.max_accel) * dt
+        a = _clip_norm(accel, p.max_accel)
+        h = jnp.stack([jnp.cos(qpos_r[2]), jnp.sin(qpos_r[2])])
+        n = jnp.stack([-h[1], h[0]])
+        w = qvel_r[:2] + jnp.dot(a, h) * dt * h + jnp.dot(a, n) * jnp.maximum(p.steer_time, dt) * n
         v, delta = RcCar.point_to_command(p, qpos_r[2], w)
         return RcCar._action(p, qpos_r, qvel_r, v, delta, dt)
 
