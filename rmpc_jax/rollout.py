@@ -30,7 +30,8 @@ from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
-from mujoco import mjx
+
+from rmpc_jax._mjx import mjx
 
 DEFAULT_GAMMA = 0.95
 DEFAULT_SUBSTEPS = 5

@@ -53,9 +53,9 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
 
 from rmpc_jax import library
+from rmpc_jax._mjx import mjx
 from rmpc_jax.robots import CONTACT_HALF_HEIGHT, CONTACT_Z, get_robot
 
 SCHEMA_VERSION = 1
