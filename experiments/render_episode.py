@@ -35,19 +35,29 @@ CONFIG = {"rmpc": ("samples", "horizon"), "mpc": ("samples", "horizon"), "open_l
 
 def parse_args(argv=None) -> argparse.Namespace:
     """Command-line arguments."""
-    p = argparse.ArgumentParser(prog="python -m experiments.render_episode", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="python -m experiments.render_episode",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--scene", type=pathlib.Path, required=True, help="version-1 scene JSON file")
     p.add_argument("--method", default="rmpc", choices=METHODS)
-    p.add_argument("--out", type=pathlib.Path, default=pathlib.Path("episode.gif"),
-                   help="output GIF (a .json summary is written beside it)")
+    p.add_argument(
+        "--out",
+        type=pathlib.Path,
+        default=pathlib.Path("episode.gif"),
+        help="output GIF (a .json summary is written beside it)",
+    )
     p.add_argument("--steps", type=int, default=80, help="T, control steps (0.1 s each)")
     p.add_argument("--samples", type=int, default=32, help="K (rmpc, mpc, open_loop)")
     p.add_argument("--horizon", type=int, default=15, help="H (rmpc, mpc)")
     p.add_argument("--seed", type=int, default=0, help="planner PRNG seed")
     p.add_argument("--fps", type=int, default=10, help="frames per second (10 = real time)")
-    p.add_argument("--lookahead", action="store_true",
-                   help="rmpc: overlay the K look-ahead rollouts of every step")
+    p.add_argument(
+        "--lookahead",
+        action="store_true",
+        help="rmpc: overlay the K look-ahead rollouts of every step",
+    )
     args = p.parse_args(argv)
     if args.lookahead and args.method != "rmpc":
         p.error("--lookahead: only for --method rmpc")
@@ -77,7 +87,7 @@ def lookahead_fn(planner, samples: int, horizon: int):
             spec.oq(), spec.rq(), p.arrays.goal, p.arrays.radii, horizon, spec.substeps,
             DEFAULT_GAMMA,
         )  # fmt: skip
-        point = lambda q: spec.robot.control_point(q, jnp.zeros_like(q), p=spec.robot_params)[0]
+        point = lambda q: spec.robot.control_point(q, jnp.zeros_like(q))[0]
         return jax.vmap(jax.vmap(point))(traj.robot), jnp.argmax(traj.returns)
 
     return jax.jit(imagine)
@@ -136,10 +146,35 @@ def draw_robot(ax, compiled, q_r, u):
         return [_box(ax, x, y, yaw, hx, hy, fc="tab:blue", ec="k", zorder=4)]
     out = []
     lc = p.length - p.bumper_depth
-    out.append(_box(ax, x, y, yaw, lc / 2, p.width / 2, dx=-p.bumper_depth / 2, fc="tab:blue",
-                    ec="k", alpha=0.8, zorder=4))
-    out.append(_box(ax, x, y, yaw, p.bumper_depth / 2, p.bumper_width / 2, dx=p.bumper_x,
-                    fc="k", ec="k", zorder=5))
+    out.append(
+        _box(
+            ax,
+            x,
+            y,
+            yaw,
+            lc / 2,
+            p.width / 2,
+            dx=-p.bumper_depth / 2,
+            fc="tab:blue",
+            ec="k",
+            alpha=0.8,
+            zorder=4,
+        )
+    )
+    out.append(
+        _box(
+            ax,
+            x,
+            y,
+            yaw,
+            p.bumper_depth / 2,
+            p.bumper_width / 2,
+            dx=p.bumper_x,
+            fc="k",
+            ec="k",
+            zorder=5,
+        )
+    )
     c, s = math.cos(yaw), math.sin(yaw)
     delta = float(u[1]) if u is not None else 0.0
     for ax_x, steer in ((p.rear_axle, 0.0), (p.rear_axle + p.wheelbase, delta)):
@@ -177,9 +212,9 @@ def render(compiled, qs, us, looks, out: pathlib.Path, fps: int, title: str) -> 
 
     sc = compiled.scene
     ws = sc.workspace
-    rk, p = compiled.robot, compiled.robot_params
+    rk = compiled.robot
     rq, oq = compiled.robot_qpos, compiled.object_qpos
-    point = jax.jit(jax.vmap(lambda q: rk.control_point(q, jnp.zeros_like(q), p=p)[0]))
+    point = jax.jit(jax.vmap(lambda q: rk.control_point(q, jnp.zeros_like(q))[0]))
     pts = np.asarray(point(jnp.asarray(qs[:, rq], jnp.float32)))  # (T + 1, 2)
     tgt = qs[:, oq[0, :2]]
     fig, ax = plt.subplots(figsize=(7, 7 * (ws.y[1] - ws.y[0]) / (ws.x[1] - ws.x[0]) + 0.6))
@@ -190,21 +225,34 @@ def render(compiled, qs, us, looks, out: pathlib.Path, fps: int, title: str) -> 
             a.remove()
         dynamic.clear()
         if t == 0:
-            ax.add_patch(Rectangle((ws.x[0], ws.y[0]), ws.x[1] - ws.x[0], ws.y[1] - ws.y[0],
-                                   fc="0.93", ec="0.5", zorder=0))
-            ax.add_patch(Circle((sc.goal.x, sc.goal.y), sc.goal.tolerance, fc="tab:green",
-                                alpha=0.35, zorder=1))
+            ax.add_patch(
+                Rectangle(
+                    (ws.x[0], ws.y[0]),
+                    ws.x[1] - ws.x[0],
+                    ws.y[1] - ws.y[0],
+                    fc="0.93",
+                    ec="0.5",
+                    zorder=0,
+                )
+            )
+            ax.add_patch(
+                Circle(
+                    (sc.goal.x, sc.goal.y), sc.goal.tolerance, fc="tab:green", alpha=0.35, zorder=1
+                )
+            )
             ax.set(xlim=ws.x, ylim=ws.y, aspect="equal", xlabel="x (m)", ylabel="y (m)")
         if looks and t < len(looks):
             paths, best = looks[t]
             for k, path in enumerate(paths):
                 if k != best:
-                    dynamic += ax.plot(path[:, 0], path[:, 1], color="0.45", lw=0.6, alpha=0.5,
-                                       zorder=2)
-            dynamic += ax.plot(paths[best, :, 0], paths[best, :, 1], color="tab:green", lw=1.6,
-                               zorder=2)
-        dynamic += ax.plot(tgt[: t + 1, 0], tgt[: t + 1, 1], color="tab:red", lw=1, zorder=2)
-        dynamic += ax.plot(pts[: t + 1, 0], pts[: t + 1, 1], color="tab:blue", lw=1, zorder=2)
+                    dynamic.extend(
+                        ax.plot(path[:, 0], path[:, 1], color="0.45", lw=0.6, alpha=0.5, zorder=2)
+                    )
+            dynamic.extend(
+                ax.plot(paths[best, :, 0], paths[best, :, 1], color="tab:green", lw=1.6, zorder=2)
+            )
+        dynamic.extend(ax.plot(tgt[: t + 1, 0], tgt[: t + 1, 1], color="tab:red", lw=1, zorder=2))
+        dynamic.extend(ax.plot(pts[: t + 1, 0], pts[: t + 1, 1], color="tab:blue", lw=1, zorder=2))
         dynamic.extend(draw_objects(ax, compiled, qs[t]))
         dynamic.extend(draw_robot(ax, compiled, qs[t, rq], us[min(t, len(us) - 1)]))
         dynamic.append(ax.set_title(f"{title}   t = {t * 0.1:.1f} s"))

@@ -219,7 +219,6 @@ class RcCarParams:
     max_accel: float = 2.0
     reverse_angle: float = 2.6
     turn_speed: float = 0.5
-    steer_time: float = 0.1
     mass: float = 1.5
     kv: float = 75.0
     kv_lateral: float = 150.0
@@ -245,6 +244,8 @@ class RcCarParams:
             )
         if not self.max_steer < math.pi / 2:
             raise ValueError(f"scene.robot.max_steer: must be below pi/2, got {self.max_steer}")
+        if not self.turn_speed <= 1.0:
+            raise ValueError(f"scene.robot.turn_speed: must be at most 1, got {self.turn_speed}")
         if not math.pi / 2 < self.reverse_angle <= math.pi:
             raise ValueError(
                 f"scene.robot.reverse_angle: must lie in (pi/2, pi], got {self.reverse_angle}"
@@ -310,9 +311,9 @@ class RcCar:
     ``beta = atan(b tan(delta_max) / L)`` around the heading. :meth:`accel_to_action` takes
     ``w = pdot + a dt`` from RMPflow's acceleration ``a`` of the point (norm-clipped to
     ``max_accel``) and projects it onto that cone (minimum-norm; forward unless ``w`` points
-    more than ``reverse_angle`` behind), with the speed of the projection floored at its
-    value for a sideways ``w``, so that the car keeps turning toward a ``w`` behind it
-    instead of stopping; then ``delta = atan(omega L / v)`` and ``v`` is limited by the
+    more than ``reverse_angle`` behind), with the speed of a projection onto the cone's edge
+    floored at ``turn_speed |w|``, so that the car keeps turning toward a ``w`` outside its
+    reach instead of stopping; then ``delta = atan(omega L / v)`` and ``v`` is limited by the
     acceleration and speed limits (``delta`` is kept: it fixes the path's curvature).
     """
 
@@ -427,10 +428,7 @@ class RcCar:
         """Map an acceleration (2,) of the control point to ``u = (v, delta, a, omega)``."""
         if qpos_r is None:
             raise ValueError("RcCar.accel_to_action: qpos_r is required (the car's yaw)")
-        a = _clip_norm(accel, p.max_accel)
-        h = jnp.stack([jnp.cos(qpos_r[2]), jnp.sin(qpos_r[2])])
-        n = jnp.stack([-h[1], h[0]])
-        w = qvel_r[:2] + jnp.dot(a, h) * dt * h + jnp.dot(a, n) * jnp.maximum(p.steer_time, dt) * n
+        w = qvel_r[:2] + _clip_norm(accel, p.max_accel) * dt
         v, delta = RcCar.point_to_command(p, qpos_r[2], w)
         return RcCar._action(p, qpos_r, qvel_r, v, delta, dt)
 

@@ -1,0 +1,231 @@
+"""The RC car robot kind: schema, bicycle physics, the RMP-to-command map, closed loop.
+
+Compiles three functions: one jitted MJX control step (shared by every scene below), the
+point-attractor policy, and one batched RMPC episode that runs a push scene and a blocked
+scene of the same template at once.
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from rmpc_jax import rmp
+from rmpc_jax.episode import run_episodes
+from rmpc_jax.planners import make_planner
+from rmpc_jax.robots import ROBOTS, Pusher, RcCar, RcCarParams
+from rmpc_jax.rollout import DEFAULT_SUBSTEPS, physics_step
+from rmpc_jax.scene import TIMESTEP, Scene, compile_scene
+
+DT = DEFAULT_SUBSTEPS * TIMESTEP  # control period, 0.1 s
+P = RcCarParams()
+
+# Bicycle check. The velocity actuators lag their targets with a 0.02 s time constant
+# (mass / kv), which shifts the car by up to |dv| * 0.02 s = 6 mm behind the ideal bicycle
+# over a 0-0.3 m/s ramp; the yaw actuator (I / kv_yaw ~ 0.01 s) lags similarly.
+BICYCLE_POS_TOL = 0.015  # m, over a 4 s, ~1 m drive
+BICYCLE_YAW_TOL = 0.02  # rad
+SLIP_TOL = 0.01  # m/s, lateral velocity of the rear axle (the no-slip constraint)
+GOAL_TOL = 0.02  # m, point attractor
+T_PUSH = 100  # control steps of the closed-loop episodes
+
+
+def car_scene(robot=(0.0, 0.0, 0.0), objects=None, goal=(2.0, 2.5), ws=3.0, **params) -> Scene:
+    """A car scene; without ``objects`` the (required) target stands far away."""
+    objects = objects or [{"category": "box", "size": [0.08, 0.12, 0.08], "x": 2.5, "y": 2.5}]
+    r = {"kind": "rccar", "x": robot[0], "y": robot[1], "yaw": robot[2], **params}
+    ws = ws if isinstance(ws, dict) else {"x": [-ws, ws], "y": [-ws, ws]}
+    return Scene.from_dict(
+        {
+            "version": 1,
+            "workspace": ws,
+            "robot": r,
+            "objects": objects,
+            "target": 0,
+            "goal": {"x": goal[0], "y": goal[1], "tolerance": 0.05},
+        }
+    )
+
+
+def push_scene(obstacle) -> Scene:
+    """A box 0.45 m ahead of the car, a goal 0.5 m beyond it, a soup can at ``obstacle``."""
+    box = {"category": "box", "size": [0.08, 0.12, 0.08], "x": 0.0, "y": 0.0}
+    can = {"category": "tomato_soup_can", "x": obstacle[0], "y": obstacle[1]}
+    ws = {"x": [-0.9, 1.0], "y": [-0.7, 0.7]}
+    return car_scene((-0.45, 0.0, 0.0), [box, can], goal=(0.5, 0.0), ws=ws)
+
+
+# --------------------------------------------------------------------------- host side
+
+
+def test_schema_overrides_mjcf_and_errors():
+    s = car_scene((0.1, -0.2, 0.7), max_steer=0.4, wheelbase=0.25)
+    p = s.robot.resolved_params()
+    assert (p.max_steer, p.wheelbase, p.length) == (0.4, 0.25, 0.30)
+    assert Scene.from_json(s.to_json()) == s
+    c = compile_scene(s)
+    assert c.mj_model.nu == RcCar.nu == 3
+    np.testing.assert_allclose(c.qpos0()[:3], [0.1, -0.2, 0.7])
+    assert c.template[0] == "rccar"
+    # The posed model (C MuJoCo, viewer) has the yaw in its init keyframe.
+    m = mujoco.MjModel.from_xml_string(s.to_mjcf())
+    np.testing.assert_allclose(m.key("init").qpos[:3], [0.1, -0.2, 0.7])
+    with pytest.raises(ValueError, match="scene.robot: rear_overhang"):
+        car_scene(wheelbase=0.4)
+    with pytest.raises(ValueError, match="scene.robot.max_steer"):
+        car_scene(max_steer=1.6)
+    with pytest.raises(ValueError, match="scene.robot.wheels: unknown field"):
+        car_scene(wheels=4)
+    assert set(ROBOTS) >= {"pusher", "rccar"}
+
+
+def test_mapping_respects_limits_and_geometry():
+    """The RMP-to-command map on its own, for every direction of a desired velocity."""
+    q = jnp.array([0.0, 0.0, 0.4])
+    qd = jnp.array([0.2 * math.cos(0.4), 0.2 * math.sin(0.4), 0.0])
+    ang = jnp.linspace(-math.pi, math.pi, 73)
+    acc = 3.0 * jnp.stack([jnp.cos(ang), jnp.sin(ang)], axis=1)  # (73, 2)
+    u = jax.vmap(lambda a: RcCar.accel_to_action(P, qd, a, DT, qpos_r=q))(acc)
+    assert bool(jnp.all(jax.vmap(lambda x: RcCar.within_limits(P, x))(u)))
+    assert float(jnp.max(jnp.abs(u[:, 1]))) == pytest.approx(P.max_steer)
+    # A desired velocity inside the reachable cone is realised exactly (no clipping):
+    # the footprint centre then moves at v (h + b tan(delta) / L n).
+    w = jnp.array([0.2, 0.02])
+    v, delta = RcCar.point_to_command(P, 0.0, w)
+    np.testing.assert_allclose(
+        [v, v * P.reach * math.tan(float(delta)) / P.wheelbase], w, atol=1e-6
+    )
+    # Straight behind: reverse; to the left: turn left at full lock, forward.
+    assert float(RcCar.point_to_command(P, 0.0, jnp.array([-0.2, 0.0]))[0]) < 0
+    v, delta = RcCar.point_to_command(P, 0.0, jnp.array([0.0, 0.2]))
+    assert float(v) > 0 and float(delta) == pytest.approx(P.max_steer)
+    np.testing.assert_array_equal(RcCar.action_to_ctrl(P, jnp.zeros(4)), np.zeros(3))
+    assert not bool(RcCar.within_limits(P, jnp.array([0.1, P.max_steer * 1.01, 0.0, 0.0])))
+    assert bool(Pusher.within_limits(Pusher.Params(), jnp.array([0.2, 0.2, 1.0, 1.0])))
+
+
+# --------------------------------------------------------------------------- physics
+
+
+@pytest.fixture(scope="module")
+def physics():
+    """One jitted control step with a trace counter, shared by every scene of the file."""
+    traces = []
+
+    def step(model, data, ctrl):
+        traces.append(1)
+        return physics_step(model, data, ctrl, DEFAULT_SUBSTEPS)
+
+    return jax.jit(step), traces
+
+
+def _rear_axle(q):
+    return q[:2] + P.rear_axle * np.array([math.cos(q[2]), math.sin(q[2])])
+
+
+def test_forward_motion_matches_the_kinematic_bicycle(physics):
+    step, traces = physics
+    c = compile_scene(car_scene((0.0, 0.0, 0.3)))
+    cmd_fn = jax.jit(lambda q, qd, cmd: RcCar.command_to_action(P, q, qd, cmd, DT))
+    T = 40
+    cmds = np.stack([np.minimum(0.3, 0.03 * (np.arange(T) + 1)), 0.4 * np.sin(np.arange(T) / 6)], 1)
+    d = c.mjx_data
+    q_bike = _rear_axle(np.asarray(d.qpos[:3], np.float64))
+    yaw_bike = float(d.qpos[2])
+    for t in range(T):
+        u = cmd_fn(d.qpos[:3], d.qvel[:3], jnp.asarray(cmds[t], jnp.float32))
+        d = step(c.mjx_model, d, RcCar.action_to_ctrl(P, u))
+        # Exact bicycle arc of the rear axle for the executed (v, delta) over one step.
+        v, delta = float(u[0]), float(u[1])
+        om = v * math.tan(delta) / P.wheelbase
+        if abs(om) < 1e-9:
+            q_bike = q_bike + v * DT * np.array([math.cos(yaw_bike), math.sin(yaw_bike)])
+        else:
+            r = v / om
+            q_bike = q_bike + r * np.array(
+                [math.sin(yaw_bike + om * DT) - math.sin(yaw_bike),
+                 math.cos(yaw_bike) - math.cos(yaw_bike + om * DT)]
+            )  # fmt: skip
+        yaw_bike += om * DT
+        q = np.asarray(d.qpos[:3], np.float64)
+        qd = np.asarray(d.qvel[:3], np.float64)
+        n = np.array([-math.sin(q[2]), math.cos(q[2])])
+        slip = float(qd[:2] @ n + P.rear_axle * qd[2])  # rear-axle lateral velocity
+        assert abs(slip) < SLIP_TOL, f"step {t}: rear axle slips at {slip:.4f} m/s"
+        np.testing.assert_allclose(_rear_axle(q), q_bike, atol=BICYCLE_POS_TOL, err_msg=f"step {t}")
+        assert abs(q[2] - yaw_bike) < BICYCLE_YAW_TOL, f"step {t}"
+    assert np.linalg.norm(q_bike) > 0.9  # it did drive ~1 m
+    # A scene of the same template with another pose reuses the compiled step.
+    other = compile_scene(car_scene((0.5, -0.3, -2.0)))
+    step(other.mjx_model, other.mjx_data, jnp.zeros(3))
+    assert len(traces) == 1, "a second car scene recompiled the physics"
+
+
+@pytest.mark.parametrize("goal", [(0.5, 0.5), (-0.5, 0.0)], ids=["ahead_left", "behind"])
+def test_point_attractor_reaches_the_goal(physics, goal):
+    """RMPflow's point attractor on the footprint centre, through the car's mapping."""
+    step, _ = physics
+    c = compile_scene(car_scene())
+    a = c.arrays
+    none = jnp.zeros((0, 3))
+
+    @jax.jit
+    def policy(q, qd, g):
+        robot = rmp.RobotState(q[:2], qd[:2], a.robot_radius, half=a.robot_half, yaw=q[2])
+        acc = rmp.navigation_accel(robot, g, none, none, rmp.default_weights())
+        return RcCar.accel_to_action(P, qd[:3], acc, DT, qpos_r=q[:3])
+
+    d = c.mjx_data
+    g = jnp.asarray(goal, jnp.float32)
+    us = []
+    for _ in range(60):
+        u = policy(d.qpos, d.qvel, g)
+        d = step(c.mjx_model, d, RcCar.action_to_ctrl(P, u))
+        us.append(np.asarray(u))
+    err = float(np.linalg.norm(np.asarray(d.qpos[:2]) - np.asarray(goal)))
+    assert err < GOAL_TOL, f"final distance {err:.3f} m"
+    assert float(np.linalg.norm(d.qvel[:2])) < 0.02
+    assert np.all(np.abs(np.array(us)[:, 1]) <= P.max_steer * (1 + 1e-6))
+    if goal[0] < 0:
+        assert min(u[0] for u in us) < -0.1, "the goal behind is reached in reverse"
+
+
+# --------------------------------------------------------------------------- closed loop
+
+
+@pytest.fixture(scope="module")
+def episodes():
+    """RMPC episodes of a free push and a blocked push, one compiled, batched call."""
+    scenes = [compile_scene(push_scene((0.3, 0.55))), compile_scene(push_scene((0.25, 0.0)))]
+    planner = make_planner(scenes[0], "rmpc", samples=16, horizon=12)
+    return scenes, run_episodes(scenes, planner, T=T_PUSH, key=jax.random.PRNGKey(0))
+
+
+def test_car_pushes_a_box_to_a_goal_half_a_metre_ahead(episodes):
+    _, logs = episodes
+    assert bool(logs.success[0]), f"final distance {float(logs.final_distance[0]):.3f} m"
+    assert int(logs.collision_events[0]) == 0
+    assert int(logs.nan_count[0]) == 0
+
+
+def test_steering_limit_is_never_exceeded(episodes):
+    scenes, logs = episodes
+    u = np.asarray(logs.actions)  # (S, T, 4)
+    assert np.all(np.abs(u[..., 1]) <= P.max_steer * (1 + 1e-6)), np.abs(u[..., 1]).max()
+    ok = jax.vmap(jax.vmap(lambda x: RcCar.within_limits(scenes[0].robot_params, x)))(logs.actions)
+    assert bool(jnp.all(ok))
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known limitation: RMPflow's point attractor and pushing field bring the car to "
+    "the pre-push point with the heading of its approach, not the detour's push direction; "
+    "a car cannot then shift sideways behind the target (docs/rccar.md)",
+)
+def test_rmpc_gets_the_car_round_an_obstacle(episodes):
+    _, logs = episodes
+    assert bool(logs.success[1]), f"final distance {float(logs.final_distance[1]):.3f} m"
+    assert int(logs.collision_events[1]) == 0
