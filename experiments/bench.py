@@ -285,8 +285,9 @@ def main(argv=None) -> None:
                     args.levers, args.seed)  # fmt: skip
         tqdm.write(json.dumps(r))
         results.append(r)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2))
+        # Written after every configuration, so a slow or interrupted run keeps what it has.
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(results, indent=2))
 
 
 if __name__ == "__main__":

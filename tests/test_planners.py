@@ -79,7 +79,8 @@ def test_contract(method, simple, jitted_steps):
         assert np.linalg.norm(u[:2]) <= p.max_speed * (1 + 1e-5)
         assert np.linalg.norm(u[2:]) <= p.max_accel * (1 + 1e-5)
         obs = Observation(obs.qpos + 1e-3, obs.qvel)
-    assert len(traces) == 1, "the second step recompiled"
+    assert len(traces) == 1, "the second step retraced"
+    assert step._cache_size() == 1, "the second step compiled a second executable"
 
 
 def test_unknown_method_and_config(simple):

@@ -7,6 +7,8 @@ whole episode, replayed blindly) and ``direct`` (straight push, obstacles ignore
 
 from __future__ import annotations
 
+import jax
+
 from rmpc_jax.planners import direct, fixed, mpc, rmpc
 from rmpc_jax.planners.base import (
     Observation,
@@ -59,6 +61,25 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS, **conf
         raise ValueError(f"method: unknown {method!r}; known: {', '.join(METHODS)}")
     spec = make_spec(compiled, substeps)
     try:
-        return _BUILDERS[method](spec, scene_params(compiled), **config)
+        planner = _BUILDERS[method](spec, scene_params(compiled), **config)
     except TypeError as e:  # an unknown keyword: name it for the user
         raise ValueError(f"config: {e}") from None
+    return planner._replace(init=_committed(planner.init))
+
+
+def _committed(init):
+    """Wrap ``init`` so that, called eagerly, it returns a state committed to a device.
+
+    ``jax.jit(step)`` returns committed arrays; an uncommitted initial state would make the
+    second call compile a second executable. Inside a trace (a jitted or vmapped episode)
+    the state is returned untouched, so sharding is left to the caller.
+    """
+
+    def wrapped(key, params=None):
+        state = init(key, params)
+        leaves = jax.tree_util.tree_leaves(state)
+        if leaves and not any(isinstance(x, jax.core.Tracer) for x in leaves):
+            state = jax.device_put(state, jax.devices()[0])
+        return state
+
+    return wrapped
