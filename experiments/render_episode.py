@@ -218,29 +218,21 @@ def render(compiled, qs, us, looks, out: pathlib.Path, fps: int, title: str) -> 
     pts = np.asarray(point(jnp.asarray(qs[:, rq], jnp.float32)))  # (T + 1, 2)
     tgt = qs[:, oq[0, :2]]
     fig, ax = plt.subplots(figsize=(7, 7 * (ws.y[1] - ws.y[0]) / (ws.x[1] - ws.x[0]) + 0.6))
-    dynamic: list = []
+    ax.add_patch(
+        Rectangle(
+            (ws.x[0], ws.y[0]), ws.x[1] - ws.x[0], ws.y[1] - ws.y[0], fc="0.93", ec="0.5", zorder=0
+        )
+    )
+    ax.add_patch(
+        Circle((sc.goal.x, sc.goal.y), sc.goal.tolerance, fc="tab:green", alpha=0.35, zorder=1)
+    )
+    ax.set(xlim=ws.x, ylim=ws.y, aspect="equal", xlabel="x (m)", ylabel="y (m)")
+    dynamic: list = []  # artists of the current frame
 
     def frame(t):
         for a in dynamic:
             a.remove()
         dynamic.clear()
-        if t == 0:
-            ax.add_patch(
-                Rectangle(
-                    (ws.x[0], ws.y[0]),
-                    ws.x[1] - ws.x[0],
-                    ws.y[1] - ws.y[0],
-                    fc="0.93",
-                    ec="0.5",
-                    zorder=0,
-                )
-            )
-            ax.add_patch(
-                Circle(
-                    (sc.goal.x, sc.goal.y), sc.goal.tolerance, fc="tab:green", alpha=0.35, zorder=1
-                )
-            )
-            ax.set(xlim=ws.x, ylim=ws.y, aspect="equal", xlabel="x (m)", ylabel="y (m)")
         if looks and t < len(looks):
             paths, best = looks[t]
             for k, path in enumerate(paths):
@@ -255,7 +247,7 @@ def render(compiled, qs, us, looks, out: pathlib.Path, fps: int, title: str) -> 
         dynamic.extend(ax.plot(pts[: t + 1, 0], pts[: t + 1, 1], color="tab:blue", lw=1, zorder=2))
         dynamic.extend(draw_objects(ax, compiled, qs[t]))
         dynamic.extend(draw_robot(ax, compiled, qs[t, rq], us[min(t, len(us) - 1)]))
-        dynamic.append(ax.set_title(f"{title}   t = {t * 0.1:.1f} s"))
+        ax.set_title(f"{title}   t = {t * 0.1:.1f} s")
         return dynamic
 
     anim = FuncAnimation(fig, frame, frames=len(qs), blit=False)

@@ -1,8 +1,8 @@
 """The RC car robot kind: schema, bicycle physics, the RMP-to-command map, closed loop.
 
-Compiles three functions: one jitted MJX control step (shared by every scene below), the
-point-attractor policy, and one batched RMPC episode that runs a push scene and a blocked
-scene of the same template at once.
+Compiles few functions: one jitted MJX control step (shared by every scene below), the
+point-attractor policy, the direct planner's step, and one batched RMPC episode that runs
+three scenes of the same template at once.
 """
 
 import math
@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from rmpc_jax import rmp
-from rmpc_jax.episode import run_episodes
-from rmpc_jax.planners import make_planner
+from rmpc_jax.episode import MjxWorld, run_episodes, run_host_episode
+from rmpc_jax.planners import make_planner, scene_params
 from rmpc_jax.robots import ROBOTS, Pusher, RcCar, RcCarParams
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS, physics_step
 from rmpc_jax.scene import TIMESTEP, Scene, compile_scene
@@ -196,10 +196,15 @@ def test_point_attractor_reaches_the_goal(physics, goal):
 # --------------------------------------------------------------------------- closed loop
 
 
+# Soup-can positions (the box is 0.12 m wide, the can 0.066 m across): far off the path,
+# in the way but 7 cm off the line (a straight push hits it), exactly on the line.
+FREE, OFF_LINE, ON_LINE = (0.3, 0.55), (0.3, 0.07), (0.25, 0.0)
+
+
 @pytest.fixture(scope="module")
 def episodes():
-    """RMPC episodes of a free push and a blocked push, one compiled, batched call."""
-    scenes = [compile_scene(push_scene((0.3, 0.55))), compile_scene(push_scene((0.25, 0.0)))]
+    """RMPC episodes of the three layouts: one compiled, batched call (S = 3)."""
+    scenes = [compile_scene(push_scene(o)) for o in (FREE, OFF_LINE, ON_LINE)]
     planner = make_planner(scenes[0], "rmpc", samples=16, horizon=12)
     return scenes, run_episodes(scenes, planner, T=T_PUSH, key=jax.random.PRNGKey(0))
 
@@ -219,13 +224,42 @@ def test_steering_limit_is_never_exceeded(episodes):
     assert bool(jnp.all(ok))
 
 
+def _obstacle_shift(log, scene, s=None) -> float:
+    """How far the obstacle (slot 1) ended from where it stood (m), within the trajectory."""
+    q = np.asarray(log.qpos if s is None else log.qpos[s])
+    steps = int(log.steps if s is None else log.steps[s])
+    xy = q[:, scene.object_qpos[1, :2]]
+    return float(np.linalg.norm(xy[steps] - xy[0]))
+
+
+@pytest.mark.xfail(
+    reason="issue 8 open: after the box-aware RMPflow rewrite the car, K = 16, H = 12, no "
+    "longer gets round an obstacle 7 cm off the line (it did with the earlier field)",
+)
+def test_rmpc_gets_the_car_round_an_obstacle_in_the_way(episodes, physics):
+    scenes, logs = episodes
+    assert bool(logs.success[1]), f"final distance {float(logs.final_distance[1]):.3f} m"
+    # RMPC may graze the can (this key: two 'moved' steps, ~1 cm), but it goes round it.
+    rmpc_shift = _obstacle_shift(logs, scenes[1], 1)
+    assert rmpc_shift < 0.02, f"the can moved {rmpc_shift:.3f} m"
+    # The obstacle is in the way: the direct push (obstacles ignored) shoves it.
+    step, _ = physics
+    params = scene_params(scenes[1])
+    world = MjxWorld(params, DEFAULT_SUBSTEPS, _physics=lambda m, d, c, _n: step(m, d, c))
+    key = jax.random.PRNGKey(0)
+    direct = run_host_episode(make_planner(scenes[1], "direct"), world, 60, key, params)
+    assert int(direct.collision_events) > 0
+    assert _obstacle_shift(direct, scenes[1]) > 5 * rmpc_shift
+
+
 @pytest.mark.xfail(
     strict=True,
-    reason="known limitation: RMPflow's point attractor and pushing field bring the car to "
-    "the pre-push point with the heading of its approach, not the detour's push direction; "
-    "a car cannot then shift sideways behind the target (docs/rccar.md)",
+    reason="known limitation (as for the pusher, issue 4): with the obstacle exactly on the "
+    "line no sampled weight vector detours; for the car, RMPflow's point attractor also "
+    "brings it to the pre-push point with its approach heading, not the detour's push "
+    "direction, and a car cannot shift sideways behind the target (docs/rccar.md)",
 )
-def test_rmpc_gets_the_car_round_an_obstacle(episodes):
+def test_rmpc_gets_the_car_round_an_obstacle_on_the_line(episodes):
     _, logs = episodes
-    assert bool(logs.success[1]), f"final distance {float(logs.final_distance[1]):.3f} m"
-    assert int(logs.collision_events[1]) == 0
+    assert bool(logs.success[2]), f"final distance {float(logs.final_distance[2]):.3f} m"
+    assert int(logs.collision_events[2]) == 0
