@@ -238,10 +238,10 @@ def render(compiled, qs, us, looks, out: pathlib.Path, fps: int, title: str) -> 
             for k, path in enumerate(paths):
                 if k != best:
                     dynamic.extend(
-                        ax.plot(path[:, 0], path[:, 1], color="0.45", lw=0.6, alpha=0.5, zorder=2)
+                        ax.plot(path[:, 0], path[:, 1], color="0.3", lw=0.7, alpha=0.6, zorder=6)
                     )
             dynamic.extend(
-                ax.plot(paths[best, :, 0], paths[best, :, 1], color="tab:green", lw=1.6, zorder=2)
+                ax.plot(paths[best, :, 0], paths[best, :, 1], color="tab:green", lw=1.8, zorder=7)
             )
         dynamic.extend(ax.plot(tgt[: t + 1, 0], tgt[: t + 1, 1], color="tab:red", lw=1, zorder=2))
         dynamic.extend(ax.plot(pts[: t + 1, 0], pts[: t + 1, 1], color="tab:blue", lw=1, zorder=2))
