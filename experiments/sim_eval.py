@@ -18,12 +18,15 @@ pose noise (or, with ``--perception``, through rendered point clouds and recompo
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import datetime
+import fcntl
 import json
 import math
 import os
 import pathlib
+import subprocess
 import sys
 import time
 
@@ -55,7 +58,13 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--world", choices=("ideal", "perturbed"), default="ideal")
     p.add_argument("--perception", action="store_true",
                    help="perturbed world: rebuild the planner's scene from rendered point clouds")
-    p.add_argument("--batch", type=int, default=1, help="scenes per batched episode call (ideal world)")
+    p.add_argument("--batch", type=int, default=1,
+                   help="scenes per batched episode call (0 = all scenes of a template at once)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="run the (method, template) units in this many processes at once, e.g. "
+                        "to overlap compilation on a many-core GPU host; they append to one "
+                        "episodes.jsonl under a file lock")
+    p.add_argument("--part", default=None, help=argparse.SUPPRESS)  # "I/P": one of --workers' processes
     p.add_argument("--devices", type=int, default=None,
                    help="shard each batch of scenes over this many local devices (default 1; "
                         "0 = all); the batch is rounded up to a multiple of it")
@@ -75,9 +84,18 @@ def parse_args(argv=None) -> argparse.Namespace:
         args.samples = QUICK_K if quick else FULL_K
     if args.horizon is None:
         args.horizon = QUICK_H if quick else FULL_H
-    for name in ("samples", "horizon", "steps", "batch", "num_objects"):
+    for name in ("samples", "horizon", "steps", "workers", "num_objects"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')}: must be >= 1")
+    if args.batch < 0:
+        p.error("--batch: must be >= 0")
+    if args.part is not None:
+        try:
+            i, n = (int(x) for x in args.part.split("/"))
+            assert 0 <= i < n
+        except (ValueError, AssertionError):
+            p.error(f"--part: expected I/P with 0 <= I < P, got {args.part!r}")
+        args.part = (i, n)
     if args.scenes is not None and args.scenes < 1:
         p.error("--scenes: must be >= 1")
     from rmpc_jax.robots import ROBOTS
@@ -134,6 +152,17 @@ def load_scenes(args) -> list[dict]:
 # ----------------------------------------------------------------------------- results
 
 
+@contextlib.contextmanager
+def _locked(path: pathlib.Path):
+    """Hold an exclusive lock beside ``path`` (``--workers`` processes share one file)."""
+    with open(path.with_name("." + path.name + ".lock"), "w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
 def read_done(path: pathlib.Path) -> tuple[list[dict], set]:
     """Rows already in ``episodes.jsonl`` and their (scene, method) keys.
 
@@ -143,22 +172,23 @@ def read_done(path: pathlib.Path) -> tuple[list[dict], set]:
     if not path.exists():
         return [], set()
     rows, good_bytes = [], 0
-    with open(path, "rb") as f:
-        for line in f:
-            try:
-                rows.append(json.loads(line))
-                good_bytes += len(line)
-            except json.JSONDecodeError:
-                break
-    if good_bytes != path.stat().st_size:
-        with open(path, "r+b") as f:
-            f.truncate(good_bytes)
+    with _locked(path):
+        with open(path, "rb") as f:
+            for line in f:
+                try:
+                    rows.append(json.loads(line))
+                    good_bytes += len(line)
+                except json.JSONDecodeError:
+                    break
+        if good_bytes != path.stat().st_size:
+            with open(path, "r+b") as f:
+                f.truncate(good_bytes)
     return rows, {(r["scene"], r["method"]) for r in rows}
 
 
 def append_row(path: pathlib.Path, row: dict) -> None:
     """Append one JSON line and force it to disk."""
-    with open(path, "a") as f:
+    with _locked(path), open(path, "a") as f:
         f.write(json.dumps(row) + "\n")
         f.flush()
         os.fsync(f.fileno())
@@ -357,12 +387,100 @@ def planner_config(method: str, args) -> dict:
     return {}
 
 
-def run(args) -> dict:
-    """Evaluate, writing results as they come; returns the summary."""
+COMPILE_COST = 40  # one compilation costs about as much as this many episodes (for --workers)
+
+
+def assign_units(units: list[tuple], parts: int) -> list[int]:
+    """Share ``(method, template, scene count)`` units among ``parts`` processes.
+
+    Longest-processing-time-first: each unit, largest first, goes to the least loaded part;
+    a unit costs one compilation plus its episodes. Deterministic, so that every worker
+    computes the same assignment.
+    """
+    load = [0] * parts
+    owner = [0] * len(units)
+    for u in sorted(range(len(units)), key=lambda u: (-units[u][2], u)):
+        k = min(range(parts), key=lambda i: (load[i], i))
+        owner[u] = k
+        load[k] += COMPILE_COST + units[u][2]
+    return owner
+
+
+def run_workers(args, argv, out: pathlib.Path, total: int, initial: int) -> None:
+    """Run ``--workers`` copies of this command, each on its share of the units."""
+    from tqdm import tqdm
+
+    env = dict(os.environ)
+    # Processes sharing one accelerator must not each preallocate most of its memory.
+    env.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", f"{min(0.75, 0.9 / args.workers):.3f}")
+    procs = []
+    for i in range(args.workers):
+        # Later flags win in argparse: the worker's --workers, --part and --resume override.
+        cmd = [sys.executable, "-m", "experiments.sim_eval", *argv, "--workers", "1",
+               "--part", f"{i}/{args.workers}", "--resume", str(out)]
+        log = open(out / f"worker{i}.log", "w")
+        procs.append((subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env), log))
+    episodes = out / "episodes.jsonl"
+    with tqdm(total=total, initial=initial, desc=f"episodes ({args.workers} workers)", unit="ep") as bar:
+        while any(pr.poll() is None for pr, _ in procs):
+            time.sleep(2.0)
+            n = len(read_done(episodes)[1]) if episodes.exists() else 0
+            bar.update(max(0, n - bar.n))
+    failed = [i for i, (pr, _) in enumerate(procs) if pr.returncode]
+    for _, log in procs:
+        log.close()
+    if failed:
+        raise SystemExit(f"sim_eval: workers {failed} failed; see {out}/worker*.log "
+                         f"(finished episodes are kept; rerun with --resume {out})")
+
+
+def run(args, argv=None) -> dict | None:
+    """Evaluate, writing results as they come; returns the summary (None in a worker)."""
+    out = args.resume or args.out or pathlib.Path("results") / datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    out.mkdir(parents=True, exist_ok=True)
+    items = load_scenes(args)
+    scenes = {it["scene"]: it["obj"] for it in items}
+    if args.part is None:
+        (out / "scenes.json").write_text(json.dumps([it["obj"].to_dict() for it in items]))
+        (out / "config.json").write_text(json.dumps(
+            {k: (str(v) if isinstance(v, pathlib.Path) else v) for k, v in vars(args).items()}, indent=2))
+    episodes = out / "episodes.jsonl"
+    rows, done = read_done(episodes)
+    groups: dict = {}
+    for it in items:
+        groups.setdefault(it["obj"].template_key(), []).append(it)
+    units = [(m, t, len(g)) for m in args.methods for t, g in groups.items()]
+    total = len(items) * len(args.methods)
+    initial = len(done & {(it["scene"], m) for it in items for m in args.methods})
+    if args.part is None:
+        note = " (quick default: first held-out scenes of one template; --scenes 500 for the study)" if args.quick else ""
+        print(f"sim_eval: {len(items)} scenes in {len(groups)} template(s) x {len(args.methods)} methods, "
+              f"world={args.world}, K={args.samples}, H={args.horizon}, T={args.steps}{note}", file=sys.stderr)
+    if args.workers > 1:
+        print(f"sim_eval: writing to {out}; {args.workers} worker processes", file=sys.stderr)
+        run_workers(args, argv if argv is not None else sys.argv[1:], out, total, initial)
+        rows, _ = read_done(episodes)
+    else:
+        if args.part is not None:
+            owner = assign_units(units, args.part[1])
+            units = [u for u, o in zip(units, owner) if o == args.part[0]]
+        _evaluate(args, out, units, groups, done, rows, total, initial)
+    if args.part is not None:
+        return None
+    rows = [r for r in rows if r["scene"] in scenes and r["method"] in args.methods]
+    summary = write_summary(out, rows, args.methods)
+    plot_recall(out, rows, args.methods)
+    plot_trajectories(out, rows, scenes, args.methods)
+    print(format_table(summary))
+    return summary
+
+
+def _evaluate(args, out, units, groups, done, rows, total, initial) -> None:
+    """Run the episodes of ``units`` not yet in ``done``, appending rows as they finish."""
     import jax
     from tqdm import tqdm
 
-    from rmpc_jax.episode import episode_fn, run_host_episode, shard_scenes, stack_params
+    from rmpc_jax.episode import episode_fn, run_host_episodes, shard_scenes, stack_params
     from rmpc_jax.planners import make_planner, scene_params
     from rmpc_jax.scene import compile_scene
     from rmpc_jax.worlds import PerturbedWorld
@@ -374,28 +492,11 @@ def run(args) -> dict:
         devices = devices[: args.devices]
     elif args.devices is None:
         devices = devices[:1]
-    # Every batch is a multiple of the device count so that it splits evenly.
-    args.batch = -(-args.batch // len(devices)) * len(devices)
-    out = args.resume or args.out or pathlib.Path("results") / datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    out.mkdir(parents=True, exist_ok=True)
-    items = load_scenes(args)
-    scenes = {it["scene"]: it["obj"] for it in items}
-    (out / "scenes.json").write_text(json.dumps([it["obj"].to_dict() for it in items]))
-    (out / "config.json").write_text(json.dumps(
-        {k: (str(v) if isinstance(v, pathlib.Path) else v) for k, v in vars(args).items()}, indent=2))
+    nd = len(devices)
     episodes = out / "episodes.jsonl"
-    rows, done = read_done(episodes)
-    groups: dict = {}
-    for it in items:
-        groups.setdefault(it["obj"].template_key(), []).append(it)
-    total = len(items) * len(args.methods)
-    note = " (quick default: first held-out scenes of one template; --scenes 500 for the study)" if args.quick else ""
-    print(f"sim_eval: {len(items)} scenes in {len(groups)} template(s) x {len(args.methods)} methods, "
-          f"world={args.world}, K={args.samples}, H={args.horizon}, T={args.steps}{note}", file=sys.stderr)
-    print(f"sim_eval: writing to {out}; devices: {len(devices)} x {devices[0].device_kind}",
-          file=sys.stderr)
-    bar = tqdm(total=total, initial=len(done & {(it["scene"], m) for it in items for m in args.methods}),
-               desc="episodes", unit="ep")
+    if args.part is None:
+        print(f"sim_eval: writing to {out}; devices: {nd} x {devices[0].device_kind}", file=sys.stderr)
+    bar = tqdm(total=total, initial=initial, desc="episodes", unit="ep", disable=args.part is not None)
     compiled_cache: dict = {}
 
     def compiled_of(it):
@@ -403,68 +504,64 @@ def run(args) -> dict:
             compiled_cache[it["scene"]] = compile_scene(it["obj"])
         return compiled_cache[it["scene"]]
 
-    for mi, method in enumerate(args.methods):
-        for tkey, group in groups.items():
-            todo = [it for it in group if (it["scene"], method) not in done]
-            if not todo:
-                continue
-            first = compiled_of(todo[0])
-            planner = make_planner(first, method, **planner_config(method, args))
-            bar.set_postfix_str(f"{method} / {len(tkey[1])} objects: compiling")
+    for method, tkey, _ in units:
+        mi = args.methods.index(method)
+        todo = [it for it in groups[tkey] if (it["scene"], method) not in done]
+        if not todo:
+            continue
+        # One batch size per unit, a multiple of the device count; the last chunk is padded
+        # to it so that every chunk reuses the one compiled call.
+        size = len(todo) if args.batch == 0 else min(args.batch, len(todo))
+        size = -(-size // nd) * nd
+        first = compiled_of(todo[0])
+        planner = make_planner(first, method, **planner_config(method, args))
+        bar.set_postfix_str(f"{method} / {len(tkey[1])} objects: compiling")
+        if args.part is not None:
+            print(f"{time.strftime('%H:%M:%S')} {method} {tkey}: {len(todo)} scenes, batch {size}",
+                  file=sys.stderr, flush=True)
+        if args.world == "ideal":
+            ep = jax.jit(jax.vmap(episode_fn(planner, args.steps)))
+        else:
+            step = jax.jit(jax.vmap(planner.step))
+        for b in range(0, len(todo), size):
+            chunk = todo[b : b + size]
+            padded = chunk + [chunk[-1]] * (size - len(chunk))
+            comp = [compiled_of(it) for it in padded]
+            keys = jax.numpy.stack([
+                jax.random.fold_in(jax.random.PRNGKey(args.seed), 1000 * it["scene"] + mi)
+                for it in padded])  # fmt: skip
+            params = stack_params([scene_params(c) for c in comp])
+            t0 = time.time()
             if args.world == "ideal":
-                ep = jax.jit(jax.vmap(episode_fn(planner, args.steps)))
-                for b in range(0, len(todo), args.batch):
-                    chunk = todo[b : b + args.batch]
-                    # Pad the last chunk to the batch size so that it reuses the compiled call.
-                    padded = chunk + [chunk[-1]] * (args.batch - len(chunk))
-                    comp = [compiled_of(it) for it in padded]
-                    keys = [jax.random.fold_in(jax.random.PRNGKey(args.seed), 1000 * it["scene"] + mi)
-                            for it in padded]
-                    t0 = time.time()
-                    batch_in = (stack_params([scene_params(c) for c in comp]), jax.numpy.stack(keys))
-                    if len(devices) > 1:
-                        batch_in = shard_scenes(batch_in, devices)
-                    logs = ep(*batch_in)
-                    jax.block_until_ready(logs.success)
-                    wall = (time.time() - t0) / len(chunk)
-                    for k, (it, c) in enumerate(zip(chunk, comp[: len(chunk)])):
-                        row = episode_row(it, method, args.world, logs, k, c, wall)
-                        append_row(episodes, row)
-                        rows.append(row)
-                        bar.update(1)
-                    bar.set_postfix_str(f"{method}")
+                batch_in = (params, keys)
+                if nd > 1:
+                    batch_in = shard_scenes(batch_in, devices)
+                logs = ep(*batch_in)
+                jax.block_until_ready(logs.success)
+                worlds = None
             else:
-                step = jax.jit(planner.step)
-                hook = perception_hook if args.perception else None
-                for it in todo:
-                    c = compiled_of(it)
-                    rng = np.random.default_rng([args.seed, it["scene"]])
-                    world = PerturbedWorld(c, rng, planner.spec.substeps)
-                    key = jax.random.fold_in(jax.random.PRNGKey(args.seed), 1000 * it["scene"] + mi)
-                    on_step = hook(c, rng) if hook else None
-                    t0 = time.time()
-                    log = run_host_episode(planner, world, args.steps, key, scene_params(c),
-                                           step_fn=step, on_step=on_step)
-                    row = episode_row(it, method, args.world, log, None, c, time.time() - t0)
-                    row["tipped"] = int(world.tipped().sum())
-                    append_row(episodes, row)
-                    rows.append(row)
-                    bar.update(1)
-                    bar.set_postfix_str(f"{method}")
+                rngs = [np.random.default_rng([args.seed, it["scene"]]) for it in padded]
+                worlds = [PerturbedWorld(c, r, planner.spec.substeps) for c, r in zip(comp, rngs)]
+                hooks = [perception_hook(c, r) for c, r in zip(comp, rngs)] if args.perception else None
+                logs = run_host_episodes(planner, worlds, args.steps, keys, params,
+                                         step_fn=step, on_step=hooks)
+            wall = (time.time() - t0) / len(chunk)
+            for k, (it, c) in enumerate(zip(chunk, comp[: len(chunk)])):
+                row = episode_row(it, method, args.world, logs, k, c, wall)
+                if worlds is not None:
+                    row["tipped"] = int(worlds[k].tipped().sum())
+                append_row(episodes, row)
+                rows.append(row)
+                bar.update(1)
+            bar.set_postfix_str(f"{method}")
     bar.close()
-    rows = [r for r in rows if r["scene"] in scenes and r["method"] in args.methods]
-    summary = write_summary(out, rows, args.methods)
-    plot_recall(out, rows, args.methods)
-    plot_trajectories(out, rows, scenes, args.methods)
-    print(format_table(summary))
-    return summary
 
 
 def main(argv=None) -> None:
     """Entry point."""
     args = parse_args(argv)
     t0 = time.time()
-    run(args)
+    run(args, argv)
     print(f"sim_eval: done in {time.time() - t0:.0f} s", file=sys.stderr)
 
 

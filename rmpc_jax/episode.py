@@ -153,28 +153,71 @@ def run_host_episode(planner: Planner, world: Any, T: int, key, params: ScenePar
     given, is called as ``on_step(world, obs)`` before every planner step and may return a
     replacement observation (used to rebuild the planner's view from perception).
     """
-    spec = planner.spec
     step_fn = jax.jit(planner.step) if step_fn is None else step_fn
     state = planner.init(key, params)
-    goal = np.asarray(params.arrays.goal)
-    tol = float(params.arrays.tolerance)
+    return _host_loop(planner.spec, [world], T, state, step_fn, params,
+                      None if on_step is None else [on_step], batched=False)
+
+
+def run_host_episodes(planner: Planner, worlds: list, T: int, keys: jax.Array,
+                      params: SceneParams, step_fn=None, on_step=None) -> EpisodeLog:
+    """S host-world episodes at once: one batched planner call per control step.
+
+    The S worlds (C MuJoCo, say) are stepped one after another on the host; the planner
+    plans for all of them in one jitted ``vmap`` of its ``step``, so a GPU sees one large
+    call per control step instead of S small ones.
+
+    Args:
+      planner: the template's planner.
+      worlds: S host worlds of scenes of that template.
+      T: control steps.
+      keys: (S, 2) PRNG keys.
+      params: the S scenes' params stacked along a leading axis (:func:`stack_params`).
+      step_fn: a pre-jitted ``jax.vmap(planner.step)`` to share across batches.
+      on_step: optional list of S hooks, as in :func:`run_host_episode`.
+
+    Returns:
+      An :class:`EpisodeLog` with a leading S axis.
+    """
+    if len(worlds) != keys.shape[0]:
+        raise ValueError(f"keys: {keys.shape[0]} keys for {len(worlds)} worlds")
+    step_fn = jax.jit(jax.vmap(planner.step)) if step_fn is None else step_fn
+    state = jax.jit(jax.vmap(planner.init))(keys, params)
+    return _host_loop(planner.spec, worlds, T, state, step_fn, params, on_step, batched=True)
+
+
+def _host_loop(spec, worlds, T, state, step_fn, params, hooks, batched) -> EpisodeLog:
+    """The Python control loop shared by the host-world runners."""
+    S = len(worlds)
+    goal = np.asarray(params.arrays.goal).reshape(S, 2)
+    tol = np.asarray(params.arrays.tolerance).reshape(S)
     oq = spec.oq()
-    obs = world.reset()
-    qs, us = [np.asarray(world.planar_qpos())], []
-    done = False
+    obs = [w.reset() for w in worlds]
+    qs, us = [[np.asarray(w.planar_qpos())] for w in worlds], [[] for _ in worlds]
+    done = np.zeros(S, bool)
+    to_ctrl = jax.jit(jax.vmap(lambda a: spec.robot.action_to_ctrl(spec.robot_params, a)))
     for _ in range(T):
-        seen = on_step(world, obs) if on_step is not None else obs
-        u, state = step_fn(state, seen)
-        u = np.zeros(4, np.float32) if done else np.asarray(u)
-        obs = world.step(np.asarray(spec.robot.action_to_ctrl(spec.robot_params, jnp.asarray(u))))
-        q = np.asarray(world.planar_qpos())
-        qs.append(q)
-        us.append(u)
-        done = done or bool(np.linalg.norm(q[oq[0, :2]] - goal) <= tol)
-    return summarize(
-        jnp.asarray(np.array(qs)), jnp.asarray(np.array(us)), jnp.asarray(goal), tol, oq,
-        _nan_of(state),
+        seen = [h(w, o) for h, w, o in zip(hooks, worlds, obs)] if hooks else obs
+        if batched:
+            batch = Observation(jnp.stack([o.qpos for o in seen]), jnp.stack([o.qvel for o in seen]))
+            u, state = step_fn(state, batch)
+        else:
+            u, state = step_fn(state, seen[0])
+            u = u[None]
+        u = np.where(done[:, None], 0.0, np.asarray(u, np.float32))
+        ctrl = np.asarray(to_ctrl(jnp.asarray(u)))
+        for i, w in enumerate(worlds):
+            obs[i] = w.step(ctrl[i])
+            q = np.asarray(w.planar_qpos())
+            qs[i].append(q)
+            us[i].append(u[i])
+            done[i] = done[i] or bool(np.linalg.norm(q[oq[0, :2]] - goal[i]) <= tol[i])
+    nan = np.broadcast_to(np.asarray(_nan_of(state)).reshape(-1), (S,))
+    logs = jax.vmap(summarize, in_axes=(0, 0, 0, 0, None, 0))(
+        jnp.asarray(np.array(qs)), jnp.asarray(np.array(us)), jnp.asarray(goal), jnp.asarray(tol),
+        oq, jnp.asarray(nan, jnp.int32),
     )  # fmt: skip
+    return logs if batched else jax.tree_util.tree_map(lambda x: x[0], logs)
 
 
 class MjxWorld:

@@ -96,3 +96,43 @@ def test_bad_arguments():
         sim_eval.parse_args(["--samples", "0"])
     with pytest.raises(SystemExit):
         sim_eval.parse_args(["--perception"])
+
+
+def test_assign_units_is_balanced_and_deterministic():
+    units = [("rmpc", "a", 193), ("rmpc", "b", 151), ("rmpc", "c", 7), ("rmp", "a", 193)]
+    owner = sim_eval.assign_units(units, 2)
+    assert owner == sim_eval.assign_units(units, 2)
+    # The two biggest units go to different parts; every part gets work.
+    assert owner[0] != owner[3] and set(owner) == {0, 1}
+    assert sim_eval.assign_units(units, 1) == [0, 0, 0, 0]
+
+
+def test_workers_match_a_single_process_run(tiny_run, tmp_path):
+    """--workers 2: two processes split the units and append to one file under a lock."""
+    sim_eval.main(ARGS + ["--workers", "2", "--out", str(tmp_path)])
+    rows = [json.loads(x) for x in (tmp_path / "episodes.jsonl").read_text().splitlines()]
+    keys = [(r["scene"], r["method"]) for r in rows]
+    assert len(keys) == len(set(keys)) == 4
+    ref = {(r["scene"], r["method"]): r for r in
+           (json.loads(x) for x in (tiny_run / "episodes.jsonl").read_text().splitlines())}
+    for r in rows:
+        want = ref[(r["scene"], r["method"])]
+        assert r["success"] == want["success"] and r["steps"] == want["steps"]
+        np.testing.assert_allclose(r["robot_path"], want["robot_path"], atol=1e-4)
+    assert (tmp_path / "worker0.log").exists() and (tmp_path / "worker1.log").exists()
+    assert json.loads((tmp_path / "summary.json").read_text()).keys() == {"rmp", "direct"}
+
+
+def test_perturbed_world_batched_matches_one_by_one(tmp_path):
+    """Batched host episodes (one planner call for S worlds) equal the per-scene loop."""
+    base = ["--scenes", "2", "--single-template", "--num-objects", "2", "--steps", "3",
+            "--methods", "direct", "--world", "perturbed"]
+    paths = {}
+    for b in (1, 2):
+        sim_eval.main(base + ["--batch", str(b), "--out", str(tmp_path / str(b))])
+        rows = [json.loads(x) for x in (tmp_path / str(b) / "episodes.jsonl").read_text().splitlines()]
+        paths[b] = {r["scene"]: r for r in rows}
+    assert set(paths[1]) == set(paths[2]) == {0, 1}
+    for s in (0, 1):
+        np.testing.assert_allclose(paths[2][s]["robot_path"], paths[1][s]["robot_path"], atol=1e-4)
+        np.testing.assert_allclose(paths[2][s]["objects_final"], paths[1][s]["objects_final"], atol=1e-4)
