@@ -550,6 +550,7 @@ def _evaluate(args, out, units, groups, done, rows, total, initial) -> None:
                 row = episode_row(it, method, args.world, logs, k, c, wall)
                 if worlds is not None:
                     row["tipped"] = int(worlds[k].tipped().sum())
+                    row["world_resets"] = worlds[k].resets
                 append_row(episodes, row)
                 rows.append(row)
                 bar.update(1)

@@ -24,6 +24,13 @@ POS_NOISE = 0.005  # m
 YAW_NOISE = float(np.deg2rad(2.0))  # rad
 
 
+_BAD_STATE = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+)
+
+
 def _yaw(quat: np.ndarray) -> float:
     w, x, y, z = quat
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
@@ -37,6 +44,12 @@ class PerturbedWorld:
       rng: ``numpy.random.Generator`` for the perturbation and the observation noise.
       substeps: planner control substeps (the world runs 4x finer steps for the 3D contacts).
       noise: whether observations carry pose noise.
+
+    Attributes:
+      resets: how often since :meth:`reset` C MuJoCo found the state unstable (a
+        non-finite or huge ``qpos``/``qvel``/``qacc``, e.g. a tipped object wedged under the
+        bumper) and reset it; episodes with ``resets > 0`` are not physical after that step
+        and are flagged by ``experiments.sim_eval`` (``world_resets``).
     """
 
     def __init__(self, compiled: CompiledScene, rng: np.random.Generator, substeps: int,
@@ -58,10 +71,12 @@ class PerturbedWorld:
         self.jnt = [self.model.joint(f"obj{k}_free") for k in range(n)]
         self.nr = compiled.robot.nq
         self.data = mujoco.MjData(self.model)
+        self.resets = 0
 
     def reset(self) -> Observation:
         """Back to the scene's initial state; returns the (noisy) observation."""
         mujoco.mj_resetData(self.model, self.data)
+        self.resets = 0
         self.data.qpos[:] = initial_qpos(self.compiled.scene, "free")
         mujoco.mj_forward(self.model, self.data)
         return self.observe()
@@ -98,6 +113,13 @@ class PerturbedWorld:
         self.data.ctrl[:] = np.asarray(ctrl)
         for _ in range(self.steps_per_control):
             mujoco.mj_step(self.model, self.data)
+            w = self.data.warning
+            if any(w[k].number for k in _BAD_STATE):
+                # MuJoCo found a non-finite or huge state and reset mjData to the model's
+                # defaults; the episode's trajectory is no longer physical from here on.
+                self.resets += 1
+                for k in _BAD_STATE:
+                    w[k].number = 0
         return self.observe()
 
     def tipped(self) -> np.ndarray:

@@ -86,6 +86,7 @@ def test_perturbed_world_runs(tmp_path, extra):
                    "--world", "perturbed", "--out", str(tmp_path)] + extra)
     (row,) = [json.loads(x) for x in (tmp_path / "episodes.jsonl").read_text().splitlines()]
     assert row["world"] == "perturbed" and row["steps"] == 3 and "tipped" in row
+    assert row["world_resets"] == 0
     assert np.all(np.isfinite(row["robot_path"]))
 
 
@@ -136,3 +137,22 @@ def test_perturbed_world_batched_matches_one_by_one(tmp_path):
     for s in (0, 1):
         np.testing.assert_allclose(paths[2][s]["robot_path"], paths[1][s]["robot_path"], atol=1e-4)
         np.testing.assert_allclose(paths[2][s]["objects_final"], paths[1][s]["objects_final"], atol=1e-4)
+
+
+def test_perturbed_world_counts_unstable_resets():
+    """C MuJoCo resets an exploding state; the world counts each reset until reset()."""
+    from rmpc_jax.scene import compile_scene, random_scene
+    from rmpc_jax.worlds import PerturbedWorld
+
+    world = PerturbedWorld(compile_scene(random_scene(3, num_objects=2)), np.random.default_rng(0), 5)
+    world.reset()
+    ctrl = np.zeros(world.model.nu)
+    world.step(ctrl)
+    assert world.resets == 0
+    for n in (1, 2):
+        world.data.qvel[:] = 1e12  # an explosion
+        world.step(ctrl)
+        assert world.resets == n
+        assert np.all(np.isfinite(world.planar_qpos()))
+    world.reset()
+    assert world.resets == 0
