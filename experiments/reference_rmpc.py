@@ -5,17 +5,26 @@ another, one control step after another, the RMPflow field evaluated leaf by lea
 arrays in Python, and the simulator stepped once per physics step. It is the baseline of
 ``ratio_vs_reference`` in :mod:`experiments.bench`; it is not used by any planner.
 
-:func:`rmp_accel` is a float64 NumPy port of :func:`rmpc_jax.rmp.rmp_accel` *as it was on
-2026-12-13 before 19:27 UTC* (28 weights; the robot a disc of its bounding radius; distances
-by the point-to-footprint SDF): same leaves, same gates, weights read by name from
-:data:`rmpc_jax.rmp.WEIGHT_NAMES`, the distance jets that the JAX version gets from
-``jax.value_and_grad`` / ``jax.jvp`` written out analytically. Against that version it agreed
-to 1.2e-5 m/s^2 (max over 200 random states, float32 JAX). ``rmp.py`` was then rewritten
-(box robot footprint, smooth footprint-to-footprint distances, ``push_offset``); this port
-does not follow that yet, so it is now *the same leaf structure at a somewhat lower cost per
-call* than the current field (the new distances do more work per leaf), which makes
-``ratio_vs_reference`` a lower bound. Tie cases of the signed distance (a point exactly on a
-box diagonal or at a centre), where JAX averages the tied normals, are not reproduced.
+:func:`rmp_accel` is a float64 NumPy port of the current :func:`rmpc_jax.rmp.rmp_accel`: the
+box-aware robot footprint (:func:`robot_footprint`), footprint-to-footprint clearances
+(:func:`footprint_distance`, a soft max of two one-way bounds built from
+:func:`support_distance`), :func:`ray_distance` for the pre-push point, the detour push
+direction (:func:`push_direction`, which also returns the turn ``psi``) and the off-centre push
+(``push_offset``); same leaves, same gates, weights read by name from
+:data:`rmpc_jax.rmp.WEIGHT_NAMES` and every constant read from ``rmpc_jax.rmp`` itself.
+
+The derivatives the JAX version gets from ``jax.value_and_grad`` / ``jax.jvp`` are written out
+analytically (no finite differences): :func:`sdf_hess` gives the signed distance of a rounded
+box with its gradient and Hessian, and :func:`pair_jet` combines two of them through the soft
+max (``grad = s_a g_a + s_b g_b``, ``Hess = s_a H_a + s_b H_b + s_a s_b (g_a - g_b)(g_a -
+g_b)^T / T`` with the softmax weights ``s``), holding the normals inside the support distances
+constant as the JAX version's ``stop_gradient`` does. Against float32 JAX it agrees to
+about 4e-5 m/s^2 (max abs error over 260 random states: box and disc robots at random yaws;
+box, disc and stadium targets and obstacles; robot in contact, near and far; pushing and
+detour states; see ``tests/test_bench.py``), where accelerations are O(1) m/s^2. Tie cases of
+the signed distance (a point exactly on a box diagonal or at a centre), where JAX averages
+the tied normals, are not reproduced; nor is float32 rounding at the field's few
+discontinuities (the detour's side flip, the orbit's split line in front of the target).
 
 Shapes: M obstacles, W weights, K samples, H horizon, N = M + 1 objects (target first).
 """
@@ -30,6 +39,8 @@ import numpy as np
 from rmpc_jax import rmp
 
 # Constants of rmpc_jax.rmp (private there), read once so the port cannot drift silently.
+_TINY = rmp._TINY
+_SMAX_T = rmp._SMAX_T
 _ATTRACTOR_SOFTNESS = rmp._ATTRACTOR_SOFTNESS
 _ATTRACTOR_SIGMA = rmp._ATTRACTOR_SIGMA
 _METRIC_FLOOR = rmp._METRIC_FLOOR
@@ -45,6 +56,7 @@ _CONTACT_FAR = rmp._CONTACT_FAR
 _ORBIT_ANGLE = rmp._ORBIT_ANGLE
 _COS_FRONT = rmp._COS_FRONT
 _FIELD_REACH = rmp._FIELD_REACH
+_OFFSET_RAMP = rmp._OFFSET_RAMP
 _GOAL_FALLBACK = np.asarray(rmp._GOAL_FALLBACK, np.float64)
 _DETOUR_MAX = rmp._DETOUR_MAX
 _PINV_RTOL = rmp._PINV_RTOL
@@ -57,7 +69,7 @@ _EYE = np.eye(2)
 
 def _safe_norm(x):
     s = float(x @ x)
-    return math.sqrt(s) if s > 1e-12 else 0.0
+    return math.sqrt(s) if s > _TINY else 0.0
 
 
 def _smoothstep(t):
@@ -69,24 +81,35 @@ def _perp(v):
     return np.array([-v[1], v[0]])
 
 
+def _axes(yaw):
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([c, s]), np.array([-s, c])
+
+
 def soft_normalize(v, alpha):
     """NumPy :func:`rmpc_jax.rmp.soft_normalize`."""
     z = _safe_norm(v)
     return v / (z + math.log1p(math.exp(-2.0 * alpha * z)) / alpha)
 
 
-def sdf_jet(point, vel, pose, shape):
-    """Signed distance to a rounded box, its gradient (2,), rate and ``vel^T Hess vel`` (clipped).
+# --------------------------------------------------------------------------- geometry
 
-    Analytic version of ``rmp._sdf_jet``: outside the core box the distance is ``|max(q, 0)|``
-    (Hessian ``D (I - n n^T) D / |qp|`` in the box frame, D masking the positive components);
-    inside it is ``max(q)`` (constant gradient, zero Hessian).
+
+def sdf_hess(point, pose, shape):
+    """:func:`rmpc_jax.rmp.footprint_sdf` with its gradient (2,) and Hessian (2, 2) in ``point``.
+
+    Outside the core box the distance is ``|max(q, 0)|``: gradient ``S unit`` and Hessian
+    ``D (I - unit unit^T) D / |qp|`` in the box frame (``S`` the signs of the local point, ``D``
+    those signs masked to the positive components of ``q``); inside it is ``max(q)`` (one-hot
+    gradient, zero Hessian).
     """
     c, s = math.cos(pose[2]), math.sin(pose[2])
     R = np.array([[c, -s], [s, c]])  # box frame -> world
     local = R.T @ (point - pose[:2])
     sg = np.sign(local)
     q = np.abs(local) - shape[:2]
+    H_local = np.zeros((2, 2))
+    g_local = np.zeros(2)
     if q.max() > 0.0:
         pos = q > 0.0
         qp = np.where(pos, q, 0.0)
@@ -100,20 +123,71 @@ def sdf_jet(point, vel, pose, shape):
             d = n - shape[2]
         else:  # within 1e-15 m of the core box: distance = largest component
             k = int(np.argmax(qp))
-            g_local = np.zeros(2)
             g_local[k] = sg[k]
-            H_local = np.zeros((2, 2))
             d = qp[k] - shape[2]
     else:
         k = int(np.argmax(q))
-        g_local = np.zeros(2)
         g_local[k] = sg[k]
-        H_local = np.zeros((2, 2))
         d = q[k] - shape[2]
-    g = R @ g_local
-    vl = R.T @ vel
-    curv = float(np.clip(vl @ H_local @ vl, -_MAX_CURVATURE, _MAX_CURVATURE))
+    return d, R @ g_local, R @ H_local @ R.T
+
+
+def support_distance(direction, shape, yaw):
+    """NumPy :func:`rmpc_jax.rmp.support_distance`."""
+    e1, e2 = _axes(yaw)
+    return abs(direction @ e1) * shape[0] + abs(direction @ e2) * shape[1] + shape[2]
+
+
+def ray_distance(direction, shape, yaw):
+    """NumPy :func:`rmpc_jax.rmp.ray_distance`."""
+    e1, e2 = _axes(yaw)
+    a1 = max(abs(direction @ e1), 1e-6)
+    a2 = max(abs(direction @ e2), 1e-6)
+    return min(shape[0] / a1, shape[1] / a2) + shape[2]
+
+
+def robot_footprint(pos, radius, half=None, yaw=None):
+    """NumPy :func:`rmpc_jax.rmp.robot_footprint`: ``pose (3,), shape (3,)``."""
+    half = np.zeros(2) if half is None else np.asarray(half, np.float64)
+    yaw = 0.0 if yaw is None else float(yaw)
+    rounding = max(radius - _safe_norm(half), 0.0)
+    return np.array([pos[0], pos[1], yaw]), np.array([half[0], half[1], rounding])
+
+
+def pair_jet(pose_a, vel, shape_a, pose_b, shape_b):
+    """:func:`rmpc_jax.rmp.footprint_distance` and its jet as footprint ``a`` translates.
+
+    Analytic version of ``rmp._pair_jet``. With ``x`` the position of ``a``:
+    ``d_ab(x) = sdf_b(x) - h_a(n_b)`` (gradient ``n_b``, Hessian ``Hess sdf_b``) and
+    ``d_ba(x) = sdf_a(c_b) - h_b(n_a)`` where ``sdf_a(c_b)`` depends on ``c_b - x`` (gradient
+    ``-n_a``, Hessian ``Hess sdf_a``); the normals in the support distances are held constant
+    (JAX: ``stop_gradient``). The soft max ``T (logaddexp(d_ab/T, d_ba/T) - log 2)`` has
+    gradient ``s_ab g_ab + s_ba g_ba`` and Hessian ``s_ab H_ab + s_ba H_ba + s_ab s_ba dg dg^T / T``
+    (``s`` the softmax weights, ``dg = g_ab - g_ba``).
+
+    Returns:
+      d (), grad (2,), ddot () = grad . vel, curv () = vel^T Hess vel, clipped.
+    """
+    xa = pose_a[:2]
+    sb, n_b, H_b = sdf_hess(xa, pose_b, shape_b)
+    d_ab = sb - support_distance(n_b, shape_a, pose_a[2])
+    sa, n_a, H_a = sdf_hess(pose_b[:2], pose_a, shape_a)
+    d_ba = sa - support_distance(n_a, shape_b, pose_b[2])
+    g_ab, g_ba = n_b, -n_a
+    T = _SMAX_T
+    hi, lo = max(d_ab, d_ba), min(d_ab, d_ba)
+    e = math.exp((lo - hi) / T)
+    d = hi + T * math.log1p(e) - T * math.log(2.0)
+    s_hi, s_lo = 1.0 / (1.0 + e), e / (1.0 + e)  # softmax weights of the larger, smaller
+    s_ab, s_ba = (s_hi, s_lo) if d_ab >= d_ba else (s_lo, s_hi)
+    dg = g_ab - g_ba
+    g = s_ab * g_ab + s_ba * g_ba
+    H = s_ab * H_b + s_ba * H_a + (s_ab * s_ba / T) * np.outer(dg, dg)
+    curv = float(np.clip(vel @ H @ vel, -_MAX_CURVATURE, _MAX_CURVATURE))
     return d, g, float(g @ vel), curv
+
+
+# --------------------------------------------------------------------------- leaves
 
 
 def goal_attractor(x, xd, gain, damping, scale):
@@ -152,13 +226,13 @@ def solve_metric(A, b):
 
 def push_direction(target_pose, target_shape, obstacle_pose, obstacle_shape, goal, sweep, margin,
                    gain, side):  # fmt: skip
-    """NumPy :func:`rmpc_jax.rmp.push_direction`: unit push direction (2,)."""
+    """NumPy ``rmpc_jax.rmp._detour``: unit push direction ``u`` (2,) and its turn ``psi`` ()."""
     c = target_pose[:2]
     to_goal = goal - c
     L = _safe_norm(to_goal)
     u0 = to_goal / max(L, 1e-6) if L > 1e-6 else _GOAL_FALLBACK
     if len(obstacle_pose) == 0:
-        return u0
+        return u0, 0.0
     n0 = _perp(u0)
     o = obstacle_pose[:, :2] - c[None, :]  # (M, 2)
     s, e = o @ u0, o @ n0
@@ -178,7 +252,7 @@ def push_direction(target_pose, target_shape, obstacle_pose, obstacle_shape, goa
     psi_r = float(np.min(w * (alpha - beta)))
     left = psi_l + psi_r < side * (psi_l - psi_r)
     psi = float(np.clip(gain * (psi_l if left else psi_r), -_DETOUR_MAX, _DETOUR_MAX))
-    return math.cos(psi) * u0 + math.sin(psi) * n0
+    return math.cos(psi) * u0 + math.sin(psi) * n0, psi
 
 
 # --------------------------------------------------------------------------- field
@@ -188,7 +262,8 @@ def rmp_accel(robot, scene, weights) -> np.ndarray:
     """NumPy port of :func:`rmpc_jax.rmp.rmp_accel` (float64).
 
     Args:
-      robot: anything with ``pos (2,)``, ``vel (2,)``, ``radius ()`` (e.g. ``rmp.RobotState``).
+      robot: anything with ``pos (2,)``, ``vel (2,)``, ``radius ()`` and optional ``half (2,)``,
+        ``yaw ()`` (e.g. ``rmp.RobotState``; a missing or None ``half`` is a disc).
       scene: anything with the fields of ``rmp.SceneState``.
       weights: (W,) laid out as :data:`rmpc_jax.rmp.WEIGHT_NAMES`.
 
@@ -197,24 +272,30 @@ def rmp_accel(robot, scene, weights) -> np.ndarray:
     """
     f64 = lambda x: np.asarray(x, np.float64)  # noqa: E731
     p, v, rp = f64(robot.pos), f64(robot.vel), float(robot.radius)
+    half, yaw = getattr(robot, "half", None), getattr(robot, "yaw", None)
     tp, ts = f64(scene.target_pose), f64(scene.target_shape)
     op, osh, goal = f64(scene.obstacle_pose), f64(scene.obstacle_shape), f64(scene.goal)
     wv = f64(weights)
+    if wv.shape != (len(_INDEX),):
+        raise ValueError(f"weights: shape {wv.shape}; expected ({len(_INDEX)},)")
     w = {name: float(wv[i]) for name, i in _INDEX.items()}
 
+    pose_r, shape_r = robot_footprint(p, rp, half, yaw)
     c = tp[:2]
     hx, hy, hr = ts
     h = 0.5 * (hx + hy) + hr
-    h_min = min(hx, hy) + hr
     r_bound = math.sqrt(hx * hx + hy * hy) + hr
-    u = push_direction(tp, ts, op, osh, goal, r_bound, w["detour_margin"], w["detour_gain"],
-                       w["detour_side"])  # fmt: skip
+    u, psi = push_direction(tp, ts, op, osh, goal, r_bound, w["detour_margin"],
+                            w["detour_gain"], w["detour_side"])  # fmt: skip
     u_perp = _perp(u)
-    rel = p - c
+    # Off-centre push during a detour: the push geometry is built round c_v.
+    spare = support_distance(u_perp, shape_r, pose_r[2]) - support_distance(u_perp, ts, tp[2])
+    toward = float(np.clip(psi / _OFFSET_RAMP, -1.0, 1.0))
+    c_v = c + (w["push_offset"] * max(spare, 0.0) * toward) * u_perp
+    rel = p - c_v
     local = np.array([rel @ u, rel @ u_perp])
 
-    d_t, n_t, dd_t, curv_t = sdf_jet(p, v, tp, ts)
-    clearance = d_t - rp
+    clearance, n_t, dd_t, curv_t = pair_jet(pose_r, v, shape_r, tp, ts)
     rho = _safe_norm(rel)
     cos_behind = -float(rel @ u) / max(rho, 1e-6)
     g_cone = _smoothstep((cos_behind - _COS_CONE_OUT) / (_COS_CONE_IN - _COS_CONE_OUT))
@@ -234,22 +315,23 @@ def rmp_accel(robot, scene, weights) -> np.ndarray:
         A = A + m * np.outer(grad, grad)
         b = b + grad * (m * (f - curv))
 
-    # Approach.
-    p_pre = c - u * (h_min + rp)
+    # Approach, toward where the two footprints' boundaries meet on the push axis.
+    reach_r = ray_distance(u, shape_r, pose_r[2])
+    p_pre = c_v - u * (ray_distance(-u, ts, tp[2]) + reach_r)
     f_app, M_app = goal_attractor(p - p_pre, v, w["approach_gain"], w["approach_damping"],
                                   w["approach_scale"])  # fmt: skip
     g_front = _smoothstep(-cos_behind / _COS_FRONT)
     M_axis = float(u @ M_app @ u) * np.outer(u, u)
     add2(f_app, (1.0 - g_push) * ((1.0 - g_front) * M_app + g_front * M_axis))
 
-    # Goal (carried target).
+    # Goal (carried target), its goal turned with u.
     to_goal = goal - c
     f_goal, M_goal = goal_attractor(-_safe_norm(to_goal) * u, v, w["goal_gain"],
                                     w["approach_damping"], 1.0)  # fmt: skip
     add2(f_goal, w["goal_scale"] * g_push * M_goal)
 
-    # Pushing field.
-    xs, ys = local[0] / h, local[1] / h
+    # Pushing field, seen from the disc of the robot's bounding radius behind its leading edge.
+    xs, ys = (local[0] + reach_r - rp) / h, local[1] / h
     field = np.array([
         w["field_a1"] * xs * xs - w["field_a2"] * ys * ys - w["field_a3"],
         w["field_a4"] * xs * ys,
@@ -270,13 +352,13 @@ def rmp_accel(robot, scene, weights) -> np.ndarray:
     add1(n_t, f_tgt, (1.0 - g_cone) * m_tgt, curv_t)
 
     # Robot vs each obstacle, and the carried target vs each obstacle.
-    for point, offset, scale in (
-        (p, rp + w["obstacle_margin"], w["obstacle_scale"]),
-        (c, r_bound + w["carried_margin"], g_push * w["carried_scale"]),
+    for pose, shape, margin, scale in (
+        (pose_r, shape_r, w["obstacle_margin"], w["obstacle_scale"]),
+        (tp, ts, w["carried_margin"], g_push * w["carried_scale"]),
     ):
         for i in range(len(op)):
-            d, g, dd, curv = sdf_jet(point, v, op[i], osh[i])
-            f, m = distance_avoidance(d - offset, dd, scale, w["avoid_gain"], w["avoid_damping"],
+            d, g, dd, curv = pair_jet(pose, v, shape, op[i], osh[i])
+            f, m = distance_avoidance(d - margin, dd, scale, w["avoid_gain"], w["avoid_damping"],
                                       w["avoid_range"])  # fmt: skip
             add1(g, f, m, curv)
 
@@ -331,6 +413,8 @@ def lookahead(compiled, qpos, qvel, weights, horizon: int, substeps: int, gamma:
     radii = np.asarray(arrays.radii, np.float64)
     goal = np.asarray(arrays.goal, np.float64)
     radius = float(arrays.robot_radius)
+    half = np.asarray(arrays.robot_half, np.float64)
+    yaw = float(arrays.robot_yaw)  # the pusher's footprint never turns
     dt = substeps * m.opt.timestep
     disc = gamma ** np.arange(horizon)
     returns = np.zeros(len(weights))
@@ -342,7 +426,7 @@ def lookahead(compiled, qpos, qvel, weights, horizon: int, substeps: int, gamma:
         ret = 0.0
         for t in range(horizon):
             objs = d.qpos[oq]
-            robot = rmp.RobotState(d.qpos[rq].copy(), d.qvel[rq].copy(), radius)
+            robot = rmp.RobotState(d.qpos[rq].copy(), d.qvel[rq].copy(), radius, half, yaw)
             scene = rmp.SceneState(objs[0], shapes[0], objs[1:], shapes[1:], goal)
             a = _clip_norm(rmp_accel(robot, scene, weights[k]), rp.max_accel)
             d.ctrl[:] = _clip_norm(d.qvel[rq] + a * dt, rp.max_speed)

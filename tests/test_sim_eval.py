@@ -129,14 +129,14 @@ def test_perturbed_world_batched_matches_one_by_one(tmp_path):
     base = ["--scenes", "2", "--single-template", "--num-objects", "2", "--steps", "3",
             "--methods", "direct", "--world", "perturbed"]
     paths = {}
-    for b in (1, 2):
+    for b in (1, 0):  # one scene per call; the whole template (both scenes) in one call
         sim_eval.main(base + ["--batch", str(b), "--out", str(tmp_path / str(b))])
         rows = [json.loads(x) for x in (tmp_path / str(b) / "episodes.jsonl").read_text().splitlines()]
         paths[b] = {r["scene"]: r for r in rows}
-    assert set(paths[1]) == set(paths[2]) == {0, 1}
+    assert set(paths[1]) == set(paths[0]) == {0, 1}
     for s in (0, 1):
-        np.testing.assert_allclose(paths[2][s]["robot_path"], paths[1][s]["robot_path"], atol=1e-4)
-        np.testing.assert_allclose(paths[2][s]["objects_final"], paths[1][s]["objects_final"], atol=1e-4)
+        np.testing.assert_allclose(paths[0][s]["robot_path"], paths[1][s]["robot_path"], atol=1e-4)
+        np.testing.assert_allclose(paths[0][s]["objects_final"], paths[1][s]["objects_final"], atol=1e-4)
 
 
 def test_perturbed_world_counts_unstable_resets():
