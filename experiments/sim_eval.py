@@ -11,8 +11,8 @@ held-out set. Results go to ``--out`` (default ``results/<timestamp>``):
 * ``recall_collision.png``, ``recall_collision_success.png``, ``trajectories.png``.
 
 Worlds: ``ideal`` steps the planning model itself in MJX (episodes batched over scenes);
-``perturbed`` is C MuJoCo with free 3D objects and +-30% friction and mass, observed with
-pose noise (or, with ``--perception``, through rendered point clouds and recomposition).
+``perturbed`` is C MuJoCo with free 3D objects and +-30% friction and mass, observed
+through rendered point clouds and recomposition (``--no-perception``: true poses plus noise).
 """
 
 from __future__ import annotations
@@ -56,8 +56,10 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help=f"H, look-ahead control steps (rmpc, mpc); default {FULL_H} ({QUICK_H} in the quick run)")
     p.add_argument("--steps", type=int, default=80, help="T, control steps per episode (0.1 s each)")
     p.add_argument("--world", choices=("ideal", "perturbed"), default="ideal")
-    p.add_argument("--perception", action="store_true",
-                   help="perturbed world: rebuild the planner's scene from rendered point clouds")
+    p.add_argument("--perception", action=argparse.BooleanOptionalAction, default=None,
+                   help="perturbed world: rebuild the planner's scene from rendered, recomposed "
+                        "point clouds (default on there; --no-perception: true poses plus "
+                        "5 mm / 2 deg noise)")
     p.add_argument("--batch", type=int, default=1,
                    help="scenes per batched episode call (0 = all scenes of a template at once)")
     p.add_argument("--workers", type=int, default=1,
@@ -104,6 +106,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         p.error(f"--robot: unknown {args.robot!r}; known: {', '.join(ROBOTS)}")
     if args.perception and args.world != "perturbed":
         p.error("--perception needs --world perturbed")
+    if args.perception is None:
+        args.perception = args.world == "perturbed"
     if args.devices is not None and args.devices < 0:
         p.error("--devices: must be >= 0")
     if args.single_template is None:

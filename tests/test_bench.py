@@ -1,7 +1,6 @@
 """Tests of the benchmark: the NumPy RMPflow port against JAX, and a tiny smoke run (no timings)."""
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -42,7 +41,11 @@ def _port_states(rng, compiled, n):
             if rng.uniform() < 0.2:
                 shapes[j] = [rng.uniform(0.02, 0.06), 0.0, rng.uniform(0.01, 0.03)]
             elif rng.uniform() < 0.1:
-                shapes[j] = [rng.uniform(0.02, 0.05), rng.uniform(0.01, 0.03), rng.uniform(0.005, 0.02)]
+                shapes[j] = [
+                    rng.uniform(0.02, 0.05),
+                    rng.uniform(0.01, 0.03),
+                    rng.uniform(0.005, 0.02),
+                ]
         if rng.uniform() < 0.6:
             half, rad = np.asarray(a.robot_half, np.float64), float(a.robot_radius)
             yaw = float(a.robot_yaw) if rng.uniform() < 0.5 else rng.uniform(-np.pi, np.pi)
@@ -68,13 +71,17 @@ def _port_states(rng, compiled, n):
 
 def test_numpy_port_matches_rmp_accel():
     rng = np.random.default_rng(0)
-    states = [s for seed in (3, 0, 2, 5, 7)
-              for s in _port_states(rng, compile_scene(random_scene(seed, num_objects=6)), 48)]
+    states = [
+        s
+        for seed in (3, 0, 2, 5, 7)
+        for s in _port_states(rng, compile_scene(random_scene(seed, num_objects=6)), 48)
+    ]
     states += _port_states(rng, compile_scene(random_scene(1, num_objects=1)), 20)  # M = 0
     weights = np.asarray(rmp.sample_weights(jax.random.PRNGKey(1), len(states),
                                             include_default=True))  # fmt: skip
     k = {name: i for i, name in enumerate(rmp.WEIGHT_NAMES)}
     accel = jax.jit(jax.vmap(rmp.rmp_accel))
+    f64 = lambda x: np.asarray(x, np.float64)  # noqa: E731
     errors, pushing, detour, near_obstacle = [], 0, 0, 0
     for M in (5, 0):
         idx = [i for i, s in enumerate(states) if len(s[5]) == M + 1]
@@ -86,14 +93,23 @@ def test_numpy_port_matches_rmp_accel():
         w32 = weights[idx].astype(np.float32)
         want = np.asarray(accel(robots, scenes, w32), np.float64)
         for n in range(len(idx)):
-            robot, scene = jax.tree.map(lambda x: x[n], (robots, scenes))  # noqa: B023
+            robot, scene = jax.tree.map(lambda x: x[n], (robots, scenes))
             got = reference_rmpc.rmp_accel(robot, scene, w32[n])
             errors.append(np.max(np.abs(got - want[n])))
             # Coverage, read off the port's own geometry.
-            f64 = lambda x: np.asarray(x, np.float64)  # noqa: E731
-            tp, ts, op, osh = f64(objs[n, 0]), f64(shapes[n, 0]), f64(objs[n, 1:]), f64(shapes[n, 1:])
-            pose_r, shape_r = reference_rmpc.robot_footprint(f64(p[n]), float(rad[n]), half[n], yaw[n])
-            clear = lambda pose, shape: reference_rmpc.pair_jet(pose_r, np.zeros(2), shape_r, pose, shape)[0]  # noqa: E731
+            tp, ts, op, osh = (
+                f64(objs[n, 0]),
+                f64(shapes[n, 0]),
+                f64(objs[n, 1:]),
+                f64(shapes[n, 1:]),
+            )
+            pose_r, shape_r = reference_rmpc.robot_footprint(
+                f64(p[n]), float(rad[n]), half[n], yaw[n]
+            )
+
+            def clear(pose, shape):
+                return reference_rmpc.pair_jet(pose_r, np.zeros(2), shape_r, pose, shape)[0]
+
             rel, to_goal = pose_r[:2] - tp[:2], f64(goal[n]) - tp[:2]
             behind = -rel @ to_goal / np.linalg.norm(to_goal) > 0.9 * np.linalg.norm(rel)
             pushing += bool(behind and clear(tp, ts) < 0.02)

@@ -79,9 +79,9 @@ def test_recall_by_hand():
     assert summ["collision_ratio_mean"] == pytest.approx(np.mean(ratios))
 
 
-@pytest.mark.parametrize("extra", [[], ["--perception"]])
+@pytest.mark.parametrize("extra", [["--no-perception"], []])
 def test_perturbed_world_runs(tmp_path, extra):
-    """The C MuJoCo world (free 3D objects, perturbed physics), with or without perception."""
+    """The C MuJoCo world (free 3D objects, perturbed physics), perceived or with noisy poses."""
     sim_eval.main(["--scenes", "1", "--num-objects", "2", "--steps", "3", "--methods", "direct",
                    "--world", "perturbed", "--out", str(tmp_path)] + extra)
     (row,) = [json.loads(x) for x in (tmp_path / "episodes.jsonl").read_text().splitlines()]
@@ -97,6 +97,9 @@ def test_bad_arguments():
         sim_eval.parse_args(["--samples", "0"])
     with pytest.raises(SystemExit):
         sim_eval.parse_args(["--perception"])
+    assert sim_eval.parse_args(["--world", "perturbed"]).perception
+    assert not sim_eval.parse_args(["--world", "perturbed", "--no-perception"]).perception
+    assert not sim_eval.parse_args([]).perception
 
 
 def test_assign_units_is_balanced_and_deterministic():
@@ -127,7 +130,7 @@ def test_workers_match_a_single_process_run(tiny_run, tmp_path):
 def test_perturbed_world_batched_matches_one_by_one(tmp_path):
     """Batched host episodes (one planner call for S worlds) equal the per-scene loop."""
     base = ["--scenes", "2", "--single-template", "--num-objects", "2", "--steps", "3",
-            "--methods", "direct", "--world", "perturbed"]
+            "--methods", "direct", "--world", "perturbed", "--no-perception"]
     paths = {}
     for b in (1, 0):  # one scene per call; the whole template (both scenes) in one call
         sim_eval.main(base + ["--batch", str(b), "--out", str(tmp_path / str(b))])
