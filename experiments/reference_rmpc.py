@@ -7,7 +7,7 @@ arrays in Python, and the simulator stepped once per physics step. It is the bas
 
 :func:`rmp_accel` is a float64 NumPy port of the current :func:`rmpc_jax.rmp.rmp_accel`: the
 box-aware robot footprint (:func:`robot_footprint`), footprint-to-footprint clearances
-(:func:`footprint_distance`, a soft max of two one-way bounds built from
+(``rmp.footprint_distance``, a soft max of two one-way bounds built from
 :func:`support_distance`), :func:`ray_distance` for the pre-push point, the detour push
 direction (:func:`push_direction`, which also returns the turn ``psi``) and the off-centre push
 (``push_offset``); same leaves, same gates, weights read by name from
@@ -18,13 +18,16 @@ analytically (no finite differences): :func:`sdf_hess` gives the signed distance
 box with its gradient and Hessian, and :func:`pair_jet` combines two of them through the soft
 max (``grad = s_a g_a + s_b g_b``, ``Hess = s_a H_a + s_b H_b + s_a s_b (g_a - g_b)(g_a -
 g_b)^T / T`` with the softmax weights ``s``), holding the normals inside the support distances
-constant as the JAX version's ``stop_gradient`` does. Against float32 JAX it agrees to
-about 4e-5 m/s^2 (max abs error over 260 random states: box and disc robots at random yaws;
-box, disc and stadium targets and obstacles; robot in contact, near and far; pushing and
-detour states; see ``tests/test_bench.py``), where accelerations are O(1) m/s^2. Tie cases of
-the signed distance (a point exactly on a box diagonal or at a centre), where JAX averages
-the tied normals, are not reproduced; nor is float32 rounding at the field's few
-discontinuities (the detour's side flip, the orbit's split line in front of the target).
+constant as the JAX version's ``stop_gradient`` does. Against float32 JAX ``rmp_accel``
+(same float32-rounded inputs) it agrees to 2.0e-5 m/s^2 (max abs error; median 2.6e-7) over
+the 260 random states of ``tests/test_bench.py`` (M = 5 and M = 0; the flat pusher at its
+own or a random yaw, and disc robots; box, disc, stadium and rounded-box targets and
+obstacles; robot far, pushing in contact, near or overlapping objects; detour and straight
+pushes), where accelerations are O(1) m/s^2 (up to ~6). :func:`lookahead` gives it the
+pusher's box footprint (``robot_half``, ``robot_yaw``), as ``rmpc_jax.planners`` does.
+Tie cases of the signed distance (a point exactly on a box diagonal or at a centre), where
+JAX averages the tied normals, are not reproduced; nor is float32 rounding at the field's
+few discontinuities (the detour's side flip, the orbit's split line in front of the target).
 
 Shapes: M obstacles, W weights, K samples, H horizon, N = M + 1 objects (target first).
 """
