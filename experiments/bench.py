@@ -46,7 +46,7 @@ from experiments import reference_rmpc
 from rmpc_jax import rmp
 from rmpc_jax.planners import make_planner, observe
 from rmpc_jax.planners.base import controller, make_spec, rmp_policy, scene_params, start_data
-from rmpc_jax.rollout import DEFAULT_SUBSTEPS, lookahead, physics_step
+from rmpc_jax.rollout import DEFAULT_SUBSTEPS, cpu_safe_batch, lookahead, physics_step
 from rmpc_jax.scene import CompiledScene, compile_scene, random_scene
 
 DEFAULT_SEED = 0  # development scene (rmpc_jax.scene.DEV_SEEDS)
@@ -72,7 +72,7 @@ def _cache_size(jitted) -> int:
 
 
 def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: int,
-                 variant: tuple[Any, Any] | None = None):  # fmt: skip
+                 variant: tuple[Any, Any] | None = None, batch_size: int | None = None):  # fmt: skip
     """A jitted RMPC look-ahead ``weights (K, W) -> returns (K,)`` and its compile counts.
 
     Args:
@@ -81,6 +81,7 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
       horizon: H.
       substeps: S.
       variant: ``(mjx.Model, mjx.Data)`` to use instead of the compiled scene's (levers).
+      batch_size: sequential rollout batches (:func:`rmpc_jax.rollout.lookahead`).
 
     Returns:
       ``(run, counts)``: ``run(weights)`` calls the jitted look-ahead; ``counts()`` is
@@ -98,7 +99,7 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
         traj = lookahead(
             params.model, start_data(params, obs), rmp_policy(spec, params.arrays),
             controller(spec), weights, spec.oq(), spec.rq(), params.arrays.goal,
-            params.arrays.radii, horizon, spec.substeps,
+            params.arrays.radii, horizon, spec.substeps, batch_size=batch_size,
         )  # fmt: skip
         return traj.returns
 
@@ -106,7 +107,8 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
     return (lambda w: f(params, obs, w)), (lambda: (count[0], _cache_size(f)))
 
 
-def physics_only_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: int):
+def physics_only_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: int,
+                    batch_size: int | None = None):  # fmt: skip
     """Jitted K x (H * S) batched ``mjx.step`` with a constant control: no RMPflow, no reward."""
     m, d0 = compiled.mjx_model, compiled.mjx_data
 
@@ -116,7 +118,9 @@ def physics_only_fn(compiled: CompiledScene, samples: int, horizon: int, substep
             body = lambda _, d: physics_step(m, d, c, substeps)  # noqa: E731
             return jax.lax.fori_loop(0, horizon, body, d0).qpos
 
-        return jax.vmap(one)(ctrl)
+        if batch_size is None or batch_size >= samples:
+            return jax.vmap(one)(ctrl)
+        return jax.lax.map(one, ctrl, batch_size=batch_size)
 
     ctrl = jnp.full((samples, compiled.mj_model.nu), 0.1, jnp.float32)
     return lambda: f(m, d0, ctrl)
@@ -172,21 +176,24 @@ def variant_model(compiled: CompiledScene, iterations: int | None = None,
 
 def measure(compiled: CompiledScene, samples: int, horizon: int,
             substeps: int = DEFAULT_SUBSTEPS, repeats: int = 3, reference_samples: int = 4,
-            levers: bool = False, seed: int = 0, profile: bool = True) -> dict:  # fmt: skip
+            levers: bool = False, seed: int = 0, profile: bool = True,
+            batch_size: int | None = None) -> dict:  # fmt: skip
     """All measurements of one configuration (K, H, S) on one compiled scene (a JSON-ready dict).
 
     ``profile=False`` skips the physics-only timing (one MJX compile less; its keys are NaN).
+    ``batch_size`` runs the K rollouts of every MJX timing in sequential batches of that size.
     """
     K, H, S = samples, horizon, substeps
+    B = batch_size
     steps = K * H * S
     weights = rmp.sample_weights(jax.random.PRNGKey(seed), K, include_default=True)
 
-    run, traces = lookahead_fn(compiled, K, H, S)
+    run, traces = lookahead_fn(compiled, K, H, S, batch_size=B)
     keys = iter(jax.random.split(jax.random.PRNGKey(seed + 1), repeats + 1))
     # New weights every call: the same compiled function must serve every call.
     first_la, t_la = _timed(lambda: run(rmp.sample_weights(next(keys), K)), repeats)
 
-    planner = make_planner(compiled, "rmpc", substeps=S, samples=K, horizon=H)
+    planner = make_planner(compiled, "rmpc", substeps=S, samples=K, horizon=H, batch_size=B)
     plan_traces = [0]
 
     def counted_step(state, obs):
@@ -206,7 +213,7 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
 
     first_plan, t_plan = _timed(plan_once, repeats)
 
-    t_phys = _timed(physics_only_fn(compiled, K, H, S), repeats)[1] if profile else float("nan")
+    t_phys = _timed(physics_only_fn(compiled, K, H, S, B), repeats)[1] if profile else float("nan")
     nthread = os.cpu_count() or 1
     c_steps = c_rollout_steps_per_s(compiled, K, H * S, repeats, nthread, seed)
     c_steps_1 = c_rollout_steps_per_s(compiled, K, H * S, repeats, 1, seed)
@@ -223,6 +230,7 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
         "K": K,
         "H": H,
         "substeps": S,
+        "batch_size": B,
         "repeats": repeats,
         "compile_s": round(first_la - t_la, 2),
         "compilations": traces()[0],
@@ -249,12 +257,31 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
             "iterations_4": {"iterations": 4},
             "no_obstacle_pairs": {"prune_obstacle_pairs": True},
         }.items():
-            run_v, _ = lookahead_fn(compiled, K, H, S, variant=variant_model(compiled, **kw))
+            run_v, _ = lookahead_fn(compiled, K, H, S, variant=variant_model(compiled, **kw),
+                                    batch_size=B)  # fmt: skip
             _, t_v = _timed(lambda: run_v(weights), repeats)  # noqa: B023
             _, t_base = _timed(lambda: run(weights), repeats)  # side by side, same load
             out[f"lever_{name}_speedup"] = t_base / t_v
             out[f"lever_{name}_steps_per_s"] = steps / t_v
     return out
+
+
+def _batch_size(arg: str, K: int, compiled: CompiledScene) -> int | None:
+    """``--batch-size`` for K samples: None means all K in one batch."""
+    if arg == "none":
+        return None
+    if arg == "auto":
+        if jax.devices()[0].platform != "cpu":
+            return None
+        b = cpu_safe_batch(compiled.mj_model.nv)
+        return b if b < K else None
+    try:
+        b = int(arg)
+    except ValueError:
+        raise SystemExit(f"--batch-size: expected auto, none or a positive integer, got {arg!r}") from None
+    if b < 1:
+        raise SystemExit(f"--batch-size: must be >= 1, got {b}")
+    return b if b < K else None
 
 
 def main(argv=None) -> None:
@@ -270,6 +297,10 @@ def main(argv=None) -> None:
     p.add_argument("--repeats", type=int, default=3, help="timed calls after the compile call")
     p.add_argument("--reference-samples", type=int, default=4)
     p.add_argument("--levers", action="store_true", help="also time solver/pair levers")
+    p.add_argument("--batch-size", default="auto",
+                   help="run the K rollouts in sequential batches of this size; 'auto' (default): "
+                        "on CPU the largest batch that jaxlib 0.10 factorizes inline "
+                        "(rollout.cpu_safe_batch), else all K at once; 'none': all K at once")
     args = p.parse_args(argv)
     if len(args.samples) != len(args.horizon):
         raise ValueError(
@@ -282,7 +313,7 @@ def main(argv=None) -> None:
     results = []
     for K, H in tqdm(list(zip(args.samples, args.horizon)), desc="configs", unit="config"):
         r = measure(compiled, K, H, args.substeps, args.repeats, args.reference_samples,
-                    args.levers, args.seed)  # fmt: skip
+                    args.levers, args.seed, batch_size=_batch_size(args.batch_size, K, compiled))  # fmt: skip
         tqdm.write(json.dumps(r))
         results.append(r)
         # Written after every configuration, so a slow or interrupted run keeps what it has.

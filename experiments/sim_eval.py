@@ -479,6 +479,23 @@ def run(args, argv=None) -> dict | None:
     return summary
 
 
+def _cpu_cap(size: int, method: str, args, nv: int, nd: int) -> int:
+    """Cap a CPU batch of scenes so that jaxlib 0.10's LAPACK kernels run inline.
+
+    Larger batched factorizations can deadlock XLA:CPU's thread pool (docs/benchmarks.md).
+    """
+    from rmpc_jax.rollout import cpu_safe_batch
+
+    per_scene = args.samples if method in ("rmpc", "mpc", "open_loop") else 1
+    cap = max(nd, cpu_safe_batch(nv) // per_scene // nd * nd)
+    if size > cap:
+        print(f"sim_eval: {method}: batch {size} -> {cap} scenes on CPU (K = {per_scene}, "
+              f"nv = {nv}: larger batches can deadlock jaxlib 0.10's LAPACK kernels)",
+              file=sys.stderr)
+        return cap
+    return size
+
+
 def _evaluate(args, out, units, groups, done, rows, total, initial) -> None:
     """Run the episodes of ``units`` not yet in ``done``, appending rows as they finish."""
     import jax
@@ -518,6 +535,8 @@ def _evaluate(args, out, units, groups, done, rows, total, initial) -> None:
         size = len(todo) if args.batch == 0 else min(args.batch, len(todo))
         size = -(-size // nd) * nd
         first = compiled_of(todo[0])
+        if devices[0].platform == "cpu":
+            size = _cpu_cap(size, method, args, first.mj_model.nv, nd)
         planner = make_planner(first, method, **planner_config(method, args))
         bar.set_postfix_str(f"{method} / {len(tkey[1])} objects: compiling")
         if args.part is not None:

@@ -160,6 +160,7 @@ def lookahead(
     horizon: int,
     substeps: int = DEFAULT_SUBSTEPS,
     gamma: float = DEFAULT_GAMMA,
+    batch_size: int | None = None,
 ) -> Trajectory:
     """K imagined futures at once: the one place where rollouts are batched.
 
@@ -177,6 +178,12 @@ def lookahead(
       horizon: H, static.
       substeps: physics steps per control step, static.
       gamma: discount.
+      batch_size: static; if set and below K, the K rollouts run as sequential batches of
+        this many (``jax.lax.map``), which bounds memory and the batch of MJX's dense
+        factorizations. On CPU with jaxlib 0.10 keep ``batch_size * nv**3 / 3`` under 2e5
+        (see :func:`cpu_safe_batch`): above that jaxlib's LAPACK kernels split the batch
+        onto XLA's intra-op thread pool and wait for it, which deadlocks when as many such
+        calls run at once as the pool has threads (seen at K = 256 on 2 cores).
 
     Returns:
       A :class:`Trajectory` with leading axis K.
@@ -185,4 +192,18 @@ def lookahead(
         model, data, policy, controller, p, object_qpos, robot_qpos, goal, radii,
         horizon, substeps, gamma,
     )  # fmt: skip
-    return jax.vmap(one)(policy_params)
+    k = jax.tree_util.tree_leaves(policy_params)[0].shape[0]
+    if batch_size is None or batch_size >= k:
+        return jax.vmap(one)(policy_params)
+    return jax.lax.map(one, policy_params, batch_size=batch_size)
+
+
+def cpu_safe_batch(nv: int) -> int:
+    """Largest rollout batch whose dense ``nv x nv`` factorizations jaxlib 0.10 runs inline.
+
+    jaxlib's CPU LAPACK kernels run a batch on the calling thread while
+    ``batch * cost < 2e5`` FLOP (``GetLapackBatchChunkSize`` in ``lapack_kernels.cc``),
+    with a Cholesky costing about ``nv**3 / 3``; larger batches fan out to the intra-op
+    pool and can deadlock (see :func:`lookahead`). Pass the result as ``batch_size``.
+    """
+    return max(1, int(2e5 // max(1, -(-(nv**3) // 3))) - 1)

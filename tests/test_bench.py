@@ -14,7 +14,7 @@ from rmpc_jax.scene import compile_scene, random_scene
 _PORT_TOL = 1e-4  # m/s^2
 
 _KEYS = {
-    "device", "platform", "cores", "jax", "mujoco", "template", "K", "H", "substeps",
+    "device", "platform", "cores", "jax", "mujoco", "template", "K", "H", "substeps", "batch_size",
     "compile_s", "compilations", "xla_compilations", "plan_compile_s", "plan_compilations",
     "plan_xla_compilations", "lookahead_steps_per_s", "plan_hz", "physics_only_steps_per_s",
     "c_rollout_steps_per_s", "reference_steps_per_s", "ratio_vs_c_rollout", "ratio_vs_reference",
@@ -136,3 +136,25 @@ def test_measure_smoke():
     assert r["xla_compilations"] in (1, -1) and r["plan_xla_compilations"] in (1, -1)
     for k in ("lookahead_steps_per_s", "plan_hz", "c_rollout_steps_per_s", "reference_steps_per_s"):
         assert np.isfinite(r[k]) and r[k] > 0, k
+
+
+def test_batched_lookahead_matches_one_vmap():
+    """Sequential rollout batches (lax.map, remainder included) give the same returns."""
+    c = compile_scene(random_scene(0, num_objects=1))
+    w = rmp.sample_weights(jax.random.PRNGKey(3), 5, include_default=True)
+    whole, _ = bench.lookahead_fn(c, 5, 2, 1)
+    batched, _ = bench.lookahead_fn(c, 5, 2, 1, batch_size=2)
+    np.testing.assert_allclose(np.asarray(batched(w)), np.asarray(whole(w)), rtol=1e-5, atol=1e-6)
+
+
+def test_cpu_safe_batch_stays_under_jaxlib_inline_limit():
+    from rmpc_jax.rollout import cpu_safe_batch
+
+    for nv in (3, 11, 20, 40):
+        b, cost = cpu_safe_batch(nv), -(-(nv**3) // 3)
+        assert b >= 1 and b * cost < 2e5
+        assert (b + 2) * cost >= 2e5  # and not needlessly small
+    assert bench._batch_size("none", 256, None) is None
+    assert bench._batch_size("8", 256, None) == 8 and bench._batch_size("300", 256, None) is None
+    with pytest.raises(SystemExit):
+        bench._batch_size("0", 256, None)

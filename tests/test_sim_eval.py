@@ -159,3 +159,16 @@ def test_perturbed_world_counts_unstable_resets():
         assert np.all(np.isfinite(world.planar_qpos()))
     world.reset()
     assert world.resets == 0
+
+
+def test_cpu_batches_are_capped_below_the_lapack_deadlock_size():
+    import argparse
+
+    from rmpc_jax.rollout import cpu_safe_batch
+
+    a = argparse.Namespace(samples=32)
+    size = sim_eval._cpu_cap(193, "rmpc", a, 12, 1)
+    assert 1 <= size < 193 and size * 32 <= cpu_safe_batch(12)
+    assert sim_eval._cpu_cap(3, "rmpc", a, 12, 1) == 3  # the quick run is untouched
+    assert sim_eval._cpu_cap(193, "direct", a, 12, 1) == 193  # one rollout per scene
+    assert sim_eval._cpu_cap(8, "rmpc", a, 12, 2) % 2 == 0  # still splits over 2 devices

@@ -65,9 +65,16 @@ def sample_around(key, mean, K: int, ranges=None):
 
 
 def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
-         gamma: float = DEFAULT_GAMMA, keep_best: bool = False, ranges=None) -> Planner:
-    """Build the RMPC planner (see the module docstring)."""
+         gamma: float = DEFAULT_GAMMA, keep_best: bool = False, ranges=None,
+         batch_size: int | None = None) -> Planner:
+    """Build the RMPC planner (see the module docstring).
+
+    ``batch_size`` runs the K look-ahead rollouts in sequential batches of that size
+    (:func:`rmpc_jax.rollout.lookahead`; e.g. ``rollout.cpu_safe_batch(nv)`` on CPU).
+    """
     check_positive(samples=samples, horizon=horizon)
+    if batch_size is not None:
+        check_positive(batch_size=batch_size)
     ctrl = controller(spec)
 
     def init(key, params: SceneParams | None = None) -> RmpcState:
@@ -81,6 +88,7 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
         traj = lookahead(
             p.model, start_data(p, obs), rmp_policy(spec, p.arrays), ctrl, weights,
             spec.oq(), spec.rq(), p.arrays.goal, p.arrays.radii, horizon, spec.substeps, gamma,
+            batch_size,
         )  # fmt: skip
         best = jnp.argmax(traj.returns)
         action = spec.robot.clip_action(spec.robot_params, traj.first_action[best])
