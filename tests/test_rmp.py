@@ -622,7 +622,7 @@ def test_weights_layout_and_sampling():
     log = np.array(rmp.LOG_UNIFORM)
     # Log-uniform: the median sits at the geometric mean of the range; uniform: arithmetic.
     # The sample median of 4096 uniform draws has sd (hi - lo) / 128; allow ~3 sd.
-    np.testing.assert_allclose(np.median(s[:, log], 0), np.sqrt(lo * hi)[log], rtol=0.1)
+    np.testing.assert_allclose(np.median(s[:, log], 0), np.sqrt(lo[log] * hi[log]), rtol=0.1)
     lin_median = np.median(s[:, ~log], 0)
     assert np.all(np.abs(lin_median - 0.5 * (lo + hi)[~log]) <= 0.025 * (hi - lo)[~log])
     with_default = rmp.sample_weights(jax.random.key(5), 3, include_default=True)
