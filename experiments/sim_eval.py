@@ -199,8 +199,8 @@ def append_row(path: pathlib.Path, row: dict) -> None:
 
 
 def episode_row(item, method, world, log, k, compiled, wall) -> dict:
-    """One ``episodes.jsonl`` line from an :class:`EpisodeLog` (or row ``k`` of a batch)."""
-    pick = (lambda x: np.asarray(x)[k]) if k is not None else np.asarray
+    """One ``episodes.jsonl`` line from row ``k`` of a batched :class:`EpisodeLog`."""
+    pick = lambda x: np.asarray(x)[k]  # noqa: E731
     qpos = pick(log.qpos)
     steps = int(pick(log.steps))
     oq = compiled.object_qpos
