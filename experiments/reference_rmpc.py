@@ -9,7 +9,8 @@ arrays in Python, and the simulator stepped once per physics step. It is the bas
 box-aware robot footprint (:func:`robot_footprint`), footprint-to-footprint clearances
 (``rmp.footprint_distance``, a soft max of two one-way bounds built from
 :func:`support_distance`), :func:`ray_distance` for the pre-push point, the detour push
-direction (:func:`push_direction`, which also returns the turn ``psi``) and the off-centre push
+direction (:func:`push_direction`, which also returns the turn ``psi``), the fixed-face
+snapping of the flat pusher (:func:`snap_direction`) and the off-centre push
 (``push_offset``); same leaves, same gates, weights read by name from
 :data:`rmpc_jax.rmp.WEIGHT_NAMES` and every constant read from ``rmpc_jax.rmp`` itself.
 
@@ -52,8 +53,9 @@ _AVOID_ZMIN = rmp._AVOID_ZMIN
 _V_OFF = rmp._V_OFF
 _V_APPROACH = rmp._V_APPROACH
 _MAX_CURVATURE = rmp._MAX_CURVATURE
-_COS_CONE_IN = rmp._COS_CONE_IN
-_COS_CONE_OUT = rmp._COS_CONE_OUT
+_SIN_CONE_IN = rmp._SIN_CONE_IN
+_SIN_CONE_OUT = rmp._SIN_CONE_OUT
+_FACE_HYSTERESIS = rmp._FACE_HYSTERESIS
 _CONTACT_NEAR = rmp._CONTACT_NEAR
 _CONTACT_FAR = rmp._CONTACT_FAR
 _ORBIT_ANGLE = rmp._ORBIT_ANGLE
@@ -228,7 +230,7 @@ def solve_metric(A, b):
 
 
 def push_direction(target_pose, target_shape, obstacle_pose, obstacle_shape, goal, sweep, margin,
-                   gain, side):  # fmt: skip
+                   gain, side, clip=True):  # fmt: skip
     """NumPy ``rmpc_jax.rmp._detour``: unit push direction ``u`` (2,) and its turn ``psi`` ()."""
     c = target_pose[:2]
     to_goal = goal - c
@@ -254,8 +256,36 @@ def push_direction(target_pose, target_shape, obstacle_pose, obstacle_shape, goa
     psi_l = float(np.max(w * (alpha + beta)))
     psi_r = float(np.min(w * (alpha - beta)))
     left = psi_l + psi_r < side * (psi_l - psi_r)
-    psi = float(np.clip(gain * (psi_l if left else psi_r), -_DETOUR_MAX, _DETOUR_MAX))
+    psi = gain * (psi_l if left else psi_r)
+    if clip:
+        psi = float(np.clip(psi, -_DETOUR_MAX, _DETOUR_MAX))
     return math.cos(psi) * u0 + math.sin(psi) * n0, psi
+
+
+def _wrap(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def snap_direction(u, yaw, limit, facing, turn):
+    """NumPy ``rmpc_jax.rmp.snap_direction`` (with ``facing`` and ``turn``)."""
+    e1, e2 = _axes(yaw)
+    a = math.atan2(u @ e2, u @ e1)
+    quarter = 0.5 * math.pi
+    f = math.atan2(facing @ e2, facing @ e1)
+    qf = round(f / quarter) * quarter
+    if abs(turn) > 1e-6:  # detour: one-sided, the facing face as memory
+        sense = 1.0 if turn >= 0.0 else -1.0
+        d = sense * _wrap(a - qf)
+        if d > limit:
+            t = qf + sense * quarter
+        elif d > -quarter:
+            t = qf + sense * min(max(d, 0.0), limit)
+        else:
+            t = qf - sense * quarter + sense * min(max(d + quarter, -limit), limit)
+    else:
+        q = qf if abs(_wrap(a - qf)) < quarter / 2 + _FACE_HYSTERESIS else round(a / quarter) * quarter
+        t = q + min(max(_wrap(a - q), -limit), limit)
+    return math.cos(t) * e1 + math.sin(t) * e2
 
 
 # --------------------------------------------------------------------------- field
@@ -276,6 +306,7 @@ def rmp_accel(robot, scene, weights) -> np.ndarray:
     f64 = lambda x: np.asarray(x, np.float64)  # noqa: E731
     p, v, rp = f64(robot.pos), f64(robot.vel), float(robot.radius)
     half, yaw = getattr(robot, "half", None), getattr(robot, "yaw", None)
+    faces = bool(getattr(robot, "faces", False))
     tp, ts = f64(scene.target_pose), f64(scene.target_shape)
     op, osh, goal = f64(scene.obstacle_pose), f64(scene.obstacle_shape), f64(scene.goal)
     wv = f64(weights)
@@ -287,21 +318,34 @@ def rmp_accel(robot, scene, weights) -> np.ndarray:
     c = tp[:2]
     hx, hy, hr = ts
     h = 0.5 * (hx + hy) + hr
-    r_bound = math.sqrt(hx * hx + hy * hy) + hr
-    u, psi = push_direction(tp, ts, op, osh, goal, r_bound, w["detour_margin"],
-                            w["detour_gain"], w["detour_side"])  # fmt: skip
+    to_goal0 = goal - c
+    u0 = to_goal0 / _safe_norm(to_goal0) if _safe_norm(to_goal0) > 1e-6 else _GOAL_FALLBACK
+    sweep = support_distance(_perp(u0), ts, tp[2])  # half-width swept toward the goal
+    u, psi = push_direction(tp, ts, op, osh, goal, sweep, w["detour_margin"],
+                            w["detour_gain"], w["detour_side"], clip=not faces)  # fmt: skip
+    if faces:  # a push direction the robot's fixed faces can make
+        u = snap_direction(u, pose_r[2], w["push_max"], c - p, psi)
     u_perp = _perp(u)
-    # Off-centre push during a detour: the push geometry is built round c_v.
+    # Off-centre push during a detour, shifted along the robot's lateral axis: the push
+    # geometry is built round c_v.
     spare = support_distance(u_perp, shape_r, pose_r[2]) - support_distance(u_perp, ts, tp[2])
     toward = float(np.clip(psi / _OFFSET_RAMP, -1.0, 1.0))
-    c_v = c + (w["push_offset"] * max(spare, 0.0) * toward) * u_perp
+    e_r = _axes(pose_r[2])[1]
+    c_v = c + (w["push_offset"] * max(spare, 0.0) * toward * float(e_r @ u_perp)) * e_r
     rel = p - c_v
     local = np.array([rel @ u, rel @ u_perp])
 
     clearance, n_t, dd_t, curv_t = pair_jet(pose_r, v, shape_r, tp, ts)
+    reach_r = ray_distance(u, shape_r, pose_r[2])
+    reach = ray_distance(-u, ts, tp[2]) + reach_r
+    p_pre = c_v - u * reach
+    # Gates: behind the target, measured from the push axis (offset across u against reach).
     rho = _safe_norm(rel)
-    cos_behind = -float(rel @ u) / max(rho, 1e-6)
-    g_cone = _smoothstep((cos_behind - _COS_CONE_OUT) / (_COS_CONE_IN - _COS_CONE_OUT))
+    along = -float(rel @ u)
+    cos_behind = along / max(rho, 1e-6)
+    across = abs(float(rel @ u_perp)) - max(spare, 0.0)
+    g_lat = _smoothstep((reach * _SIN_CONE_OUT - across) / (reach * (_SIN_CONE_OUT - _SIN_CONE_IN)))
+    g_cone = g_lat * _smoothstep(along / (0.5 * reach))
     g_contact = 1.0 - _smoothstep((clearance - _CONTACT_NEAR) / (_CONTACT_FAR - _CONTACT_NEAR))
     g_push = g_cone * g_contact
 
@@ -318,9 +362,7 @@ def rmp_accel(robot, scene, weights) -> np.ndarray:
         A = A + m * np.outer(grad, grad)
         b = b + grad * (m * (f - curv))
 
-    # Approach, toward where the two footprints' boundaries meet on the push axis.
-    reach_r = ray_distance(u, shape_r, pose_r[2])
-    p_pre = c_v - u * (ray_distance(-u, ts, tp[2]) + reach_r)
+    # Approach, toward where the two footprints' boundaries meet on the push axis (p_pre).
     f_app, M_app = goal_attractor(p - p_pre, v, w["approach_gain"], w["approach_damping"],
                                   w["approach_scale"])  # fmt: skip
     g_front = _smoothstep(-cos_behind / _COS_FRONT)
@@ -429,7 +471,8 @@ def lookahead(compiled, qpos, qvel, weights, horizon: int, substeps: int, gamma:
         ret = 0.0
         for t in range(horizon):
             objs = d.qpos[oq]
-            robot = rmp.RobotState(d.qpos[rq].copy(), d.qvel[rq].copy(), radius, half, yaw)
+            robot = rmp.RobotState(d.qpos[rq].copy(), d.qvel[rq].copy(), radius, half, yaw,
+                                   faces=compiled.robot.FIXED_FACES)  # fmt: skip
             scene = rmp.SceneState(objs[0], shapes[0], objs[1:], shapes[1:], goal)
             a = _clip_norm(rmp_accel(robot, scene, weights[k]), rp.max_accel)
             d.ctrl[:] = _clip_norm(d.qvel[rq] + a * dt, rp.max_speed)

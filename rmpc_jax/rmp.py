@@ -17,14 +17,23 @@ Leaves of :func:`rmp_accel` (target frame: origin at the target centre, x axis a
 direction ``u``; ``h = m / 2`` with ``m`` the mean footprint size). ``u`` is the unit vector
 from the target to the goal unless obstacles block that straight push; then
 :func:`push_direction` turns it toward a tangent of the blocking obstacles (inflated by the
-target's bounding radius and ``detour_margin``), to the side picked by the geometry and the
-``detour_side`` bias, by the fraction ``detour_gain`` of the tangent angle (at most 25 deg).
-Sampling ``detour_side`` and ``detour_gain`` gives RMPC detours to either side and the
-straight push among its candidates; the approach, orbit, gates and field all follow ``u``,
-so they re-position the pusher as the detour turns and unwinds. During a detour the flat
-bumper pushes off-centre: the push geometry is built round ``c_v``, the target centre
-shifted toward the turn by ``push_offset`` of the bumper's spare width (its half-width
-across ``u`` less the target's), so the bumper does not sweep into the obstacle.
+half-width the target sweeps and ``detour_margin``), to the side picked by the geometry and
+the ``detour_side`` bias, by the fraction ``detour_gain`` of the tangent angle. Sampling
+``detour_side`` and ``detour_gain`` gives RMPC detours to either side and the straight push
+among its candidates; the approach, orbit, gates and field all follow ``u``, so they
+re-position the pusher as the detour turns and unwinds.
+
+A robot that turns (a disc, the RC car) takes at most 25 deg of that turn. The flat pusher
+(``RobotState.faces``) keeps its yaw and pushes through one of its four faces; friction at
+the bumper cannot drag the object sideways (the MJX table friction acts on each planar joint
+separately, so any sideways motion needs the full ``mu m g``), so :func:`snap_direction`
+turns ``u`` to within ``push_max`` of a face normal, keeping the face that already looks at
+the target; a detour that needs more than that side-steps the target with the next face
+round (pushes it square to the goal direction) until a push along the first face clears the
+obstacles. During a detour the bumper pushes off-centre: the push geometry is built round
+``c_v``, the target centre shifted along the bumper (toward the turn) by ``push_offset`` of
+its spare width (its half-width across ``u`` less the target's), so the bumper does not
+sweep into the obstacle.
 
 The robot is a footprint too (:class:`RobotState`: a box of half extents ``half`` at a yaw
 that, for the flat pusher, never changes, or a disc). Clearances between footprints are
@@ -52,9 +61,10 @@ along a direction are :func:`ray_distance` / :func:`support_distance`.
 * ``damping``: ``f = -k qdot`` with an isotropic metric; it also keeps the root metric full
   rank, so :func:`resolve` is an ordinary inverse in practice.
 
-"Pushing" is the smooth gate ``g_push = g_cone * g_contact``: the robot is inside the cone of
-half-angle 20-35 deg behind the target (seen from the goal) and within 6 cm of contact
-(footprint to footprint).
+"Pushing" is the smooth gate ``g_push = g_cone * g_contact``: the robot is lined up behind
+the target (its offset from the push axis within ``sin 20-35 deg`` of the pre-push distance,
+plus the bumper's spare width; see :func:`_gates`) and within 6 cm of contact (footprint
+to footprint).
 
 All scales, gains, margins and field coefficients live in one ``weights`` array (W,) whose
 layout is :data:`WEIGHT_NAMES`; :func:`default_weights` are the fixed weights of the "RMP"
@@ -140,6 +150,8 @@ _WEIGHT_TABLE: tuple[tuple[str, float, float, float, bool], ...] = (
     ("detour_gain", 1.0, 0.0, 1.5, False),  # fraction of the tangent detour (0: straight push)
     ("detour_side", 0.0, -1.0, 1.0, False),  # side bias of the detour (+1 left, -1 right)
     ("detour_margin", 0.04, 0.0, 0.12, False),  # clearance of the detour round an obstacle, m
+    ("push_max", 0.26, 0.1, 0.45, False),  # rad: largest angle between the push direction and
+    # a face normal of a robot that pushes with fixed faces (RobotState.faces)
     ("push_offset", 0.5, 0.0, 0.9, False),  # fraction of the bumper's spare width shifted
     # away from the obstacles during a detour (0: centred behind the target)
 )
@@ -230,6 +242,10 @@ class RobotState:
       radius: () bounding radius of the footprint (m).
       half: (2,) half extents in the robot frame (m), or None for a disc.
       yaw: () yaw of the footprint (rad), or None for 0; the pusher's never changes.
+      faces: static; True for a box robot that keeps its yaw and pushes with its faces (the
+        flat pusher): :func:`rmp_accel` then snaps push directions to within ``push_max``
+        of a face normal (:func:`snap_direction`) and side-steps round obstacles that need
+        a larger turn (:func:`push_direction`).
     """
 
     pos: jax.Array
@@ -237,6 +253,7 @@ class RobotState:
     radius: jax.Array
     half: jax.Array | None = None
     yaw: jax.Array | None = None
+    faces: bool = dataclasses.field(default=False, metadata=dict(static=True))
 
 
 @jax.tree_util.register_dataclass
@@ -457,8 +474,8 @@ _AVOID_ZMIN = 0.02  # distance floor as a fraction of avoid_range: caps the metr
 _V_OFF = 0.01  # m/s: avoidance metric is zero once receding faster than this
 _V_APPROACH = 0.1  # m/s: approach speed at which the avoidance metric is fully on
 _MAX_CURVATURE = 20.0  # m/s^2: cap on |Jdot qdot| of a distance map
-_COS_CONE_IN = float(np.cos(np.deg2rad(20.0)))  # fully "behind the target" inside this
-_COS_CONE_OUT = float(np.cos(np.deg2rad(35.0)))  # not at all beyond this
+_SIN_CONE_IN = float(np.sin(np.deg2rad(20.0)))  # fully "behind the target" inside this
+_SIN_CONE_OUT = float(np.sin(np.deg2rad(35.0)))  # not at all beyond this (see _gates)
 _CONTACT_NEAR = 0.02  # m clearance: contact gate fully on below
 _CONTACT_FAR = 0.06  # m clearance: contact gate off above
 _ORBIT_ANGLE = 0.5  # rad: orbit speed ramps to full beyond this angle from the push axis
@@ -721,17 +738,29 @@ def navigation_accel(
     return solve_metric(*_sum_pullbacks(groups))
 
 
-def _gates(rel: jax.Array, u: jax.Array, clearance: jax.Array):
+def _gates(rel: jax.Array, u: jax.Array, clearance: jax.Array, reach: jax.Array, slack):
     """Gates of the pushing state, for the robot at ``rel`` (2,) from the push centre.
 
+    "Behind the target" is measured from the push axis, not as an angle at the target
+    centre: the robot's offset across ``u`` is compared with ``reach`` (the distance from
+    the push centre to the pre-push point), so a long robot beside a corner of the target
+    is not taken for one lined up behind it. For two discs this is the angular cone. A
+    robot wider than the target (across ``u``) may sit off the axis by the difference,
+    ``slack``: its face still covers the target's.
+
     Returns:
-      g_cone () (1 within 20 deg of the push axis behind the target, 0 beyond 35 deg),
+      g_cone () (1 within ``slack + reach sin 20deg`` of the push axis and at least
+      ``reach / 2`` behind the push centre, 0 beyond ``slack + reach sin 35deg`` or in front
+      of it),
       g_push () = g_cone * g_contact (contact: clearance below 2 cm, off above 6 cm),
       cos_behind () cosine of the angle between robot - target and -u.
     """
     rho = _safe_norm(rel)
-    cos_behind = -jnp.dot(rel, u) / jnp.maximum(rho, 1e-6)
-    g_cone = _smoothstep((cos_behind - _COS_CONE_OUT) / (_COS_CONE_IN - _COS_CONE_OUT))
+    along = -jnp.dot(rel, u)
+    cos_behind = along / jnp.maximum(rho, 1e-6)
+    across = jnp.abs(jnp.dot(rel, _perp(u))) - slack
+    g_lat = _smoothstep((reach * _SIN_CONE_OUT - across) / (reach * (_SIN_CONE_OUT - _SIN_CONE_IN)))
+    g_cone = g_lat * _smoothstep(along / (0.5 * reach))
     g_contact = 1.0 - _smoothstep((clearance - _CONTACT_NEAR) / (_CONTACT_FAR - _CONTACT_NEAR))
     return g_cone, g_cone * g_contact, cos_behind
 
@@ -751,7 +780,7 @@ def push_direction(
 
     Each obstacle ``i`` is a disc of radius ``R_i = sweep + rho_i + margin`` in the space of
     the target centre (``rho_i`` its bounding radius, ``sweep`` the half-width swept by the
-    target: :func:`rmp_accel` passes its bounding radius). It blocks the straight push when the segment from the target centre
+    target: :func:`rmp_accel` passes its support distance across the goal direction). It blocks the straight push when the segment from the target centre
     ``c`` to the goal enters the disc; seen from ``c`` at bearing ``alpha_i`` from the goal
     direction and distance ``d_i``, its tangents are at ``alpha_i +- beta_i``,
     ``beta_i = asin(min(R_i / d_i, 1))``. Going left must clear every blocking disc,
@@ -763,7 +792,8 @@ def push_direction(
     the tangent, the first leg of the shortest path round the disc, and as the target goes
     round the obstacle the detour unwinds by itself. A blocking weight fades in over the outer
     quarter of each disc, and out where the goal itself lies within the disc (the detour
-    cannot end there), so ``u`` is continuous except where the side flips.
+    cannot end there), so ``u`` is continuous except where the side flips. (This is the
+    direction of a robot that turns; :func:`rmp_accel` snaps it for the flat pusher.)
 
     Args:
       scene: target, obstacles (M, 3) and goal (M may be 0).
@@ -778,7 +808,81 @@ def push_direction(
     return _detour(scene, sweep, margin, gain, side)[0]
 
 
-def _detour(scene, sweep, margin, gain, side):
+def _wrap(a: jax.Array) -> jax.Array:
+    """Angle ``a`` wrapped to [-pi, pi)."""
+    return jnp.mod(a + jnp.pi, 2.0 * jnp.pi) - jnp.pi
+
+
+def snap_direction(
+    u: jax.Array,
+    yaw: jax.Array,
+    limit: jax.Array,
+    facing: jax.Array | None = None,
+    turn: jax.Array | None = None,
+) -> jax.Array:
+    """A push direction that a box robot keeping its ``yaw`` can make, close to ``u`` (2,).
+
+    Such a robot pushes through one of its four faces, and friction (``mu`` between bumper
+    and object) drags the object at most ``atan(mu)`` off that face's normal; a push
+    direction further off slides the object along the face. So the result is a face normal
+    turned toward ``u`` by at most ``limit``: ``u`` itself when it is within ``limit`` of
+    the face's normal. The face is the nearest to ``u``; with ``facing`` (the direction
+    from the robot to the object) the face already looking at the object is kept while
+    ``u`` is within 45 + 20 deg of its normal, so that a push does not flip between two
+    faces, the robot going round the object each time, as ``u`` wavers about a diagonal.
+
+    With a detour's ``turn`` (rad, + to the left; ``u`` is then the tangent direction round
+    the obstacles, the least turn that clears them) the rule is one-sided, with the face
+    looking at the object as memory: while ``u`` lies between that face's normal and
+    ``limit`` beyond it (in the sense of the turn) the push follows ``u``; where ``u`` needs
+    more, the next face round pushes along its normal (a side-step, square to the current
+    push); and a face that is turned further than ``u`` keeps pushing along its normal
+    until ``u`` is back at the previous face's normal, where that face takes over. The
+    side-step thus goes on until a push along the previous face's normal clears the
+    obstacles, and the detour does not chatter between two faces.
+
+    Args:
+      u: (2,) unit push direction.
+      yaw: () yaw of the robot's box.
+      limit: () largest angle off a face normal (rad), below 45 deg.
+      facing: (2,) or None.
+      turn: () or None; used with ``facing``.
+
+    Returns:
+      (2,) unit vector.
+    """
+    e1, e2 = _axes(yaw)
+    a = jnp.arctan2(jnp.dot(u, e2), jnp.dot(u, e1))  # angle in the box frame
+    quarter = 0.5 * jnp.pi
+    q = jnp.round(a / quarter) * quarter  # nearest face normal
+    if facing is not None:
+        f = jnp.arctan2(jnp.dot(facing, e2), jnp.dot(facing, e1))
+        qf = jnp.round(f / quarter) * quarter  # the face looking at the object
+        keep = jnp.abs(_wrap(a - qf)) < quarter / 2 + _FACE_HYSTERESIS
+        q = jnp.where(keep, qf, q)
+        t = q + jnp.clip(_wrap(a - q), -limit, limit)
+        if turn is not None:
+            sense = jnp.where(turn >= 0.0, 1.0, -1.0)
+            d = sense * _wrap(a - qf)  # turn still needed beyond the facing face's normal
+            t_detour = jnp.where(
+                d > limit,
+                qf + sense * quarter,  # side-step with the next face
+                jnp.where(
+                    d > -quarter,
+                    qf + sense * jnp.clip(d, 0.0, limit),  # this face (normal, or toward u)
+                    qf - sense * quarter + sense * jnp.clip(d + quarter, -limit, limit),
+                ),
+            )
+            t = jnp.where(jnp.abs(turn) > 1e-6, t_detour, t)
+    else:
+        t = q + jnp.clip(a - q, -limit, limit)
+    return jnp.cos(t) * e1 + jnp.sin(t) * e2
+
+
+_FACE_HYSTERESIS = float(np.deg2rad(20.0))
+
+
+def _detour(scene, sweep, margin, gain, side, clip=True):
     """:func:`push_direction` and its turn ``psi`` () (rad, + to the left)."""
     u0 = push_frame(scene)
     if scene.obstacle_pose.shape[0] == 0:
@@ -808,7 +912,9 @@ def _detour(scene, sweep, margin, gain, side):
     psi_l = jnp.max(w * (alpha + beta))  # >= 0: blocked discs have |alpha| < beta
     psi_r = jnp.min(w * (alpha - beta))  # <= 0
     left = psi_l + psi_r < side * (psi_l - psi_r)
-    psi = jnp.clip(gain * jnp.where(left, psi_l, psi_r), -_DETOUR_MAX, _DETOUR_MAX)
+    psi = gain * jnp.where(left, psi_l, psi_r)
+    if clip:
+        psi = jnp.clip(psi, -_DETOUR_MAX, _DETOUR_MAX)
     return jnp.cos(psi) * u0 + jnp.sin(psi) * n0, psi
 
 
@@ -832,9 +938,15 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
     c = scene.target_pose[:2]
     hx, hy, hr = scene.target_shape[0], scene.target_shape[1], scene.target_shape[2]
     h = 0.5 * (hx + hy) + hr  # m / 2, half the mean footprint size
-    r_bound = jnp.sqrt(hx * hx + hy * hy) + hr  # target bounding radius
+    # Half-width the target sweeps as it is pushed toward the goal: its support across u0.
+    sweep = support_distance(_perp(push_frame(scene)), scene.target_shape, scene.target_pose[2])
     # Push direction: toward the goal, or along a tangent round the obstacles in the way.
-    u, psi = _detour(scene, r_bound, w["detour_margin"], w["detour_gain"], w["detour_side"])
+    u, psi = _detour(
+        scene, sweep, w["detour_margin"], w["detour_gain"], w["detour_side"],
+        clip=not robot.faces,
+    )  # fmt: skip
+    if robot.faces:  # a push direction the faces can make
+        u = snap_direction(u, pose_r[2], w["push_max"], facing=c - p, turn=psi)
     u_perp = _perp(u)
     # During a detour the flat bumper, wider than the target's back face, pushes off-centre,
     # shifted away from the obstacles (toward the turn) by a fraction of its spare width, so
@@ -844,15 +956,16 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
         u_perp, scene.target_shape, scene.target_pose[2]
     )
     toward = jnp.clip(psi / _OFFSET_RAMP, -1.0, 1.0)
-    c_v = c + (w["push_offset"] * jnp.maximum(spare, 0.0) * toward) * u_perp
+    # The shift runs along the robot's lateral axis e_r (its bumper face), not across u: the
+    # bumper then slides along the face it pushes and stays in contact at p_pre.
+    e_r = _axes(pose_r[2])[1]
+    c_v = c + (w["push_offset"] * jnp.maximum(spare, 0.0) * toward * jnp.dot(e_r, u_perp)) * e_r
     rel = p - c_v
     local = jnp.stack([jnp.dot(rel, u), jnp.dot(rel, u_perp)])
     # Footprint-to-footprint clearance (0 in face contact, whatever the footprints' sizes).
     clearance, n_t, dd_t, curv_t = _pair_jet(
         pose_r, v, shape_r, scene.target_pose, scene.target_shape
     )
-    g_cone, g_push, cos_behind = _gates(rel, u, clearance)
-
     # Approach: robot -> pre-push point; off while pushing so it never holds the robot back.
     # In front of the target the straight line to p_pre runs through it, and the attractor's
     # sideways pull toward that line, against a flat face, would be a trap; there its metric
@@ -860,7 +973,9 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
     # p_pre is where the two footprints' boundaries meet on the push axis (ray distances of
     # the target along -u and of the robot along u): at or inside contact, for any yaws.
     reach_r = ray_distance(u, shape_r, pose_r[2])
-    p_pre = c_v - u * (ray_distance(-u, scene.target_shape, scene.target_pose[2]) + reach_r)
+    reach = ray_distance(-u, scene.target_shape, scene.target_pose[2]) + reach_r
+    p_pre = c_v - u * reach
+    g_cone, g_push, cos_behind = _gates(rel, u, clearance, reach, jnp.maximum(spare, 0.0))
     f_app, M_app = goal_attractor(
         p - p_pre, v, w["approach_gain"], w["approach_damping"], w["approach_scale"]
     )

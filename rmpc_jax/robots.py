@@ -75,6 +75,7 @@ class Pusher:
     Params: ClassVar[type] = PusherParams
     nq: ClassVar[int] = 2
     nu: ClassVar[int] = 2
+    FIXED_FACES: ClassVar[bool] = True  # pushes through the faces of a box that never turns
 
     @staticmethod
     def half_extents(p: PusherParams) -> tuple[float, float]:
@@ -321,6 +322,7 @@ class RcCar:
     Params: ClassVar[type] = RcCarParams
     nq: ClassVar[int] = 3
     nu: ClassVar[int] = 3
+    FIXED_FACES: ClassVar[bool] = False  # it turns: push directions are not snapped
 
     @staticmethod
     def half_extents(p: RcCarParams) -> tuple[float, float]:

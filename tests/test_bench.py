@@ -83,12 +83,14 @@ def test_numpy_port_matches_rmp_accel():
     accel = jax.jit(jax.vmap(rmp.rmp_accel))
     f64 = lambda x: np.asarray(x, np.float64)  # noqa: E731
     errors, pushing, detour, near_obstacle = [], 0, 0, 0
-    for M in (5, 0):
+    # Every state twice: a robot that turns, and one that pushes with fixed faces (the
+    # pusher: snapped push directions, side-steps; a disc's "faces" are those of its yaw).
+    for M, faces in ((5, False), (0, False), (5, True), (0, True)):
         idx = [i for i, s in enumerate(states) if len(s[5]) == M + 1]
         # Both sides see the same float32-rounded inputs.
         cols = [np.stack([states[i][j] for i in idx]).astype(np.float32) for j in range(8)]
         p, v, rad, half, yaw, objs, shapes, goal = cols
-        robots = rmp.RobotState(p, v, rad, half=half, yaw=yaw)
+        robots = rmp.RobotState(p, v, rad, half=half, yaw=yaw, faces=faces)
         scenes = rmp.SceneState(objs[:, 0], shapes[:, 0], objs[:, 1:], shapes[:, 1:], goal)
         w32 = weights[idx].astype(np.float32)
         want = np.asarray(accel(robots, scenes, w32), np.float64)
@@ -120,8 +122,8 @@ def test_numpy_port_matches_rmp_accel():
             )  # fmt: skip
             detour += abs(psi) > 1e-3
     errors = np.asarray(errors)
-    assert len(errors) == len(states) == 260
-    assert pushing >= 20 and detour >= 40 and near_obstacle >= 20, (pushing, detour, near_obstacle)
+    assert len(errors) == 2 * len(states) == 520
+    assert pushing >= 40 and detour >= 80 and near_obstacle >= 40, (pushing, detour, near_obstacle)
     assert errors.max() < _PORT_TOL, (errors.max(), int(errors.argmax()))
 
 

@@ -130,16 +130,27 @@ def test_direct_pushes_through_an_obstacle_on_the_line(blocked):
     assert int(direct.collision_events) > 0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known limitation (issue 4 open): with the obstacle exactly on the line, no "
-    "sampled RMPflow weight vector pushes the target round it within H = 15; rmpc ends "
-    "0.2-0.3 m short and moves the obstacle (see docs/results.md)",
-)
 def test_rmpc_goes_round_an_obstacle_on_the_line(blocked):
-    rmpc = run_episode(blocked, make_planner(blocked, "rmpc", samples=32, horizon=15), T=80)
+    """The flat pusher side-steps the target, pushes it past the can and back to the goal.
+
+    The detour (side-step, relocation behind the target, push) takes ~3-4 s before it gains
+    anything, while pushing the can along costs only what the progress earns under the
+    paper's reward; so the look-ahead has to see that far: H = 40 (4 s), not 15.
+    """
+    rmpc = run_episode(blocked, make_planner(blocked, "rmpc", samples=32, horizon=40), T=120)
+    q = np.asarray(rmpc.qpos)
+    can = blocked.object_qpos[1, :2]
     assert bool(rmpc.success), f"final distance {float(rmpc.final_distance):.3f}"
     assert int(rmpc.collision_events) == 0
+    assert np.linalg.norm(q[-1, can] - q[0, can]) < 0.005  # the can stays where it was
+    assert np.max(np.abs(q[:, blocked.object_qpos[0, 1]])) > 0.05  # the target went round
+
+
+def test_rmp_reaches_an_off_axis_goal():
+    """The fixed-yaw pusher reaches a goal 22 deg off its face normal (snapped pushes)."""
+    scene = compile_scene(line_scene(goal_y=-0.2, robot=(-0.3, 0.0)))
+    log = run_episode(scene, make_planner(scene, "rmp"), T=100)
+    assert bool(log.success), f"final distance {float(log.final_distance):.3f}"
 
 
 def test_embedding_in_user_jit_compiles_once(simple):

@@ -678,3 +678,61 @@ def test_push_direction_follows_the_tangent_round_a_blocking_obstacle():
 def test_push_direction_is_the_goal_direction_when_nothing_blocks(obstacle_xy, gain):
     u = rmp.push_direction(_detour_scene(obstacle_xy), 0.04, 0.04, gain, 0.0)
     np.testing.assert_allclose(u, [1.0, 0.0], atol=1e-6)
+
+
+# --------------------------------------------------------------------------- fixed faces
+
+_L = np.radians(15.0)
+
+
+def _dir(deg):
+    return jnp.array([np.cos(np.radians(deg)), np.sin(np.radians(deg))], jnp.float32)
+
+
+@pytest.mark.parametrize(
+    "u_deg, yaw_deg, want",
+    [
+        (10.0, 0.0, 10.0),  # within the limit of a face normal: unchanged
+        (30.0, 0.0, 15.0),  # nearest face 0: turned by at most the limit
+        (60.0, 0.0, 75.0),  # nearest face 90
+        (-160.0, 0.0, -165.0),  # face 180
+        (70.0, 30.0, 45.0),  # faces follow the robot's yaw: 30 + 15
+    ],
+)
+def test_snap_direction_nearest_face(u_deg, yaw_deg, want):
+    got = rmp.snap_direction(_dir(u_deg), jnp.float32(np.radians(yaw_deg)), _L)
+    np.testing.assert_allclose(_angle(got), want, atol=1e-3)
+
+
+def test_snap_direction_keeps_the_face_looking_at_the_object():
+    # u at 60 deg is nearer face 90, but the robot is behind the object (facing +x): face 0
+    # is kept up to 45 + 20 deg, beyond it the nearer face takes over.
+    behind = jnp.array([1.0, 0.0])
+    snap = lambda deg: _angle(rmp.snap_direction(_dir(deg), jnp.float32(0.0), _L, behind))  # noqa: E731
+    assert snap(60.0) == pytest.approx(15.0, abs=1e-3)
+    assert snap(70.0) == pytest.approx(75.0, abs=1e-3)
+    # Facing -x (face 180) with u at -160 deg: the angle is wrapped, not 340 deg off.
+    back = rmp.snap_direction(_dir(-160.0), jnp.float32(0.0), _L, jnp.array([-1.0, 0.0]))
+    assert _angle(back) == pytest.approx(-165.0, abs=1e-3)
+
+
+@pytest.mark.parametrize(
+    "u_deg, facing_deg, want",
+    [
+        (10.0, 0.0, 10.0),  # tangent within the face's range: follow it
+        (-10.0, 0.0, 0.0),  # less turn needed than the face gives: push along its normal
+        (30.0, 0.0, 90.0),  # more than the limit: side-step with the next face
+        (30.0, 90.0, 90.0),  # side-stepping: go on while the tangent is above face 0
+        (-5.0, 90.0, -5.0),  # tangent back at face 0: it takes over
+    ],
+)
+def test_snap_direction_detour_is_one_sided(u_deg, facing_deg, want):
+    # A left turn (turn > 0): the push may turn further left than the tangent, never less.
+    got = rmp.snap_direction(
+        _dir(u_deg), jnp.float32(0.0), _L, _dir(facing_deg), jnp.float32(0.3)
+    )
+    np.testing.assert_allclose(_angle(got), want, atol=1e-3)
+    mirrored = rmp.snap_direction(
+        _dir(-u_deg), jnp.float32(0.0), _L, _dir(-facing_deg), jnp.float32(-0.3)
+    )
+    np.testing.assert_allclose(_angle(mirrored), -want, atol=1e-3)

@@ -138,6 +138,7 @@ def rmp_inputs(spec: Spec, arrays: SceneArrays, qpos: jax.Array, qvel: jax.Array
         arrays.robot_radius,
         half=arrays.robot_half,
         yaw=spec.robot.heading(qpos[rq], arrays.robot_yaw),
+        faces=spec.robot.FIXED_FACES,
     )
     scene = rmp.SceneState(
         target_pose=objs[0],
