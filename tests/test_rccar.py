@@ -232,10 +232,6 @@ def _obstacle_shift(log, scene, s=None) -> float:
     return float(np.linalg.norm(xy[steps] - xy[0]))
 
 
-@pytest.mark.xfail(
-    reason="issue 8 open: after the box-aware RMPflow rewrite the car, K = 16, H = 12, no "
-    "longer gets round an obstacle 7 cm off the line (it did with the earlier field)",
-)
 def test_rmpc_gets_the_car_round_an_obstacle_in_the_way(episodes, physics):
     scenes, logs = episodes
     assert bool(logs.success[1]), f"final distance {float(logs.final_distance[1]):.3f} m"
