@@ -90,14 +90,15 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
     spec = make_spec(compiled, substeps)
     params = scene_params(compiled)
     if variant is not None:
-        params = dataclasses.replace(params, model=variant[0], data=variant[1])
+        params = dataclasses.replace(params, model=variant[0], data=variant[1], plan_model=None,
+                                     plan_data=None)  # fmt: skip
     count = [0]
 
     @jax.jit
     def f(params, obs, weights):
         count[0] += 1  # Python side effect: runs once per trace
         traj = lookahead(
-            params.model, start_data(params, obs), rmp_policy(spec, params.arrays),
+            params.lookahead_model()[0], start_data(params, obs), rmp_policy(spec, params.arrays),
             controller(spec), weights, spec.oq(), spec.rq(), params.arrays.goal,
             params.arrays.radii, horizon, spec.substeps, batch_size=batch_size,
         )  # fmt: skip
@@ -111,6 +112,8 @@ def physics_only_fn(compiled: CompiledScene, samples: int, horizon: int, substep
                     batch_size: int | None = None):  # fmt: skip
     """Jitted K x (H * S) batched ``mjx.step`` with a constant control: no RMPflow, no reward."""
     m, d0 = compiled.mjx_model, compiled.mjx_data
+    if compiled.plan_model is not None:  # the look-ahead's (pruned) model
+        m, d0 = compiled.plan_model, compiled.plan_data
 
     @jax.jit
     def f(m, d0, ctrl):  # ctrl (K, nu)
@@ -227,6 +230,7 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
         "jax": jax.__version__,
         "mujoco": mujoco.__version__,
         "template": [compiled.template[0], list(compiled.template[1])],
+        "pruned_obstacle_pairs": compiled.plan_model is not None,
         "K": K,
         "H": H,
         "substeps": S,
@@ -297,6 +301,9 @@ def main(argv=None) -> None:
     p.add_argument("--repeats", type=int, default=3, help="timed calls after the compile call")
     p.add_argument("--reference-samples", type=int, default=4)
     p.add_argument("--levers", action="store_true", help="also time solver/pair levers")
+    p.add_argument("--prune-pairs", action="store_true",
+                   help="plan with compile_scene(prune_obstacle_pairs=True): no obstacle-obstacle "
+                        "contact pairs in the look-ahead (the C MuJoCo references keep them)")
     p.add_argument("--batch-size", default="auto",
                    help="run the K rollouts in sequential batches of this size; 'auto' (default): "
                         "on CPU the largest batch that jaxlib 0.10 factorizes inline "
@@ -308,7 +315,8 @@ def main(argv=None) -> None:
             "pair element-wise: give as many of each"
         )
     # No XLA flags are set: the defaults already use every core for XLA:CPU.
-    compiled = compile_scene(random_scene(args.seed, num_objects=args.num_objects))
+    compiled = compile_scene(random_scene(args.seed, num_objects=args.num_objects),
+                             prune_obstacle_pairs=args.prune_pairs)  # fmt: skip
     print(json.dumps({"seed": args.seed, "template": compiled.template}))
     results = []
     for K, H in tqdm(list(zip(args.samples, args.horizon)), desc="configs", unit="config"):

@@ -73,6 +73,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--single-template", action=argparse.BooleanOptionalAction, default=None,
                    help="keep only held-out scenes of the first scene's template "
                         "(default: on for the quick run, off with --scenes/--scenes-file)")
+    p.add_argument("--prune-pairs", action="store_true",
+                   help="plan without obstacle-obstacle contact pairs (compile_scene("
+                        "prune_obstacle_pairs=True): ~1.8x faster look-aheads); the worlds keep them")
     p.add_argument("--out", type=pathlib.Path, default=None, help="output folder (default results/<timestamp>)")
     p.add_argument("--resume", type=pathlib.Path, default=None, help="continue the run in this folder")
     args = p.parse_args(argv)
@@ -522,7 +525,7 @@ def _evaluate(args, out, units, groups, done, rows, total, initial) -> None:
 
     def compiled_of(it):
         if it["scene"] not in compiled_cache:
-            compiled_cache[it["scene"]] = compile_scene(it["obj"])
+            compiled_cache[it["scene"]] = compile_scene(it["obj"], prune_obstacle_pairs=args.prune_pairs)
         return compiled_cache[it["scene"]]
 
     for method, tkey, _ in units:

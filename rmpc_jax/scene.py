@@ -582,7 +582,8 @@ def _object_xml(name: str, o: Object, world: str, visual: bool, posed: bool) -> 
     return asset, body
 
 
-def _mjcf(scene: Scene, world: str, visual: bool, posed: bool, keyframe: bool) -> str:
+def _mjcf(scene: Scene, world: str, visual: bool, posed: bool, keyframe: bool,
+          obstacle_pairs: bool = True) -> str:  # fmt: skip
     rk = scene.robot.kind_cls()
     rp = scene.robot.resolved_params()
     order = scene.compiled_order()
@@ -604,7 +605,7 @@ def _mjcf(scene: Scene, world: str, visual: bool, posed: bool, keyframe: bool) -
                     f'<pair geom1="{rg}" geom2="obj{k}_col" condim="3" friction="{mu} {mu}" '
                     f'solref="{CONTACT_SOLREF}"/>'
                 )
-        for a in range(n):
+        for a in range(n if obstacle_pairs else 1):  # slot 0 is the target
             for b in range(a + 1, n):
                 mu = max(frics[a], frics[b])
                 pairs.append(
@@ -715,6 +716,10 @@ class CompiledScene:
       mj_model: C MuJoCo model of the planar scene.
       mjx_model: the same model on device.
       mjx_data: initial MJX data (qpos = the scene's poses).
+      plan_model: the look-ahead's MJX model when it differs from ``mjx_model`` (with
+        ``compile_scene(prune_obstacle_pairs=True)``: no obstacle-obstacle contact pairs),
+        else None.
+      plan_data: its initial MJX data, or None.
       arrays: per-scene arrays (:class:`SceneArrays`).
       order: scene object index of each compiled object slot (slot 0 is the target).
       robot_qpos: (nr,) qpos addresses of the robot's joints.
@@ -731,6 +736,8 @@ class CompiledScene:
     robot_qpos: np.ndarray
     object_qpos: np.ndarray
     template: tuple
+    plan_model: Any = None
+    plan_data: Any = None
 
     @property
     def num_objects(self) -> int:
@@ -775,15 +782,8 @@ def scene_arrays(scene: Scene) -> SceneArrays:
     )
 
 
-def compile_scene(scene: Scene, visual: bool = False) -> CompiledScene:
-    """Compile a validated scene to C MuJoCo and MJX (host side, done once per scene).
-
-    Args:
-      scene: a validated :class:`Scene`.
-      visual: keep visual geoms in the model (off for planning: they cost MJX time).
-    """
-    xml = _mjcf(scene, "planar", visual, posed=False, keyframe=False)
-    mj_model = mujoco.MjModel.from_xml_string(xml)
+def _to_mjx(mj_model, qpos_init: np.ndarray):
+    """``(mjx.Model, mjx.Data)`` of a planar C MuJoCo model at ``qpos_init``."""
     try:
         mjx_model = mjx.put_model(mj_model)
     except NotImplementedError as e:  # unsupported features fail here, never in a trace
@@ -796,11 +796,33 @@ def compile_scene(scene: Scene, visual: bool = False) -> CompiledScene:
             mjx_model._impl, geom_rbound_hfield=np.zeros_like(mjx_model._impl.geom_rbound_hfield)
         )
         mjx_model = dataclasses.replace(mjx_model, _impl=impl)
-    qpos_init = initial_qpos(scene, "planar")
     mj_data = mujoco.MjData(mj_model)
     mj_data.qpos[:] = qpos_init
     mujoco.mj_forward(mj_model, mj_data)
-    mjx_data = mjx.put_data(mj_model, mj_data)
+    return mjx_model, mjx.put_data(mj_model, mj_data)
+
+
+def compile_scene(
+    scene: Scene, visual: bool = False, prune_obstacle_pairs: bool = False
+) -> CompiledScene:
+    """Compile a validated scene to C MuJoCo and MJX (host side, done once per scene).
+
+    Args:
+      scene: a validated :class:`Scene`.
+      visual: keep visual geoms in the model (off for planning: they cost MJX time).
+      prune_obstacle_pairs: also build a look-ahead model without the contact pairs between
+        obstacles (``plan_model``; robot-object and target-obstacle pairs stay). Obstacles
+        then pass through each other in the planners' imagination, which only matters when
+        a push shoves one obstacle into another, and each MJX step is ~1.8x cheaper with 6
+        objects (docs/benchmarks.md). The world (``mjx_model``, ``mj_model``) keeps every pair.
+    """
+    qpos_init = initial_qpos(scene, "planar")
+    mj_model = mujoco.MjModel.from_xml_string(_mjcf(scene, "planar", visual, posed=False, keyframe=False))
+    mjx_model, mjx_data = _to_mjx(mj_model, qpos_init)
+    plan_model = plan_data = None
+    if prune_obstacle_pairs:
+        xml = _mjcf(scene, "planar", visual, posed=False, keyframe=False, obstacle_pairs=False)
+        plan_model, plan_data = _to_mjx(mujoco.MjModel.from_xml_string(xml), qpos_init)
     order = scene.compiled_order()
     n = len(order)
     nr = scene.robot.kind_cls().nq
@@ -816,6 +838,8 @@ def compile_scene(scene: Scene, visual: bool = False) -> CompiledScene:
         robot_qpos=robot_qpos,
         object_qpos=object_qpos,
         template=scene.template_key(),
+        plan_model=plan_model,
+        plan_data=plan_data,
     )
 
 

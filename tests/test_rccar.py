@@ -250,10 +250,10 @@ def test_rmpc_gets_the_car_round_an_obstacle_in_the_way(episodes, physics):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known limitation (as for the pusher, issue 4): with the obstacle exactly on the "
-    "line no sampled weight vector detours; for the car, RMPflow's point attractor also "
-    "brings it to the pre-push point with its approach heading, not the detour's push "
-    "direction, and a car cannot shift sideways behind the target (docs/rccar.md)",
+    reason="known limitation (issue 8): with the obstacle exactly on the line the car has no "
+    "side-step (one bumper, it turns), and RMPflow's point attractor brings it to the "
+    "pre-push point with its approach heading, not the detour's push direction; a car cannot "
+    "shift sideways behind the target (docs/rccar.md)",
 )
 def test_rmpc_gets_the_car_round_an_obstacle_on_the_line(episodes):
     _, logs = episodes

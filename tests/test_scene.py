@@ -307,3 +307,44 @@ def test_no_recompile_across_scenes_of_one_template(mjx_step_n):
     after_first = len(traces)
     roll(c2.mjx_model, c2.mjx_data, ctrl)
     assert len(traces) == after_first <= before + 1
+
+
+def _chain_scene(chained: bool) -> Scene:
+    """A wood block pushed into a soup can; a second can behind the first, or out of the way."""
+    second = (0.31, 0.0) if chained else (0.3, 0.4)
+    d = push_scene().to_dict()
+    d["objects"] = [
+        {"category": "wood_block", "x": 0.0, "y": 0.0, "yaw": 0.0},
+        {"category": "tomato_soup_can", "x": 0.12, "y": 0.0, "yaw": 0.0},
+        {"category": "tomato_soup_can", "x": second[0], "y": second[1], "yaw": 0.0},
+    ]
+    return Scene.from_dict(d)
+
+
+@pytest.mark.parametrize("chained", [False, True])
+def test_pruned_lookahead_model_against_c_mujoco(mjx_step_n, chained):
+    """The pruned look-ahead model (no obstacle-obstacle pairs) against C MuJoCo with all pairs.
+
+    Same controls (push +x at 0.25 m/s for 2 s). Where the pushed obstacle touches no other
+    obstacle the outcomes agree to the MJX-vs-C tolerance; in a chain push the second can is
+    left behind in the pruned model (the first passes through it), which is why pruning is
+    opt-in (``compile_scene(prune_obstacle_pairs=True)``, ``sim_eval --prune-pairs``).
+    """
+    roll, _ = mjx_step_n
+    c = compile_scene(_chain_scene(chained), prune_obstacle_pairs=True)
+    assert c.plan_model.npair == c.mj_model.npair - 1  # the one obstacle-obstacle pair
+    ctrl = np.array([0.25, 0.0])
+    ref = _step_c(c.mj_model, c.new_data(), ctrl, 100)
+    got = np.asarray(roll(c.plan_model, c.plan_data, jnp.asarray(ctrl, jnp.float32)))
+    can1, can2 = c.object_qpos[1, 0], c.object_qpos[2, 0]
+    assert ref[-1, can1] - ref[0, can1] > 0.1  # the target really pushes the first can
+    if not chained:
+        err = np.abs(got - ref)
+        assert err.max() < _PHYSICS_TOL, f"max |pruned MJX - C| = {err.max():.2e}"
+    else:
+        # When the first can has pushed the second 2 cm in C MuJoCo (the target itself is
+        # still a can's width behind it), the pruned model has left the second can in place.
+        moved = ref[:, can2] - ref[0, can2]
+        assert moved[-1] > 0.05
+        t = int(np.argmax(moved > 0.02))
+        assert abs(got[t, can2] - got[0, can2]) < 1e-3, (t, got[t, can2] - got[0, can2])

@@ -34,14 +34,26 @@ class SceneParams:
     """Traced per-scene inputs of a planner.
 
     Attributes:
-      model: ``mjx.Model`` of the scene's template with this scene's parameters.
-      data: ``mjx.Data`` at the scene's initial state (a template for look-aheads).
+      model: ``mjx.Model`` of the scene's template with this scene's parameters (the MJX
+        world of an episode steps it).
+      data: ``mjx.Data`` at the scene's initial state.
       arrays: goal, tolerance and footprints (:class:`rmpc_jax.scene.SceneArrays`).
+      plan_model: the look-ahead's ``mjx.Model`` when it differs from ``model`` (pruned
+        contact pairs, ``compile_scene(prune_obstacle_pairs=True)``), else None.
+      plan_data: its initial ``mjx.Data``, or None.
     """
 
     model: Any
     data: Any
     arrays: SceneArrays
+    plan_model: Any = None
+    plan_data: Any = None
+
+    def lookahead_model(self):
+        """``(mjx.Model, mjx.Data)`` the planners imagine with."""
+        if self.plan_model is None:
+            return self.model, self.data
+        return self.plan_model, self.plan_data
 
 
 @jax.tree_util.register_dataclass
@@ -118,7 +130,10 @@ def make_spec(compiled: CompiledScene, substeps: int = DEFAULT_SUBSTEPS) -> Spec
 
 def scene_params(compiled: CompiledScene) -> SceneParams:
     """The traced inputs of one compiled scene."""
-    return SceneParams(compiled.mjx_model, compiled.mjx_data, compiled.arrays)
+    return SceneParams(
+        compiled.mjx_model, compiled.mjx_data, compiled.arrays,
+        compiled.plan_model, compiled.plan_data,
+    )  # fmt: skip
 
 
 def observe(compiled_or_data: Any) -> Observation:
@@ -170,8 +185,8 @@ def controller(spec: Spec):
 
 
 def start_data(params: SceneParams, obs: Observation):
-    """An ``mjx.Data`` at the observed state, for a look-ahead."""
-    return params.data.replace(qpos=obs.qpos, qvel=obs.qvel)
+    """An ``mjx.Data`` of the look-ahead model at the observed state."""
+    return params.lookahead_model()[1].replace(qpos=obs.qpos, qvel=obs.qvel)
 
 
 def check_positive(**kw) -> None:

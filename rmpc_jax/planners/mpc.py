@@ -109,7 +109,7 @@ def _optimise(spec, cfg, params: SceneParams, data, key, plan, horizon):
     noise = jnp.einsum("hk,skc->shc", interp, knots)  # (K, H, 2)
     seqs = spec.robot.clip_command(spec.robot_params, plan[None] + noise).at[0].set(plan)
     traj = lookahead(
-        params.model, data, command_policy(spec), controller(spec), seqs, spec.oq(), spec.rq(),
+        params.lookahead_model()[0], data, command_policy(spec), controller(spec), seqs, spec.oq(), spec.rq(),
         params.arrays.goal, params.arrays.radii, horizon, spec.substeps, cfg.gamma,
     )  # fmt: skip
     best = jnp.argmin(mpc_cost(traj, params.arrays, cfg))
@@ -173,7 +173,8 @@ def make_open_loop(spec: Spec, params0: SceneParams, steps: int = 60, rounds: in
         nan = jnp.int32(0)
         for _ in range(rounds):  # static unrolled refinement rounds
             key, sub = jax.random.split(key)
-            plan, traj, n = _optimise(spec, cfg, params, params.data, sub, plan, steps)
+            data0 = params.lookahead_model()[1]
+            plan, traj, n = _optimise(spec, cfg, params, data0, sub, plan, steps)
             nan = nan + n
         return OpenLoopState(key, params, traj.actions, jnp.int32(0), nan)
 

@@ -86,7 +86,7 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
         weights = sample_around(sub, state.mean, samples, ranges)  # (K, W)
         p = state.params
         traj = lookahead(
-            p.model, start_data(p, obs), rmp_policy(spec, p.arrays), ctrl, weights,
+            p.lookahead_model()[0], start_data(p, obs), rmp_policy(spec, p.arrays), ctrl, weights,
             spec.oq(), spec.rq(), p.arrays.goal, p.arrays.radii, horizon, spec.substeps, gamma,
             batch_size,
         )  # fmt: skip
