@@ -483,8 +483,9 @@ _COS_FRONT = 0.7  # approach metric: push-axis only within ~45 deg of the front,
 _FIELD_REACH = 0.3  # m clearance: the pushing field's metric halves at this distance
 _OFFSET_RAMP = float(np.deg2rad(5.0))  # turn at which the off-centre push is fully on
 _GOAL_FALLBACK = (1.0, 0.0)  # push direction when the target sits on the goal
-_DETOUR_MAX = float(np.deg2rad(25.0))  # largest turn of the push direction: a flat pusher
-# with friction 0.5 drags the target at most atan(0.5) ~ 27 deg off its face normal
+_FACE_HYSTERESIS = float(np.deg2rad(20.0))  # snap_direction keeps a face up to 45 + this
+_DETOUR_MAX = float(np.deg2rad(25.0))  # largest detour turn of a robot that turns (disc,
+# car): pushing with friction 0.5 drags the target at most atan(0.5) ~ 27 deg off the normal
 
 
 def soft_normalize(v: jax.Array, alpha: float) -> jax.Array:
@@ -877,9 +878,6 @@ def snap_direction(
     else:
         t = q + jnp.clip(a - q, -limit, limit)
     return jnp.cos(t) * e1 + jnp.sin(t) * e2
-
-
-_FACE_HYSTERESIS = float(np.deg2rad(20.0))
 
 
 def _detour(scene, sweep, margin, gain, side, clip=True):
