@@ -111,9 +111,7 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
 def physics_only_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: int,
                     batch_size: int | None = None):  # fmt: skip
     """Jitted K x (H * S) batched ``mjx.step`` with a constant control: no RMPflow, no reward."""
-    m, d0 = compiled.mjx_model, compiled.mjx_data
-    if compiled.plan_model is not None:  # the look-ahead's (pruned) model
-        m, d0 = compiled.plan_model, compiled.plan_data
+    m, d0 = scene_params(compiled).lookahead_model()  # the look-ahead's (maybe pruned) model
 
     @jax.jit
     def f(m, d0, ctrl):  # ctrl (K, nu)

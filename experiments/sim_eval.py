@@ -75,7 +75,7 @@ def parse_args(argv=None) -> argparse.Namespace:
                         "(default: on for the quick run, off with --scenes/--scenes-file)")
     p.add_argument("--prune-pairs", action="store_true",
                    help="plan without obstacle-obstacle contact pairs (compile_scene("
-                        "prune_obstacle_pairs=True): ~1.8x faster look-aheads); the worlds keep them")
+                        "prune_obstacle_pairs=True): ~1.5x faster look-aheads on CPU); the worlds keep them")
     p.add_argument("--out", type=pathlib.Path, default=None, help="output folder (default results/<timestamp>)")
     p.add_argument("--resume", type=pathlib.Path, default=None, help="continue the run in this folder")
     args = p.parse_args(argv)

@@ -813,8 +813,8 @@ def compile_scene(
       prune_obstacle_pairs: also build a look-ahead model without the contact pairs between
         obstacles (``plan_model``; robot-object and target-obstacle pairs stay). Obstacles
         then pass through each other in the planners' imagination, which only matters when
-        a push shoves one obstacle into another, and each MJX step is ~1.8x cheaper with 6
-        objects (docs/benchmarks.md). The world (``mjx_model``, ``mj_model``) keeps every pair.
+        a push shoves one obstacle into another, and with 6 objects the look-ahead runs ~1.5x
+        faster on CPU (docs/benchmarks.md). The world (``mjx_model``, ``mj_model``) keeps every pair.
     """
     qpos_init = initial_qpos(scene, "planar")
     mj_model = mujoco.MjModel.from_xml_string(_mjcf(scene, "planar", visual, posed=False, keyframe=False))

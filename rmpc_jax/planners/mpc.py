@@ -171,9 +171,9 @@ def make_open_loop(spec: Spec, params0: SceneParams, steps: int = 60, rounds: in
         params = params0 if params is None else params
         plan = jnp.zeros((steps, 2), jnp.float32)
         nan = jnp.int32(0)
+        data0 = params.lookahead_model()[1]
         for _ in range(rounds):  # static unrolled refinement rounds
             key, sub = jax.random.split(key)
-            data0 = params.lookahead_model()[1]
             plan, traj, n = _optimise(spec, cfg, params, data0, sub, plan, steps)
             nan = nan + n
         return OpenLoopState(key, params, traj.actions, jnp.int32(0), nan)
