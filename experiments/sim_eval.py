@@ -79,6 +79,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--out", type=pathlib.Path, default=None, help="output folder (default results/<timestamp>)")
     p.add_argument("--resume", type=pathlib.Path, default=None, help="continue the run in this folder")
     args = p.parse_args(argv)
+    if args.resume is not None:
+        # Resuming restores the run's own flags; flags given again must agree (check_resume).
+        p.set_defaults(**saved_flags(args.resume))
+        args = p.parse_args(argv)
     methods = tuple(m for m in args.methods.split(",") if m)
     bad = [m for m in methods if m not in METHODS]
     if bad:
@@ -448,6 +452,8 @@ def run(args, argv=None) -> dict | None:
     items = load_scenes(args)
     scenes = {it["scene"]: it["obj"] for it in items}
     if args.part is None:
+        if args.resume is not None:
+            check_resume(out, args)
         (out / "scenes.json").write_text(json.dumps([it["obj"].to_dict() for it in items]))
         (out / "config.json").write_text(json.dumps(
             {k: (str(v) if isinstance(v, pathlib.Path) else v) for k, v in vars(args).items()}, indent=2))
@@ -480,6 +486,45 @@ def run(args, argv=None) -> dict | None:
     plot_trajectories(out, rows, scenes, args.methods)
     print(format_table(summary))
     return summary
+
+
+# Flags that change what an episode does; a resumed run must repeat them (the others, e.g.
+# --scenes, --methods, --workers or --batch, only choose or schedule the (scene, method) pairs).
+RESUME_KEYS = ("scenes_file", "seed", "num_objects", "robot", "samples", "horizon", "steps",
+               "world", "perception", "prune_pairs", "single_template")
+
+
+def saved_flags(out: pathlib.Path) -> dict:
+    """The flags of the run in ``out`` (its ``config.json``) as argparse defaults; {} if none."""
+    try:
+        cfg = json.loads((out / "config.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return {}  # check_resume reports an unreadable file
+    keep = RESUME_KEYS + ("scenes", "methods", "batch", "devices")
+    flags = {k: cfg[k] for k in keep if k in cfg}
+    if isinstance(flags.get("methods"), list):
+        flags["methods"] = ",".join(flags["methods"])
+    if flags.get("scenes_file") is not None:
+        flags["scenes_file"] = pathlib.Path(flags["scenes_file"])
+    return flags
+
+
+def check_resume(out: pathlib.Path, args) -> None:
+    """Refuse ``--resume`` with flags that would mix differently made episodes in one file."""
+    try:
+        old = json.loads((out / "config.json").read_text())
+    except FileNotFoundError:
+        return
+    except (OSError, json.JSONDecodeError) as e:
+        raise SystemExit(f"--resume: cannot read {out / 'config.json'}: {e}") from None
+    new = vars(args)
+    fmt = lambda v: str(v) if isinstance(v, pathlib.Path) else v  # noqa: E731
+    diff = [k for k in RESUME_KEYS if k in old and old[k] != fmt(new[k])]
+    if diff:
+        raise SystemExit("--resume: this run's flags differ from " + str(out / "config.json") + ": "
+                         + "; ".join(f"--{k.replace('_', '-')} was {old[k]!r}, now {fmt(new[k])!r}"
+                                     for k in diff)
+                         + " (repeat the original flags, or write to a new --out)")
 
 
 def _cpu_cap(size: int, method: str, args, nv: int, nd: int) -> int:

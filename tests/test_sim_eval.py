@@ -62,6 +62,21 @@ def test_resume_after_interruption_loses_and_duplicates_nothing(tiny_run, tmp_pa
     assert len((tmp_path / "episodes.jsonl").read_text().splitlines()) == 4
 
 
+def test_resume_refuses_different_flags(tiny_run, tmp_path):
+    for name in ("scenes.json", "config.json", "episodes.jsonl"):
+        (tmp_path / name).write_text((tiny_run / name).read_text())
+    before = (tmp_path / "episodes.jsonl").read_text()
+    with pytest.raises(SystemExit, match=r"--steps was 6, now 7"):
+        sim_eval.main(ARGS + ["--steps", "7", "--resume", str(tmp_path)])
+    assert (tmp_path / "episodes.jsonl").read_text() == before
+    assert json.loads((tmp_path / "config.json").read_text())["steps"] == 6
+    # `--resume DIR` alone takes the run's own flags (not the quick default's) and adds nothing.
+    sim_eval.main(["--resume", str(tmp_path)])
+    assert (tmp_path / "episodes.jsonl").read_text() == before
+    cfg = json.loads((tmp_path / "config.json").read_text())
+    assert (cfg["steps"], cfg["scenes"], cfg["methods"]) == (6, 2, ["rmp", "direct"])
+
+
 def test_recall_by_hand():
     # Five trials: collision ratios and successes.
     ratios = [0.0, 0.04, 0.05, 0.25, 0.6]
