@@ -50,12 +50,12 @@ def car_scene(robot=(0.0, 0.0, 0.0), objects=None, goal=(2.0, 2.5), ws=3.0, **pa
     )
 
 
-def push_scene(obstacle) -> Scene:
-    """A box 0.45 m ahead of the car, a goal 0.5 m beyond it, a soup can at ``obstacle``."""
+def push_scene(obstacle, goal=(0.5, 0.0)) -> Scene:
+    """A box 0.45 m ahead of the car, a goal beyond it (0.5 m), a soup can at ``obstacle``."""
     box = {"category": "box", "size": [0.08, 0.12, 0.08], "x": 0.0, "y": 0.0}
     can = {"category": "tomato_soup_can", "x": obstacle[0], "y": obstacle[1]}
-    ws = {"x": [-0.9, 1.0], "y": [-0.7, 0.7]}
-    return car_scene((-0.45, 0.0, 0.0), [box, can], goal=(0.5, 0.0), ws=ws)
+    ws = {"x": [-0.9, 1.2], "y": [-0.7, 0.7]}
+    return car_scene((-0.45, 0.0, 0.0), [box, can], goal=goal, ws=ws)
 
 
 # --------------------------------------------------------------------------- host side
@@ -197,14 +197,18 @@ def test_point_attractor_reaches_the_goal(physics, goal):
 
 
 # Soup-can positions (the box is 0.12 m wide, the can 0.066 m across): far off the path,
-# in the way but 7 cm off the line (a straight push hits it), exactly on the line.
-FREE, OFF_LINE, ON_LINE = (0.3, 0.55), (0.3, 0.07), (0.25, 0.0)
+# in the way but 7 cm off the line (a straight push hits it), exactly on the line. For the
+# last the goal is 0.9 m ahead: with the goal 0.5 m ahead and the can half-way, the box would
+# have to follow an arc of radius 0.38 m or less, and a box held on the bumper moves on
+# circles of at least 0.57 m (docs/rccar.md, "Detours"), so that layout cannot be solved.
+FREE, OFF_LINE, ON_LINE = (0.3, 0.55), (0.3, 0.07), (0.45, 0.0)
+GOALS = {ON_LINE: (0.9, 0.0)}
 
 
 @pytest.fixture(scope="module")
 def episodes():
     """RMPC episodes of the three layouts: one compiled, batched call (S = 3)."""
-    scenes = [compile_scene(push_scene(o)) for o in (FREE, OFF_LINE, ON_LINE)]
+    scenes = [compile_scene(push_scene(o, GOALS.get(o, (0.5, 0.0)))) for o in (FREE, OFF_LINE, ON_LINE)]
     planner = make_planner(scenes[0], "rmpc", samples=16, horizon=12)
     return scenes, run_episodes(scenes, planner, T=T_PUSH, key=jax.random.PRNGKey(0))
 
@@ -250,10 +254,10 @@ def test_rmpc_gets_the_car_round_an_obstacle_in_the_way(episodes, physics):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known limitation (issue 8): with the obstacle exactly on the line the car has no "
-    "side-step (one bumper, it turns), and RMPflow's point attractor brings it to the "
-    "pre-push point with its approach heading, not the detour's push direction; a car cannot "
-    "shift sideways behind the target (docs/rccar.md)",
+    reason="known limitation (issue 8): with the can on the line (0.45 m ahead, a feasible "
+    "detour) the car pushes the box almost straight: it reaches the box with its approach "
+    "heading, and while pushing the field turns it by only a few degrees per second, where "
+    "the detour needs 17-25 deg within ~1.5 s (docs/rccar.md, 'Detours')",
 )
 def test_rmpc_gets_the_car_round_an_obstacle_on_the_line(episodes):
     _, logs = episodes
