@@ -160,3 +160,51 @@ def test_cpu_safe_batch_stays_under_jaxlib_inline_limit():
     assert bench._batch_size("8", 256, None) == 8 and bench._batch_size("300", 256, None) is None
     with pytest.raises(SystemExit):
         bench._batch_size("0", 256, None)
+
+
+# --------------------------------------------------------------------------- planar sketch
+
+
+def _planar_bodies(pos, vel):
+    """Three single-disc bodies (radius 5 cm, 0.4 kg) for experiments.planar_estimate."""
+    from experiments.planar_estimate import disc_cover
+
+    cover = [disc_cover(np.zeros(2), 0.05, 2) for _ in pos]
+    body = np.repeat(np.arange(len(pos)), 2)
+    m = np.full(len(pos), 0.4, np.float32)
+    geom = {
+        "off": jax.numpy.asarray(np.stack([c[0] for c in cover]), np.float32),
+        "rad": jax.numpy.asarray(np.stack([c[1] for c in cover]), np.float32),
+        "mass": jax.numpy.asarray(m), "inertia": jax.numpy.asarray(m * 0.05**2 / 2),
+        "arm": jax.numpy.full(len(pos), 0.025), "other": jax.numpy.asarray(body[:, None] != body[None, :], np.float32),
+    }  # fmt: skip
+    n = len(pos)
+    state = (jax.numpy.asarray(pos, np.float32), jax.numpy.zeros(n), jax.numpy.asarray(vel, np.float32), jax.numpy.zeros(n))
+    return geom, state
+
+
+def _planar_run(geom, state, steps, dt, table):
+    from experiments.planar_estimate import planar_step
+
+    f = jax.jit(lambda s: jax.lax.fori_loop(0, steps, lambda _, s: planar_step(geom, s, jax.numpy.zeros(2), dt, table), s))
+    return f(state)
+
+
+def test_planar_sketch_contact_conserves_momentum_and_separates():
+    # The robot (body 0) rests far away; bodies 1 and 2 overlap by 2 cm, no table friction.
+    geom, s0 = _planar_bodies([[1.0, 1.0], [0.0, 0.0], [0.08, 0.0]], np.zeros((3, 2)))
+    p, _, v, _ = _planar_run(geom, s0, 200, 0.002, table=0.0)
+    p, v = np.asarray(p), np.asarray(v)
+    np.testing.assert_allclose(0.4 * (v[1] + v[2]), 0.0, atol=1e-5)  # momentum of the pair
+    np.testing.assert_allclose(p[1] + p[2], [0.08, 0.0], atol=1e-5)  # centre of mass at rest
+    assert p[2, 0] - p[1, 0] >= 0.1 - 1e-4  # pushed apart to (at least) touching
+    np.testing.assert_allclose(p[0], [1.0, 1.0])
+
+
+def test_planar_sketch_table_friction_stops_a_slide_where_coulomb_says():
+    # A can sliding at 0.3 m/s stops after v^2 / (2 mu g) = 9.2 mm (regularised Coulomb: ~).
+    geom, s0 = _planar_bodies([[1.0, 1.0], [0.0, 0.0], [-1.0, -1.0]], [[0, 0], [0.3, 0], [0, 0]])
+    p, _, v, _ = _planar_run(geom, s0, 500, 0.002, table=0.5)
+    expect = 0.3**2 / (2 * 0.5 * 9.81)
+    assert abs(float(p[1, 0]) - expect) < 0.15 * expect, float(p[1, 0])
+    assert abs(float(v[1, 0])) < 0.01
