@@ -880,9 +880,12 @@ def snap_direction(
     return jnp.cos(t) * e1 + jnp.sin(t) * e2
 
 
-def _detour(scene, sweep, margin, gain, side, clip=True):
-    """:func:`push_direction` and its turn ``psi`` () (rad, + to the left)."""
-    u0 = push_frame(scene)
+def _detour(scene, sweep, margin, gain, side, clip=True, u0=None):
+    """:func:`push_direction` and its turn ``psi`` () (rad, + to the left).
+
+    ``u0``: :func:`push_frame` of ``scene``, where the caller has it already.
+    """
+    u0 = push_frame(scene) if u0 is None else u0
     if scene.obstacle_pose.shape[0] == 0:
         return u0, jnp.zeros((), u0.dtype)
     c = scene.target_pose[:2]
@@ -937,11 +940,12 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
     hx, hy, hr = scene.target_shape[0], scene.target_shape[1], scene.target_shape[2]
     h = 0.5 * (hx + hy) + hr  # m / 2, half the mean footprint size
     # Half-width the target sweeps as it is pushed toward the goal: its support across u0.
-    sweep = support_distance(_perp(push_frame(scene)), scene.target_shape, scene.target_pose[2])
+    u0 = push_frame(scene)
+    sweep = support_distance(_perp(u0), scene.target_shape, scene.target_pose[2])
     # Push direction: toward the goal, or along a tangent round the obstacles in the way.
     u, psi = _detour(
         scene, sweep, w["detour_margin"], w["detour_gain"], w["detour_side"],
-        clip=not robot.faces,
+        clip=not robot.faces, u0=u0,
     )  # fmt: skip
     if robot.faces:  # a push direction the faces can make
         u = snap_direction(u, pose_r[2], w["push_max"], facing=c - p, turn=psi)
