@@ -80,6 +80,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--resume", type=pathlib.Path, default=None, help="continue the run in this folder")
     args = p.parse_args(argv)
     if args.resume is not None:
+        if not (args.resume / "config.json").is_file():
+            p.error(f"--resume: {args.resume} holds no sim_eval run (no config.json)")
         # Resuming restores the run's own flags; flags given again must agree (check_resume).
         p.set_defaults(**saved_flags(args.resume))
         args = p.parse_args(argv)
@@ -513,8 +515,6 @@ def check_resume(out: pathlib.Path, args) -> None:
     """Refuse ``--resume`` with flags that would mix differently made episodes in one file."""
     try:
         old = json.loads((out / "config.json").read_text())
-    except FileNotFoundError:
-        return
     except (OSError, json.JSONDecodeError) as e:
         raise SystemExit(f"--resume: cannot read {out / 'config.json'}: {e}") from None
     new = vars(args)

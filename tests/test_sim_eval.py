@@ -75,6 +75,10 @@ def test_resume_refuses_different_flags(tiny_run, tmp_path):
     assert (tmp_path / "episodes.jsonl").read_text() == before
     cfg = json.loads((tmp_path / "config.json").read_text())
     assert (cfg["steps"], cfg["scenes"], cfg["methods"]) == (6, 2, ["rmp", "direct"])
+    # A folder that holds no run (a typo, say) is refused instead of starting a new run there.
+    with pytest.raises(SystemExit):
+        sim_eval.parse_args(["--resume", str(tmp_path / "no_such_run")])
+    assert not (tmp_path / "no_such_run").exists()
 
 
 def test_recall_by_hand():
