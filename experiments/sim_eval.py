@@ -79,11 +79,13 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--out", type=pathlib.Path, default=None, help="output folder (default results/<timestamp>)")
     p.add_argument("--resume", type=pathlib.Path, default=None, help="continue the run in this folder")
     args = p.parse_args(argv)
+    saved = None
     if args.resume is not None:
         if not (args.resume / "config.json").is_file():
             p.error(f"--resume: {args.resume} holds no sim_eval run (no config.json)")
         # Resuming restores the run's own flags; flags given again must agree (check_resume).
-        p.set_defaults(**saved_flags(args.resume))
+        saved = read_config(args.resume)
+        p.set_defaults(**saved_flags(saved))
         args = p.parse_args(argv)
     methods = tuple(m for m in args.methods.split(",") if m)
     bad = [m for m in methods if m not in METHODS]
@@ -122,6 +124,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     if args.single_template is None:
         args.single_template = quick
     args.quick = quick
+    if saved is not None:
+        check_resume(saved, args)
     return args
 
 
@@ -454,11 +458,8 @@ def run(args, argv=None) -> dict | None:
     items = load_scenes(args)
     scenes = {it["scene"]: it["obj"] for it in items}
     if args.part is None:
-        if args.resume is not None:
-            check_resume(out, args)
         (out / "scenes.json").write_text(json.dumps([it["obj"].to_dict() for it in items]))
-        (out / "config.json").write_text(json.dumps(
-            {k: (str(v) if isinstance(v, pathlib.Path) else v) for k, v in vars(args).items()}, indent=2))
+        (out / "config.json").write_text(json.dumps(config(args), indent=2))
     episodes = out / "episodes.jsonl"
     rows, done = read_done(episodes)
     groups: dict = {}
@@ -496,14 +497,23 @@ RESUME_KEYS = ("scenes_file", "seed", "num_objects", "robot", "samples", "horizo
                "world", "perception", "prune_pairs", "single_template")
 
 
-def saved_flags(out: pathlib.Path) -> dict:
-    """The flags of the run in ``out`` (its ``config.json``) as argparse defaults; {} if none."""
+def config(args) -> dict:
+    """The parsed flags as written to ``config.json`` (paths as strings)."""
+    return {k: (str(v) if isinstance(v, pathlib.Path) else v) for k, v in vars(args).items()}
+
+
+def read_config(out: pathlib.Path) -> dict:
+    """The ``config.json`` of the run in ``out``."""
     try:
-        cfg = json.loads((out / "config.json").read_text())
-    except (OSError, json.JSONDecodeError):
-        return {}  # check_resume reports an unreadable file
+        return json.loads((out / "config.json").read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise SystemExit(f"--resume: cannot read {out / 'config.json'}: {e}") from None
+
+
+def saved_flags(saved: dict) -> dict:
+    """A run's saved ``config.json`` as argparse defaults."""
     keep = RESUME_KEYS + ("scenes", "methods", "batch", "devices")
-    flags = {k: cfg[k] for k in keep if k in cfg}
+    flags = {k: saved[k] for k in keep if k in saved}
     if isinstance(flags.get("methods"), list):
         flags["methods"] = ",".join(flags["methods"])
     if flags.get("scenes_file") is not None:
@@ -511,18 +521,13 @@ def saved_flags(out: pathlib.Path) -> dict:
     return flags
 
 
-def check_resume(out: pathlib.Path, args) -> None:
+def check_resume(saved: dict, args) -> None:
     """Refuse ``--resume`` with flags that would mix differently made episodes in one file."""
-    try:
-        old = json.loads((out / "config.json").read_text())
-    except (OSError, json.JSONDecodeError) as e:
-        raise SystemExit(f"--resume: cannot read {out / 'config.json'}: {e}") from None
-    new = vars(args)
-    fmt = lambda v: str(v) if isinstance(v, pathlib.Path) else v  # noqa: E731
-    diff = [k for k in RESUME_KEYS if k in old and old[k] != fmt(new[k])]
+    new = config(args)
+    diff = [k for k in RESUME_KEYS if k in saved and saved[k] != new[k]]
     if diff:
-        raise SystemExit("--resume: this run's flags differ from " + str(out / "config.json") + ": "
-                         + "; ".join(f"--{k.replace('_', '-')} was {old[k]!r}, now {fmt(new[k])!r}"
+        raise SystemExit(f"--resume: this run's flags differ from {args.resume / 'config.json'}: "
+                         + "; ".join(f"--{k.replace('_', '-')} was {saved[k]!r}, now {new[k]!r}"
                                      for k in diff)
                          + " (repeat the original flags, or write to a new --out)")
 
