@@ -105,17 +105,17 @@ def planar_step(geom: dict, state: tuple, u: jax.Array, dt: float, table: float 
     return p + dt * v, th + dt * w, v, w
 
 
-def make_geometry(compiled, discs: int = 4) -> tuple[dict, tuple]:
-    """Disc covers, masses and the initial state of a compiled pusher scene."""
-    a = compiled.arrays
-    halves = [np.asarray(a.robot_half)] + [np.asarray(sh[:2]) for sh in a.shapes]
-    radii = [0.0] + [float(sh[2]) for sh in a.shapes]
-    cover = [disc_cover(h, r, discs) for h, r in zip(halves, radii)]
-    m = compiled.mj_model
-    mass = np.array([m.body_mass[b] for b in range(1, m.nbody)], np.float32)
+def disc_geometry(halves, radii, mass, discs: int = 4) -> dict:
+    """The :func:`planar_step` geometry of B bodies.
+
+    Footprint half extents (B of (2,)), corner radii (B,) and masses (B,); the inertia and the
+    table-friction arm come from each footprint's bounding radius.
+    """
+    cover = [disc_cover(np.asarray(h), r, discs) for h, r in zip(halves, radii)]
+    mass = np.asarray(mass, np.float32)
     size = np.array([np.hypot(*h) + r for h, r in zip(halves, radii)], np.float32)
     body = np.repeat(np.arange(len(cover)), discs)
-    geom = {
+    return {
         "off": jnp.asarray(np.stack([c[0] for c in cover]), jnp.float32),
         "rad": jnp.asarray(np.stack([c[1] for c in cover]), jnp.float32),
         "mass": jnp.asarray(mass),
@@ -123,10 +123,19 @@ def make_geometry(compiled, discs: int = 4) -> tuple[dict, tuple]:
         "arm": jnp.asarray(size / 2.0),
         "other": jnp.asarray(body[:, None] != body[None, :], jnp.float32),
     }
+
+
+def make_geometry(compiled, discs: int = 4) -> tuple[dict, tuple]:
+    """Disc covers, masses and the initial state of a compiled pusher scene."""
+    a = compiled.arrays
+    halves = [np.asarray(a.robot_half)] + [np.asarray(sh[:2]) for sh in a.shapes]
+    radii = [0.0] + [float(sh[2]) for sh in a.shapes]
+    m = compiled.mj_model
+    geom = disc_geometry(halves, radii, [m.body_mass[b] for b in range(1, m.nbody)], discs)
+    nb = len(halves)
     q = compiled.qpos0()
     poses = np.stack([np.r_[q[compiled.robot_qpos[:2]], 0.0]]
                      + [q[list(row)] for row in compiled.object_qpos])  # fmt: skip
-    nb = len(cover)
     state = (jnp.asarray(poses[:, :2], jnp.float32), jnp.asarray(poses[:, 2], jnp.float32),
              jnp.zeros((nb, 2), jnp.float32), jnp.zeros(nb, jnp.float32))  # fmt: skip
     return geom, state

@@ -166,19 +166,11 @@ def test_cpu_safe_batch_stays_under_jaxlib_inline_limit():
 
 
 def _planar_bodies(pos, vel):
-    """Three single-disc bodies (radius 5 cm, 0.4 kg) for experiments.planar_estimate."""
-    from experiments.planar_estimate import disc_cover
+    """Single-disc bodies (radius 5 cm, 0.4 kg) for experiments.planar_estimate."""
+    from experiments.planar_estimate import disc_geometry
 
-    cover = [disc_cover(np.zeros(2), 0.05, 2) for _ in pos]
-    body = np.repeat(np.arange(len(pos)), 2)
-    m = np.full(len(pos), 0.4, np.float32)
-    geom = {
-        "off": jax.numpy.asarray(np.stack([c[0] for c in cover]), np.float32),
-        "rad": jax.numpy.asarray(np.stack([c[1] for c in cover]), np.float32),
-        "mass": jax.numpy.asarray(m), "inertia": jax.numpy.asarray(m * 0.05**2 / 2),
-        "arm": jax.numpy.full(len(pos), 0.025), "other": jax.numpy.asarray(body[:, None] != body[None, :], np.float32),
-    }  # fmt: skip
     n = len(pos)
+    geom = disc_geometry([np.zeros(2)] * n, [0.05] * n, [0.4] * n, discs=2)
     state = (jax.numpy.asarray(pos, np.float32), jax.numpy.zeros(n), jax.numpy.asarray(vel, np.float32), jax.numpy.zeros(n))
     return geom, state
 
