@@ -45,7 +45,14 @@ from tqdm import tqdm
 from experiments import reference_rmpc
 from rmpc_jax import rmp
 from rmpc_jax.planners import make_planner, observe
-from rmpc_jax.planners.base import controller, make_spec, rmp_policy, scene_params, start_data
+from rmpc_jax.planners.base import (
+    controller,
+    make_spec,
+    rmp_policy,
+    scene_params,
+    start_data,
+    task,
+)
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS, cpu_safe_batch, lookahead, physics_step
 from rmpc_jax.scene import CompiledScene, compile_scene, random_scene
 
@@ -99,8 +106,8 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
         count[0] += 1  # Python side effect: runs once per trace
         traj = lookahead(
             params.lookahead_model()[0], start_data(params, obs), rmp_policy(spec, params.arrays),
-            controller(spec), weights, spec.oq(), spec.rq(), params.arrays.goal,
-            params.arrays.radii, horizon, spec.substeps, batch_size=batch_size,
+            controller(spec), weights, task(spec, params.arrays), horizon, spec.substeps,
+            batch_size=batch_size,
         )  # fmt: skip
         return traj.returns
 

@@ -72,7 +72,7 @@ def lookahead_fn(planner, samples: int, horizon: int):
     It draws the same K weight vectors from the state's key as ``rmpc``'s step does and
     returns the imagined control-point paths.
     """
-    from rmpc_jax.planners.base import controller, rmp_policy, start_data
+    from rmpc_jax.planners.base import controller, rmp_policy, start_data, task
     from rmpc_jax.planners.rmpc import sample_around
     from rmpc_jax.rollout import DEFAULT_GAMMA, lookahead
 
@@ -84,8 +84,7 @@ def lookahead_fn(planner, samples: int, horizon: int):
         p = state.params
         traj = lookahead(
             p.model, start_data(p, obs), rmp_policy(spec, p.arrays), controller(spec), weights,
-            spec.oq(), spec.rq(), p.arrays.goal, p.arrays.radii, horizon, spec.substeps,
-            DEFAULT_GAMMA,
+            task(spec, p.arrays), horizon, spec.substeps, DEFAULT_GAMMA,
         )  # fmt: skip
         point = lambda q: spec.robot.control_point(q, jnp.zeros_like(q))[0]
         return jax.vmap(jax.vmap(point))(traj.robot), jnp.argmax(traj.returns)

@@ -61,6 +61,27 @@ class Trajectory:
     nan: jax.Array
 
 
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Task:
+    """What a rollout is scored on: where the robot and objects sit in qpos, and the goal.
+
+    Build it inside the jitted function (``rmpc_jax.planners.base.task``), so that the qpos
+    addresses stay constants of the trace.
+
+    Attributes:
+      object_qpos: (N, 3) qpos addresses ``(x, y, yaw)`` of the objects, target first.
+      robot_qpos: (nr,) qpos addresses of the robot.
+      goal: (2,) goal of the target.
+      radii: (N,) footprint radii (yaw weights in the reward).
+    """
+
+    object_qpos: Any
+    robot_qpos: Any
+    goal: jax.Array
+    radii: jax.Array
+
+
 # A policy maps (qpos (nq,), qvel (nv,), t (), policy_params) -> action (4,).
 Policy = Callable[[jax.Array, jax.Array, jax.Array, Any], jax.Array]
 # A controller maps (qpos, qvel, action) -> ctrl (nu,).
@@ -121,10 +142,7 @@ def rollout_one(
     policy: Policy,
     controller: Controller,
     policy_params: Any,
-    object_qpos: jax.Array,
-    robot_qpos: jax.Array,
-    goal: jax.Array,
-    radii: jax.Array,
+    task: Task,
     horizon: int,
     substeps: int = DEFAULT_SUBSTEPS,
     gamma: float = DEFAULT_GAMMA,
@@ -135,12 +153,12 @@ def rollout_one(
         d, prev = carry
         u = policy(d.qpos, d.qvel, t, policy_params)
         d = physics_step(model, d, controller(d.qpos, d.qvel, u), substeps)
-        cur = object_poses(d.qpos, object_qpos)
-        r = reward(prev, cur, goal, radii)
+        cur = object_poses(d.qpos, task.object_qpos)
+        r = reward(prev, cur, task.goal, task.radii)
         ok = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
-        return (d, cur), (d.qpos[robot_qpos], cur, u, r, ok)
+        return (d, cur), (d.qpos[task.robot_qpos], cur, u, r, ok)
 
-    init = (data, object_poses(data.qpos, object_qpos))
+    init = (data, object_poses(data.qpos, task.object_qpos))
     _, (robot, objects, actions, rewards, ok) = jax.lax.scan(body, init, jnp.arange(horizon))
     bad = ~jnp.all(ok)
     ret = jnp.where(bad, -jnp.inf, discounted_return(jnp.nan_to_num(rewards), gamma))
@@ -153,10 +171,7 @@ def lookahead(
     policy: Policy,
     controller: Controller,
     policy_params: Any,
-    object_qpos: jax.Array,
-    robot_qpos: jax.Array,
-    goal: jax.Array,
-    radii: jax.Array,
+    task: Task,
     horizon: int,
     substeps: int = DEFAULT_SUBSTEPS,
     gamma: float = DEFAULT_GAMMA,
@@ -171,10 +186,7 @@ def lookahead(
       controller: maps an action to actuator controls.
       policy_params: pytree whose leaves have a leading K axis (weights (K, W), or action
         sequences (K, H, 2)).
-      object_qpos: (N, 3) qpos addresses of the objects.
-      robot_qpos: (nr,) qpos addresses of the robot.
-      goal: (2,) goal of the target.
-      radii: (N,) footprint radii (yaw weights in the reward).
+      task: what the reward scores (:class:`Task`; shared by all K).
       horizon: H, static.
       substeps: physics steps per control step, static.
       gamma: discount.
@@ -188,10 +200,7 @@ def lookahead(
     Returns:
       A :class:`Trajectory` with leading axis K.
     """
-    one = lambda p: rollout_one(
-        model, data, policy, controller, p, object_qpos, robot_qpos, goal, radii,
-        horizon, substeps, gamma,
-    )  # fmt: skip
+    one = lambda p: rollout_one(model, data, policy, controller, p, task, horizon, substeps, gamma)
     k = jax.tree_util.tree_leaves(policy_params)[0].shape[0]
     if batch_size is None or batch_size >= k:
         return jax.vmap(one)(policy_params)

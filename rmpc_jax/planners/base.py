@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from rmpc_jax import rmp
-from rmpc_jax.rollout import DEFAULT_SUBSTEPS
+from rmpc_jax.rollout import DEFAULT_SUBSTEPS, Task
 from rmpc_jax.scene import TIMESTEP, CompiledScene, SceneArrays
 
 
@@ -163,6 +163,11 @@ def rmp_inputs(spec: Spec, arrays: SceneArrays, qpos: jax.Array, qvel: jax.Array
         goal=arrays.goal,
     )
     return robot, scene
+
+
+def task(spec: Spec, arrays: SceneArrays) -> Task:
+    """The look-ahead's :class:`~rmpc_jax.rollout.Task` for a scene: qpos addresses and goal."""
+    return Task(spec.oq(), spec.rq(), arrays.goal, arrays.radii)
 
 
 def rmp_policy(spec: Spec, arrays: SceneArrays):

@@ -29,6 +29,7 @@ from rmpc_jax.planners.base import (
     check_positive,
     controller,
     start_data,
+    task,
 )
 from rmpc_jax.rollout import DEFAULT_GAMMA, Trajectory, lookahead
 from rmpc_jax.scene import SceneArrays
@@ -109,8 +110,8 @@ def _optimise(spec, cfg, params: SceneParams, data, key, plan, horizon):
     noise = jnp.einsum("hk,skc->shc", interp, knots)  # (K, H, 2)
     seqs = spec.robot.clip_command(spec.robot_params, plan[None] + noise).at[0].set(plan)
     traj = lookahead(
-        params.lookahead_model()[0], data, command_policy(spec), controller(spec), seqs, spec.oq(), spec.rq(),
-        params.arrays.goal, params.arrays.radii, horizon, spec.substeps, cfg.gamma,
+        params.lookahead_model()[0], data, command_policy(spec), controller(spec), seqs,
+        task(spec, params.arrays), horizon, spec.substeps, cfg.gamma,
     )  # fmt: skip
     best = jnp.argmin(mpc_cost(traj, params.arrays, cfg))
     pick = jax.tree_util.tree_map(lambda x: x[best], traj)

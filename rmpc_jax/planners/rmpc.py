@@ -24,6 +24,7 @@ from rmpc_jax.planners.base import (
     controller,
     rmp_policy,
     start_data,
+    task,
 )
 from rmpc_jax.rollout import DEFAULT_GAMMA, lookahead
 
@@ -87,8 +88,7 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
         p = state.params
         traj = lookahead(
             p.lookahead_model()[0], start_data(p, obs), rmp_policy(spec, p.arrays), ctrl, weights,
-            spec.oq(), spec.rq(), p.arrays.goal, p.arrays.radii, horizon, spec.substeps, gamma,
-            batch_size,
+            task(spec, p.arrays), horizon, spec.substeps, gamma, batch_size,
         )  # fmt: skip
         best = jnp.argmax(traj.returns)
         action = spec.robot.clip_action(spec.robot_params, traj.first_action[best])
