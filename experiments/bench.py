@@ -1,7 +1,7 @@
 """Throughput of the RMPC look-ahead and planner against C MuJoCo and a sequential reference.
 
 ``python -m experiments.bench [--out FILE] [--samples K ...] [--horizon H ...]
-[--num-objects N] [--substeps S] [--levers]``
+[--num-objects N] [--substeps S] [--levers] [--devices N]``
 
 For each configuration (K, H), pairing ``--samples`` and ``--horizon`` element-wise, on one
 random development scene, it prints one JSON object and writes the list to ``--out``:
@@ -20,7 +20,9 @@ random development scene, it prints one JSON object and writes the list to ``--o
 Every timing is the median of ``--repeats`` calls after a first (compile) call, which is
 dropped. ``--levers`` also times the look-ahead with 4 instead of 6 solver iterations and
 with the obstacle-obstacle contact pairs removed (measurements only: the library's model is
-unchanged).
+unchanged). ``--devices N`` (0: all local devices) splits the K samples of the look-ahead and
+physics-only timings over N devices (:func:`shard_samples`); the planner step and the C
+MuJoCo and reference timings stay on one device.
 """
 
 from __future__ import annotations
@@ -78,8 +80,54 @@ def _cache_size(jitted) -> int:
     return int(size()) if callable(size) else -1
 
 
+def shard_samples(tree, devices):
+    """Place a pytree with a leading K axis so that K is split across ``devices``.
+
+    A one-axis ``jax.sharding.Mesh`` (axis ``"k"``) with ``NamedSharding``: a jitted
+    ``vmap`` over K whose other inputs are replicated (:func:`replicate`) is then
+    partitioned by XLA, each device running its share of the rollouts (they are
+    independent). K must be a multiple of the device count.
+    """
+    from jax.sharding import PartitionSpec
+
+    mesh = _mesh(devices)
+    k = jax.tree_util.tree_leaves(tree)[0].shape[0]
+    if k % mesh.size:
+        raise ValueError(f"--samples: K = {k} is not a multiple of the {mesh.size} devices")
+    spec = lambda x: PartitionSpec("k", *[None] * (x.ndim - 1))  # noqa: E731
+    return jax.tree_util.tree_map(lambda x: jax.device_put(x, _named(mesh, spec(x))), tree)
+
+
+def replicate(tree, devices):
+    """A copy of ``tree`` on every device of ``devices`` (the inputs shared by all K)."""
+    from jax.sharding import PartitionSpec
+
+    mesh = _mesh(devices)
+    return jax.tree_util.tree_map(lambda x: jax.device_put(x, _named(mesh, PartitionSpec())), tree)
+
+
+def _mesh(devices):
+    from jax.sharding import Mesh
+
+    return Mesh(np.array(list(devices)), ("k",))
+
+
+def _named(mesh, spec):
+    from jax.sharding import NamedSharding
+
+    return NamedSharding(mesh, spec)
+
+
+def _placement(devices):
+    """``(shard, replicate)`` for K-sharded timings; identities for one device or None."""
+    if devices is None or len(devices) < 2:
+        return (lambda x: x), (lambda x: x)
+    return (lambda x: shard_samples(x, devices)), (lambda x: replicate(x, devices))
+
+
 def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: int,
-                 variant: tuple[Any, Any] | None = None, batch_size: int | None = None):  # fmt: skip
+                 variant: tuple[Any, Any] | None = None, batch_size: int | None = None,
+                 devices=None):  # fmt: skip
     """A jitted RMPC look-ahead ``weights (K, W) -> returns (K,)`` and its compile counts.
 
     Args:
@@ -89,6 +137,7 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
       substeps: S.
       variant: ``(mjx.Model, mjx.Data)`` to use instead of the compiled scene's (levers).
       batch_size: sequential rollout batches (:func:`rmpc_jax.rollout.lookahead`).
+      devices: more than one: split the K samples over them (:func:`shard_samples`).
 
     Returns:
       ``(run, counts)``: ``run(weights)`` calls the jitted look-ahead; ``counts()`` is
@@ -111,14 +160,16 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
         )  # fmt: skip
         return traj.returns
 
-    obs = observe(compiled)
-    return (lambda w: f(params, obs, w)), (lambda: (count[0], _cache_size(f)))
+    shard, rep = _placement(devices)
+    params, obs = rep((params, observe(compiled)))
+    return (lambda w: f(params, obs, shard(w))), (lambda: (count[0], _cache_size(f)))
 
 
 def physics_only_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: int,
-                    batch_size: int | None = None):  # fmt: skip
+                    batch_size: int | None = None, devices=None):  # fmt: skip
     """Jitted K x (H * S) batched ``mjx.step`` with a constant control: no RMPflow, no reward."""
-    m, d0 = scene_params(compiled).lookahead_model()  # the look-ahead's (maybe pruned) model
+    shard, rep = _placement(devices)
+    m, d0 = rep(scene_params(compiled).lookahead_model())  # the look-ahead's (maybe pruned) model
 
     @jax.jit
     def f(m, d0, ctrl):  # ctrl (K, nu)
@@ -130,7 +181,7 @@ def physics_only_fn(compiled: CompiledScene, samples: int, horizon: int, substep
             return jax.vmap(one)(ctrl)
         return jax.lax.map(one, ctrl, batch_size=batch_size)
 
-    ctrl = jnp.full((samples, compiled.mj_model.nu), 0.1, jnp.float32)
+    ctrl = shard(jnp.full((samples, compiled.mj_model.nu), 0.1, jnp.float32))
     return lambda: f(m, d0, ctrl)
 
 
@@ -185,18 +236,20 @@ def variant_model(compiled: CompiledScene, iterations: int | None = None,
 def measure(compiled: CompiledScene, samples: int, horizon: int,
             substeps: int = DEFAULT_SUBSTEPS, repeats: int = 3, reference_samples: int = 4,
             levers: bool = False, seed: int = 0, profile: bool = True,
-            batch_size: int | None = None) -> dict:  # fmt: skip
+            batch_size: int | None = None, devices=None) -> dict:  # fmt: skip
     """All measurements of one configuration (K, H, S) on one compiled scene (a JSON-ready dict).
 
     ``profile=False`` skips the physics-only timing (one MJX compile less; its keys are NaN).
     ``batch_size`` runs the K rollouts of every MJX timing in sequential batches of that size.
+    ``devices`` (a list of more than one) shards K of the look-ahead and physics-only timings.
     """
     K, H, S = samples, horizon, substeps
     B = batch_size
     steps = K * H * S
+    devices = list(devices or jax.devices()[:1])
     weights = rmp.sample_weights(jax.random.PRNGKey(seed), K, include_default=True)
 
-    run, traces = lookahead_fn(compiled, K, H, S, batch_size=B)
+    run, traces = lookahead_fn(compiled, K, H, S, batch_size=B, devices=devices)
     keys = iter(jax.random.split(jax.random.PRNGKey(seed + 1), repeats + 1))
     # New weights every call: the same compiled function must serve every call.
     first_la, t_la = _timed(lambda: run(rmp.sample_weights(next(keys), K)), repeats)
@@ -221,7 +274,8 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
 
     first_plan, t_plan = _timed(plan_once, repeats)
 
-    t_phys = _timed(physics_only_fn(compiled, K, H, S, B), repeats)[1] if profile else float("nan")
+    phys = physics_only_fn(compiled, K, H, S, B, devices)
+    t_phys = _timed(phys, repeats)[1] if profile else float("nan")
     nthread = os.cpu_count() or 1
     c_steps = c_rollout_steps_per_s(compiled, K, H * S, repeats, nthread, seed)
     c_steps_1 = c_rollout_steps_per_s(compiled, K, H * S, repeats, 1, seed)
@@ -232,6 +286,7 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
         "device": dev.device_kind,
         "platform": dev.platform,
         "cores": os.cpu_count(),
+        "devices": len(devices),
         "jax": jax.__version__,
         "mujoco": mujoco.__version__,
         "template": [compiled.template[0], list(compiled.template[1])],
@@ -267,7 +322,7 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
             "no_obstacle_pairs": {"prune_obstacle_pairs": True},
         }.items():
             run_v, _ = lookahead_fn(compiled, K, H, S, variant=variant_model(compiled, **kw),
-                                    batch_size=B)  # fmt: skip
+                                    batch_size=B, devices=devices)  # fmt: skip
             _, t_v = _timed(lambda: run_v(weights), repeats)  # noqa: B023
             _, t_base = _timed(lambda: run(weights), repeats)  # side by side, same load
             out[f"lever_{name}_speedup"] = t_base / t_v
@@ -313,7 +368,16 @@ def main(argv=None) -> None:
                    help="run the K rollouts in sequential batches of this size; 'auto' (default): "
                         "on CPU the largest batch that jaxlib 0.10 factorizes inline "
                         "(rollout.cpu_safe_batch), else all K at once; 'none': all K at once")
+    p.add_argument("--devices", type=int, default=1,
+                   help="shard the K look-ahead samples over this many local devices (0 = all)")
     args = p.parse_args(argv)
+    local = jax.local_devices()
+    if not 0 <= args.devices <= len(local):
+        p.error(f"--devices: must lie in [0, {len(local)}] (local devices), got {args.devices}")
+    devices = local if args.devices == 0 else local[: args.devices]
+    for K in args.samples:
+        if K % len(devices):
+            p.error(f"--samples: K = {K} is not a multiple of the {len(devices)} devices")
     if len(args.samples) != len(args.horizon):
         raise ValueError(
             f"--samples ({len(args.samples)} values) and --horizon ({len(args.horizon)}) "
@@ -326,7 +390,8 @@ def main(argv=None) -> None:
     results = []
     for K, H in tqdm(list(zip(args.samples, args.horizon)), desc="configs", unit="config"):
         r = measure(compiled, K, H, args.substeps, args.repeats, args.reference_samples,
-                    args.levers, args.seed, batch_size=_batch_size(args.batch_size, K, compiled))  # fmt: skip
+                    args.levers, args.seed, batch_size=_batch_size(args.batch_size, K, compiled),
+                    devices=devices)  # fmt: skip
         tqdm.write(json.dumps(r))
         results.append(r)
         # Written after every configuration, so a slow or interrupted run keeps what it has.

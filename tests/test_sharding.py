@@ -1,4 +1,6 @@
-"""Sharding the evaluation over devices gives the same results as one device.
+"""Sharding over devices gives the same results as one device.
+
+The evaluation is sharded over scenes, the bench's look-ahead over samples.
 
 Runs in a subprocess with two virtual CPU devices
 (``XLA_FLAGS=--xla_force_host_platform_device_count=2``, set for that process only).
@@ -8,6 +10,8 @@ import json
 import os
 import subprocess
 import sys
+
+import numpy as np
 
 SCRIPT = r"""
 import json, pathlib, sys, tempfile
@@ -27,13 +31,49 @@ print("RESULT" + json.dumps(out))
 """
 
 
-def test_two_devices_match_one():
+BENCH_SCRIPT = r"""
+import json
+import jax, numpy as np
+assert len(jax.local_devices()) == 2, jax.local_devices()
+from experiments import bench
+from rmpc_jax import rmp
+from rmpc_jax.scene import compile_scene, random_scene
+c = compile_scene(random_scene(0, num_objects=1))
+w = rmp.sample_weights(jax.random.PRNGKey(3), 4, include_default=True)  # (K = 4, W)
+one = bench.lookahead_fn(c, 4, 2, 1)[0](w)
+two = bench.lookahead_fn(c, 4, 2, 1, devices=jax.local_devices())[0](w)
+ws = bench.shard_samples(w, jax.local_devices())
+try:
+    bench.shard_samples(w[:3], jax.local_devices())
+    odd = "accepted"
+except ValueError as e:
+    odd = str(e)
+print("RESULT" + json.dumps({
+    "one": np.asarray(one).tolist(), "two": np.asarray(two).tolist(),
+    "weights_on": len(ws.sharding.device_set), "returns_on": len(two.sharding.device_set),
+    "odd": odd}))
+"""
+
+
+def _run_two_devices(script):
+    """Run ``script`` with two virtual CPU devices; the JSON it prints after ``RESULT``."""
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
-    res = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True,
+    res = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True,
                          timeout=900, cwd=os.path.dirname(os.path.dirname(__file__)))
     assert res.returncode == 0, res.stderr[-3000:]
     line = [x for x in res.stdout.splitlines() if x.startswith("RESULT")][-1]
-    out = json.loads(line[len("RESULT"):])
+    return json.loads(line[len("RESULT"):])
+
+
+def test_bench_lookahead_sharded_over_samples_matches_one_device():
+    out = _run_two_devices(BENCH_SCRIPT)
+    assert out["weights_on"] == 2 and out["returns_on"] == 2  # K really split over both
+    np.testing.assert_allclose(out["two"], out["one"], rtol=1e-5, atol=1e-6)
+    assert "--samples: K = 3 is not a multiple of the 2 devices" in out["odd"]
+
+
+def test_two_devices_match_one():
+    out = _run_two_devices(SCRIPT)
     one, two = out["1"], out["2"]
     assert len(one) == len(two) == 2
     for a, b in zip(one, two):
