@@ -57,6 +57,7 @@ from rmpc_jax.planners.base import (
 )
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS, cpu_safe_batch, lookahead, physics_step
 from rmpc_jax.scene import CompiledScene, compile_scene, random_scene
+from rmpc_jax.sharding import replicate, shard_leading
 
 DEFAULT_SEED = 0  # development scene (rmpc_jax.scene.DEV_SEEDS)
 
@@ -83,46 +84,19 @@ def _cache_size(jitted) -> int:
 def shard_samples(tree, devices):
     """Place a pytree with a leading K axis so that K is split across ``devices``.
 
-    A one-axis ``jax.sharding.Mesh`` (axis ``"k"``) with ``NamedSharding``: a jitted
-    ``vmap`` over K whose other inputs are replicated (:func:`replicate`) is then
-    partitioned by XLA, each device running its share of the rollouts (they are
-    independent). K must be a multiple of the device count.
+    A one-axis mesh (axis ``"k"``, :func:`rmpc_jax.sharding.shard_leading`): a jitted
+    ``vmap`` over K whose other inputs are replicated on the same mesh is then partitioned
+    by XLA, each device running its share of the rollouts (they are independent). K must be
+    a multiple of the device count.
     """
-    from jax.sharding import PartitionSpec
-
-    mesh = _mesh(devices)
-    k = jax.tree_util.tree_leaves(tree)[0].shape[0]
-    if k % mesh.size:
-        raise ValueError(f"--samples: K = {k} is not a multiple of the {mesh.size} devices")
-    spec = lambda x: PartitionSpec("k", *[None] * (x.ndim - 1))  # noqa: E731
-    return jax.tree_util.tree_map(lambda x: jax.device_put(x, _named(mesh, spec(x))), tree)
-
-
-def replicate(tree, devices):
-    """A copy of ``tree`` on every device of ``devices`` (the inputs shared by all K)."""
-    from jax.sharding import PartitionSpec
-
-    mesh = _mesh(devices)
-    return jax.tree_util.tree_map(lambda x: jax.device_put(x, _named(mesh, PartitionSpec())), tree)
-
-
-def _mesh(devices):
-    from jax.sharding import Mesh
-
-    return Mesh(np.array(list(devices)), ("k",))
-
-
-def _named(mesh, spec):
-    from jax.sharding import NamedSharding
-
-    return NamedSharding(mesh, spec)
+    return shard_leading(tree, devices, "k", "--samples: K")
 
 
 def _placement(devices):
     """``(shard, replicate)`` for K-sharded timings; identities for one device or None."""
     if devices is None or len(devices) < 2:
         return (lambda x: x), (lambda x: x)
-    return (lambda x: shard_samples(x, devices)), (lambda x: replicate(x, devices))
+    return (lambda x: shard_samples(x, devices)), (lambda x: replicate(x, devices, "k"))
 
 
 def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: int,

@@ -30,6 +30,7 @@ import numpy as np
 
 from rmpc_jax.planners.base import Observation, Planner, SceneParams, scene_params
 from rmpc_jax.rollout import physics_step
+from rmpc_jax.sharding import shard_leading
 
 MOVE_THRESHOLD = 0.002  # m per control step
 TURN_THRESHOLD = float(np.deg2rad(2.0))  # rad per control step
@@ -265,29 +266,19 @@ def stack_params(params_list: list[SceneParams]) -> SceneParams:
 def shard_scenes(tree, devices=None):
     """Place a pytree with a leading S axis so that S is split across ``devices``.
 
-    Uses a one-axis ``jax.sharding.Mesh`` (axis name ``"s"``) and ``NamedSharding``;
-    a jitted ``vmap`` over S then runs each device's share of the scenes locally (episodes
-    are independent, so no communication is needed). S must be a multiple of the device
-    count. On several hosts, call ``jax.distributed.initialize()`` first and pass
-    ``jax.devices()`` (all hosts' devices): the same code shards over the whole cluster.
+    Uses a one-axis ``jax.sharding.Mesh`` (axis name ``"s"``) and ``NamedSharding``
+    (:func:`rmpc_jax.sharding.shard_leading`); a jitted ``vmap`` over S then runs each
+    device's share of the scenes locally (episodes are independent, so no communication is
+    needed). S must be a multiple of the device count. On several hosts, call
+    ``jax.distributed.initialize()`` first and pass ``jax.devices()`` (all hosts' devices):
+    the same code shards over the whole cluster.
 
     Args:
       tree: pytree whose leaves have a leading S axis.
       devices: devices to use (default: all local devices).
     """
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
-    devices = list(jax.local_devices() if devices is None else devices)
-    s = jax.tree_util.tree_leaves(tree)[0].shape[0]
-    if s % len(devices):
-        raise ValueError(f"scenes: S = {s} is not a multiple of the {len(devices)} devices")
-    mesh = Mesh(np.array(devices), ("s",))
-
-    def put(x):
-        spec = PartitionSpec("s", *([None] * (x.ndim - 1)))
-        return jax.device_put(x, NamedSharding(mesh, spec))
-
-    return jax.tree_util.tree_map(put, tree)
+    devices = jax.local_devices() if devices is None else devices
+    return shard_leading(tree, devices, "s", "scenes: S")
 
 
 def run_episodes(compiled_list, planner: Planner, T: int = 60, key=None, episode=None) -> EpisodeLog:
