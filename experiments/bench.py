@@ -248,8 +248,8 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
 
     first_plan, t_plan = _timed(plan_once, repeats)
 
-    phys = physics_only_fn(compiled, K, H, S, B, devices)
-    t_phys = _timed(phys, repeats)[1] if profile else float("nan")
+    t_phys = (_timed(physics_only_fn(compiled, K, H, S, B, devices), repeats)[1] if profile
+              else float("nan"))  # fmt: skip
     nthread = os.cpu_count() or 1
     c_steps = c_rollout_steps_per_s(compiled, K, H * S, repeats, nthread, seed)
     c_steps_1 = c_rollout_steps_per_s(compiled, K, H * S, repeats, 1, seed)
