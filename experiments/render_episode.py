@@ -11,7 +11,7 @@ robot (the RC car with its bumper and steered front wheels), and the paths of th
 and of the robot's control point so far. With ``--lookahead`` (``rmpc`` only) it overlays
 the K imagined control-point paths of that step's look-ahead (the paper's look-ahead motion
 field), the winning one in green. No OpenGL is needed: frames go through matplotlib's
-Pillow writer. Beside the GIF it writes ``<out>.json`` with the episode's statistics.
+Pillow writer. Beside the GIF it writes ``<out stem>.summary.json`` with the episode's statistics.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         "--out",
         type=pathlib.Path,
         default=pathlib.Path("episode.gif"),
-        help="output GIF (a .json summary is written beside it)",
+        help="output GIF (a .summary.json is written beside it)",
     )
     p.add_argument("--steps", type=int, default=80, help="T, control steps (0.1 s each)")
     p.add_argument("--samples", type=int, default=32, help="K (rmpc, mpc, open_loop)")
@@ -254,9 +254,16 @@ def render(compiled, qs, us, looks, out: pathlib.Path, fps: int, title: str) -> 
     plt.close(fig)
 
 
+def summary_path(out: pathlib.Path) -> pathlib.Path:
+    """The JSON summary beside the GIF ``out``: ``<stem>.summary.json``."""
+    return out.with_name(out.stem + ".summary.json")
+
+
 def main(argv=None) -> None:
     """Run the episode, write the GIF and the JSON summary."""
     args = parse_args(argv)
+    if summary_path(args.out).resolve() == args.scene.resolve():
+        raise SystemExit(f"--out: its summary {summary_path(args.out)} would overwrite --scene")
     compiled = compile_scene(Scene.from_json(args.scene.read_text()))
     log, qs, us, looks = run(compiled, args)
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -272,7 +279,7 @@ def main(argv=None) -> None:
         "final_distance": float(log.final_distance),
         "nan_count": int(log.nan_count),
     }
-    args.out.with_suffix(".json").write_text(json.dumps(summary, indent=2))
+    summary_path(args.out).write_text(json.dumps(summary, indent=2))
     print(f"wrote {args.out}: {json.dumps(summary)}")
 
 

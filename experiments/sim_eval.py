@@ -50,6 +50,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0, help="planner PRNG seed")
     p.add_argument("--num-objects", type=int, default=3, help="objects per random scene, target included")
     p.add_argument("--robot", default="pusher", help="robot kind of random scenes (rmpc_jax.robots.ROBOTS)")
+    p.add_argument("--pose-approach", action="store_true",
+                   help="rccar: approach the target along Reeds-Shepp paths to the pre-push pose "
+                        "(rmp, rmpc; docs/rccar.md) instead of the point attractor")
     p.add_argument("--samples", type=int, default=None,
                    help=f"K, samples per planning step (rmpc, mpc); default {FULL_K} ({QUICK_K} in the quick run)")
     p.add_argument("--horizon", type=int, default=None,
@@ -102,6 +105,8 @@ def parse_args(argv=None) -> argparse.Namespace:
             p.error(f"--{name.replace('_', '-')}: must be >= 1")
     if args.batch < 0:
         p.error("--batch: must be >= 0")
+    if args.pose_approach and args.scenes_file is None and args.robot != "rccar":
+        p.error("--pose-approach: only for --robot rccar")
     if args.part is not None:
         try:
             i, n = (int(x) for x in args.part.split("/"))
@@ -494,7 +499,7 @@ def run(args, argv=None) -> dict | None:
 # Flags that change what an episode does; a resumed run must repeat them (the others, e.g.
 # --scenes, --methods, --workers or --batch, only choose or schedule the (scene, method) pairs).
 RESUME_KEYS = ("scenes_file", "seed", "num_objects", "robot", "samples", "horizon", "steps",
-               "world", "perception", "prune_pairs", "single_template")
+               "world", "perception", "prune_pairs", "single_template", "pose_approach")
 
 
 def config(args) -> dict:
@@ -590,7 +595,8 @@ def _evaluate(args, out, units, groups, done, rows, total, initial) -> None:
         first = compiled_of(todo[0])
         if devices[0].platform == "cpu":
             size = _cpu_cap(size, method, args, first.mj_model.nv, nd)
-        planner = make_planner(first, method, **planner_config(method, args))
+        planner = make_planner(first, method, pose_approach=args.pose_approach,
+                               **planner_config(method, args))
         bar.set_postfix_str(f"{method} / {len(tkey[1])} objects: compiling")
         if args.part is not None:
             print(f"{time.strftime('%H:%M:%S')} {method} {tkey}: {len(todo)} scenes, batch {size}",

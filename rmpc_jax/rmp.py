@@ -85,6 +85,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from rmpc_jax import reeds_shepp
+
 __all__ = [
     "DEFAULT_RANGES",
     "LOG_UNIFORM",
@@ -95,6 +97,7 @@ __all__ = [
     "SceneState",
     "WEIGHT_NAMES",
     "default_weights",
+    "car_approach",
     "distance_avoidance",
     "footprint_sdf",
     "goal_attractor",
@@ -246,6 +249,11 @@ class RobotState:
         flat pusher): :func:`rmp_accel` then snaps push directions to within ``push_max``
         of a face normal (:func:`snap_direction`) and side-steps round obstacles that need
         a larger turn (:func:`push_direction`).
+      turn_radius: () smallest turning radius (m) of a car-like robot, or None for a robot
+        that moves in any direction. With it the approach drives a Reeds–Shepp path to the
+        pre-push *pose* (:func:`car_approach`) instead of attracting the point.
+      axle: () distance from the control point back to the rear axle (m); with
+        ``turn_radius``.
     """
 
     pos: jax.Array
@@ -254,6 +262,8 @@ class RobotState:
     half: jax.Array | None = None
     yaw: jax.Array | None = None
     faces: bool = dataclasses.field(default=False, metadata=dict(static=True))
+    turn_radius: jax.Array | None = None
+    axle: jax.Array | None = None
 
 
 @jax.tree_util.register_dataclass
@@ -919,6 +929,99 @@ def _detour(scene, sweep, margin, gain, side, clip=True, u0=None):
     return jnp.cos(psi) * u0 + jnp.sin(psi) * n0, psi
 
 
+_COS_HEAD_IN = float(np.cos(np.deg2rad(20.0)))  # a car's heading: lined up within this
+_COS_HEAD_OUT = float(np.cos(np.deg2rad(35.0)))  # and not at all beyond this
+_RS_STAGE = 0.1  # m: a car aims this far behind the pre-push pose until lined up
+_RS_SAMPLES = 16  # poses per Reeds–Shepp word checked for collisions
+_RS_BRAKE = 1.0  # m/s^2: deceleration planned into a cusp and into the pre-push pose
+_RS_COLLISION_COST = 10.0  # m of path charged to a word that collides along its whole length
+_RS_FINAL = 0.02  # m: the path's last stretch may touch the target (it may end in contact)
+_RS_GEAR = 0.05  # m: charge to a word that starts against the car's motion, on top of braking
+_RS_SKIP = 0.01  # m: a first segment this short counts as done (the cusp is reached)
+_RS_CREEP = 0.05  # m/s: least approach speed, so that the car reaches each cusp
+
+
+def car_approach(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Array, w):
+    """Approach leaf of a car-like robot: drive a Reeds–Shepp path to the pre-push pose.
+
+    A car cannot move its control point sideways (its reachable point velocities are a
+    narrow cone round the heading), so a point attractor toward ``p_pre`` either turns it
+    the wrong way or leaves it crawling on full lock. What the push needs is the pre-push
+    *pose*: the control point at ``p_pre`` with the heading along ``u``. Among the
+    Reeds–Shepp words from the rear axle's pose to that pose (:mod:`rmpc_jax.reeds_shepp`,
+    turning radius ``robot.turn_radius``), the leaf takes the shortest after charging each
+    the fraction of its length along which the car's footprint (three discs of its
+    half-width along the heading) overlaps an obstacle (``obstacle_margin`` added) or the
+    target (except over the last 10 cm, which end in contact), ``_RS_COLLISION_COST`` metres
+    for a word that collides throughout, and a word that starts in the gear opposite to the
+    car's motion twice its stopping distance ``v^2 / (2 _RS_BRAKE)``, which also settles
+    near-ties between words of opposite first gears. Re-planned at every call, the first segment is a
+    feedback law (the shortest-path synthesis of Souères & Laumond 1996): its gear and
+    curvature ``kappa`` give the desired control-point velocity
+    ``w_des = s gear (h + b kappa n)`` (``h, n`` heading and its normal, ``b`` = ``robot.axle``),
+    at the approach speed ``approach_gain / approach_damping`` braked at ``_RS_BRAKE`` into
+    the next cusp or the pose. The leaf tracks it, ``f = approach_damping (w_des - v)``,
+    with the isotropic metric ``approach_scale I``; the robot's mapping turns the resolved
+    acceleration into speed and steering.
+
+    Args:
+      robot: with ``yaw``, ``half``, ``turn_radius`` and ``axle``.
+      scene: target and obstacles (for the collision charge).
+      p_pre: (2,) pre-push point of the control point.
+      u: (2,) unit push direction (the pose's heading).
+      w: unpacked weights.
+
+    Returns:
+      ``(f (2,), M (2, 2))``.
+    """
+    radius, b = robot.turn_radius, robot.axle
+    yaw = robot.yaw
+    h = jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
+    start = jnp.concatenate([robot.pos - b * h, yaw[None]])
+    goal = jnp.concatenate([p_pre - b * u, jnp.arctan2(u[1], u[0])[None]])
+    words = reeds_shepp.candidates(start, goal, radius)  # (C,) words
+    finite = jnp.isfinite(words.length)
+    safe = reeds_shepp.Path(words.kinds, jnp.where(finite[:, None], words.lengths, 0.0),
+                            jnp.where(finite, words.length, 0.0))  # fmt: skip
+    poses = jax.vmap(reeds_shepp.sample_poses, (None, 0, None, None))(
+        start, safe, radius, _RS_SAMPLES
+    )  # (C, S, 3) rear-axle poses
+    half_len, half_w = robot.half[0], robot.half[1]
+    heading = jnp.stack([jnp.cos(poses[..., 2]), jnp.sin(poses[..., 2])], -1)  # (C, S, 2)
+    offsets = jnp.stack([b - (half_len - half_w), b, b + (half_len - half_w)])  # (3,)
+    discs = poses[..., None, :2] + offsets[None, None, :, None] * heading[..., None, :]  # (C, S, 3, 2)
+    obj_pose = jnp.concatenate([scene.target_pose[None], scene.obstacle_pose])  # (N, 3)
+    obj_shape = jnp.concatenate([scene.target_shape[None], scene.obstacle_shape])
+    sdf = jax.vmap(footprint_sdf, (None, 0, 0), -1)
+    dist = jax.vmap(jax.vmap(jax.vmap(sdf, (0, None, None)), (0, None, None)), (0, None, None))(
+        discs, obj_pose, obj_shape
+    )  # (C, S, 3, N)
+    dist = jnp.min(dist, axis=2)  # (C, S, N)
+    frac = (jnp.arange(_RS_SAMPLES) + 0.5) / _RS_SAMPLES
+    final = frac[None, :] * words.length[:, None] > words.length[:, None] - _RS_FINAL  # (C, S)
+    margin = jnp.concatenate([jnp.zeros(1), jnp.full(obj_pose.shape[0] - 1, w["obstacle_margin"])])
+    hit = dist < half_w + margin[None, None, :]
+    hit = hit.at[:, :, 0].set(hit[:, :, 0] & ~final)
+    cost = words.length + _RS_COLLISION_COST * jnp.mean(jnp.any(hit, -1), -1)
+    # A word that starts in the other gear first has to stop: the car runs on for
+    # v^2 / (2 a) while braking and comes back, so charge twice that. With the car's own
+    # momentum this also breaks the near-ties between words of opposite first gears.
+    v_along = jnp.dot(robot.vel, h)
+    first_gear = jax.vmap(lambda p: reeds_shepp.first_move(p, _RS_SKIP)[0])(safe)
+    against = first_gear * v_along < -0.01  # m/s
+    cost = cost + jnp.where(against, v_along**2 / _RS_BRAKE + _RS_GEAR, 0.0)
+    i = jnp.argmin(jnp.where(finite, cost, jnp.inf))
+    path = reeds_shepp.Path(words.kinds[i], words.lengths[i], words.length[i])
+    gear, kind, run = reeds_shepp.first_move(path, _RS_SKIP)
+    speed = jnp.minimum(
+        w["approach_gain"] / w["approach_damping"],
+        jnp.maximum(jnp.sqrt(2.0 * _RS_BRAKE * run), _RS_CREEP),
+    )
+    w_des = gear * speed * (h + (b * kind / radius) * _perp(h))
+    f = w["approach_damping"] * (w_des - robot.vel)
+    return f, w["approach_scale"] * jnp.eye(2, dtype=f.dtype)
+
+
 def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.Array:
     """The pushing RMPflow: acceleration of the pusher for one robot, scene and weight vector.
 
@@ -978,12 +1081,23 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
     reach = ray_distance(-u, scene.target_shape, scene.target_pose[2]) + reach_r
     p_pre = c_v - u * reach
     g_cone, g_push, cos_behind = _gates(rel, u, clearance, reach, jnp.maximum(spare, 0.0))
+    if robot.turn_radius is not None:  # a car is lined up only if it also faces along u
+        cos_head = jnp.dot(_axes(pose_r[2])[0], u)
+        g_head = _smoothstep((cos_head - _COS_HEAD_OUT) / (_COS_HEAD_IN - _COS_HEAD_OUT))
+        g_cone, g_push = g_head * g_cone, g_head * g_push
     f_app, M_app = goal_attractor(
         p - p_pre, v, w["approach_gain"], w["approach_damping"], w["approach_scale"]
     )
     g_front = _smoothstep(-cos_behind / _COS_FRONT)
     M_axis = jnp.dot(u, M_app @ u) * jnp.outer(u, u)
     M_app = (1.0 - g_push) * ((1.0 - g_front) * M_app + g_front * M_axis)
+    if robot.turn_radius is not None:  # a car: the pre-push pose, by Reeds–Shepp paths
+        # Its control point arrives lined up, so its reach along u is its half-length.
+        # It aims _RS_STAGE further back until it is lined up (g_cone, heading included),
+        # then at contact: a last straight run, clear of the target's corners.
+        p_pose = c_v - u * (reach - reach_r + robot.half[0] + _RS_STAGE * (1.0 - g_cone))
+        f_app, M_app = car_approach(robot, scene, p_pose, u, w)
+        M_app = (1.0 - g_cone) * M_app  # once lined up, the pushing field drives it in
 
     # Goal: the carried target -> goal (Jacobian I, target velocity = robot velocity).
     # The goal it sees is turned with the push direction (same distance, along u).
@@ -1008,6 +1122,8 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
     f_field = w["track_gain"] * (v_des - v)
     locality = 1.0 / (1.0 + (jnp.maximum(clearance, 0.0) / _FIELD_REACH) ** 2)
     M_field = w["field_scale"] * locality * eye
+    if robot.turn_radius is not None:  # a car follows its path until lined up behind
+        M_field = g_cone * M_field
 
     # Orbit: tangential speed toward the push axis behind the target, the short way round.
     # phi is the signed angle from -u to rel; its jump at the front (phi = +-pi) is a split
@@ -1017,6 +1133,8 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
     v_t = -w["orbit_speed"] * jnp.clip(phi / _ORBIT_ANGLE, -1.0, 1.0)
     f_orb = w["track_gain"] * (v_t - jnp.dot(t_hat, v))
     m_orb = w["orbit_scale"] * (1.0 - g_cone)
+    if robot.turn_radius is not None:  # the car's path already goes round the target
+        m_orb = jnp.zeros_like(m_orb)
 
     # Robot vs target: off inside the push cone, where touching the target is the point.
     f_tgt, m_tgt = distance_avoidance(

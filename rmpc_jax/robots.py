@@ -127,6 +127,11 @@ class Pusher:
         return qpos_r[:2], qvel_r[:2]
 
     @staticmethod
+    def turning(p: PusherParams) -> None:
+        """None: the pusher moves in any direction (no turning radius)."""
+        return None
+
+    @staticmethod
     def heading(qpos_r: jnp.ndarray, scene_yaw: jnp.ndarray) -> jnp.ndarray:
         """Current yaw of the footprint (): fixed at the scene's yaw for the pusher."""
         return scene_yaw
@@ -386,6 +391,11 @@ class RcCar:
     def control_point(qpos_r: jnp.ndarray, qvel_r: jnp.ndarray):
         """The footprint centre ``(pos (2,), vel (2,))`` from joint state ``(3,), (3,)``."""
         return qpos_r[:2], qvel_r[:2]
+
+    @staticmethod
+    def turning(p: RcCarParams) -> tuple[float, float]:
+        """``(turn_radius, axle)``: ``L / tan(max_steer)`` and the rear axle's distance ``b``."""
+        return p.wheelbase / math.tan(p.max_steer), p.reach
 
     @staticmethod
     def heading(qpos_r: jnp.ndarray, scene_yaw: jnp.ndarray) -> jnp.ndarray:

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from rmpc_jax import rmp
-from rmpc_jax.episode import MjxWorld, run_episodes, run_host_episode
+from rmpc_jax.episode import MjxWorld, run_episode, run_episodes, run_host_episode
 from rmpc_jax.planners import make_planner, scene_params
 from rmpc_jax.robots import ROBOTS, Pusher, RcCar, RcCarParams
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS, physics_step
@@ -250,6 +250,26 @@ def test_rmpc_gets_the_car_round_an_obstacle_in_the_way(episodes, physics):
     direct = run_host_episode(make_planner(scenes[1], "direct"), world, 60, key, params)
     assert int(direct.collision_events) > 0
     assert _obstacle_shift(direct, scenes[1]) > 5 * rmpc_shift
+
+
+def test_pose_approach_turns_the_car_onto_the_push_line():
+    """Side-on to the push line, the car reaches the pre-push pose and pushes with its bumper.
+
+    With ``pose_approach`` the approach drives Reeds–Shepp paths to the pose behind the box
+    (heading along the push, docs/rccar.md); the point attractor leaves the car circling
+    here (measured: the box never moves in 120 steps).
+    """
+    box = {"category": "box", "size": [0.08, 0.12, 0.08], "x": 0.0, "y": 0.0}
+    ws = {"x": [-0.9, 1.2], "y": [-0.7, 0.7]}
+    c = compile_scene(car_scene((-0.45, 0.0, np.pi / 2), [box], goal=(0.5, 0.0), ws=ws))
+    log = run_episode(c, make_planner(c, "rmp", pose_approach=True), T=120)
+    assert bool(log.success), f"final distance {float(log.final_distance):.3f} m"
+    q = np.asarray(log.qpos)
+    yaw = q[int(log.steps), c.robot_qpos[2]]
+    assert abs((yaw + np.pi) % (2 * np.pi) - np.pi) < 0.35  # pushing forward, along +x
+    with pytest.raises(ValueError, match="pose_approach"):
+        make_planner(compile_scene(Scene.from_dict({**c.scene.to_dict(), "robot": {"kind": "pusher", "x": -0.45, "y": 0.0}})),
+                     "rmp", pose_approach=True)
 
 
 @pytest.mark.xfail(

@@ -36,7 +36,7 @@ def test_gif_has_one_frame_per_state_and_a_summary(tmp_path):
     render_episode.main(
         ["--scene", str(scene), "--method", "direct", "--steps", str(STEPS), "--out", str(out)]
     )
-    summary = json.loads(out.with_suffix(".json").read_text())
+    summary = json.loads(render_episode.summary_path(out).read_text())
     assert summary["robot"] == "rccar" and summary["method"] == "direct"
     assert summary["steps"] == STEPS  # the box is 0.45 m from the car: no success in 0.6 s
     with Image.open(out) as gif:

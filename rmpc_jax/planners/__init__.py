@@ -44,7 +44,8 @@ __all__ = [
 ]
 
 
-def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS, **config) -> Planner:
+def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
+                 pose_approach: bool = False, **config) -> Planner:
     """Build planner ``method`` for a compiled scene's template.
 
     Args:
@@ -52,6 +53,7 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS, **conf
         ``init``; other scenes of the same template pass theirs to ``init(key, params)``.
       method: one of :data:`METHODS`.
       substeps: physics steps per control step.
+      pose_approach: the RC car approaches along Reeds–Shepp paths (:class:`Spec`).
       **config: method settings, e.g. ``samples`` (K) and ``horizon`` (H) for ``rmpc``.
 
     Returns:
@@ -59,7 +61,7 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS, **conf
     """
     if method not in _BUILDERS:
         raise ValueError(f"method: unknown {method!r}; known: {', '.join(METHODS)}")
-    spec = make_spec(compiled, substeps)
+    spec = make_spec(compiled, substeps, pose_approach)
     try:
         planner = _BUILDERS[method](spec, scene_params(compiled), **config)
     except TypeError as e:  # an unknown keyword: name it for the user

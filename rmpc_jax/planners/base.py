@@ -88,6 +88,9 @@ class Spec:
       robot_qpos: robot qpos addresses.
       object_qpos: (N, 3) object qpos addresses as nested tuples.
       substeps: physics steps per control step.
+      pose_approach: a robot that turns (the RC car) approaches the target along
+        Reeds–Shepp paths to the pre-push pose (:func:`rmpc_jax.rmp.car_approach`) instead
+        of the point attractor; off by default (docs/rccar.md).
     """
 
     robot: Any
@@ -95,6 +98,7 @@ class Spec:
     robot_qpos: tuple[int, ...]
     object_qpos: tuple[tuple[int, int, int], ...]
     substeps: int = DEFAULT_SUBSTEPS
+    pose_approach: bool = False
 
     @property
     def dt(self) -> float:
@@ -115,16 +119,22 @@ class Spec:
         return np.asarray(self.robot_qpos, np.int32)
 
 
-def make_spec(compiled: CompiledScene, substeps: int = DEFAULT_SUBSTEPS) -> Spec:
+def make_spec(compiled: CompiledScene, substeps: int = DEFAULT_SUBSTEPS,
+              pose_approach: bool = False) -> Spec:
     """The static spec of a compiled scene's template."""
     if substeps < 1:
         raise ValueError(f"substeps: must be >= 1, got {substeps}")
+    if pose_approach and compiled.robot.turning(compiled.robot_params) is None:
+        raise ValueError(
+            f"pose_approach: only for a robot that turns (rccar), not {compiled.robot.name!r}"
+        )
     return Spec(
         robot=compiled.robot,
         robot_params=compiled.robot_params,
         robot_qpos=tuple(int(i) for i in compiled.robot_qpos),
         object_qpos=tuple(tuple(int(i) for i in row) for row in compiled.object_qpos),
         substeps=substeps,
+        pose_approach=bool(pose_approach),
     )
 
 
@@ -147,6 +157,7 @@ def rmp_inputs(spec: Spec, arrays: SceneArrays, qpos: jax.Array, qvel: jax.Array
     rq = spec.rq()
     pos, vel = spec.robot.control_point(qpos[rq], qvel[rq])
     objs = qpos[spec.oq()]  # (N, 3)
+    turn = spec.robot.turning(spec.robot_params) if spec.pose_approach else None
     robot = rmp.RobotState(
         pos,
         vel,
@@ -154,6 +165,8 @@ def rmp_inputs(spec: Spec, arrays: SceneArrays, qpos: jax.Array, qvel: jax.Array
         half=arrays.robot_half,
         yaw=spec.robot.heading(qpos[rq], arrays.robot_yaw),
         faces=spec.robot.FIXED_FACES,
+        turn_radius=None if turn is None else jnp.float32(turn[0]),
+        axle=None if turn is None else jnp.float32(turn[1]),
     )
     scene = rmp.SceneState(
         target_pose=objs[0],

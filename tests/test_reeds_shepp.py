@@ -1,0 +1,104 @@
+"""Reeds–Shepp paths (rmpc_jax.reeds_shepp) against geometry and an independent implementation."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from rsplan import planner
+
+from rmpc_jax import reeds_shepp as rs
+
+R = 0.48  # the car's default turning radius (m)
+
+
+def _wrap(a):
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+@pytest.fixture(scope="module")
+def poses():
+    rng = np.random.default_rng(1)
+    n = 300
+    s = np.c_[rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(-np.pi, np.pi, n)]
+    g = np.c_[rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(-np.pi, np.pi, n)]
+    return s.astype(np.float32), g.astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def shortest(poses):
+    s, g = poses
+    return jax.jit(jax.vmap(rs.shortest_path, (0, 0, None)))(s, g, R)
+
+
+def test_every_candidate_word_ends_at_the_goal(poses):
+    s, g = poses
+    cand = jax.jit(jax.vmap(rs.candidates, (0, 0, None)))(s, g, R)
+    ends = jax.vmap(jax.vmap(rs.end_pose, (None, 0, None)), (0, 0, None))(s, cand, R)
+    valid = np.isfinite(np.asarray(cand.length))  # (n, C)
+    err = np.abs(np.asarray(ends) - g[:, None, :])
+    err[..., 2] = np.abs(_wrap(err[..., 2]))
+    assert valid.any(axis=1).all()  # some word always exists
+    assert valid.mean() > 0.1
+    assert err[valid].max() < 1e-3  # metres / rad
+    # Each word's length is the sum of its segments'.
+    lengths = np.abs(np.asarray(cand.lengths)).sum(-1)
+    np.testing.assert_allclose(lengths[valid], np.asarray(cand.length)[valid], rtol=1e-5)
+
+
+def test_shortest_is_never_longer_than_rsplan(poses, shortest):
+    s, g = poses
+    ref = np.array(
+        [
+            planner.path(tuple(map(float, a)), tuple(map(float, b)), R, 0.0, 0.01).total_length
+            for a, b in zip(s, g)
+        ]
+    )
+    ours = np.asarray(shortest.length)
+    assert np.all(ours <= ref + 1e-4)
+    # Where both find the same word family they agree exactly; rsplan misses some of the
+    # CCCC, CCSC and CCSCC words, where ours is shorter (its paths still reach the goal).
+    assert np.mean(np.abs(ours - ref) < 1e-4) > 0.5
+
+
+def test_shortest_length_is_symmetric_and_above_the_distance(poses, shortest):
+    s, g = poses
+    back = jax.jit(jax.vmap(rs.shortest_path, (0, 0, None)))(g, s, R)
+    np.testing.assert_allclose(np.asarray(back.length), np.asarray(shortest.length), atol=1e-4)
+    dist = np.linalg.norm(g[:, :2] - s[:, :2], axis=1)
+    assert np.all(np.asarray(shortest.length) >= dist - 1e-5)
+
+
+@pytest.mark.parametrize(
+    "goal, length, gear, kind",
+    [
+        ((0.3, 0.0, 0.0), 0.3, 1.0, 0.0),  # straight ahead
+        ((-0.3, 0.0, 0.0), 0.3, -1.0, 0.0),  # straight back
+        ((R, R, np.pi / 2), R * np.pi / 2, 1.0, 1.0),  # quarter circle to the left
+        ((-R, R, -np.pi / 2), R * np.pi / 2, -1.0, 1.0),  # back and to the left, steered left
+    ],
+)
+def test_analytic_paths_and_first_move(goal, length, gear, kind):
+    p = rs.shortest_path(jnp.zeros(3), jnp.asarray(goal, jnp.float32), R)
+    np.testing.assert_allclose(float(p.length), length, atol=1e-5)
+    g, k, run = rs.first_move(p)
+    assert (float(g), float(k)) == (gear, kind)
+    np.testing.assert_allclose(float(run), length, atol=1e-5)
+
+
+def test_first_move_stops_at_the_cusp_and_skips_short_segments():
+    # Back 0.2 m, then forward 0.3 m (a cusp after 0.2 m).
+    p = rs.Path(jnp.zeros(5), jnp.array([-0.2, 0.3, 0.0, 0.0, 0.0]), jnp.float32(0.5))
+    assert [float(x) for x in rs.first_move(p)] == pytest.approx([-1.0, 0.0, 0.2])
+    # A first segment shorter than eps is taken as done: the next one is driven.
+    p = rs.Path(
+        jnp.array([1.0, 0.0, 0, 0, 0]), jnp.array([-0.005, 0.3, 0, 0, 0]), jnp.float32(0.305)
+    )
+    assert [float(x) for x in rs.first_move(p, eps=0.01)] == pytest.approx([1.0, 0.0, 0.3])
+
+
+def test_sample_poses_lie_on_the_path():
+    # Quarter circle left of radius R from the origin: samples on the circle about (0, R).
+    p = rs.shortest_path(jnp.zeros(3), jnp.array([R, R, np.pi / 2], jnp.float32), R)
+    q = np.asarray(rs.sample_poses(jnp.zeros(3), p, R, 8))
+    np.testing.assert_allclose(np.hypot(q[:, 0], q[:, 1] - R), R, atol=1e-5)
+    np.testing.assert_allclose(q[:, 2], (np.arange(8) + 0.5) / 8 * np.pi / 2, atol=1e-5)
