@@ -1081,6 +1081,7 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
     reach = ray_distance(-u, scene.target_shape, scene.target_pose[2]) + reach_r
     p_pre = c_v - u * reach
     g_cone, g_push, cos_behind = _gates(rel, u, clearance, reach, jnp.maximum(spare, 0.0))
+    g_place = g_cone  # behind the target, whatever the heading (robot-vs-target avoidance)
     if robot.turn_radius is not None:  # a car is lined up only if it also faces along u
         cos_head = jnp.dot(_axes(pose_r[2])[0], u)
         g_head = _smoothstep((cos_head - _COS_HEAD_OUT) / (_COS_HEAD_IN - _COS_HEAD_OUT))
@@ -1145,7 +1146,7 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
         w["avoid_damping"],
         w["avoid_range"],
     )
-    m_tgt = (1.0 - g_cone) * m_tgt
+    m_tgt = (1.0 - g_place) * m_tgt
 
     groups = [
         _leaf2(f_app, M_app),
