@@ -102,3 +102,45 @@ def test_sample_poses_lie_on_the_path():
     q = np.asarray(rs.sample_poses(jnp.zeros(3), p, R, 8))
     np.testing.assert_allclose(np.hypot(q[:, 0], q[:, 1] - R), R, atol=1e-5)
     np.testing.assert_allclose(q[:, 2], (np.arange(8) + 0.5) / 8 * np.pi / 2, atol=1e-5)
+
+
+def _car(pos, yaw):
+    from rmpc_jax import rmp
+
+    return rmp.RobotState(
+        jnp.asarray(pos, jnp.float32), jnp.zeros(2), jnp.float32(0.178),
+        half=jnp.array([0.15, 0.095]), yaw=jnp.float32(yaw),
+        turn_radius=jnp.float32(R), axle=jnp.float32(0.13),
+    )  # fmt: skip
+
+
+def _scene(obstacles=()):
+    from rmpc_jax import rmp
+
+    obs = np.asarray(obstacles, np.float32).reshape(-1, 3)
+    return rmp.SceneState(
+        target_pose=jnp.array([5.0, 5.0, 0.0]), target_shape=jnp.array([0.04, 0.04, 0.0]),
+        obstacle_pose=jnp.asarray(obs), obstacle_shape=jnp.tile(jnp.array([0.03, 0.03, 0.0]), (len(obs), 1)),
+        goal=jnp.array([6.0, 5.0]),
+    )  # fmt: skip
+
+
+def test_car_approach_drives_the_first_segment_of_the_chosen_path():
+    from rmpc_jax import rmp
+
+    w = rmp._unpack(rmp.default_weights())
+    u = jnp.array([1.0, 0.0])
+    p_pre = jnp.zeros(2)
+    # Lined up 0.3 m behind the pose: straight ahead, at the approach speed.
+    f, M = rmp.car_approach(_car((-0.3, 0.0), 0.0), _scene(), p_pre, u, w)
+    speed = float(w["approach_gain"] / w["approach_damping"])
+    np.testing.assert_allclose(
+        np.asarray(f), [float(w["approach_damping"]) * speed, 0.0], atol=1e-5
+    )
+    np.testing.assert_allclose(np.asarray(M), float(w["approach_scale"]) * np.eye(2), atol=1e-6)
+    # 0.3 m past the pose: straight back.
+    f, _ = rmp.car_approach(_car((0.3, 0.0), 0.0), _scene(), p_pre, u, w)
+    assert float(f[0]) < 0.0 and abs(float(f[1])) < 1e-5
+    # An obstacle on that straight line: the chosen word no longer goes straight through it.
+    f, _ = rmp.car_approach(_car((-0.6, 0.0), 0.0), _scene([(-0.3, 0.0, 0.0)]), p_pre, u, w)
+    assert abs(float(f[1])) > 0.1 * abs(float(f[0]))
