@@ -45,6 +45,9 @@ along a direction are :func:`ray_distance` / :func:`support_distance`.
   footprints' boundaries meet on the push axis (at or inside contact); off while pushing. In front of the target its
   metric keeps only the push-axis component: the sideways pull toward a point hidden behind
   a flat face would otherwise be a trap.
+  For a car-like robot with the pose approach (``RobotState.turn_radius``) this leaf is
+  :func:`car_approach` instead: a Reeds–Shepp path to the pre-push *pose*, and "lined up"
+  (the push cone) also needs the heading within 20–35 deg of ``u``.
 * ``goal``: goal attractor on the target (carried: Jacobian = I), on while pushing; its goal
   is turned with ``u`` (same distance, along ``u``).
 * ``field``: the paper's pushing field ``(a1 x^2 - a2 y^2 - a3 h^2, a4 x y)`` (evaluated at
@@ -96,8 +99,8 @@ __all__ = [
     "RobotState",
     "SceneState",
     "WEIGHT_NAMES",
-    "default_weights",
     "car_approach",
+    "default_weights",
     "distance_avoidance",
     "footprint_sdf",
     "goal_attractor",
@@ -952,10 +955,11 @@ def car_approach(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.
     turning radius ``robot.turn_radius``), the leaf takes the shortest after charging each
     the fraction of its length along which the car's footprint (three discs of its
     half-width along the heading) overlaps an obstacle (``obstacle_margin`` added) or the
-    target (except over the last 10 cm, which end in contact), ``_RS_COLLISION_COST`` metres
-    for a word that collides throughout, and a word that starts in the gear opposite to the
-    car's motion twice its stopping distance ``v^2 / (2 _RS_BRAKE)``, which also settles
-    near-ties between words of opposite first gears. Re-planned at every call, the first segment is a
+    target (except over its last ``_RS_FINAL``, which may end in contact), ``_RS_COLLISION_COST``
+    metres for a word that collides throughout, and a word that starts in the gear opposite
+    to the car's motion twice its stopping distance ``v^2 / (2 _RS_BRAKE)`` plus ``_RS_GEAR``,
+    which also settles near-ties between words of opposite first gears. First segments
+    shorter than ``_RS_SKIP`` count as driven. Re-planned at every call, the first segment is a
     feedback law (the shortest-path synthesis of Souères & Laumond 1996): its gear and
     curvature ``kappa`` give the desired control-point velocity
     ``w_des = s gear (h + b kappa n)`` (``h, n`` heading and its normal, ``b`` = ``robot.axle``),
@@ -1086,13 +1090,14 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
         cos_head = jnp.dot(_axes(pose_r[2])[0], u)
         g_head = _smoothstep((cos_head - _COS_HEAD_OUT) / (_COS_HEAD_IN - _COS_HEAD_OUT))
         g_cone, g_push = g_head * g_cone, g_head * g_push
-    f_app, M_app = goal_attractor(
-        p - p_pre, v, w["approach_gain"], w["approach_damping"], w["approach_scale"]
-    )
-    g_front = _smoothstep(-cos_behind / _COS_FRONT)
-    M_axis = jnp.dot(u, M_app @ u) * jnp.outer(u, u)
-    M_app = (1.0 - g_push) * ((1.0 - g_front) * M_app + g_front * M_axis)
-    if robot.turn_radius is not None:  # a car: the pre-push pose, by Reeds–Shepp paths
+    if robot.turn_radius is None:
+        f_app, M_app = goal_attractor(
+            p - p_pre, v, w["approach_gain"], w["approach_damping"], w["approach_scale"]
+        )
+        g_front = _smoothstep(-cos_behind / _COS_FRONT)
+        M_axis = jnp.dot(u, M_app @ u) * jnp.outer(u, u)
+        M_app = (1.0 - g_push) * ((1.0 - g_front) * M_app + g_front * M_axis)
+    else:  # a car: the pre-push pose, by Reeds–Shepp paths
         # Its control point arrives lined up, so its reach along u is its half-length.
         # It aims _RS_STAGE further back until it is lined up (g_cone, heading included),
         # then at contact: a last straight run, clear of the target's corners.
