@@ -12,7 +12,7 @@ picks the shortest; the family formulas follow the paper as organised in OMPL's
 
 Used as a feedback law (recompute from the current pose at every step, drive the first
 segment) it is the optimal synthesis of Souères & Laumond (*Shortest paths synthesis for
-a car-like robot*, IEEE TAC 41(5), 1996): :func:`rmpc_jax.rmp.rmp_accel` does this for robots
+a car-like robot*, IEEE TAC 41(5), 1996): :func:`rmpc_jax.rmp.car_approach` does this for robots
 that turn (``RobotState.turn_radius``), toward the pre-push pose behind the target.
 
 Conventions: a pose is ``(x, y, yaw)`` of the rear axle (the point that moves without

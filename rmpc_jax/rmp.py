@@ -1011,12 +1011,11 @@ def car_approach(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.
     # v^2 / (2 a) while braking and comes back, so charge twice that. With the car's own
     # momentum this also breaks the near-ties between words of opposite first gears.
     v_along = jnp.dot(robot.vel, h)
-    first_gear = jax.vmap(lambda p: reeds_shepp.first_move(p, _RS_SKIP)[0])(safe)
-    against = first_gear * v_along < -0.01  # m/s
+    gears, kinds, runs = jax.vmap(lambda p: reeds_shepp.first_move(p, _RS_SKIP))(safe)  # (C,)
+    against = gears * v_along < -0.01  # m/s
     cost = cost + jnp.where(against, v_along**2 / _RS_BRAKE + _RS_GEAR, 0.0)
     i = jnp.argmin(jnp.where(finite, cost, jnp.inf))
-    path = reeds_shepp.Path(words.kinds[i], words.lengths[i], words.length[i])
-    gear, kind, run = reeds_shepp.first_move(path, _RS_SKIP)
+    gear, kind, run = gears[i], kinds[i], runs[i]
     speed = jnp.minimum(
         w["approach_gain"] / w["approach_damping"],
         jnp.maximum(jnp.sqrt(2.0 * _RS_BRAKE * run), _RS_CREEP),
