@@ -67,7 +67,8 @@ along a direction are :func:`ray_distance` / :func:`support_distance`.
 "Pushing" is the smooth gate ``g_push = g_cone * g_contact``: the robot is lined up behind
 the target (its offset from the push axis within ``sin 20-35 deg`` of the pre-push distance,
 plus the bumper's spare width; see :func:`_gates`) and within 6 cm of contact (footprint
-to footprint).
+to footprint). With the pose approach a car must also be lined up as a car, heading
+included (``g_line`` of :func:`car_approach`).
 
 All scales, gains, margins and field coefficients live in one ``weights`` array (W,) whose
 layout is :data:`WEIGHT_NAMES`; :func:`default_weights` are the fixed weights of the "RMP"
@@ -932,9 +933,7 @@ def _detour(scene, sweep, margin, gain, side, clip=True, u0=None):
     return jnp.cos(psi) * u0 + jnp.sin(psi) * n0, psi
 
 
-_COS_HEAD_IN = float(np.cos(np.deg2rad(20.0)))  # a car's heading: lined up within this
-_COS_HEAD_OUT = float(np.cos(np.deg2rad(35.0)))  # and not at all beyond this
-_RS_STAGE = 0.1  # m: a car aims this far behind the pre-push pose until lined up
+_RS_STAGE = 0.05  # m: a car aims this far behind the pre-push pose until lined up (g_line)
 _RS_SAMPLES = 16  # poses per Reeds–Shepp word checked for collisions
 _RS_BRAKE = 1.0  # m/s^2: deceleration planned into a cusp and into the pre-push pose
 _RS_COLLISION_COST = 10.0  # m of path charged to a word that collides along its whole length
@@ -942,9 +941,14 @@ _RS_FINAL = 0.02  # m: the path's last stretch may touch the target (it may end 
 _RS_GEAR = 0.05  # m: charge to a word that starts against the car's motion, on top of braking
 _RS_SKIP = 0.01  # m: a first segment this short counts as done (the cusp is reached)
 _RS_CREEP = 0.05  # m/s: least approach speed, so that the car reaches each cusp
+_LINE_ACROSS_IN = 0.02  # m: a car is lined up within this of the push axis (beyond slack)
+_LINE_ACROSS_OUT = 0.05  # m: and not beyond this
+_LINE_COS_IN = float(np.cos(np.deg2rad(15.0)))  # and with its heading within this of u
+_LINE_COS_OUT = float(np.cos(np.deg2rad(25.0)))
+_LINE_AHEAD = 0.1  # m: and not past the contact pose by more than this
 
 
-def car_approach(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Array, w):
+def car_approach(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Array, slack, w):
     """Approach leaf of a car-like robot: drive a Reeds–Shepp path to the pre-push pose.
 
     A car cannot move its control point sideways (its reachable point velocities are a
@@ -968,21 +972,45 @@ def car_approach(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.
     with the isotropic metric ``approach_scale I``; the robot's mapping turns the resolved
     acceleration into speed and steering.
 
+    The car is *lined up* (``g_line``) when its rear axle is behind the pose's, within
+    ``slack + _LINE_ACROSS_IN`` of the push axis (off beyond ``slack + _LINE_ACROSS_OUT``) and
+    with its heading within ``_LINE_COS_IN`` of ``u`` (off beyond ``_LINE_COS_OUT``); from
+    there a forward push with the flat bumper works. The pushing field cannot steer a car
+    onto the line, so the push gates of :func:`rmp_accel` take ``g_line``. Until it is lined
+    up the path aims ``_RS_STAGE (1 - g_line)`` behind the pose, so that it ends in a straight
+    run clear of the target's corners; the re-plan of an exact pose is poorly conditioned
+    near it (short words of opposite gears), and the staged pose keeps the car from
+    shuffling at contact.
+
     Args:
       robot: with ``yaw``, ``half``, ``turn_radius`` and ``axle``.
       scene: target and obstacles (for the collision charge).
-      p_pre: (2,) pre-push point of the control point.
+      p_pre: (2,) pre-push point of the control point, in contact.
       u: (2,) unit push direction (the pose's heading).
+      slack: () how far a bumper wider than the target may sit off the push axis (m).
       w: unpacked weights.
 
     Returns:
-      ``(f (2,), M (2, 2))``.
+      ``(f (2,), M (2, 2), g_line ())``.
     """
     radius, b = robot.turn_radius, robot.axle
     yaw = robot.yaw
     h = jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
     start = jnp.concatenate([robot.pos - b * h, yaw[None]])
-    goal = jnp.concatenate([p_pre - b * u, jnp.arctan2(u[1], u[0])[None]])
+    heading = jnp.arctan2(u[1], u[0])[None]
+    # Lined up: behind the contact pose, heading and offset across u within tolerance
+    # (``slack``: how far a bumper wider than the target may sit off the axis).
+    contact = p_pre - b * u
+    rel = start[:2] - contact
+    across = jnp.abs(rel[0] * u[1] - rel[1] * u[0]) - slack
+    cos_head = jnp.dot(h, u)
+    g_line = (
+        _smoothstep((_LINE_ACROSS_OUT - across) / (_LINE_ACROSS_OUT - _LINE_ACROSS_IN))
+        * _smoothstep((cos_head - _LINE_COS_OUT) / (_LINE_COS_IN - _LINE_COS_OUT))
+        * _smoothstep((_LINE_AHEAD - jnp.dot(rel, u)) / _LINE_AHEAD)
+    )
+    # Until then it aims _RS_STAGE further back, so that its path ends in a straight run.
+    goal = jnp.concatenate([p_pre - (b + _RS_STAGE * (1.0 - g_line)) * u, heading])
     words = reeds_shepp.candidates(start, goal, radius)  # (C,) words
     finite = jnp.isfinite(words.length)
     safe = reeds_shepp.Path(words.kinds, jnp.where(finite[:, None], words.lengths, 0.0),
@@ -1022,7 +1050,7 @@ def car_approach(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.
     )
     w_des = gear * speed * (h + (b * kind / radius) * _perp(h))
     f = w["approach_damping"] * (w_des - robot.vel)
-    return f, w["approach_scale"] * jnp.eye(2, dtype=f.dtype)
+    return f, w["approach_scale"] * jnp.eye(2, dtype=f.dtype), g_line
 
 
 def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.Array:
@@ -1085,10 +1113,6 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
     p_pre = c_v - u * reach
     g_cone, g_push, cos_behind = _gates(rel, u, clearance, reach, jnp.maximum(spare, 0.0))
     g_place = g_cone  # behind the target, whatever the heading (robot-vs-target avoidance)
-    if robot.turn_radius is not None:  # a car is lined up only if it also faces along u
-        cos_head = jnp.dot(_axes(pose_r[2])[0], u)
-        g_head = _smoothstep((cos_head - _COS_HEAD_OUT) / (_COS_HEAD_IN - _COS_HEAD_OUT))
-        g_cone, g_push = g_head * g_cone, g_head * g_push
     if robot.turn_radius is None:
         f_app, M_app = goal_attractor(
             p - p_pre, v, w["approach_gain"], w["approach_damping"], w["approach_scale"]
@@ -1098,11 +1122,12 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
         M_app = (1.0 - g_push) * ((1.0 - g_front) * M_app + g_front * M_axis)
     else:  # a car: the pre-push pose, by Reeds–Shepp paths
         # Its control point arrives lined up, so its reach along u is its half-length.
-        # It aims _RS_STAGE further back until it is lined up (g_cone, heading included),
-        # then at contact: a last straight run, clear of the target's corners.
-        p_pose = c_v - u * (reach - reach_r + robot.half[0] + _RS_STAGE * (1.0 - g_cone))
-        f_app, M_app = car_approach(robot, scene, p_pose, u, w)
-        M_app = (1.0 - g_cone) * M_app  # once lined up, the pushing field drives it in
+        # The push gates also need it lined up as a car (heading and offset, g_line); the
+        # approach drives it on until contact, then the pushing field alone.
+        p_pose = c_v - u * (reach - reach_r + robot.half[0])
+        f_app, M_app, g_line = car_approach(robot, scene, p_pose, u, jnp.maximum(spare, 0.0), w)
+        g_cone, g_push = g_line * g_cone, g_line * g_push
+        M_app = (1.0 - g_push) * M_app
 
     # Goal: the carried target -> goal (Jacobian I, target velocity = robot velocity).
     # The goal it sees is turned with the push direction (same distance, along u).

@@ -132,15 +132,22 @@ def test_car_approach_drives_the_first_segment_of_the_chosen_path():
     u = jnp.array([1.0, 0.0])
     p_pre = jnp.zeros(2)
     # Lined up 0.3 m behind the pose: straight ahead, at the approach speed.
-    f, M = rmp.car_approach(_car((-0.3, 0.0), 0.0), _scene(), p_pre, u, w)
+    f, M, g_line = rmp.car_approach(_car((-0.3, 0.0), 0.0), _scene(), p_pre, u, 0.0, w)
+    assert float(g_line) == pytest.approx(1.0)
     speed = float(w["approach_gain"] / w["approach_damping"])
     np.testing.assert_allclose(
         np.asarray(f), [float(w["approach_damping"]) * speed, 0.0], atol=1e-5
     )
     np.testing.assert_allclose(np.asarray(M), float(w["approach_scale"]) * np.eye(2), atol=1e-6)
-    # 0.3 m past the pose: straight back.
-    f, _ = rmp.car_approach(_car((0.3, 0.0), 0.0), _scene(), p_pre, u, w)
+    # 0.3 m past the pose: straight back, not lined up.
+    f, _, g_line = rmp.car_approach(_car((0.3, 0.0), 0.0), _scene(), p_pre, u, 0.0, w)
     assert float(f[0]) < 0.0 and abs(float(f[1])) < 1e-5
+    assert float(g_line) == 0.0
+    # Lined up in position but 30 deg off the push direction, or 6 cm off the axis: not lined
+    # up; the bumper's spare width (slack) widens the offset it accepts.
+    assert float(rmp.car_approach(_car((-0.3, 0.0), 0.52), _scene(), p_pre, u, 0.0, w)[2]) == 0.0
+    assert float(rmp.car_approach(_car((-0.3, 0.06), 0.0), _scene(), p_pre, u, 0.0, w)[2]) == 0.0
+    assert float(rmp.car_approach(_car((-0.3, 0.06), 0.0), _scene(), p_pre, u, 0.05, w)[2]) == pytest.approx(1.0)
     # An obstacle on that straight line: the chosen word no longer goes straight through it.
-    f, _ = rmp.car_approach(_car((-0.6, 0.0), 0.0), _scene([(-0.3, 0.0, 0.0)]), p_pre, u, w)
+    f, _, _ = rmp.car_approach(_car((-0.6, 0.0), 0.0), _scene([(-0.3, 0.0, 0.0)]), p_pre, u, 0.0, w)
     assert abs(float(f[1])) > 0.1 * abs(float(f[0]))
