@@ -53,6 +53,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--pose-approach", action="store_true",
                    help="rccar: approach the target along Reeds-Shepp paths to the pre-push pose "
                         "(rmp, rmpc; docs/rccar.md) instead of the point attractor")
+    p.add_argument("--shaping", type=float, default=0.0,
+                   help="rmpc: scale of the potential-based reward shaping toward the pre-push pose "
+                        "(rmpc_jax/planners/rmpc.py; 0, the default, is the paper's reward)")
     p.add_argument("--samples", type=int, default=None,
                    help=f"K, samples per planning step (rmpc, mpc); default {FULL_K} ({QUICK_K} in the quick run)")
     p.add_argument("--horizon", type=int, default=None,
@@ -105,6 +108,8 @@ def parse_args(argv=None) -> argparse.Namespace:
             p.error(f"--{name.replace('_', '-')}: must be >= 1")
     if args.batch < 0:
         p.error("--batch: must be >= 0")
+    if not args.shaping >= 0.0:
+        p.error("--shaping: must be >= 0")
     if args.pose_approach and args.scenes_file is None and args.robot != "rccar":
         p.error("--pose-approach: only for --robot rccar")
     if args.part is not None:
@@ -402,7 +407,9 @@ def perception_hook(compiled, rng):
 
 def planner_config(method: str, args) -> dict:
     """Per-method settings from the command line."""
-    if method in ("rmpc", "mpc"):
+    if method == "rmpc":
+        return {"samples": args.samples, "horizon": args.horizon, "shaping": args.shaping}
+    if method == "mpc":
         return {"samples": args.samples, "horizon": args.horizon}
     if method == "open_loop":
         return {"samples": args.samples, "steps": args.steps}
@@ -499,7 +506,8 @@ def run(args, argv=None) -> dict | None:
 # Flags that change what an episode does; a resumed run must repeat them (the others, e.g.
 # --scenes, --methods, --workers or --batch, only choose or schedule the (scene, method) pairs).
 RESUME_KEYS = ("scenes_file", "seed", "num_objects", "robot", "samples", "horizon", "steps",
-               "world", "perception", "prune_pairs", "single_template", "pose_approach")
+               "world", "perception", "prune_pairs", "single_template", "pose_approach",
+               "shaping")
 
 
 def config(args) -> dict:

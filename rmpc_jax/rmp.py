@@ -100,6 +100,7 @@ __all__ = [
     "RobotState",
     "SceneState",
     "WEIGHT_NAMES",
+    "approach_distance",
     "car_approach",
     "default_weights",
     "distance_avoidance",
@@ -1051,6 +1052,33 @@ def car_approach(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.
     w_des = gear * speed * (h + (b * kind / radius) * _perp(h))
     f = w["approach_damping"] * (w_des - robot.vel)
     return f, w["approach_scale"] * jnp.eye(2, dtype=f.dtype), g_line
+
+
+def approach_distance(robot: RobotState, scene: SceneState) -> jax.Array:
+    """How far the robot is from pushing straight toward the goal (m), for reward shaping.
+
+    The distance from the robot to the pre-push pose of the straight push (push direction
+    :func:`push_frame`, no detour, no weights): for a robot that turns
+    (``robot.turn_radius``) the length of the shortest Reeds–Shepp path from its rear axle
+    to the pose lined up behind the target (:mod:`rmpc_jax.reeds_shepp`), otherwise the
+    Euclidean distance of its control point to the pre-push point. It ignores obstacles;
+    RMPC uses ``-shaping * approach_distance`` as a potential (``planners.rmpc``).
+
+    Returns:
+      () distance, finite for any finite input.
+    """
+    u = push_frame(scene)
+    pose_r, shape_r = robot_footprint(robot)
+    behind = ray_distance(-u, scene.target_shape, scene.target_pose[2])
+    if robot.turn_radius is None:
+        p_pre = scene.target_pose[:2] - u * (behind + ray_distance(u, shape_r, pose_r[2]))
+        return _safe_norm(robot.pos - p_pre)
+    b, yaw = robot.axle, robot.yaw
+    h = jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
+    start = jnp.concatenate([robot.pos - b * h, yaw[None]])
+    rear = scene.target_pose[:2] - u * (behind + robot.half[0] + b)
+    goal = jnp.concatenate([rear, jnp.arctan2(u[1], u[0])[None]])
+    return reeds_shepp.shortest_path(start, goal, robot.turn_radius).length
 
 
 def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.Array:

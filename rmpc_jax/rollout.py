@@ -17,6 +17,12 @@ return is ``R = sum_j gamma^j r_j`` with ``gamma = 0.95`` by default: over H = 2
 the last reward still weighs 0.38, so the score looks across the whole horizon while
 preferring progress made early.
 
+Optional potential-based shaping (Ng, Harada & Russell 1999): with a potential ``Phi`` of
+the state, each reward gains ``gamma Phi(s_t) - Phi(s_{t-1})``; over the horizon that sums
+to ``gamma^H Phi(s_H) - Phi(s_0)`` added to the return (telescoping), which is how it is
+computed. It keeps the ranking of behaviours that end in equally good states, and breaks
+the ties that the paper's reward leaves while nothing has been pushed yet.
+
 An exploding contact can produce NaN. A rollout with any non-finite state gets return
 ``-inf`` (it never wins) and is counted in ``Trajectory.nan``.
 
@@ -146,6 +152,7 @@ def rollout_one(
     horizon: int,
     substeps: int = DEFAULT_SUBSTEPS,
     gamma: float = DEFAULT_GAMMA,
+    potential: Callable[[jax.Array, jax.Array], jax.Array] | None = None,
 ) -> Trajectory:
     """One imagined future (unbatched: every output lacks the leading K axis)."""
 
@@ -159,9 +166,12 @@ def rollout_one(
         return (d, cur), (d.qpos[task.robot_qpos], cur, u, r, ok)
 
     init = (data, object_poses(data.qpos, task.object_qpos))
-    _, (robot, objects, actions, rewards, ok) = jax.lax.scan(body, init, jnp.arange(horizon))
+    (last, _), (robot, objects, actions, rewards, ok) = jax.lax.scan(body, init, jnp.arange(horizon))
     bad = ~jnp.all(ok)
-    ret = jnp.where(bad, -jnp.inf, discounted_return(jnp.nan_to_num(rewards), gamma))
+    ret = discounted_return(jnp.nan_to_num(rewards), gamma)
+    if potential is not None:  # telescoped shaping terms (module docstring)
+        ret = ret + gamma**horizon * potential(last.qpos, last.qvel) - potential(data.qpos, data.qvel)
+    ret = jnp.where(bad, -jnp.inf, jnp.nan_to_num(ret))
     return Trajectory(robot, objects, actions, rewards, ret, actions[0], bad)
 
 
@@ -176,6 +186,7 @@ def lookahead(
     substeps: int = DEFAULT_SUBSTEPS,
     gamma: float = DEFAULT_GAMMA,
     batch_size: int | None = None,
+    potential: Callable[[jax.Array, jax.Array], jax.Array] | None = None,
 ) -> Trajectory:
     """K imagined futures at once: the one place where rollouts are batched.
 
@@ -196,11 +207,15 @@ def lookahead(
         (see :func:`cpu_safe_batch`): above that jaxlib's LAPACK kernels split the batch
         onto XLA's intra-op thread pool and wait for it, which deadlocks when as many such
         calls run at once as the pool has threads (seen at K = 256 on 2 cores).
+      potential: optional ``Phi(qpos, qvel) -> ()`` for reward shaping (module docstring);
+        it changes ``returns`` only, not ``rewards``.
 
     Returns:
       A :class:`Trajectory` with leading axis K.
     """
-    one = lambda p: rollout_one(model, data, policy, controller, p, task, horizon, substeps, gamma)
+    def one(p):
+        return rollout_one(model, data, policy, controller, p, task, horizon, substeps, gamma, potential)
+
     k = jax.tree_util.tree_leaves(policy_params)[0].shape[0]
     if batch_size is None or batch_size >= k:
         return jax.vmap(one)(policy_params)

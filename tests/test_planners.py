@@ -207,3 +207,57 @@ def test_summary_statistics_by_hand():
     assert int(log.collision_events) == 2
     assert float(log.collision_ratio) == pytest.approx(2 / 3)
     assert float(log.final_distance) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_shaping_adds_the_telescoped_potential_to_the_returns(simple):
+    """Potential-based shaping: R' = R + gamma^H Phi(s_H) - Phi(s_0), per rollout."""
+    from rmpc_jax import rmp
+    from rmpc_jax.planners.base import controller, make_spec, rmp_policy, start_data, task
+
+    spec, params = make_spec(simple), scene_params(simple)
+    K, H, gamma = 3, 4, 0.9
+    w = rmp.sample_weights(jax.random.PRNGKey(1), K, include_default=True)
+    rq = spec.rq()
+    phi = lambda qpos, qvel: -jnp.sum(qpos[rq][:2] ** 2)  # noqa: E731  (a qpos-only potential)
+
+    @jax.jit
+    def both(w):
+        args = (params.lookahead_model()[0], start_data(params, observe(simple)),
+                rmp_policy(spec, params.arrays), controller(spec), w, task(spec, params.arrays), H,
+                spec.substeps, gamma)  # fmt: skip
+        return rollout.lookahead(*args), rollout.lookahead(*args, potential=phi)
+
+    plain, shaped = both(w)
+    np.testing.assert_array_equal(np.asarray(shaped.rewards), np.asarray(plain.rewards))
+    end = np.asarray(plain.robot[:, -1, :2], np.float64)  # (K, 2) robot x, y after H steps
+    start = np.asarray(observe(simple).qpos)[np.asarray(rq)][:2]
+    expect = np.asarray(plain.returns) - gamma**H * np.sum(end**2, axis=1) + np.sum(start**2)
+    np.testing.assert_allclose(np.asarray(shaped.returns), expect, rtol=1e-5, atol=1e-6)
+    assert np.ptp(np.asarray(shaped.returns) - np.asarray(plain.returns)) > 1e-4  # it ranks
+    with pytest.raises(ValueError, match="shaping"):
+        make_planner(simple, "rmpc", shaping=-0.5)
+
+
+def test_approach_distance_is_the_distance_to_the_pre_push_pose():
+    """Pusher: Euclidean to the pre-push point; car: the Reeds–Shepp length to the pose."""
+    from rmpc_jax import reeds_shepp, rmp
+
+    box = rmp.SceneState(
+        target_pose=jnp.array([0.0, 0.0, 0.0]), target_shape=jnp.array([0.05, 0.04, 0.0]),
+        obstacle_pose=jnp.zeros((0, 3)), obstacle_shape=jnp.zeros((0, 3)), goal=jnp.array([0.5, 0.0]),
+    )  # fmt: skip
+    disc = rmp.RobotState(jnp.array([-0.4, 0.3]), jnp.zeros(2), jnp.float32(0.05))
+    # Pre-push point: 0.05 (box, behind) + 0.05 (disc) behind the centre, along -x.
+    assert float(rmp.approach_distance(disc, box)) == pytest.approx(np.hypot(0.3, 0.3), abs=1e-5)
+    R, b, half = 0.48, 0.13, jnp.array([0.15, 0.095])
+
+    def car(x, y, yaw):
+        return rmp.RobotState(jnp.array([x, y]), jnp.zeros(2), jnp.float32(0.178), half=half,
+                              yaw=jnp.float32(yaw), turn_radius=jnp.float32(R), axle=jnp.float32(b))  # fmt: skip
+
+    # Lined up 0.3 m behind the contact pose (control point at -0.05 - 0.15 = -0.2): straight.
+    assert float(rmp.approach_distance(car(-0.5, 0.0, 0.0), box)) == pytest.approx(0.3, abs=1e-5)
+    # Side-on at the same place: the Reeds–Shepp length of that pose pair, longer.
+    side = float(rmp.approach_distance(car(-0.5, 0.0, np.pi / 2), box))
+    ref = reeds_shepp.shortest_path(jnp.array([-0.5, -b, np.pi / 2]), jnp.array([-0.2 - b, 0.0, 0.0]), R)
+    assert side == pytest.approx(float(ref.length), abs=1e-5) and side > 0.3

@@ -197,6 +197,23 @@ def rmp_policy(spec: Spec, arrays: SceneArrays):
     return policy
 
 
+def approach_potential(spec: Spec, arrays: SceneArrays, scale: float):
+    """``(qpos, qvel) -> Phi``: ``-scale * rmp.approach_distance`` for RMPC's reward shaping.
+
+    A robot that turns is measured along Reeds–Shepp paths whether or not the field's
+    approach is the pose approach.
+    """
+    turn = spec.robot.turning(spec.robot_params)
+
+    def potential(qpos, qvel):
+        robot, scene = rmp_inputs(spec, arrays, qpos, qvel)
+        if turn is not None:
+            robot = dataclasses.replace(robot, turn_radius=jnp.float32(turn[0]), axle=jnp.float32(turn[1]))
+        return -scale * rmp.approach_distance(robot, scene)
+
+    return potential
+
+
 def controller(spec: Spec):
     """``(qpos, qvel, action) -> ctrl``: the robot kind's actuator mapping."""
     return lambda qpos, qvel, u: spec.robot.action_to_ctrl(spec.robot_params, u)

@@ -6,6 +6,11 @@ and executes the first action of the rollout with the best discounted return. Wi
 ``keep_best=True`` the winning weights become the mean around which the next step's
 samples are drawn (log-space perturbation), otherwise every step samples around the
 defaults, as in the paper.
+
+With ``shaping > 0`` the returns get potential-based shaping with
+``Phi = -shaping * rmp.approach_distance`` (:mod:`rmpc_jax.rollout`): while no rollout moves
+the target the paper's reward is 0 for all K and ``argmax`` takes row 0, the fixed weights;
+shaped, the rollout that ends nearest the pre-push pose wins. Off (0) by default.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from rmpc_jax.planners.base import (
     Planner,
     SceneParams,
     Spec,
+    approach_potential,
     check_positive,
     controller,
     rmp_policy,
@@ -67,13 +73,16 @@ def sample_around(key, mean, K: int, ranges=None):
 
 def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
          gamma: float = DEFAULT_GAMMA, keep_best: bool = False, ranges=None,
-         batch_size: int | None = None) -> Planner:
+         batch_size: int | None = None, shaping: float = 0.0) -> Planner:
     """Build the RMPC planner (see the module docstring).
 
     ``batch_size`` runs the K look-ahead rollouts in sequential batches of that size
     (:func:`rmpc_jax.rollout.lookahead`; e.g. ``rollout.cpu_safe_batch(nv)`` on CPU).
+    ``shaping`` (>= 0, unitless) scales the shaping potential (module docstring).
     """
     check_positive(samples=samples, horizon=horizon)
+    if not (isinstance(shaping, (int, float)) and not isinstance(shaping, bool) and shaping >= 0.0):
+        raise ValueError(f"shaping: must be a number >= 0, got {shaping!r}")
     if batch_size is not None:
         check_positive(batch_size=batch_size)
     ctrl = controller(spec)
@@ -86,9 +95,10 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
         key, sub = jax.random.split(state.key)
         weights = sample_around(sub, state.mean, samples, ranges)  # (K, W)
         p = state.params
+        phi = approach_potential(spec, p.arrays, shaping) if shaping > 0 else None
         traj = lookahead(
             p.lookahead_model()[0], start_data(p, obs), rmp_policy(spec, p.arrays), ctrl, weights,
-            task(spec, p.arrays), horizon, spec.substeps, gamma, batch_size,
+            task(spec, p.arrays), horizon, spec.substeps, gamma, batch_size, phi,
         )  # fmt: skip
         best = jnp.argmax(traj.returns)
         action = spec.robot.clip_action(spec.robot_params, traj.first_action[best])
