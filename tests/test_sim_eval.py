@@ -119,6 +119,12 @@ def test_bad_arguments():
     assert sim_eval.parse_args(["--world", "perturbed"]).perception
     assert not sim_eval.parse_args(["--world", "perturbed", "--no-perception"]).perception
     assert not sim_eval.parse_args([]).perception
+    for bad in ("-0.5", "nan"):
+        with pytest.raises(SystemExit):
+            sim_eval.parse_args(["--shaping", bad])
+    args = sim_eval.parse_args(["--shaping", "2"])
+    assert sim_eval.planner_config("rmpc", args)["shaping"] == 2.0
+    assert "shaping" not in sim_eval.planner_config("mpc", args)
 
 
 def test_assign_units_is_balanced_and_deterministic():
