@@ -949,6 +949,12 @@ _LINE_COS_OUT = float(np.cos(np.deg2rad(25.0)))
 _LINE_AHEAD = 0.1  # m: and not past the contact pose by more than this
 
 
+def _rear_axle_pose(robot: RobotState) -> tuple[jax.Array, jax.Array]:
+    """A car's heading ``h`` (2,) and rear-axle pose ``(x, y, yaw)`` (3,), ``robot.axle`` behind."""
+    h = jnp.stack([jnp.cos(robot.yaw), jnp.sin(robot.yaw)])
+    return h, jnp.concatenate([robot.pos - robot.axle * h, robot.yaw[None]])
+
+
 def car_approach(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Array, slack, w):
     """Approach leaf of a car-like robot: drive a Reeds–Shepp path to the pre-push pose.
 
@@ -973,7 +979,8 @@ def car_approach(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.
     with the isotropic metric ``approach_scale I``; the robot's mapping turns the resolved
     acceleration into speed and steering.
 
-    The car is *lined up* (``g_line``) when its rear axle is behind the pose's, within
+    The car is *lined up* (``g_line``) when its rear axle is behind the pose's (fading out
+    over ``_LINE_AHEAD`` past it), within
     ``slack + _LINE_ACROSS_IN`` of the push axis (off beyond ``slack + _LINE_ACROSS_OUT``) and
     with its heading within ``_LINE_COS_IN`` of ``u`` (off beyond ``_LINE_COS_OUT``); from
     there a forward push with the flat bumper works. The pushing field cannot steer a car
@@ -995,9 +1002,7 @@ def car_approach(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.
       ``(f (2,), M (2, 2), g_line ())``.
     """
     radius, b = robot.turn_radius, robot.axle
-    yaw = robot.yaw
-    h = jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
-    start = jnp.concatenate([robot.pos - b * h, yaw[None]])
+    h, start = _rear_axle_pose(robot)
     heading = jnp.arctan2(u[1], u[0])[None]
     # Lined up: behind the contact pose, heading and offset across u within tolerance
     # (``slack``: how far a bumper wider than the target may sit off the axis).
@@ -1073,10 +1078,8 @@ def approach_distance(robot: RobotState, scene: SceneState) -> jax.Array:
     if robot.turn_radius is None:
         p_pre = scene.target_pose[:2] - u * (behind + ray_distance(u, shape_r, pose_r[2]))
         return _safe_norm(robot.pos - p_pre)
-    b, yaw = robot.axle, robot.yaw
-    h = jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
-    start = jnp.concatenate([robot.pos - b * h, yaw[None]])
-    rear = scene.target_pose[:2] - u * (behind + robot.half[0] + b)
+    _, start = _rear_axle_pose(robot)
+    rear = scene.target_pose[:2] - u * (behind + robot.half[0] + robot.axle)
     goal = jnp.concatenate([rear, jnp.arctan2(u[1], u[0])[None]])
     return reeds_shepp.shortest_path(start, goal, robot.turn_radius).length
 
