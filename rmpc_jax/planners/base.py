@@ -152,12 +152,18 @@ def observe(compiled_or_data: Any) -> Observation:
     return Observation(jnp.asarray(d.qpos), jnp.asarray(d.qvel))
 
 
-def rmp_inputs(spec: Spec, arrays: SceneArrays, qpos: jax.Array, qvel: jax.Array):
-    """RMPflow's view of a joint state: ``(RobotState, SceneState)``."""
+def rmp_inputs(spec: Spec, arrays: SceneArrays, qpos: jax.Array, qvel: jax.Array,
+               turning: bool | None = None):
+    """RMPflow's view of a joint state: ``(RobotState, SceneState)``.
+
+    ``turning``: give a robot that turns its turning radius and axle (``RobotState``);
+    ``None`` follows ``spec.pose_approach``.
+    """
     rq = spec.rq()
     pos, vel = spec.robot.control_point(qpos[rq], qvel[rq])
     objs = qpos[spec.oq()]  # (N, 3)
-    turn = spec.robot.turning(spec.robot_params) if spec.pose_approach else None
+    turning = spec.pose_approach if turning is None else turning
+    turn = spec.robot.turning(spec.robot_params) if turning else None
     robot = rmp.RobotState(
         pos,
         vel,
@@ -203,12 +209,9 @@ def approach_potential(spec: Spec, arrays: SceneArrays, scale: float):
     A robot that turns is measured along Reeds–Shepp paths whether or not the field's
     approach is the pose approach.
     """
-    turn = spec.robot.turning(spec.robot_params)
 
     def potential(qpos, qvel):
-        robot, scene = rmp_inputs(spec, arrays, qpos, qvel)
-        if turn is not None:
-            robot = dataclasses.replace(robot, turn_radius=jnp.float32(turn[0]), axle=jnp.float32(turn[1]))
+        robot, scene = rmp_inputs(spec, arrays, qpos, qvel, turning=True)
         return -scale * rmp.approach_distance(robot, scene)
 
     return potential
