@@ -34,6 +34,9 @@ CAN_SIDES = 12
 PROFILE_SIDES = 10
 
 SHAPES = ("box", "can", "bottle")
+# The resting orientations of a scene object: standing on its base, or turned 90 degrees
+# about its x axis onto its side (:func:`footprint`). The one definition: the scene schema,
+# the MJCF and the detector's rest classes (index order) all read it.
 RESTS = ("upright", "side")
 
 

@@ -150,6 +150,30 @@ def test_point_cloud_io(tmp_path):
         load_point_cloud(tmp_path / "bad.npy")
 
 
+def test_point_cloud_ply_errors(tmp_path):
+    def ply(name, header, body=b""):
+        path = tmp_path / name
+        path.write_bytes(b"ply\nformat ascii 1.0\n" + header.encode() + b"end_header\n" + body)
+        return path
+
+    no_y = ply("noy.ply", "element vertex 2\nproperty float x\nproperty float z\n", b"0 1\n2 3\n")
+    with pytest.raises(ValueError, match=r"^noy\.ply: PLY vertex element has no property 'y'; "
+                                         r"found: x, z$"):
+        load_point_cloud(no_y)
+    faces = ply("faces.ply", "element face 1\nproperty list uchar int vertex_indices\n",
+                b"3 0 1 2\n")
+    with pytest.raises(ValueError, match=r"^faces\.ply: PLY file has no 'vertex' element$"):
+        load_point_cloud(faces)
+    xyz = "element vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+    short = ply("short.ply", xyz, b"0 1 2\n3 4\n")
+    with pytest.raises(ValueError, match=r"^short\.ply: unreadable PLY file"):
+        load_point_cloud(short)
+    (tmp_path / "junk.ply").write_text("not a ply file\n")
+    with pytest.raises(ValueError, match=r"^junk\.ply: not a PLY file"):
+        load_point_cloud(tmp_path / "junk.ply")
+    assert load_point_cloud(ply("empty.ply", xyz.replace("3", "0", 1))).shape == (0, 3)
+
+
 def test_camera_checks():
     with pytest.raises(ValueError, match="camera.position"):
         Camera((0.0, 1.0), np.eye(3))
@@ -172,7 +196,7 @@ def test_generator_is_deterministic_per_seed():
     assert a.objects == b.objects
     assert a.objects != c.objects
     assert 4 <= len(a.objects) <= 8
-    assert all(o.rest in synth.RESTS for o in a.objects)
+    assert all(o.rest in synth.REST_LABELS for o in a.objects)
     assert np.all((a.visibility >= 0) & (a.visibility <= 1))
     first = next(synth.drop_stream(11))
     np.testing.assert_array_equal(first.points, a.points)

@@ -159,6 +159,31 @@ def test_unsupported_mjx_pair():
     )
 
 
+def test_deeply_nested_json():
+    # Deeper than Python's recursion limit: json.loads itself gives up.
+    deep = "[" * 100_000 + "]" * 100_000
+    text = json.dumps(EXAMPLE).replace('"yaw": 0.3', f'"yaw": {deep}')
+    with pytest.raises(ValueError, match=r"^scene: malformed JSON: nested too deeply to parse$"):
+        Scene.from_json(text)
+    with pytest.raises(ValueError, match="nested too deeply"):
+        Scene.from_json(deep)
+
+
+def test_deeply_nested_dict():
+    # Deep enough that printing the value in a field's message would exceed the recursion limit.
+    deep: list = []
+    for _ in range(10_000):
+        deep = [deep]
+    raw = copy.deepcopy(EXAMPLE)
+    raw["objects"][0]["rest"] = deep
+    with pytest.raises(ValueError, match=r"^scene\.objects\[0\]\.rest: nested deeper than 32 "):
+        Scene.from_dict(raw)
+    raw = copy.deepcopy(EXAMPLE)
+    raw["workspace"]["x"] = [[[[0.0]]], 1.0]  # nested, not too deep: the field check names it
+    with pytest.raises(ValueError, match=r"^scene\.workspace\.x\.0: expected a number"):
+        Scene.from_dict(raw)
+
+
 def test_unknown_field():
     _bad(lambda r: r["objects"][0].update(colour="red"), r"scene\.objects\[0\]\.colour: unknown field")
 

@@ -32,11 +32,11 @@ import mujoco
 import numpy as np
 
 from rmpc_jax import library
+from rmpc_jax.library import RESTS
 from rmpc_jax.perception import fit, model, segment, sensor, synth
-from rmpc_jax.scene import Goal, Object, Robot, Scene, Workspace, _polygon
+from rmpc_jax.scene import Goal, Object, Robot, Scene, Workspace, polygon
 
 DEFAULT_WEIGHTS = library.ASSETS_DIR / "detector" / "pointnet.npz"
-RESTS = ("upright", "side")
 MIN_BATCH = 4
 
 
@@ -197,7 +197,7 @@ def _footprint_area(d: Detection) -> float:
 
 
 def _poly(d: Detection) -> np.ndarray:
-    return _polygon(d.x, d.y, d.yaw, d.footprint)
+    return polygon(d.x, d.y, d.yaw, d.footprint)
 
 
 def _overlap_fraction(a: Detection, b: Detection) -> float:

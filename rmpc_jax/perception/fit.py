@@ -77,7 +77,7 @@ def shape_table() -> ShapeTable:
         else:
             verts = library.mesh_vertices(name)
         per_rest, h, hh = [], [], []
-        for rest in ("upright", "side"):
+        for rest in library.RESTS:
             per_rest.append(_hull_planes(verts @ synth.rest_rotation(rest).T))
             fp = library.footprint(c.shape, c.dims, rest)
             h.append(fp.height / 2)

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from rmpc_jax import library
 from rmpc_jax.perception import segment, synth
 
 NUM_CATEGORIES = len(synth.CATEGORIES)
@@ -57,7 +58,7 @@ def init_params(
     for i, (a, b) in enumerate(zip(dims[:-1], dims[1:])):
         params[f"point{i}_w"] = jax.random.normal(keys[i], (a, b)) * jnp.sqrt(2.0 / a)
         params[f"point{i}_b"] = jnp.zeros((b,))
-    hdims = (point_widths[-1] + NUM_FEATURES, *head_widths, NUM_CATEGORIES + 2)
+    hdims = (point_widths[-1] + NUM_FEATURES, *head_widths, NUM_CATEGORIES + len(library.RESTS))
     for i, (a, b) in enumerate(zip(hdims[:-1], hdims[1:])):
         params[f"head{i}_w"] = jax.random.normal(keys[len(dims) + i], (a, b)) * jnp.sqrt(2.0 / a)
         params[f"head{i}_b"] = jnp.zeros((b,))
@@ -145,7 +146,8 @@ class Examples:
       canonical: (E, Ms, 3) float16 canonical points (Ms = the segmenter's num_points).
       feats: (E, 4) float32 global features.
       category: (E,) int8 category index of the segment's majority object.
-      rest: (E,) int8 rest index, -1 when the object rests in no scene orientation.
+      rest: (E,) int8 index into ``library.RESTS``, -1 when the object rests in no scene
+        orientation.
       purity: (E,) float32 fraction of the segment's points on that object.
       seed: (E,) int64 scene seed.
     """
@@ -191,7 +193,7 @@ def label_segments(
         k = int(np.argmax(counts))
         obj = sample.objects[k]
         cats.append(synth.CATEGORIES.index(obj.category))
-        rests.append({"upright": 0, "side": 1}.get(obj.rest, -1))
+        rests.append(library.RESTS.index(obj.rest) if obj.rest in library.RESTS else -1)
         purity.append(counts[k] / len(mem))
         keep.append(i)
     keep = np.asarray(keep, np.int64)

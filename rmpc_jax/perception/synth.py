@@ -28,15 +28,19 @@ import numpy as np
 
 from rmpc_jax import library
 from rmpc_jax.perception import sensor
+from rmpc_jax.scene import HELDOUT_SEED_START, overlap, polygon
 
-TRAIN_SEEDS = range(0, 1_000_000)
-HELDOUT_SEED_START = 1_000_000
+# The scene seed policy: training below HELDOUT_SEED_START, evaluation from it (perception
+# evaluates on a longer held-out range than the 500 planning scenes of scene.HELDOUT_SEEDS).
+TRAIN_SEEDS = range(0, HELDOUT_SEED_START)
 HELDOUT_SEEDS = range(HELDOUT_SEED_START, HELDOUT_SEED_START + 100_000)
 
 CATEGORIES: tuple[str, ...] = tuple(library.LIBRARY)
-RESTS = ("upright", "side", "other")
+# Ground-truth rest labels of a settled object: the scene's resting orientations
+# (library.RESTS, same order) and "other", a pose the scene schema cannot express.
+REST_LABELS = (*library.RESTS, "other")
 
-TIMESTEP = 0.004
+SETTLE_TIMESTEP = 0.004  # physics step (s) of the C MuJoCo drop scenes, not the planning model's
 TABLE_HALF = (0.75, 0.6)  # table top half extents (m); the top is the plane z = 0
 FLOOR_Z = -0.75
 
@@ -195,7 +199,7 @@ def classify_rest(
       tol_z: largest deviation from the resting centre height (larger: stacked).
 
     Returns:
-      ``(rest, yaw)``, rest in :data:`RESTS`.
+      ``(rest, yaw)``, rest in :data:`REST_LABELS`.
     """
     c = library.LIBRARY[category]
     sx, sy, _ = c.dims
@@ -243,8 +247,6 @@ def _object_geom(name: str, category: str, mu: float, mass: float) -> tuple[str,
 
 def _spawn(rng: np.random.Generator, cfg: DropConfig):
     """Categories, spawn positions and orientations, without footprint overlap."""
-    from rmpc_jax.scene import _overlap, _polygon
-
     n = int(rng.integers(cfg.num_objects[0], cfg.num_objects[1] + 1))
     spawned, polys = [], []
     for _ in range(40 * n):
@@ -269,8 +271,8 @@ def _spawn(rng: np.random.Generator, cfg: DropConfig):
             tilt = math.radians(cfg.tilt_deg) * float(rng.standard_normal())
             q_rest = _axis_quat([1, 0, 0], math.pi / 2) if mode == "side" else np.array([1.0, 0, 0, 0])
             q = _quat_mul(_axis_quat([0, 0, 1], yaw), _quat_mul(_axis_quat(tilt_axis, tilt), q_rest))
-        poly = _polygon(x, y, yaw, fp)
-        if any(_overlap(poly, p, cfg.gap) for p in polys):
+        poly = polygon(x, y, yaw, fp)
+        if any(overlap(poly, p, cfg.gap) for p in polys):
             continue
         z = (max(c.dims) / 2 if mode == "tumble" else fp.height / 2) + float(
             rng.uniform(*cfg.drop_height)
@@ -302,7 +304,7 @@ def make_drop_scene(seed: int, config: DropConfig = DropConfig()) -> DropScene:
     tx, ty = TABLE_HALF
     xml = (
         '<mujoco model="drop_scene">\n'
-        f'<option timestep="{TIMESTEP}" integrator="implicitfast" solver="Newton" '
+        f'<option timestep="{SETTLE_TIMESTEP}" integrator="implicitfast" solver="Newton" '
         'iterations="30" cone="elliptic"/>\n'
         "<asset>\n" + "".join(assets) + "</asset>\n<worldbody>\n"
         f'<geom name="floor" type="plane" pos="0 0 {FLOOR_Z}" size="3 3 0.1"/>\n'
@@ -315,10 +317,10 @@ def make_drop_scene(seed: int, config: DropConfig = DropConfig()) -> DropScene:
     chunk = 25
     steps = 0
     t_min, t_max = config.settle_time
-    while steps * TIMESTEP < t_max:
+    while steps * SETTLE_TIMESTEP < t_max:
         mujoco.mj_step(m, d, nstep=chunk)
         steps += chunk
-        if steps * TIMESTEP >= t_min and np.max(np.abs(d.qvel), initial=0.0) < 0.01:
+        if steps * SETTLE_TIMESTEP >= t_min and np.max(np.abs(d.qvel), initial=0.0) < 0.01:
             break
     mujoco.mj_forward(m, d)
     objects = []

@@ -1,0 +1,184 @@
+"""Host-side setup: a validated scene to C MuJoCo, MJX and the traced arrays, once per scene.
+
+Like MJX's ``io.py``, everything that builds a ``mujoco.MjModel`` or calls
+``mjx.put_model`` lives here, and features MJX cannot handle raise ``ValueError`` here, at
+setup, never inside a trace.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING, Any
+
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from rmpc_jax._mjx import mjx
+from rmpc_jax.scene.arrays import SceneArrays
+from rmpc_jax.scene.mjcf import geom_kind, initial_qpos, scene_mjcf
+
+if TYPE_CHECKING:
+    from rmpc_jax.scene.schema import Scene
+
+
+@dataclasses.dataclass(frozen=True)
+class CompiledScene:
+    """A scene compiled for C MuJoCo and MJX. Host-side object (not a pytree).
+
+    Attributes:
+      scene: the source scene.
+      mj_model: C MuJoCo model of the planar scene.
+      mjx_model: the same model on device.
+      mjx_data: initial MJX data (qpos = the scene's poses).
+      plan_model: the look-ahead's MJX model when it differs from ``mjx_model`` (with
+        ``compile_scene(prune_obstacle_pairs=True)``: no obstacle-obstacle contact pairs),
+        else None.
+      plan_data: its initial MJX data, or None.
+      arrays: per-scene arrays (:class:`SceneArrays`).
+      order: scene object index of each compiled object slot (slot 0 is the target).
+      robot_qpos: (nr,) qpos addresses of the robot's joints.
+      object_qpos: (N, 3) qpos addresses ``(x, y, yaw)`` of each object.
+      template: :meth:`Scene.template_key`.
+    """
+
+    scene: Scene
+    mj_model: Any
+    mjx_model: Any
+    mjx_data: Any
+    arrays: SceneArrays
+    order: tuple[int, ...]
+    robot_qpos: np.ndarray
+    object_qpos: np.ndarray
+    template: tuple
+    plan_model: Any = None
+    plan_data: Any = None
+
+    @property
+    def num_objects(self) -> int:
+        """N, the number of objects."""
+        return len(self.order)
+
+    @property
+    def robot(self):
+        """The robot-kind class."""
+        return self.scene.robot.kind_cls()
+
+    @property
+    def robot_params(self):
+        """The robot's parameter dataclass."""
+        return self.scene.robot.resolved_params()
+
+    def qpos0(self) -> np.ndarray:
+        """Initial qpos (nq,) of the scene: robot, then objects in compiled order."""
+        return initial_qpos(self.scene, "planar")
+
+    def new_data(self):
+        """A fresh ``mujoco.MjData`` of ``mj_model`` at the scene's initial state."""
+        d = mujoco.MjData(self.mj_model)
+        d.qpos[:] = self.qpos0()
+        mujoco.mj_forward(self.mj_model, d)
+        return d
+
+
+def scene_arrays(scene: Scene) -> SceneArrays:
+    """The traced per-scene arrays of ``scene`` in compiled order."""
+    order = scene.compiled_order()
+    fps = [scene.objects[i].footprint for i in order]
+    rk = scene.robot.kind_cls()
+    return SceneArrays(
+        goal=jnp.array([scene.goal.x, scene.goal.y], jnp.float32),
+        tolerance=jnp.float32(scene.goal.tolerance),
+        shapes=jnp.array([fp.rmp_shape for fp in fps], jnp.float32),
+        radii=jnp.array([fp.radius for fp in fps], jnp.float32),
+        robot_radius=jnp.float32(rk.radius(scene.robot.resolved_params())),
+        robot_half=jnp.array(rk.half_extents(scene.robot.resolved_params()), jnp.float32),
+        robot_yaw=jnp.float32(scene.robot.yaw),
+    )
+
+
+def _to_mjx(mj_model, qpos_init: np.ndarray):
+    """``(mjx.Model, mjx.Data)`` of a planar C MuJoCo model at ``qpos_init``."""
+    try:
+        mjx_model = mjx.put_model(mj_model)
+    except NotImplementedError as e:  # unsupported features fail here, never in a trace
+        raise ValueError(f"scene: MJX cannot compile this scene: {e}") from None
+    if mj_model.nhfield == 0:
+        # MJX keeps geom bounding radii as static metadata for height-field collision
+        # grids only. With no height field they are unused, but they differ between object
+        # categories and would make every scene of a template recompile: neutralise them.
+        impl = dataclasses.replace(
+            mjx_model._impl, geom_rbound_hfield=np.zeros_like(mjx_model._impl.geom_rbound_hfield)
+        )
+        mjx_model = dataclasses.replace(mjx_model, _impl=impl)
+    mj_data = mujoco.MjData(mj_model)
+    mj_data.qpos[:] = qpos_init
+    mujoco.mj_forward(mj_model, mj_data)
+    return mjx_model, mjx.put_data(mj_model, mj_data)
+
+
+def compile_scene(
+    scene: Scene, visual: bool = False, prune_obstacle_pairs: bool = False
+) -> CompiledScene:
+    """Compile a validated scene to C MuJoCo and MJX (host side, done once per scene).
+
+    Args:
+      scene: a validated :class:`Scene`.
+      visual: keep visual geoms in the model (off for planning: they cost MJX time).
+      prune_obstacle_pairs: also build a look-ahead model without the contact pairs between
+        obstacles (``plan_model``; robot-object and target-obstacle pairs stay). Obstacles
+        then pass through each other in the planners' imagination, which only matters when
+        a push shoves one obstacle into another, and with 6 objects the look-ahead runs ~1.5x
+        faster on CPU (docs/benchmarks.md). The world (``mjx_model``, ``mj_model``) keeps
+        every pair.
+    """
+    qpos_init = initial_qpos(scene, "planar")
+    xml = scene_mjcf(scene, "planar", visual, posed=False, keyframe=False)
+    mj_model = mujoco.MjModel.from_xml_string(xml)
+    mjx_model, mjx_data = _to_mjx(mj_model, qpos_init)
+    plan_model = plan_data = None
+    if prune_obstacle_pairs:
+        xml = scene_mjcf(scene, "planar", visual, posed=False, keyframe=False, obstacle_pairs=False)
+        plan_model, plan_data = _to_mjx(mujoco.MjModel.from_xml_string(xml), qpos_init)
+    order = scene.compiled_order()
+    n = len(order)
+    nr = scene.robot.kind_cls().nq
+    robot_qpos = np.arange(nr)
+    object_qpos = nr + 3 * np.arange(n)[:, None] + np.arange(3)[None, :]
+    return CompiledScene(
+        scene=scene,
+        mj_model=mj_model,
+        mjx_model=mjx_model,
+        mjx_data=mjx_data,
+        arrays=scene_arrays(scene),
+        order=order,
+        robot_qpos=robot_qpos,
+        object_qpos=object_qpos,
+        template=scene.template_key(),
+        plan_model=plan_model,
+        plan_data=plan_data,
+    )
+
+
+def check_mjx_pairs(scene: Scene) -> None:
+    """Raise ``ValueError`` for any planar contact pair that MJX has no collision function for."""
+    from mujoco.mjx._src import collision_driver
+    from mujoco.mjx._src.types import GeomType
+
+    gt = {
+        "box": GeomType.BOX,
+        "capsule": GeomType.CAPSULE,
+        "cylinder": GeomType.CYLINDER,
+        "sphere": GeomType.SPHERE,
+        "mesh": GeomType.MESH,
+    }
+    kinds = [(f"scene.objects[{i}]", geom_kind(o)) for i, o in enumerate(scene.objects)]
+    pairs = [(("scene.robot", "box"), k) for k in kinds]
+    pairs += [(kinds[a], kinds[b]) for a in range(len(kinds)) for b in range(a + 1, len(kinds))]
+    for (na, ka), (nb, kb) in pairs:
+        t1, t2 = sorted((gt[ka], gt[kb]))
+        if (t1, t2) not in collision_driver._COLLISION_FUNC:
+            raise ValueError(
+                f"{nb}.collision: MJX cannot collide {kb} with {ka} ({na}); "
+                "use collision='footprint'"
+            )
