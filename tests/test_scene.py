@@ -373,3 +373,14 @@ def test_pruned_lookahead_model_against_c_mujoco(mjx_step_n, chained):
         assert moved[-1] > 0.05
         t = int(np.argmax(moved > 0.02))
         assert abs(got[t, can2] - got[0, can2]) < 1e-3, (t, got[t, can2] - got[0, can2])
+
+
+def test_physics_impl_is_checked():
+    scene = random_scene(0, num_objects=2)
+    with pytest.raises(ValueError, match=r"^impl: unknown 'cpp'; known: jax, warp$"):
+        compile_scene(scene, impl="cpp")
+    try:
+        import warp  # noqa: F401
+    except ImportError:  # without the warp extra the Warp backend names its install
+        with pytest.raises(ValueError, match=r"^impl: 'warp' is not available .*rmpc_jax\[warp\]"):
+            compile_scene(scene, impl="warp")

@@ -23,7 +23,13 @@ from rmpc_jax.scene.arrays import (
     TIMESTEP,
     SceneArrays,
 )
-from rmpc_jax.scene.compile import CompiledScene, check_mjx_pairs, compile_scene, scene_arrays
+from rmpc_jax.scene.compile import (
+    IMPLS,
+    CompiledScene,
+    check_mjx_pairs,
+    compile_scene,
+    scene_arrays,
+)
 from rmpc_jax.scene.geometry import OVERLAP_MARGIN, box_polygon, inside, overlap, polygon
 from rmpc_jax.scene.mjcf import geom_kind, initial_qpos, scene_mjcf
 from rmpc_jax.scene.random import DEV_SEEDS, HELDOUT_SEED_START, HELDOUT_SEEDS, random_scene
@@ -43,6 +49,7 @@ __all__ = [
     "GRAVITY",
     "HELDOUT_SEEDS",
     "HELDOUT_SEED_START",
+    "IMPLS",
     "LS_ITERATIONS",
     "MAX_NESTING",
     "OVERLAP_MARGIN",

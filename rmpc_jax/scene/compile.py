@@ -97,28 +97,34 @@ def scene_arrays(scene: Scene) -> SceneArrays:
     )
 
 
-def _to_mjx(mj_model, qpos_init: np.ndarray):
+IMPLS = ("jax", "warp")  # MJX physics implementations compile_scene accepts
+
+
+def _to_mjx(mj_model, qpos_init: np.ndarray, impl: str = "jax"):
     """``(mjx.Model, mjx.Data)`` of a planar C MuJoCo model at ``qpos_init``."""
     try:
-        mjx_model = mjx.put_model(mj_model)
+        mjx_model = mjx.put_model(mj_model, impl=impl)
     except NotImplementedError as e:  # unsupported features fail here, never in a trace
         raise ValueError(f"scene: MJX cannot compile this scene: {e}") from None
-    if mj_model.nhfield == 0:
+    except RuntimeError as e:  # impl="warp" without warp-lang
+        raise ValueError(f"impl: {impl!r} is not available ({e}); "
+                         "install it with pip install 'rmpc_jax[warp]'") from None
+    if impl == "jax" and mj_model.nhfield == 0:
         # MJX keeps geom bounding radii as static metadata for height-field collision
         # grids only. With no height field they are unused, but they differ between object
         # categories and would make every scene of a template recompile: neutralise them.
-        impl = dataclasses.replace(
+        fields = dataclasses.replace(
             mjx_model._impl, geom_rbound_hfield=np.zeros_like(mjx_model._impl.geom_rbound_hfield)
         )
-        mjx_model = dataclasses.replace(mjx_model, _impl=impl)
+        mjx_model = dataclasses.replace(mjx_model, _impl=fields)
     mj_data = mujoco.MjData(mj_model)
     mj_data.qpos[:] = qpos_init
     mujoco.mj_forward(mj_model, mj_data)
-    return mjx_model, mjx.put_data(mj_model, mj_data)
+    return mjx_model, mjx.put_data(mj_model, mj_data, impl=impl)
 
 
 def compile_scene(
-    scene: Scene, visual: bool = False, prune_obstacle_pairs: bool = False
+    scene: Scene, visual: bool = False, prune_obstacle_pairs: bool = False, impl: str = "jax"
 ) -> CompiledScene:
     """Compile a validated scene to C MuJoCo and MJX (host side, done once per scene).
 
@@ -131,15 +137,20 @@ def compile_scene(
         a push shoves one obstacle into another, and with 6 objects the look-ahead runs ~1.5x
         faster on CPU (docs/benchmarks.md). The world (``mjx_model``, ``mj_model``) keeps
         every pair.
+      impl: MJX physics implementation, one of :data:`IMPLS`: ``"jax"`` (MJX-JAX, the
+        default, any JAX device) or ``"warp"`` (MuJoCo Warp through MJX, for NVIDIA GPUs;
+        needs the ``warp`` extra). Both step with ``mjx.step`` and batch with ``jax.vmap``.
     """
+    if impl not in IMPLS:
+        raise ValueError(f"impl: unknown {impl!r}; known: {', '.join(IMPLS)}")
     qpos_init = initial_qpos(scene, "planar")
     xml = scene_mjcf(scene, "planar", visual, posed=False, keyframe=False)
     mj_model = mujoco.MjModel.from_xml_string(xml)
-    mjx_model, mjx_data = _to_mjx(mj_model, qpos_init)
+    mjx_model, mjx_data = _to_mjx(mj_model, qpos_init, impl)
     plan_model = plan_data = None
     if prune_obstacle_pairs:
         xml = scene_mjcf(scene, "planar", visual, posed=False, keyframe=False, obstacle_pairs=False)
-        plan_model, plan_data = _to_mjx(mujoco.MjModel.from_xml_string(xml), qpos_init)
+        plan_model, plan_data = _to_mjx(mujoco.MjModel.from_xml_string(xml), qpos_init, impl)
     order = scene.compiled_order()
     n = len(order)
     nr = scene.robot.kind_cls().nq
