@@ -4,11 +4,11 @@ Data flows through the modules in this order:
 
 * ``library``  – the YCB-like object library (dimensions, masses, meshes).
 * ``scene``    – the JSON scene schema, validation, MJCF and MJX compilation (host side).
+* ``robots``   – robot kinds, one module each: turning an RMP acceleration into controls.
 * ``rmp``      – the RMPflow acceleration field with sampled node weights.
-* ``robots``   – robot kinds: turning an RMP acceleration into actuator controls.
 * ``rollout``  – the batched MJX look-ahead and the paper's reward.
 * ``planners`` – RMPC and its baselines as ``(init, step)`` pairs.
-* ``episode``  – closed-loop episodes and their collision statistics.
+* ``loop``     – closed-loop episodes in the MJX or a host world, and their statistics.
 """
 
 __version__ = "0.1.0"

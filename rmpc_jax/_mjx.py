@@ -1,13 +1,30 @@
-"""MJX, imported quietly.
+"""MJX, imported with its optional-backend notice kept off stdout.
 
 MuJoCo 3.17's ``mujoco.mjx`` prints "Failed to import warp" to *stdout* when the optional
-Warp backend is not installed (we use the JAX backend only). That would corrupt the JSON
-that our command-line tools print, so the one import is made with stdout captured.
+Warp backend is missing (only the JAX backend is used here); on stdout it would corrupt the
+JSON that the command-line tools print. :func:`load_mjx` makes that import with stdout sent
+to stderr. Importing this module does nothing; the first :func:`load_mjx` (or the first
+``from rmpc_jax._mjx import mjx``) imports MJX.
 """
 
-import contextlib
-import io
+from __future__ import annotations
 
-with contextlib.redirect_stdout(io.StringIO()):
-    from mujoco import mjx  # noqa: F401
-    from mujoco.mjx._src import collision_driver  # noqa: F401
+import contextlib
+import sys
+from types import ModuleType
+
+
+def load_mjx() -> ModuleType:
+    """``mujoco.mjx``, imported on the first call with its stdout sent to stderr."""
+    module = sys.modules.get("mujoco.mjx")
+    if module is None:
+        with contextlib.redirect_stdout(sys.stderr):
+            from mujoco import mjx as module
+    return module
+
+
+def __getattr__(name: str):
+    # ``from rmpc_jax._mjx import mjx`` (rollout, scene.compile) loads MJX on first use.
+    if name == "mjx":
+        return load_mjx()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,4 +1,4 @@
-"""Planners and closed-loop episodes: contract, behaviour and no-recompile checks."""
+"""Planners: the contract (shapes, limits, no recompile), config checks and behaviour."""
 
 import jax
 import jax.numpy as jnp
@@ -6,15 +6,8 @@ import numpy as np
 import pytest
 
 from rmpc_jax import rollout
-from rmpc_jax.episode import (
-    MjxWorld,
-    episode_fn,
-    run_episode,
-    run_episodes,
-    run_host_episode,
-    summarize,
-)
-from rmpc_jax.planners import METHODS, Observation, make_planner, observe, scene_params
+from rmpc_jax.loop import MjxWorld, run_episode, run_host_episode
+from rmpc_jax.planners import METHODS, Observation, config_keys, make_planner, observe, scene_params
 from rmpc_jax.scene import Scene, compile_scene
 
 # Small but real settings: the behaviour tests need the look-ahead to see a push through.
@@ -68,7 +61,8 @@ def jitted_steps(simple):
 @pytest.mark.parametrize("method", METHODS)
 def test_contract(method, simple, jitted_steps):
     planner, step, traces = jitted_steps[method]
-    state = planner.init(jax.random.PRNGKey(0))
+    # Jitted with the scene's params, init places the state as step returns it.
+    state = jax.jit(planner.init)(jax.random.PRNGKey(0), scene_params(simple))
     obs = observe(simple)
     p = simple.robot_params
     for _ in range(2):
@@ -88,8 +82,18 @@ def test_unknown_method_and_config(simple):
         make_planner(simple, "rmpcc")
     with pytest.raises(ValueError, match="samples: must be a positive integer"):
         make_planner(simple, "rmpc", samples=0)
-    with pytest.raises(ValueError, match="config: .*bogus"):
+    with pytest.raises(ValueError, match="config: unknown 'bogus' for 'rmp'; known: weights"):
         make_planner(simple, "rmp", bogus=1)
+    # MPC's settings are its config dataclass's fields; open_loop adds its own.
+    assert {"samples", "horizon", "noise"} <= set(config_keys("mpc"))
+    assert {"steps", "rounds", "samples"} <= set(config_keys("open_loop"))
+    with pytest.raises(ValueError, match="config: unknown 'steps' for 'mpc'"):
+        make_planner(simple, "mpc", steps=3)
+    with pytest.raises(ValueError, match="shaping"):
+        make_planner(simple, "rmpc", shaping=-0.5)
+    # A TypeError raised inside a builder is the builder's own, not a config key's.
+    with pytest.raises(TypeError):
+        make_planner(simple, "rmp", weights="heavy")
 
 
 @pytest.fixture(scope="module")
@@ -177,65 +181,6 @@ def test_embedding_in_user_jit_compiles_once(simple):
     b = user_rollout(scene_params(other), jax.random.PRNGKey(1))
     assert a.shape == b.shape == (10, 2)
     assert len(traces) == 1
-
-
-def test_batched_episodes_match_single(simple):
-    other = compile_scene(line_scene(goal_y=0.15, robot=(-0.3, -0.25)))
-    planner = make_planner(simple, "direct")
-    batch = run_episodes([simple, other], planner, T=20)
-    assert batch.qpos.shape[0] == 2
-    keys = jax.random.split(jax.random.PRNGKey(0), 2)
-    single = jax.jit(episode_fn(planner, 20))(scene_params(other), keys[1])
-    np.testing.assert_allclose(np.asarray(batch.qpos[1]), np.asarray(single.qpos), atol=1e-5)
-
-
-def test_batched_episodes_reject_mixed_templates(simple, blocked):
-    with pytest.raises(ValueError, match="templates"):
-        run_episodes([simple, blocked], make_planner(simple, "rmp"), T=2)
-
-
-def test_summary_statistics_by_hand():
-    # N = 2 objects, target first; qpos = (robot x, y, target x, y, yaw, obstacle x, y, yaw).
-    q = np.zeros((5, 8), np.float32)
-    q[:, 2] = [0.0, 0.1, 0.2, 0.3, 0.3]  # target moves toward the goal at x = 0.3
-    q[:, 5] = [1.0, 1.0, 1.003, 1.003, 1.003]  # obstacle pushed 3 mm in step 2
-    q[:, 7] = [0.0, 0.05, 0.05, 0.05, 0.05]  # and turned ~2.9 degrees in step 1
-    oq = np.array([[2, 3, 4], [5, 6, 7]])
-    log = summarize(jnp.asarray(q), jnp.zeros((4, 4)), jnp.array([0.3, 0.0]), 0.01, oq, 0)
-    assert bool(log.success)
-    assert int(log.steps) == 3
-    assert int(log.collision_events) == 2
-    assert float(log.collision_ratio) == pytest.approx(2 / 3)
-    assert float(log.final_distance) == pytest.approx(0.0, abs=1e-6)
-
-
-def test_shaping_adds_the_telescoped_potential_to_the_returns(simple):
-    """Potential-based shaping: R' = R + gamma^H Phi(s_H) - Phi(s_0), per rollout."""
-    from rmpc_jax import rmp
-    from rmpc_jax.planners.base import controller, make_spec, rmp_policy, start_data, task
-
-    spec, params = make_spec(simple), scene_params(simple)
-    K, H, gamma = 3, 4, 0.9
-    w = rmp.sample_weights(jax.random.PRNGKey(1), K, include_default=True)
-    rq = spec.rq()
-    phi = lambda qpos, qvel: -jnp.sum(qpos[rq][:2] ** 2)  # noqa: E731  (a qpos-only potential)
-
-    @jax.jit
-    def both(w):
-        args = (params.lookahead_model()[0], start_data(params, observe(simple)),
-                rmp_policy(spec, params.arrays), controller(spec), w, task(spec, params.arrays), H,
-                spec.substeps, gamma)  # fmt: skip
-        return rollout.lookahead(*args), rollout.lookahead(*args, potential=phi)
-
-    plain, shaped = both(w)
-    np.testing.assert_array_equal(np.asarray(shaped.rewards), np.asarray(plain.rewards))
-    end = np.asarray(plain.robot[:, -1, :2], np.float64)  # (K, 2) robot x, y after H steps
-    start = np.asarray(observe(simple).qpos)[np.asarray(rq)][:2]
-    expect = np.asarray(plain.returns) - gamma**H * np.sum(end**2, axis=1) + np.sum(start**2)
-    np.testing.assert_allclose(np.asarray(shaped.returns), expect, rtol=1e-5, atol=1e-6)
-    assert np.ptp(np.asarray(shaped.returns) - np.asarray(plain.returns)) > 1e-4  # it ranks
-    with pytest.raises(ValueError, match="shaping"):
-        make_planner(simple, "rmpc", shaping=-0.5)
 
 
 def test_approach_distance_is_the_distance_to_the_pre_push_pose():

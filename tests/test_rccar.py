@@ -1,4 +1,4 @@
-"""The RC car robot kind: schema, bicycle physics, the RMP-to-command map, closed loop.
+"""The RC car robot kind: schema, bicycle physics, closed loop (its mapping: test_robots).
 
 Compiles few functions: one jitted MJX control step (shared by every scene below), the
 point-attractor policy, the direct planner's step, and one batched RMPC episode that runs
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from rmpc_jax import rmp
-from rmpc_jax.episode import MjxWorld, run_episode, run_episodes, run_host_episode
+from rmpc_jax.loop import MjxWorld, run_episode, run_episodes, run_host_episode
 from rmpc_jax.planners import make_planner, scene_params
-from rmpc_jax.robots import ROBOTS, Pusher, RcCar, RcCarParams
+from rmpc_jax.robots import ROBOTS, RcCar, RcCarParams
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS, physics_step
 from rmpc_jax.scene import TIMESTEP, Scene, compile_scene
 
@@ -80,31 +80,6 @@ def test_schema_overrides_mjcf_and_errors():
     with pytest.raises(ValueError, match="scene.robot.wheels: unknown field"):
         car_scene(wheels=4)
     assert set(ROBOTS) >= {"pusher", "rccar"}
-
-
-def test_mapping_respects_limits_and_geometry():
-    """The RMP-to-command map on its own, for every direction of a desired velocity."""
-    q = jnp.array([0.0, 0.0, 0.4])
-    qd = jnp.array([0.2 * math.cos(0.4), 0.2 * math.sin(0.4), 0.0])
-    ang = jnp.linspace(-math.pi, math.pi, 73)
-    acc = 3.0 * jnp.stack([jnp.cos(ang), jnp.sin(ang)], axis=1)  # (73, 2)
-    u = jax.vmap(lambda a: RcCar.accel_to_action(P, qd, a, DT, qpos_r=q))(acc)
-    assert bool(jnp.all(jax.vmap(lambda x: RcCar.within_limits(P, x))(u)))
-    assert float(jnp.max(jnp.abs(u[:, 1]))) == pytest.approx(P.max_steer)
-    # A desired velocity inside the reachable cone is realised exactly (no clipping):
-    # the footprint centre then moves at v (h + b tan(delta) / L n).
-    w = jnp.array([0.2, 0.02])
-    v, delta = RcCar.point_to_command(P, 0.0, w)
-    np.testing.assert_allclose(
-        [v, v * P.reach * math.tan(float(delta)) / P.wheelbase], w, atol=1e-6
-    )
-    # Straight behind: reverse; to the left: turn left at full lock, forward.
-    assert float(RcCar.point_to_command(P, 0.0, jnp.array([-0.2, 0.0]))[0]) < 0
-    v, delta = RcCar.point_to_command(P, 0.0, jnp.array([0.0, 0.2]))
-    assert float(v) > 0 and float(delta) == pytest.approx(P.max_steer)
-    np.testing.assert_array_equal(RcCar.action_to_ctrl(P, jnp.zeros(4)), np.zeros(3))
-    assert not bool(RcCar.within_limits(P, jnp.array([0.1, P.max_steer * 1.01, 0.0, 0.0])))
-    assert bool(Pusher.within_limits(Pusher.Params(), jnp.array([0.2, 0.2, 1.0, 1.0])))
 
 
 # --------------------------------------------------------------------------- physics
@@ -245,7 +220,7 @@ def test_rmpc_gets_the_car_round_an_obstacle_in_the_way(episodes, physics):
     # The obstacle is in the way: the direct push (obstacles ignored) shoves it.
     step, _ = physics
     params = scene_params(scenes[1])
-    world = MjxWorld(params, DEFAULT_SUBSTEPS, _physics=lambda m, d, c, _n: step(m, d, c))
+    world = MjxWorld(params, DEFAULT_SUBSTEPS, physics=lambda m, d, c, _n: step(m, d, c))
     key = jax.random.PRNGKey(0)
     direct = run_host_episode(make_planner(scenes[1], "direct"), world, 60, key, params)
     assert int(direct.collision_events) > 0

@@ -7,7 +7,8 @@ whole episode, replayed blindly) and ``direct`` (straight push, obstacles ignore
 
 from __future__ import annotations
 
-import jax
+import dataclasses
+import inspect
 
 from rmpc_jax.planners import direct, fixed, mpc, rmpc
 from rmpc_jax.planners.base import (
@@ -23,12 +24,13 @@ from rmpc_jax.rollout import DEFAULT_SUBSTEPS
 
 METHODS = ("rmpc", "rmp", "mpc", "open_loop", "direct")
 
+# method -> (builder(spec, params0, **config), the dataclass its ``**config`` fills, if any)
 _BUILDERS = {
-    "rmpc": rmpc.make,
-    "rmp": fixed.make,
-    "mpc": mpc.make_mpc,
-    "open_loop": mpc.make_open_loop,
-    "direct": direct.make,
+    "rmpc": (rmpc.make, None),
+    "rmp": (fixed.make, None),
+    "mpc": (mpc.make_mpc, mpc.MpcConfig),
+    "open_loop": (mpc.make_open_loop, mpc.MpcConfig),
+    "direct": (direct.make, None),
 }
 
 __all__ = [
@@ -37,11 +39,24 @@ __all__ = [
     "Planner",
     "SceneParams",
     "Spec",
+    "config_keys",
     "make_planner",
     "make_spec",
     "observe",
     "scene_params",
 ]
+
+
+def config_keys(method: str) -> tuple[str, ...]:
+    """The settings ``make_planner(compiled, method, **config)`` accepts for ``method``."""
+    if method not in _BUILDERS:
+        raise ValueError(f"method: unknown {method!r}; known: {', '.join(METHODS)}")
+    builder, config_cls = _BUILDERS[method]
+    params = list(inspect.signature(builder).parameters.values())[2:]  # after spec, params0
+    keys = [p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+    if config_cls is not None:
+        keys += [f.name for f in dataclasses.fields(config_cls) if f.name not in keys]
+    return tuple(keys)
 
 
 def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
@@ -54,34 +69,21 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
       method: one of :data:`METHODS`.
       substeps: physics steps per control step.
       pose_approach: the RC car approaches along Reeds–Shepp paths (:class:`Spec`).
-      **config: method settings, e.g. ``samples`` (K) and ``horizon`` (H) for ``rmpc``.
+      **config: method settings (:func:`config_keys`), e.g. ``samples`` (K) and
+        ``horizon`` (H) for ``rmpc``.
 
     Returns:
-      A :class:`Planner` ``(init, step, spec)``.
+      A :class:`Planner` ``(init, step, spec)``; jit it as :mod:`rmpc_jax.planners.base`
+      shows, or take it jitted from :func:`rmpc_jax.loop.jit_planner`.
+
+    Raises:
+      ValueError: for an unknown method or config key, or an invalid setting.
     """
-    if method not in _BUILDERS:
-        raise ValueError(f"method: unknown {method!r}; known: {', '.join(METHODS)}")
+    known = config_keys(method)
+    unknown = [k for k in config if k not in known]
+    if unknown:
+        raise ValueError(
+            f"config: unknown {', '.join(map(repr, unknown))} for {method!r}; known: {', '.join(known)}"
+        )
     spec = make_spec(compiled, substeps, pose_approach)
-    try:
-        planner = _BUILDERS[method](spec, scene_params(compiled), **config)
-    except TypeError as e:  # an unknown keyword: name it for the user
-        raise ValueError(f"config: {e}") from None
-    return planner._replace(init=_committed(planner.init))
-
-
-def _committed(init):
-    """Wrap ``init`` so that, called eagerly, it returns a state committed to a device.
-
-    ``jax.jit(step)`` returns committed arrays; an uncommitted initial state would make the
-    second call compile a second executable. Inside a trace (a jitted or vmapped episode)
-    the state is returned untouched, so sharding is left to the caller.
-    """
-
-    def wrapped(key, params=None):
-        state = init(key, params)
-        leaves = jax.tree_util.tree_leaves(state)
-        if leaves and not any(isinstance(x, jax.core.Tracer) for x in leaves):
-            state = jax.device_put(state, jax.devices()[0])
-        return state
-
-    return wrapped
+    return _BUILDERS[method][0](spec, scene_params(compiled), **config)

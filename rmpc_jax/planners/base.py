@@ -1,10 +1,16 @@
 """What every planner shares: the traced scene inputs, observations and the static spec.
 
-A planner is an ``(init, step)`` pair of pure functions, as in optax::
+A planner is an ``(init, step)`` pair of pure functions, as in optax; the caller jits::
 
     planner = make_planner(compiled_scene, "rmpc", samples=64, horizon=20)
-    state = planner.init(key)                       # or init(key, scene_params(other))
-    action, state = planner.step(state, observation)
+    init, step = jax.jit(planner.init), jax.jit(planner.step)
+    state = init(key, scene_params(compiled_scene))     # or the params of another scene
+    action, state = step(state, observation)
+
+Pass the params to the jitted ``init``: the state is then placed where they are, as
+``step`` returns it, and the second ``step`` does not compile again
+(:mod:`rmpc_jax.loop.jitted`; ``planner.init(key)`` alone falls back to the planner's scene).
+:class:`Observation` and :func:`observe` live in :mod:`rmpc_jax.loop.observation`.
 
 ``action`` is the robot kind's ``u`` (4,): the paper's ``(vx, vy, ax, ay)`` for the pusher,
 ``(v, delta, a, omega)`` for the RC car (:mod:`rmpc_jax.robots`). Everything that changes from scene to
@@ -24,8 +30,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from rmpc_jax import rmp
+from rmpc_jax.loop.observation import Observation, observe  # noqa: F401  (observe: re-exported)
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS, Task
-from rmpc_jax.scene import TIMESTEP, CompiledScene, SceneArrays
+from rmpc_jax.scene import CompiledScene
+from rmpc_jax.scene.arrays import TIMESTEP, SceneArrays
 
 
 @jax.tree_util.register_dataclass
@@ -54,20 +62,6 @@ class SceneParams:
         if self.plan_model is None:
             return self.model, self.data
         return self.plan_model, self.plan_data
-
-
-@jax.tree_util.register_dataclass
-@dataclasses.dataclass(frozen=True)
-class Observation:
-    """What a planner sees each control step: the full joint state.
-
-    Attributes:
-      qpos: (nq,) robot joints, then ``(x, y, yaw)`` of each object, target first.
-      qvel: (nv,) the matching velocities.
-    """
-
-    qpos: jax.Array
-    qvel: jax.Array
 
 
 class Planner(NamedTuple):
@@ -144,12 +138,6 @@ def scene_params(compiled: CompiledScene) -> SceneParams:
         compiled.mjx_model, compiled.mjx_data, compiled.arrays,
         compiled.plan_model, compiled.plan_data,
     )  # fmt: skip
-
-
-def observe(compiled_or_data: Any) -> Observation:
-    """Observation of an ``mjx.Data`` (or of a compiled scene's initial state)."""
-    d = getattr(compiled_or_data, "mjx_data", compiled_or_data)
-    return Observation(jnp.asarray(d.qpos), jnp.asarray(d.qvel))
 
 
 def rmp_inputs(spec: Spec, arrays: SceneArrays, qpos: jax.Array, qvel: jax.Array,

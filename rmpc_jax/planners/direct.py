@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from rmpc_jax.planners.base import Planner, SceneParams, Spec
+from rmpc_jax.vec import clip_norm
 
 
 @jax.tree_util.register_dataclass
@@ -28,12 +29,6 @@ class DirectState:
 
     key: jax.Array
     params: SceneParams
-
-
-def _clip_norm(v: jax.Array, max_norm) -> jax.Array:
-    """Scale ``v`` (2,) down to norm ``max_norm`` at most; NaN-safe at zero."""
-    n = jnp.sqrt(jnp.sum(v * v) + 1e-12)
-    return v * jnp.minimum(1.0, max_norm / n)
 
 
 def make(spec: Spec, params0: SceneParams, align: float = 0.02, gain: float = 3.0) -> Planner:
@@ -63,7 +58,7 @@ def make(spec: Spec, params0: SceneParams, align: float = 0.02, gain: float = 3.
         go = pre - pos
         v_go = vmax * go / jnp.maximum(jnp.linalg.norm(go), 0.05)
         v_push = vmax * jnp.minimum(1.0, dist / 0.1) * u - gain * lateral * n
-        v_des = _clip_norm(jnp.where(behind, v_push, v_go), vmax)
+        v_des = clip_norm(jnp.where(behind, v_push, v_go), vmax)
         accel = (v_des - vel) / spec.dt
         action = spec.robot.accel_to_action(rp, vr, accel, spec.dt, qpos_r=qr)
         return action, state

@@ -1,0 +1,227 @@
+"""The closed loop: statistics, the MJX and host runners, compile counts and divergence.
+
+Compiles little: the direct planner's step (no look-ahead), the scanned MJX episode of it
+for S = 2 scenes, and MJX's control step for the host-loop comparison.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rmpc_jax.loop import (
+    DIVERGED_MARGIN,
+    DIVERGED_SPEED,
+    MjxWorld,
+    PerturbedWorld,
+    jit_planner,
+    run_episodes,
+    run_host_episode,
+    run_host_episodes,
+    stack_params,
+    summarize,
+)
+from rmpc_jax.planners import make_planner, scene_params
+from rmpc_jax.scene import Scene, compile_scene
+
+# The scanned and the host-loop episode run the same MJX physics, compiled as one scan or
+# as one call per control step; XLA may fuse them differently (float32 rounding).
+HOST_VS_SCAN_TOL = 1e-4  # m, rad
+
+
+def pusher_scene(goal_y=0.0, robot=(-0.3, 0.0), can=(0.3, 0.25)) -> Scene:
+    """A sugar box to push 0.5 m along x and a soup can off the line: one template."""
+    return Scene.from_dict(
+        {
+            "version": 1,
+            "workspace": {"x": [-0.6, 0.9], "y": [-0.6, 0.6]},
+            "robot": {"kind": "pusher", "x": robot[0], "y": robot[1], "yaw": 0.0},
+            "objects": [
+                {"category": "sugar_box", "x": 0.0, "y": 0.0, "yaw": 0.0},
+                {"category": "tomato_soup_can", "x": can[0], "y": can[1]},
+            ],
+            "target": 0,
+            "goal": {"x": 0.5, "y": goal_y, "tolerance": 0.05},
+        }
+    )
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    a = compile_scene(pusher_scene())
+    b = compile_scene(pusher_scene(goal_y=0.15, robot=(-0.3, -0.1), can=(0.35, -0.3)))
+    assert a.template == b.template
+    return a, b
+
+
+@pytest.fixture(scope="module")
+def direct(scenes):
+    return make_planner(scenes[0], "direct")
+
+
+# --------------------------------------------------------------------------- statistics
+
+
+def test_summary_statistics_by_hand():
+    # N = 2 objects, target first; qpos = (robot x, y, target x, y, yaw, obstacle x, y, yaw).
+    q = np.zeros((5, 8), np.float32)
+    q[:, 2] = [0.0, 0.1, 0.2, 0.3, 0.3]  # target moves toward the goal at x = 0.3
+    q[:, 5] = [1.0, 1.0, 1.003, 1.003, 1.003]  # obstacle pushed 3 mm in step 2
+    q[:, 7] = [0.0, 0.05, 0.05, 0.05, 0.05]  # and turned ~2.9 degrees in step 1
+    oq = np.array([[2, 3, 4], [5, 6, 7]])
+    log = summarize(jnp.asarray(q), jnp.zeros((4, 4)), jnp.array([0.3, 0.0]), 0.01, oq, 0)
+    assert bool(log.success)
+    assert int(log.steps) == 3
+    assert int(log.collision_events) == 2
+    assert float(log.collision_ratio) == pytest.approx(2 / 3)
+    assert float(log.final_distance) == pytest.approx(0.0, abs=1e-6)
+    assert not bool(log.diverged)
+
+
+def test_summary_ends_the_trajectory_where_the_world_diverged():
+    """With ``end`` = 2 the goal reached at step 3 does not count, nor does a later push."""
+    q = np.zeros((5, 8), np.float32)
+    q[:, 2] = [0.0, 0.1, 0.2, 0.3, 0.3]
+    q[:, 5] = [1.0, 1.003, 1.003, 1.003, 1.1]  # pushed in step 1, and in step 4 (after end)
+    oq = np.array([[2, 3, 4], [5, 6, 7]])
+    log = summarize(jnp.asarray(q), jnp.zeros((4, 4)), jnp.array([0.3, 0.0]), 0.01, oq, 0,
+                    end=2, diverged=True)  # fmt: skip
+    assert not bool(log.success)
+    assert int(log.steps) == 2
+    assert int(log.collision_events) == 1
+    assert float(log.final_distance) == pytest.approx(0.1, abs=1e-6)  # at qpos[2]
+    assert bool(log.diverged)
+    # Diverged in the very first step: a trajectory of one step, not a division by zero.
+    first = summarize(jnp.asarray(q), jnp.zeros((4, 4)), jnp.array([0.3, 0.0]), 0.01, oq, 0, end=0)
+    assert int(first.steps) == 1 and np.isfinite(float(first.collision_ratio))
+
+
+# --------------------------------------------------------------------------- runners
+
+
+def test_batched_scan_matches_the_host_loop(scenes, direct):
+    """S = 2 scanned MJX episodes (one vmapped call) against the Python loop on MjxWorld."""
+    a, b = scenes
+    batch = run_episodes([a, b], direct, T=20)
+    assert batch.qpos.shape == (2, 21, a.mj_model.nq)
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    params = scene_params(b)
+    host = run_host_episode(direct, MjxWorld(params, direct.spec.substeps), 20, keys[1], params)
+    np.testing.assert_allclose(np.asarray(batch.qpos[1]), np.asarray(host.qpos), atol=HOST_VS_SCAN_TOL)
+    np.testing.assert_allclose(np.asarray(batch.actions[1]), np.asarray(host.actions), atol=1e-3)
+    assert int(batch.steps[1]) == int(host.steps)
+    assert not bool(jnp.any(batch.diverged)) and not bool(host.diverged)
+    # The robot moved toward the box: the loop did drive the world.
+    assert np.linalg.norm(np.asarray(host.qpos[-1, :2] - host.qpos[0, :2])) > 0.1
+
+
+def test_batched_episodes_reject_mixed_templates(scenes):
+    other = compile_scene(Scene.from_dict({**pusher_scene().to_dict(), "objects": [
+        {"category": "sugar_box", "x": 0.0, "y": 0.0, "yaw": 0.0}]}))  # fmt: skip
+    with pytest.raises(ValueError, match="templates"):
+        run_episodes([scenes[0], other], make_planner(other, "rmp"), T=2)
+    with pytest.raises(ValueError, match="different templates"):
+        stack_params([scene_params(scenes[0]), scene_params(other)])
+
+
+def test_host_episodes_compile_once_per_template(scenes):
+    """Two scenes of a template, one after the other and then batched: one executable each."""
+    planner = make_planner(scenes[0], "direct")  # its own: no other test's calls in its caches
+    jitted = jit_planner(planner)
+    assert jit_planner(planner) is jitted  # the one place that jits keeps its wrappers
+    n = planner.spec.substeps
+    for c, seed in zip(scenes, (1, 2)):
+        world = PerturbedWorld(c, np.random.default_rng(seed), n)
+        log = run_host_episode(planner, world, 3, jax.random.PRNGKey(seed), scene_params(c))
+        assert log.qpos.shape == (4, c.mj_model.nq)
+    assert jitted.init._cache_size() == 1
+    assert jitted.step._cache_size() == 1, "the second scene (or step) compiled the step again"
+    params = stack_params([scene_params(c) for c in scenes])
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    for seed in (3, 4):
+        worlds = [PerturbedWorld(c, np.random.default_rng(seed), n) for c in scenes]
+        logs = run_host_episodes(planner, worlds, 3, keys, params)
+        assert logs.qpos.shape == (2, 4, scenes[0].mj_model.nq)
+    assert jitted.batched_init._cache_size() == 1
+    assert jitted.batched_step._cache_size() == 1
+    assert jitted.to_ctrl._cache_size() == 2  # (1, 4) for single episodes, (2, 4) batched
+
+
+# --------------------------------------------------------------------------- divergence
+
+
+def _diverging_world(c, seed, timestep):
+    """A PerturbedWorld whose C MuJoCo timestep is ``timestep`` (nominal 0.005 s)."""
+    world = PerturbedWorld(c, np.random.default_rng(seed), 5)
+    world.model.opt.timestep = timestep  # keeps its steps per control step: a longer step
+    return world
+
+
+def test_a_diverging_world_ends_its_episode_at_its_last_state_within_bounds(scenes, direct):
+    """40x the timestep makes C MuJoCo blow up in a few control steps, finite but absurd."""
+    c = scenes[0]
+    world = _diverging_world(c, 0, 0.2)
+    T = 8
+    log = run_host_episode(direct, world, T, jax.random.PRNGKey(0), scene_params(c))
+    assert world.diverged and bool(log.diverged)
+    steps = int(log.steps)
+    assert 1 <= steps < T
+    q = np.asarray(log.qpos)
+    # Frozen at the last state within bounds; after the action that diverged, no more.
+    np.testing.assert_array_equal(q[steps:], np.broadcast_to(q[steps], q[steps:].shape))
+    assert np.all(np.asarray(log.actions)[steps + 1 :] == 0)
+    ws = c.scene.workspace
+    xy = q[:, np.r_[c.robot_qpos[:2], c.object_qpos[:, :2].ravel()]].reshape(len(q), -1, 2)
+    lo, hi = np.array([ws.x[0], ws.y[0]]), np.array([ws.x[1], ws.y[1]])
+    assert np.all((xy > lo - DIVERGED_MARGIN) & (xy < hi + DIVERGED_MARGIN))
+    assert float(log.final_distance) < 1.0  # not the km of a diverged state
+    assert int(log.nan_count) == 0
+    # reset() clears the flag; the nominal timestep never trips it.
+    world.reset()
+    assert not world.diverged
+    sane = PerturbedWorld(c, np.random.default_rng(0), 5)
+    ok = run_host_episode(direct, sane, T, jax.random.PRNGKey(0), scene_params(c))
+    assert not sane.diverged and not bool(ok.diverged) and int(ok.steps) == T
+
+
+def test_divergence_bounds_on_speed_position_and_non_finite_states(scenes):
+    c = scenes[0]
+    world = PerturbedWorld(c, np.random.default_rng(0), 5)
+    ctrl = np.zeros(world.model.nu)
+    free = world.jnt[1]  # the soup can's free joint
+    far = c.scene.workspace.x[1] + 2 * DIVERGED_MARGIN
+    cases = {  # (state array, index, value) set between two control steps
+        "speed": (world.data.qvel, free.dofadr[0], 2 * DIVERGED_SPEED),
+        "position": (world.data.qpos, free.qposadr[0], far),
+    }
+    for name, (array, i, value) in cases.items():
+        world.reset()
+        world.step(ctrl)
+        assert not world.diverged, name
+        array[i] = value
+        world.step(ctrl)
+        assert world.diverged and world.resets == 0, name
+        world.step(ctrl)
+        assert world.diverged, f"{name}: the flag holds until reset()"
+    # A non-finite state is C MuJoCo's own to catch: it resets the state (counted), which
+    # is then within bounds again.
+    world.reset()
+    world.data.qpos[0] = np.inf
+    world.step(ctrl)
+    assert world.resets == 1 and not world.diverged
+
+
+def test_a_diverged_world_in_a_batch_leaves_the_others_alone(scenes, direct):
+    params = stack_params([scene_params(c) for c in scenes])
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    T = 6
+    ref = run_host_episodes(direct, [PerturbedWorld(c, np.random.default_rng(7), 5) for c in scenes],
+                            T, keys, params)  # fmt: skip
+    worlds = [PerturbedWorld(scenes[0], np.random.default_rng(7), 5),
+              _diverging_world(scenes[1], 7, 1.0)]  # fmt: skip
+    logs = run_host_episodes(direct, worlds, T, keys, params)
+    assert np.asarray(logs.diverged).tolist() == [False, True]
+    np.testing.assert_allclose(np.asarray(logs.qpos[0]), np.asarray(ref.qpos[0]), atol=1e-6)
+    assert int(logs.steps[1]) == 1  # diverged in its first control step
+    np.testing.assert_array_equal(np.asarray(logs.qpos[1, 1:]),
+                                  np.broadcast_to(np.asarray(logs.qpos[1, 0]), (T, logs.qpos.shape[-1])))  # fmt: skip
