@@ -128,7 +128,7 @@ def _scene(obstacles=()):
 def test_car_approach_drives_the_first_segment_of_the_chosen_path():
     from rmpc_jax import rmp
 
-    w = rmp._unpack(rmp.default_weights())
+    w = rmp.unpack(rmp.default_weights())
     u = jnp.array([1.0, 0.0])
     p_pre = jnp.zeros(2)
     # Lined up 0.3 m behind the pose: straight ahead, at the approach speed.

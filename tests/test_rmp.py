@@ -259,7 +259,7 @@ def test_robot_footprint_is_a_box_or_a_disc():
 
 
 # T log 2 of the soft maximum in footprint_distance: its largest underestimate.
-_SMAX_SLACK = rmp._SMAX_T * np.log(2.0) + 1e-6
+_SMAX_SLACK = rmp.SMAX_T * np.log(2.0) + 1e-6
 
 
 def test_footprint_distance_analytic_and_conservative():
@@ -344,7 +344,7 @@ def test_footprint_sdf_gradient_safe(x, y, hx, hy, r, yaw):
 
 @jax.jit
 def _sdf_jet_jit(p, pose, shape):
-    d, g, _, curv = rmp._sdf_jet(p, jnp.array([0.3, -0.2]), pose, shape)
+    d, g, _, curv = rmp.sdf_jet(p, jnp.array([0.3, -0.2]), pose, shape)
     return d, g, curv
 
 
@@ -662,7 +662,7 @@ def test_push_direction_follows_the_tangent_round_a_blocking_obstacle():
     np.testing.assert_allclose(_angle(half), 0.5 * np.degrees(alpha - beta), atol=1e-3)
     # The turn is capped where a flat pusher could no longer drag the target along.
     near = push(_detour_scene([0.15, 0.0]), 0.04, margin, 1.0, -1.0)
-    np.testing.assert_allclose(_angle(near), -np.degrees(rmp._DETOUR_MAX), atol=1e-3)
+    np.testing.assert_allclose(_angle(near), -np.degrees(rmp.DETOUR_MAX), atol=1e-3)
 
 
 @pytest.mark.parametrize(
