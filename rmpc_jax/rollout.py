@@ -4,7 +4,8 @@ One look-ahead imagines K futures of horizon H from the same MJX state. Each fut
 driven by a *policy* evaluated on the simulated state at every control step (closed loop
 inside the imagination): for RMPC the policy is the RMPflow field with one sampled weight
 vector, for MPC an open sequence of velocity commands. A control step spans
-``substeps`` physics steps.
+``substeps`` physics steps, taken by a :data:`PhysicsStep`: :func:`physics_step` (MJX, the
+default) or :class:`rmpc_jax.c_lookahead.CPhysics` (C MuJoCo through a host callback).
 
 Reward (Section 3 of the paper), per control step t::
 
@@ -92,6 +93,9 @@ class Task:
 Policy = Callable[[jax.Array, jax.Array, jax.Array, Any], jax.Array]
 # A controller maps (qpos, qvel, action) -> ctrl (nu,).
 Controller = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
+# A physics step maps (model, data, ctrl (nu,), substeps) -> data one control step later;
+# rollouts read only qpos and qvel of the result.
+PhysicsStep = Callable[[Any, Any, jax.Array, int], Any]
 
 
 def object_poses(qpos: jax.Array, object_qpos: jax.Array) -> jax.Array:
@@ -153,13 +157,14 @@ def rollout_one(
     substeps: int = DEFAULT_SUBSTEPS,
     gamma: float = DEFAULT_GAMMA,
     potential: Callable[[jax.Array, jax.Array], jax.Array] | None = None,
+    physics: PhysicsStep = physics_step,
 ) -> Trajectory:
     """One imagined future (unbatched: every output lacks the leading K axis)."""
 
     def body(carry, t):
         d, prev = carry
         u = policy(d.qpos, d.qvel, t, policy_params)
-        d = physics_step(model, d, controller(d.qpos, d.qvel, u), substeps)
+        d = physics(model, d, controller(d.qpos, d.qvel, u), substeps)
         cur = object_poses(d.qpos, task.object_qpos)
         r = reward(prev, cur, task.goal, task.radii)
         ok = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
@@ -187,6 +192,7 @@ def lookahead(
     gamma: float = DEFAULT_GAMMA,
     batch_size: int | None = None,
     potential: Callable[[jax.Array, jax.Array], jax.Array] | None = None,
+    physics: PhysicsStep = physics_step,
 ) -> Trajectory:
     """K imagined futures at once: the one place where rollouts are batched.
 
@@ -209,12 +215,16 @@ def lookahead(
         calls run at once as the pool has threads (seen at K = 256 on 2 cores).
       potential: optional ``Phi(qpos, qvel) -> ()`` for reward shaping (module docstring);
         it changes ``returns`` only, not ``rewards``.
+      physics: how a control step is taken (:data:`PhysicsStep`); ``model`` is its first
+        argument. :class:`rmpc_jax.c_lookahead.CPhysics` receives the K samples of a
+        control step in one host call.
 
     Returns:
       A :class:`Trajectory` with leading axis K.
     """
     def one(p):
-        return rollout_one(model, data, policy, controller, p, task, horizon, substeps, gamma, potential)
+        return rollout_one(model, data, policy, controller, p, task, horizon, substeps, gamma,
+                           potential, physics)  # fmt: skip
 
     k = jax.tree_util.tree_leaves(policy_params)[0].shape[0]
     if batch_size is None or batch_size >= k:

@@ -12,6 +12,9 @@ obstacles, discounted by ``gamma``::
 **open_loop** runs that optimisation once, from the initial state, over the whole
 episode (``steps`` control steps, several refinement rounds), then replays the planned
 actions without feedback.
+
+Both take ``backend="mjx" | "c"`` and ``mj_model`` for the look-ahead's physics, as RMPC
+does (:func:`rmpc_jax.c_lookahead.physics_backend`).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from rmpc_jax.c_lookahead import physics_backend
 from rmpc_jax.planners.base import (
     Planner,
     SceneParams,
@@ -31,8 +35,8 @@ from rmpc_jax.planners.base import (
     start_data,
     task,
 )
-from rmpc_jax.rollout import DEFAULT_GAMMA, Trajectory, lookahead
-from rmpc_jax.scene import SceneArrays
+from rmpc_jax.rollout import DEFAULT_GAMMA, PhysicsStep, Trajectory, lookahead, physics_step
+from rmpc_jax.scene.arrays import SceneArrays
 
 CLEARANCE_SIGMA = 0.03  # m, decay length of the obstacle penalty
 
@@ -102,7 +106,8 @@ def command_policy(spec: Spec):
     return policy
 
 
-def _optimise(spec, cfg, params: SceneParams, data, key, plan, horizon):
+def _optimise(spec, cfg, params: SceneParams, data, key, plan, horizon,
+              physics: PhysicsStep = physics_step):  # fmt: skip
     """One sampling round: returns (best plan (H, 2), its trajectory, nan count)."""
     scale = spec.robot.command_scale(spec.robot_params)  # (2,)
     interp = jnp.asarray(interp_matrix(horizon, cfg.knots))  # (H, knots)
@@ -111,7 +116,7 @@ def _optimise(spec, cfg, params: SceneParams, data, key, plan, horizon):
     seqs = spec.robot.clip_command(spec.robot_params, plan[None] + noise).at[0].set(plan)
     traj = lookahead(
         params.lookahead_model()[0], data, command_policy(spec), controller(spec), seqs,
-        task(spec, params.arrays), horizon, spec.substeps, cfg.gamma,
+        task(spec, params.arrays), horizon, spec.substeps, cfg.gamma, physics=physics,
     )  # fmt: skip
     best = jnp.argmin(mpc_cost(traj, params.arrays, cfg))
     pick = jax.tree_util.tree_map(lambda x: x[best], traj)
@@ -129,10 +134,12 @@ class MpcState:
     nan_count: jax.Array
 
 
-def make_mpc(spec: Spec, params0: SceneParams, **config) -> Planner:
+def make_mpc(spec: Spec, params0: SceneParams, backend: str = "mjx", mj_model=None,
+             **config) -> Planner:  # fmt: skip
     """Build the closed-loop sampling MPC planner (config: :class:`MpcConfig` fields)."""
     cfg = MpcConfig(**config)
     check_positive(samples=cfg.samples, horizon=cfg.horizon, knots=cfg.knots)
+    physics = physics_backend(backend, mj_model, params0.lookahead_model()[0])
 
     def init(key, params: SceneParams | None = None) -> MpcState:
         params = params0 if params is None else params
@@ -142,7 +149,8 @@ def make_mpc(spec: Spec, params0: SceneParams, **config) -> Planner:
         key, sub = jax.random.split(state.key)
         warm = jnp.concatenate([state.plan[1:], state.plan[-1:]], axis=0)  # shift the plan
         p = state.params
-        plan, traj, nan = _optimise(spec, cfg, p, start_data(p, obs), sub, warm, cfg.horizon)
+        plan, traj, nan = _optimise(spec, cfg, p, start_data(p, obs), sub, warm, cfg.horizon,
+                                    physics)  # fmt: skip
         action = spec.robot.clip_action(spec.robot_params, traj.actions[0])
         return action, MpcState(key, p, plan, state.nan_count + nan)
 
@@ -162,10 +170,11 @@ class OpenLoopState:
 
 
 def make_open_loop(spec: Spec, params0: SceneParams, steps: int = 60, rounds: int = 3,
-                   **config) -> Planner:
+                   backend: str = "mjx", mj_model=None, **config) -> Planner:  # fmt: skip
     """Plan once over ``steps`` control steps from the initial state, then replay blindly."""
     cfg = MpcConfig(**config)
     check_positive(samples=cfg.samples, steps=steps, rounds=rounds, knots=cfg.knots)
+    physics = physics_backend(backend, mj_model, params0.lookahead_model()[0])
     cfg = dataclasses.replace(cfg, knots=max(cfg.knots, steps // 10))
 
     def init(key, params: SceneParams | None = None) -> OpenLoopState:
@@ -175,7 +184,7 @@ def make_open_loop(spec: Spec, params0: SceneParams, steps: int = 60, rounds: in
         data0 = params.lookahead_model()[1]
         for _ in range(rounds):  # static unrolled refinement rounds
             key, sub = jax.random.split(key)
-            plan, traj, n = _optimise(spec, cfg, params, data0, sub, plan, steps)
+            plan, traj, n = _optimise(spec, cfg, params, data0, sub, plan, steps, physics)
             nan = nan + n
         return OpenLoopState(key, params, traj.actions, jnp.int32(0), nan)
 

@@ -11,6 +11,9 @@ With ``shaping > 0`` the returns get potential-based shaping with
 ``Phi = -shaping * rmp.approach_distance`` (:mod:`rmpc_jax.rollout`): while no rollout moves
 the target the paper's reward is 0 for all K and ``argmax`` takes row 0, the fixed weights;
 shaped, the rollout that ends nearest the pre-push pose wins. Off (0) by default.
+
+``backend="c"`` steps the look-ahead's physics in C MuJoCo on a thread pool instead of MJX
+(:mod:`rmpc_jax.c_lookahead`; for CPU hosts); the field, reward and choice stay jitted.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from rmpc_jax import rmp
+from rmpc_jax.c_lookahead import physics_backend
 from rmpc_jax.planners.base import (
     Planner,
     SceneParams,
@@ -73,18 +77,22 @@ def sample_around(key, mean, K: int, ranges=None):
 
 def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
          gamma: float = DEFAULT_GAMMA, keep_best: bool = False, ranges=None,
-         batch_size: int | None = None, shaping: float = 0.0) -> Planner:
+         batch_size: int | None = None, shaping: float = 0.0, backend: str = "mjx",
+         mj_model=None) -> Planner:  # fmt: skip
     """Build the RMPC planner (see the module docstring).
 
     ``batch_size`` runs the K look-ahead rollouts in sequential batches of that size
     (:func:`rmpc_jax.rollout.lookahead`; e.g. ``rollout.cpu_safe_batch(nv)`` on CPU).
     ``shaping`` (>= 0, unitless) scales the shaping potential (module docstring).
+    ``backend`` is the look-ahead's physics, ``"mjx"`` or ``"c"``; ``"c"`` needs
+    ``mj_model``, the C model of the look-ahead (:func:`rmpc_jax.c_lookahead.physics_backend`).
     """
     check_positive(samples=samples, horizon=horizon)
     if not (isinstance(shaping, (int, float)) and not isinstance(shaping, bool) and shaping >= 0.0):
         raise ValueError(f"shaping: must be a number >= 0, got {shaping!r}")
     if batch_size is not None:
         check_positive(batch_size=batch_size)
+    physics = physics_backend(backend, mj_model, params0.lookahead_model()[0])
     ctrl = controller(spec)
 
     def init(key, params: SceneParams | None = None) -> RmpcState:
@@ -98,7 +106,7 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
         phi = approach_potential(spec, p.arrays, shaping) if shaping > 0 else None
         traj = lookahead(
             p.lookahead_model()[0], start_data(p, obs), rmp_policy(spec, p.arrays), ctrl, weights,
-            task(spec, p.arrays), horizon, spec.substeps, gamma, batch_size, phi,
+            task(spec, p.arrays), horizon, spec.substeps, gamma, batch_size, phi, physics,
         )  # fmt: skip
         best = jnp.argmax(traj.returns)
         action = spec.robot.clip_action(spec.robot_params, traj.first_action[best])

@@ -1,0 +1,200 @@
+"""The C MuJoCo look-ahead backend against the MJX look-ahead, and its planner contract."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from rmpc_jax import rmp, rollout
+from rmpc_jax.c_lookahead import CPhysics
+from rmpc_jax.planners import Observation, make_planner, observe, scene_params
+from rmpc_jax.planners.base import controller, make_spec, rmp_policy, start_data, task
+from rmpc_jax.scene import Scene, compile_scene
+
+K, H = 6, 5
+# m, rad: the backend against mj_step on the scene's own MjModel; the backend rounds the
+# state to float32 between control steps (measured 1.2e-8 over H = 5 with contact).
+_C_TOLERANCE = 1e-6
+# m, rad: float32 MJX against float64 C without contact (measured 9e-8 over H = 5).
+_FREE_TOLERANCE = 1e-6
+# m of return: in contact MJX and C MuJoCo solve the push differently (MJX in float64 is as
+# far from C as in float32: the target's yaw parts by ~5e-3 rad over H = 5); measured 4.4e-4.
+_MJX_TOLERANCE = 2e-3
+
+
+def small_scene(target="sugar_box", obstacles=((0.25, 0.05),), **target_overrides) -> Scene:
+    """The target at the origin, cans at ``obstacles``, the goal 0.5 m along +x."""
+    cans = [{"category": "tomato_soup_can", "x": x, "y": y} for x, y in obstacles]
+    return Scene.from_dict(
+        {
+            "version": 1,
+            "workspace": {"x": [-0.6, 0.9], "y": [-0.6, 0.6]},
+            "robot": {"kind": "pusher", "x": -0.3, "y": 0.3, "yaw": 0.0},
+            "objects": [{"category": target, "x": 0.0, "y": 0.0, "yaw": 0.0, **target_overrides},
+                        *cans],
+            "target": 0,
+            "goal": {"x": 0.5, "y": 0.0, "tolerance": 0.05},
+        }
+    )
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    """Two scenes of one template: other masses, sizes, frictions and poses."""
+    a = compile_scene(small_scene())
+    b = compile_scene(small_scene("cracker_box", ((0.3, -0.08),), mass=0.3, friction=0.8))
+    assert a.template == b.template
+    return a, b
+
+
+def at(compiled, robot_xy) -> Observation:
+    """The scene's initial observation with the robot moved to ``robot_xy``."""
+    obs = observe(compiled)
+    return Observation(obs.qpos.at[compiled.robot_qpos[:2]].set(jnp.asarray(robot_xy)), obs.qvel)
+
+
+def behind_target(compiled) -> tuple[float, float]:
+    """A robot position touching the target's -x face: the field pushes from the first step."""
+    hx = float(compiled.arrays.shapes[0, 0])
+    return (-hx - float(compiled.arrays.robot_half[0]) - 0.003, 0.0)
+
+
+@pytest.fixture(scope="module")
+def lookaheads(scenes):
+    """Jitted RMPC look-aheads ``(params, obs) -> Trajectory`` for both backends."""
+    spec = make_spec(scenes[0])
+    w = rmp.sample_weights(jax.random.PRNGKey(1), K, include_default=True)
+
+    def build(physics):
+        def f(params, obs):
+            return rollout.lookahead(
+                params.lookahead_model()[0], start_data(params, obs),
+                rmp_policy(spec, params.arrays), controller(spec), w, task(spec, params.arrays),
+                H, spec.substeps, physics=physics,
+            )  # fmt: skip
+
+        return f
+
+    c = build(CPhysics(scenes[0].mj_model))
+    return {"mjx": jax.jit(build(rollout.physics_step)), "c": jax.jit(c), "c_raw": c}
+
+
+def c_mujoco_replay(compiled, obs: Observation, traj: rollout.Trajectory):
+    """``mj_step`` on the scene's own MjModel, replaying the look-ahead's actions (float64).
+
+    Returns ``(robot (K, H, nr), objects (K, H, N, 3))``.
+    """
+    spec, m = make_spec(compiled), compiled.mj_model
+    ctrl = np.asarray(jax.vmap(jax.vmap(lambda u: controller(spec)(None, None, u)))(traj.actions))
+    d = mujoco.MjData(m)
+    robot, objects = [], []
+    for k in range(K):
+        d.qpos[:], d.qvel[:], d.qacc_warmstart[:] = obs.qpos, obs.qvel, 0.0
+        for t in range(H):
+            d.ctrl[:] = ctrl[k, t]
+            mujoco.mj_step(m, d, nstep=spec.substeps)
+            robot.append(d.qpos[compiled.robot_qpos].copy())
+            objects.append(d.qpos[compiled.object_qpos].copy())
+    n = compiled.num_objects
+    return np.reshape(robot, (K, H, -1)), np.reshape(objects, (K, H, n, 3))
+
+
+@pytest.mark.parametrize("scene", [0, 1])
+def test_free_motion_matches_mjx(scene, scenes, lookaheads):
+    c = scenes[scene]
+    obs = at(c, (-0.3, 0.3))
+    a = lookaheads["mjx"](scene_params(c), obs)
+    b = lookaheads["c"](scene_params(c), obs)
+    for name in ("robot", "objects", "returns"):
+        np.testing.assert_allclose(np.asarray(getattr(b, name)), np.asarray(getattr(a, name)),
+                                   atol=_FREE_TOLERANCE, rtol=0, err_msg=name)  # fmt: skip
+    moved = np.linalg.norm(np.asarray(b.robot[:, -1, :2]) - np.array([-0.3, 0.3]), axis=-1)
+    assert moved.max() > 0.02  # the robot moves, and touches nothing
+    np.testing.assert_array_equal(np.asarray(b.returns), 0.0)
+
+
+@pytest.mark.parametrize("scene", [0, 1])
+def test_push_matches_c_mujoco(scene, scenes, lookaheads):
+    """Scene 1 runs on scene 0's C model with scene 1's traced values applied."""
+    c = scenes[scene]
+    obs = at(c, behind_target(c))
+    traj = lookaheads["c"](scene_params(c), obs)
+    robot, objects = c_mujoco_replay(c, obs, traj)
+    np.testing.assert_allclose(np.asarray(traj.robot), robot, atol=_C_TOLERANCE, rtol=0)
+    np.testing.assert_allclose(np.asarray(traj.objects), objects, atol=_C_TOLERANCE, rtol=0)
+    pushed = objects[:, -1, 0, 0] - float(obs.qpos[c.object_qpos[0, 0]])
+    assert pushed.max() > 0.01  # the target is pushed >= 1 cm along +x
+
+
+@pytest.mark.parametrize("scene", [0, 1])
+def test_push_returns_match_mjx(scene, scenes, lookaheads):
+    c = scenes[scene]
+    obs = at(c, behind_target(c))
+    a = lookaheads["mjx"](scene_params(c), obs)
+    b = lookaheads["c"](scene_params(c), obs)
+    np.testing.assert_allclose(np.asarray(b.returns), np.asarray(a.returns), atol=_MJX_TOLERANCE,
+                               rtol=0)  # fmt: skip
+    assert np.ptp(np.asarray(b.returns)) > 10 * _MJX_TOLERANCE  # the returns rank the samples
+    assert not np.any(np.asarray(a.nan)) and not np.any(np.asarray(b.nan))
+
+
+def test_vmap_over_scenes_matches_each_scene(scenes, lookaheads):
+    """One host call steps both scenes' K samples, each on its own model."""
+    params = [scene_params(c) for c in scenes]
+    flat = [jax.tree_util.tree_flatten(p)[0] for p in params]
+    stacked = jax.tree_util.tree_unflatten(
+        jax.tree_util.tree_structure(params[0]), [jnp.stack(x) for x in zip(*flat)]
+    )
+    obs = [at(c, behind_target(c)) for c in scenes]
+    obs_s = Observation(jnp.stack([o.qpos for o in obs]), jnp.stack([o.qvel for o in obs]))
+    both = jax.jit(jax.vmap(lookaheads["c_raw"]))(stacked, obs_s)
+    for i, c in enumerate(scenes):
+        one = lookaheads["c"](scene_params(c), obs[i])
+        np.testing.assert_allclose(np.asarray(both.returns[i]), np.asarray(one.returns), atol=1e-6)
+
+
+def test_unstable_rollouts_score_minus_inf(scenes, lookaheads):
+    c = scenes[0]
+    obs = observe(c)
+    obs = Observation(obs.qpos, obs.qvel.at[0].set(1e12))
+    traj = lookaheads["c"](scene_params(c), obs)
+    assert np.all(np.asarray(traj.nan))
+    assert np.all(np.asarray(traj.returns) == -np.inf)
+
+
+@pytest.mark.parametrize("method", ["rmpc", "mpc"])
+def test_planner_step_jits_once(method, scenes):
+    """``backend="c"``: one trace and one executable across steps and scenes of a template."""
+    c0, c1 = scenes
+    planner = make_planner(c0, method, samples=4, horizon=3, backend="c", mj_model=c0.mj_model)
+    traces = []
+
+    def step(state, obs):
+        traces.append(1)
+        return planner.step(state, obs)
+
+    step, init = jax.jit(step), jax.jit(planner.init)  # init places the state as step returns it
+    for c in (c0, c1):
+        state = init(jax.random.PRNGKey(0), scene_params(c))
+        obs = observe(c)
+        for _ in range(2):
+            u, state = step(state, obs)
+            assert np.asarray(u).shape == (4,) and np.all(np.isfinite(np.asarray(u)))
+            obs = Observation(obs.qpos + 1e-3, obs.qvel)
+    assert len(traces) == 1, "the step retraced"
+    assert step._cache_size() == 1, "the step compiled a second executable"
+
+
+def test_backend_errors(scenes):
+    c = scenes[0]
+    with pytest.raises(ValueError, match="backend: unknown 'cuda'"):
+        make_planner(c, "rmpc", backend="cuda")
+    with pytest.raises(ValueError, match="backend: 'c' .*mj_model"):
+        make_planner(c, "mpc", backend="c")
+    with pytest.raises(ValueError, match="mj_model: only for backend='c'"):
+        make_planner(c, "rmpc", mj_model=c.mj_model)
+    pruned = compile_scene(small_scene(obstacles=((0.25, 0.05), (0.2, -0.3))),
+                           prune_obstacle_pairs=True)  # fmt: skip
+    with pytest.raises(ValueError, match="mj_model: .*npair"):
+        make_planner(pruned, "rmpc", backend="c", mj_model=pruned.mj_model)
