@@ -190,11 +190,14 @@ def test_backend_errors(scenes):
     c = scenes[0]
     with pytest.raises(ValueError, match="backend: unknown 'cuda'"):
         make_planner(c, "rmpc", backend="cuda")
-    with pytest.raises(ValueError, match="backend: 'c' .*mj_model"):
-        make_planner(c, "mpc", backend="c")
     with pytest.raises(ValueError, match="mj_model: only for backend='c'"):
         make_planner(c, "rmpc", mj_model=c.mj_model)
     pruned = compile_scene(small_scene(obstacles=((0.25, 0.05), (0.2, -0.3))),
                            prune_obstacle_pairs=True)  # fmt: skip
     with pytest.raises(ValueError, match="mj_model: .*npair"):
         make_planner(pruned, "rmpc", backend="c", mj_model=pruned.mj_model)
+    # Without mj_model, make_planner takes the look-ahead's own C model (here the pruned one).
+    assert pruned.lookahead_mj_model is pruned.plan_mj_model
+    assert pruned.plan_mj_model.npair < pruned.mj_model.npair
+    make_planner(pruned, "rmpc", backend="c")
+    make_planner(c, "mpc", backend="c")

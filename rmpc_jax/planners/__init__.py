@@ -70,7 +70,8 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
       substeps: physics steps per control step.
       pose_approach: the RC car approaches along Reeds–Shepp paths (:class:`Spec`).
       **config: method settings (:func:`config_keys`), e.g. ``samples`` (K) and
-        ``horizon`` (H) for ``rmpc``.
+        ``horizon`` (H) for ``rmpc``. With ``backend="c"`` the look-ahead's C model
+        ``mj_model`` defaults to ``compiled.lookahead_mj_model``.
 
     Returns:
       A :class:`Planner` ``(init, step, spec)``; jit it as :mod:`rmpc_jax.planners.base`
@@ -85,5 +86,7 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
         raise ValueError(
             f"config: unknown {', '.join(map(repr, unknown))} for {method!r}; known: {', '.join(known)}"
         )
+    if config.get("backend") == "c" and config.get("mj_model") is None:
+        config["mj_model"] = compiled.lookahead_mj_model
     spec = make_spec(compiled, substeps, pose_approach)
     return _BUILDERS[method][0](spec, scene_params(compiled), **config)

@@ -35,6 +35,7 @@ class CompiledScene:
         ``compile_scene(prune_obstacle_pairs=True)``: no obstacle-obstacle contact pairs),
         else None.
       plan_data: its initial MJX data, or None.
+      plan_mj_model: the C MuJoCo model of ``plan_model``, or None.
       arrays: per-scene arrays (:class:`SceneArrays`).
       order: scene object index of each compiled object slot (slot 0 is the target).
       robot_qpos: (nr,) qpos addresses of the robot's joints.
@@ -53,6 +54,12 @@ class CompiledScene:
     template: tuple
     plan_model: Any = None
     plan_data: Any = None
+    plan_mj_model: Any = None
+
+    @property
+    def lookahead_mj_model(self):
+        """The C MuJoCo model of the look-ahead: ``plan_mj_model`` if set, else ``mj_model``."""
+        return self.mj_model if self.plan_mj_model is None else self.plan_mj_model
 
     @property
     def num_objects(self) -> int:
@@ -147,10 +154,11 @@ def compile_scene(
     xml = scene_mjcf(scene, "planar", visual, posed=False, keyframe=False)
     mj_model = mujoco.MjModel.from_xml_string(xml)
     mjx_model, mjx_data = _to_mjx(mj_model, qpos_init, impl)
-    plan_model = plan_data = None
+    plan_model = plan_data = plan_mj_model = None
     if prune_obstacle_pairs:
         xml = scene_mjcf(scene, "planar", visual, posed=False, keyframe=False, obstacle_pairs=False)
-        plan_model, plan_data = _to_mjx(mujoco.MjModel.from_xml_string(xml), qpos_init, impl)
+        plan_mj_model = mujoco.MjModel.from_xml_string(xml)
+        plan_model, plan_data = _to_mjx(plan_mj_model, qpos_init, impl)
     order = scene.compiled_order()
     n = len(order)
     nr = scene.robot.kind_cls().nq
@@ -168,6 +176,7 @@ def compile_scene(
         template=scene.template_key(),
         plan_model=plan_model,
         plan_data=plan_data,
+        plan_mj_model=plan_mj_model,
     )
 
 
