@@ -309,6 +309,9 @@ def test_no_recompile_across_random_scenes_of_one_template(mjx_step_n):
     assert len({tuple(o.category for o in s.objects) for s in scenes}) > 1
     ctrl = jnp.array([0.2, 0.0], jnp.float32)
     compiled = [compile_scene(s) for s in scenes]
+    # Static model data (e.g. unused mesh assets of cans of other categories) would retrace.
+    treedefs = [jax.tree_util.tree_structure(c.mjx_model) for c in compiled]
+    assert all(t == treedefs[0] for t in treedefs)
     roll(compiled[0].mjx_model, compiled[0].mjx_data, ctrl)
     n = len(traces)
     for c in compiled[1:]:
@@ -384,3 +387,82 @@ def test_physics_impl_is_checked():
     except ImportError:  # without the warp extra the Warp backend names its install
         with pytest.raises(ValueError, match=r"^impl: 'warp' is not available .*rmpc_jax\[warp\]"):
             compile_scene(scene, impl="warp")
+
+
+# sha256 of the pusher family's scenes (Scene.to_json(indent=None), concatenated) for seeds
+# 0..20 with 3 and 5 objects and the 500 held-out seeds with 3 (the study's), as drawn before
+# the car got its floor family: the pusher's scenes must never change.
+_TABLE_FAMILY_SHA256 = "7fa9b7382f3a124655be3608cd3366c246886152aa366f7376f4290a177d3d64"
+# The same for the car on the table (family="table", seeds 0..20, 3 objects): the car's
+# scenes of the first car study.
+_CAR_TABLE_SHA256 = "9cc854d3f27e917cef5083e575bee0a7e1c7074fca1eed4dfd81b521725e2e6d"
+
+
+def test_pusher_scene_family_is_unchanged():
+    import hashlib
+
+    from rmpc_jax.scene import HELDOUT_SEEDS
+
+    h = hashlib.sha256()
+    for n in (3, 5):
+        for seed in range(21):
+            h.update(random_scene(seed, num_objects=n).to_json(indent=None).encode())
+    for seed in HELDOUT_SEEDS:
+        h.update(random_scene(seed, num_objects=3).to_json(indent=None).encode())
+    assert h.hexdigest() == _TABLE_FAMILY_SHA256
+    h = hashlib.sha256()
+    for seed in range(21):
+        s = random_scene(seed, num_objects=3, robot="rccar", family="table")
+        h.update(s.to_json(indent=None).encode())
+    assert h.hexdigest() == _CAR_TABLE_SHA256
+    assert random_scene(3, family="table") == random_scene(3)
+
+
+@pytest.mark.parametrize("n", [1, 3, 5])
+def test_car_floor_family_valid_sized_and_deterministic(n):
+    """robot="rccar" draws from the floor family, sized as documented in scene.random."""
+    from rmpc_jax.robots import RcCar, RcCarParams
+    from rmpc_jax.scene import geometry
+    from rmpc_jax.scene.random import (
+        FLOOR,
+        FLOOR_CLUTTER,
+        FLOOR_GAP,
+        FLOOR_GOAL,
+        FLOOR_START,
+    )
+
+    p = RcCarParams()
+    room = np.hypot(p.wheelbase / np.tan(p.max_steer) + p.width / 2, p.length / 2 + p.reach)
+    assert room == pytest.approx(0.636, abs=1e-3)
+    yaws = []
+    for seed in range(12):
+        s = random_scene(seed, num_objects=n, robot="rccar")
+        assert s == random_scene(seed, num_objects=n, robot="rccar")
+        assert Scene.from_json(s.to_json()) == s
+        s.validate()
+        assert s.workspace == FLOOR and (FLOOR.x, FLOOR.y) == ((-1.0, 1.0), (-1.0, 1.0))
+        assert s.robot.kind == "rccar" and len(s.objects) == n and s.target == 0
+        t = s.objects[0]
+        assert FLOOR.x[0] + room <= t.x <= FLOOR.x[1] - room
+        assert FLOOR.y[0] + room <= t.y <= FLOOR.y[1] - room
+        assert FLOOR_GOAL[0] <= np.hypot(s.goal.x - t.x, s.goal.y - t.y) <= FLOOR_GOAL[1]
+        assert FLOOR_START[0] <= np.hypot(s.robot.x - t.x, s.robot.y - t.y) <= FLOOR_START[1]
+        polys = [geometry.polygon(o.x, o.y, o.yaw, o.footprint) for o in s.objects]
+        for i in range(n):
+            for j in range(i + 1, n):
+                assert not geometry.overlap(polys[i], polys[j], FLOOR_GAP - 1e-6)
+        car = geometry.box_polygon(s.robot.x, s.robot.y, s.robot.yaw, RcCar.half_extents(p))
+        assert not any(geometry.overlap(car, q, FLOOR_GAP - 1e-6) for q in polys)
+        for o in s.objects[1:]:  # near the target (the one on the line too)
+            assert np.hypot(o.x - t.x, o.y - t.y) <= FLOOR_CLUTTER
+        yaws.append(s.robot.yaw)
+    assert np.ptp(yaws) > 1.0  # the car starts at any heading
+    assert random_scene(0, robot="rccar") != random_scene(1, robot="rccar")
+    with pytest.raises(ValueError, match="family: 'floor' is for a robot that turns"):
+        random_scene(0, family="floor")
+    with pytest.raises(ValueError, match="family: unknown 'lawn'"):
+        random_scene(0, robot="rccar", family="lawn")
+    from rmpc_jax.scene import Workspace
+
+    with pytest.raises(ValueError, match="workspace: a floor for 'rccar' needs more than 1.27 m"):
+        random_scene(0, robot="rccar", workspace=Workspace((-0.6, 0.6), (-0.45, 0.45)))

@@ -108,6 +108,10 @@ def _object_xml(name: str, o: Object, world: str, visual: bool, posed: bool) -> 
     else:
         col = f'type="mesh" mesh="{name}_mesh" euler="{rest_euler}"'
         zc = 0.0
+    if not visual and geom_kind(o) != "mesh":
+        # An unused mesh asset would still enter mjx.Model as static data, and scenes of one
+        # template whose cans differ in category would then compile separately.
+        asset = ""
     body = (
         f'<body name="{name}" pos="{o.x:.9g} {o.y:.9g} {z:.9g}" euler="0 0 {o.yaw:.9g}">\n'
         f'  <joint name="{name}_x" type="slide" axis="{c:.9g} {-s:.9g} 0" ref="{o.x:.9g}" '
