@@ -247,6 +247,41 @@ def test_pose_approach_turns_the_car_onto_the_push_line():
                      "rmp", pose_approach=True)
 
 
+def test_the_mapping_drives_in_the_gear_of_the_approach_plan():
+    """The pose approach is the car's default, and its first move is the plan's.
+
+    Ahead of the box and facing away from it, the shortest collision-free Reeds–Shepp path
+    back to the pre-push pose starts in reverse: the gear is -1, and the policy's first
+    action reverses. Behind the pose and off the axis the plan drives forward (+1); lined up
+    in contact the push takes over (0: the mapping's own gear rule).
+    """
+    from rmpc_jax.planners.base import field_weights, rmp_inputs, rmp_policy
+    from rmpc_jax.rmp.car import car_gear
+
+    box = {"category": "box", "size": [0.08, 0.12, 0.08], "x": 0.0, "y": 0.0}
+    ws = {"x": [-1.5, 1.5], "y": [-1.0, 1.0]}
+    poses = {(1.2, 0.0, 0.0): -1.0, (-0.8, 0.12, 0.0): 1.0, (-0.19, 0.0, 0.0): 0.0}
+    scenes = [compile_scene(car_scene(q, [box], goal=(0.5, 0.0), ws=ws)) for q in poses]
+    spec = make_planner(scenes[0], "rmp").spec
+    assert spec.pose_approach  # the default for a robot that turns
+    assert not make_planner(scenes[0], "rmp", pose_approach=False).spec.pose_approach
+    pusher = {**scenes[0].scene.to_dict(), "robot": {"kind": "pusher", "x": -0.8, "y": 0.0}}
+    assert not make_planner(compile_scene(Scene.from_dict(pusher)), "rmp").spec.pose_approach
+    w = rmp.default_weights()
+
+    @jax.jit
+    def gear_and_action(arrays, q, qd):
+        gear = car_gear(*rmp_inputs(spec, arrays, q, qd), field_weights(spec, w))
+        return gear, rmp_policy(spec, arrays)(q, qd, 0, w)
+
+    for c, want in zip(scenes, poses.values()):
+        gear, u = gear_and_action(c.arrays, c.mjx_data.qpos, c.mjx_data.qvel)
+        assert float(gear) == want, c.scene.robot
+        assert bool(RcCar.within_limits(P, u))
+        if want:
+            assert float(u[0]) * want > 0, f"{c.scene.robot}: v = {float(u[0]):.3f}"
+
+
 @pytest.mark.xfail(
     strict=True,
     reason="known limitation (issue 8): with the can on the line (0.45 m ahead, a feasible "

@@ -144,3 +144,36 @@ def test_turning_and_heading():
     assert radius == pytest.approx(P.wheelbase / math.tan(P.max_steer)) and axle == P.reach
     assert float(Pusher.heading(jnp.array([1.0, 2.0]), jnp.float32(0.3))) == pytest.approx(0.3)
     assert float(RcCar.heading(jnp.array([1.0, 2.0, -0.7]), jnp.float32(0.3))) == pytest.approx(-0.7)
+
+
+def test_car_mapping_drives_in_the_given_gear():
+    """``gear`` overrides the reverse_angle rule; against a moving car it brakes first.
+
+    -1 reverses toward a sideways ``w``, +1 drives forward toward one behind, 0 is the rule.
+    """
+    sideways = jnp.array([0.02, 0.2])  # 84 deg off the heading: the rule drives forward
+    behind = jnp.array([-0.2, 0.03])  # 171 deg: the rule reverses
+    for w in (sideways, behind):
+        rule = RcCar.point_to_command(P, 0.0, w)
+        np.testing.assert_array_equal(RcCar.point_to_command(P, 0.0, w, jnp.float32(0.0)), rule)
+    assert float(RcCar.point_to_command(P, 0.0, sideways)[0]) > 0
+    v, delta = RcCar.point_to_command(P, 0.0, sideways, jnp.float32(-1.0))
+    # Reversing with the wheels turned right swings the centre left, toward w.
+    assert float(v) < 0 and float(delta) == pytest.approx(-P.max_steer)
+    assert float(RcCar.point_to_command(P, 0.0, behind)[0]) < 0
+    assert float(RcCar.point_to_command(P, 0.0, behind, jnp.float32(1.0))[0]) > 0
+    # Moving forward at 0.2 m/s with the plan in reverse: the action brakes at max_accel.
+    q, qd = jnp.zeros(3), jnp.array([0.2, 0.0, 0.0])
+    u = RcCar.accel_to_action(P, qd, jnp.array([0.0, 1.0]), DT, qpos_r=q, gear=jnp.float32(-1.0))
+    assert float(u[2]) == pytest.approx(-P.max_accel) and bool(RcCar.within_limits(P, u))
+    # The pusher accepts and ignores a gear.
+    p = PusherParams()
+    np.testing.assert_array_equal(
+        Pusher.accel_to_action(p, jnp.zeros(2), jnp.ones(2), DT, gear=jnp.float32(-1.0)),
+        Pusher.accel_to_action(p, jnp.zeros(2), jnp.ones(2), DT),
+    )
+
+
+def test_approach_speed_of_each_kind():
+    assert Pusher.approach_speed(PusherParams()) is None
+    assert RcCar.approach_speed(P) == P.approach_speed <= P.max_speed

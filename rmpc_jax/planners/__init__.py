@@ -60,7 +60,7 @@ def config_keys(method: str) -> tuple[str, ...]:
 
 
 def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
-                 pose_approach: bool = False, **config) -> Planner:
+                 pose_approach: bool | None = None, **config) -> Planner:
     """Build planner ``method`` for a compiled scene's template.
 
     Args:
@@ -68,7 +68,9 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
         ``init``; other scenes of the same template pass theirs to ``init(key, params)``.
       method: one of :data:`METHODS`.
       substeps: physics steps per control step.
-      pose_approach: the RC car approaches along Reeds–Shepp paths (:class:`Spec`).
+      pose_approach: the RC car approaches along Reeds–Shepp paths in the plan's gear
+        (:class:`Spec`); None (the default): on for a robot that turns, off otherwise;
+        False: the point attractor.
       **config: method settings (:func:`config_keys`), e.g. ``samples`` (K) and
         ``horizon`` (H) for ``rmpc``. With ``backend="c"`` the look-ahead's C model
         ``mj_model`` defaults to ``compiled.lookahead_mj_model``.

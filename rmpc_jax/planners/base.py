@@ -31,6 +31,7 @@ import numpy as np
 
 from rmpc_jax import rmp
 from rmpc_jax.loop.observation import Observation, observe  # noqa: F401  (observe: re-exported)
+from rmpc_jax.rmp.car import car_gear
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS, Task
 from rmpc_jax.scene import CompiledScene
 from rmpc_jax.scene.arrays import TIMESTEP, SceneArrays
@@ -84,7 +85,9 @@ class Spec:
       substeps: physics steps per control step.
       pose_approach: a robot that turns (the RC car) approaches the target along
         Reeds–Shepp paths to the pre-push pose (:func:`rmpc_jax.rmp.car_approach`) instead
-        of the point attractor; off by default (docs/rccar.md).
+        of the point attractor, and its action mapping drives in the plan's gear
+        (:func:`rmpc_jax.rmp.car.car_gear`); :func:`make_spec` turns it on for such a robot
+        unless told otherwise (docs/rccar.md).
     """
 
     robot: Any
@@ -114,11 +117,18 @@ class Spec:
 
 
 def make_spec(compiled: CompiledScene, substeps: int = DEFAULT_SUBSTEPS,
-              pose_approach: bool = False) -> Spec:
-    """The static spec of a compiled scene's template."""
+              pose_approach: bool | None = None) -> Spec:
+    """The static spec of a compiled scene's template.
+
+    ``pose_approach``: None (the default) is on for a robot that turns and off otherwise;
+    False keeps a car on the point attractor and the mapping's own gear.
+    """
+    turns = compiled.robot.turning(compiled.robot_params) is not None
+    if pose_approach is None:
+        pose_approach = turns
     if substeps < 1:
         raise ValueError(f"substeps: must be >= 1, got {substeps}")
-    if pose_approach and compiled.robot.turning(compiled.robot_params) is None:
+    if pose_approach and not turns:
         raise ValueError(
             f"pose_approach: only for a robot that turns (rccar), not {compiled.robot.name!r}"
         )
@@ -177,15 +187,39 @@ def task(spec: Spec, arrays: SceneArrays) -> Task:
     return Task(spec.oq(), spec.rq(), arrays.goal, arrays.radii)
 
 
+def field_weights(spec: Spec, weights: jax.Array) -> jax.Array:
+    """RMPflow's weights (W,) as the robot drives them, at its own approach speed.
+
+    A robot with an ``approach_speed`` (the RC car) gets ``approach_gain`` scaled by
+    ``approach_speed`` over the default weights' ``approach_gain / approach_damping``
+    (0.25 m/s, tuned for the pusher), so that the default weights approach at that speed and
+    sampled ones in proportion; the weights of a robot without one are returned as given.
+    """
+    speed = spec.robot.approach_speed(spec.robot_params)
+    if speed is None:
+        return weights
+    default = {row[0]: row[1] for row in rmp.WEIGHT_TABLE}
+    scale = float(speed) * default["approach_damping"] / default["approach_gain"]
+    if scale == 1.0:
+        return weights
+    return weights.at[rmp.WEIGHT_NAMES.index("approach_gain")].multiply(scale)
+
+
 def rmp_policy(spec: Spec, arrays: SceneArrays):
-    """The RMPflow policy ``(qpos, qvel, t, weights (W,)) -> action (4,)`` for look-aheads."""
+    """The RMPflow policy ``(qpos, qvel, t, weights (W,)) -> action (4,)`` for look-aheads.
+
+    The weights go through :func:`field_weights`; with ``spec.pose_approach`` the mapping
+    drives in the gear of the approach plan (:func:`rmpc_jax.rmp.car.car_gear`).
+    """
 
     def policy(qpos, qvel, t, weights):
         robot, scene = rmp_inputs(spec, arrays, qpos, qvel)
+        weights = field_weights(spec, weights)
         accel = rmp.rmp_accel(robot, scene, weights)
+        gear = car_gear(robot, scene, weights) if spec.pose_approach else None
         rq = spec.rq()
         return spec.robot.accel_to_action(
-            spec.robot_params, qvel[rq], accel, spec.dt, qpos_r=qpos[rq]
+            spec.robot_params, qvel[rq], accel, spec.dt, qpos_r=qpos[rq], gear=gear
         )
 
     return policy

@@ -4,7 +4,8 @@ For a robot with ``RobotState.turn_radius`` (the RC car) the approach leaf of
 :func:`~rmpc_jax.rmp.rmp_accel` is :func:`car_approach`: a Reeds–Shepp path
 (:mod:`rmpc_jax.reeds_shepp`) to the pre-push *pose*, and "lined up" (the push cone) also
 needs the heading within 15–25 deg of ``u`` (``g_line``). :func:`approach_distance` is the
-distance to that pose, for reward shaping. The constants ``RS_*`` and ``LINE_*`` live in
+distance to that pose, for reward shaping, and :func:`car_gear` the gear the plan starts in,
+for the car's action mapping. The constants ``RS_*`` and ``LINE_*`` live in
 :mod:`rmpc_jax.rmp.tuning`.
 """
 
@@ -15,7 +16,7 @@ import jax.numpy as jnp
 
 from rmpc_jax import reeds_shepp
 from rmpc_jax.rmp.geometry import footprint_sdf, ray_distance, robot_footprint
-from rmpc_jax.rmp.push import push_frame
+from rmpc_jax.rmp.push import PushGeometry, push_frame, push_geometry
 from rmpc_jax.rmp.state import RobotState, SceneState
 from rmpc_jax.rmp.tuning import (
     LINE_ACROSS_IN,
@@ -32,6 +33,7 @@ from rmpc_jax.rmp.tuning import (
     RS_SKIP,
     RS_STAGE,
 )
+from rmpc_jax.rmp.weights import unpack
 from rmpc_jax.vec import perp, safe_norm, smoothstep
 
 
@@ -42,6 +44,16 @@ def rear_axle_pose(robot: RobotState) -> tuple[jax.Array, jax.Array]:
 
 
 def car_approach(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Array, slack, w):
+    """Approach leaf of a car-like robot: :func:`car_plan` without the gear.
+
+    Returns:
+      ``(f (2,), M (2, 2), g_line ())``.
+    """
+    f, M, g_line, _ = car_plan(robot, scene, p_pre, u, slack, w)
+    return f, M, g_line
+
+
+def car_plan(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Array, slack, w):
     """Approach leaf of a car-like robot: drive a Reeds–Shepp path to the pre-push pose.
 
     A car cannot move its control point sideways (its reachable point velocities are a
@@ -85,7 +97,8 @@ def car_approach(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.
       w: unpacked weights.
 
     Returns:
-      ``(f (2,), M (2, 2), g_line ())``.
+      ``(f (2,), M (2, 2), g_line (), gear ())``: the leaf, how lined up the car is, and the
+      gear of the chosen word's first segment (+1 forward, -1 reverse).
     """
     radius, b = robot.turn_radius, robot.axle
     h, start = rear_axle_pose(robot)
@@ -142,7 +155,42 @@ def car_approach(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.
     )
     w_des = gear * speed * (h + (b * kind / radius) * perp(h))
     f = w["approach_damping"] * (w_des - robot.vel)
-    return f, w["approach_scale"] * jnp.eye(2, dtype=f.dtype), g_line
+    return f, w["approach_scale"] * jnp.eye(2, dtype=f.dtype), g_line, gear
+
+
+def pose_point(robot: RobotState, geo: PushGeometry) -> jax.Array:
+    """The control point of a car lined up behind the target, in contact (2,).
+
+    Lined up its reach along ``u`` is its half-length, so the pre-push point ``geo.p_pre``
+    (for the robot at its current yaw) moves to ``c_v - u (reach_target + half_length)``.
+    """
+    return geo.c_v - geo.u * (geo.reach - geo.reach_r + robot.half[0])
+
+
+def car_gear(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.Array:
+    """The gear in which the car's approach plan starts, for its action mapping.
+
+    The plan of the approach leaf of :func:`~rmpc_jax.rmp.rmp_accel` (:func:`car_plan`, with
+    the field's push geometry and the same inputs; jitted together, XLA computes it once):
+    +1 forward or -1 reverse while the car is less than half lined up (``g_line < 0.5``),
+    and 0 from there, where the push takes over and the mapping chooses the gear itself
+    (:meth:`rmpc_jax.robots.RcCar.point_to_command`). The resolved acceleration mixes the
+    approach with the other leaves, so its direction alone may ask a car that has to back
+    up for a sideways move, which the mapping would make forward at full lock.
+
+    Args:
+      robot: with ``yaw``, ``half``, ``turn_radius`` and ``axle``.
+      scene: target, obstacles and goal.
+      weights: (W,), as given to ``rmp_accel``.
+
+    Returns:
+      () +1, -1 or 0 (float).
+    """
+    w = unpack(weights)
+    pose_r, shape_r = robot_footprint(robot)
+    geo = push_geometry(robot, scene, pose_r, shape_r, w)
+    _, _, g_line, gear = car_plan(robot, scene, pose_point(robot, geo), geo.u, geo.slack, w)
+    return jnp.where(g_line < 0.5, gear, 0.0)
 
 
 def approach_distance(robot: RobotState, scene: SceneState) -> jax.Array:

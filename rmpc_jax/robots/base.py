@@ -63,6 +63,14 @@ class RobotKind(Protocol):
     def turning(p: Any) -> tuple[float, float] | None:
         """``(turn_radius, axle)`` of a robot that turns, or None for a holonomic one."""
 
+    @staticmethod
+    def approach_speed(p: Any) -> float | None:
+        """Cruise speed (m/s) of RMPflow's approach with the default weights, or None.
+
+        None keeps the weights' own speed (0.25 m/s);
+        :func:`rmpc_jax.planners.base.field_weights` applies it.
+        """
+
     # Pure JAX: state, actions and controls.
     @staticmethod
     def control_point(qpos_r: jax.Array, qvel_r: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -73,8 +81,12 @@ class RobotKind(Protocol):
         """Current yaw of the footprint ()."""
 
     @staticmethod
-    def accel_to_action(p: Any, qvel_r, accel, dt: float, qpos_r=None) -> jax.Array:
-        """The action (4,) that realises an acceleration (2,) of the control point within the limits."""
+    def accel_to_action(p: Any, qvel_r, accel, dt: float, qpos_r=None, gear=None) -> jax.Array:
+        """The action (4,) that realises an acceleration (2,) of the control point within the limits.
+
+        ``gear`` (): for a robot that turns, the gear of the approach plan (+1, -1, or 0/None:
+        the robot's own choice); holonomic robots ignore it.
+        """
 
     @staticmethod
     def command_to_action(p: Any, qpos_r, qvel_r, cmd, dt: float) -> jax.Array:

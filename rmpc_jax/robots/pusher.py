@@ -103,15 +103,22 @@ class Pusher:
         return None
 
     @staticmethod
+    def approach_speed(p: PusherParams) -> None:
+        """None: RMPflow's weights are the pusher's own (no rescaling)."""
+        return None
+
+    @staticmethod
     def heading(qpos_r: jnp.ndarray, scene_yaw: jnp.ndarray) -> jnp.ndarray:
         """Current yaw of the footprint (): fixed at the scene's yaw for the pusher."""
         return scene_yaw
 
     @staticmethod
-    def accel_to_action(p: PusherParams, qvel_r, accel, dt: float, qpos_r=None) -> jnp.ndarray:
+    def accel_to_action(p: PusherParams, qvel_r, accel, dt: float, qpos_r=None,
+                        gear=None) -> jnp.ndarray:
         """Clip an acceleration (2,) to the limits and integrate it: ``u = (vx, vy, ax, ay)``.
 
-        ``qpos_r`` is accepted for a uniform interface (the car needs it) and unused.
+        ``qpos_r`` and ``gear`` are accepted for a uniform interface (the car needs them) and
+        unused.
         """
         a = clip_norm(accel, p.max_accel)
         v = clip_norm(qvel_r[:2] + a * dt, p.max_speed)

@@ -29,7 +29,13 @@ class RcCarParams:
       bumper_depth: bumper size along x (m); the bumper is the pushing surface.
       bumper_width: bumper size along y (m).
       max_steer: steering-angle limit |delta| (rad); 0.5 rad gives a 0.48 m turning radius.
-      max_speed: longitudinal speed limit |v| (m/s), forward and reverse.
+      max_speed: longitudinal speed limit |v| (m/s), forward and reverse (the pusher's is
+        0.3 m/s).
+      approach_speed: cruise speed of RMPflow's approach with the default weights (m/s);
+        the field's ``approach_gain`` is scaled by it over the default weights' speed
+        (``approach_gain / approach_damping`` = 0.25 m/s, the pusher's), sampled weights
+        alike (:func:`rmpc_jax.planners.base.field_weights`). Pushing keeps the field's
+        ``field_speed`` (0.25 m/s).
       max_accel: longitudinal acceleration limit |a| (m/s^2); also bounds the norm of the
         control-point acceleration taken from RMPflow.
       reverse_angle: the car reverses only when the desired control-point velocity points
@@ -52,7 +58,8 @@ class RcCarParams:
     bumper_depth: float = 0.02
     bumper_width: float = 0.19
     max_steer: float = 0.5
-    max_speed: float = 0.3
+    max_speed: float = 0.5
+    approach_speed: float = 0.5
     max_accel: float = 2.0
     reverse_angle: float = 2.6
     turn_speed: float = 0.5
@@ -229,23 +236,33 @@ class RcCar:
         return p.wheelbase / math.tan(p.max_steer), p.reach
 
     @staticmethod
+    def approach_speed(p: RcCarParams) -> float:
+        """Cruise speed of RMPflow's approach with the default weights (m/s)."""
+        return p.approach_speed
+
+    @staticmethod
     def heading(qpos_r: jnp.ndarray, scene_yaw: jnp.ndarray) -> jnp.ndarray:
         """Current yaw of the footprint (): the hinge's qpos (world yaw)."""
         del scene_yaw
         return qpos_r[2]
 
     @staticmethod
-    def point_to_command(p: RcCarParams, yaw, w) -> tuple[jnp.ndarray, jnp.ndarray]:
+    def point_to_command(p: RcCarParams, yaw, w, gear=None) -> tuple[jnp.ndarray, jnp.ndarray]:
         """Command ``(v, delta)`` whose control-point velocity is closest to ``w`` (2,).
 
         The projection of ``w`` onto the cone of reachable point velocities (class
-        docstring); ``v`` is not yet limited.
+        docstring); ``v`` is not yet limited. ``gear`` () picks the half of the double cone:
+        +1 forward, -1 reverse, 0 (or None) the mapping's own rule (reverse only for a ``w``
+        more than ``reverse_angle`` behind). With a gear against ``w`` the car drives in that
+        gear at ``turn_speed |w|`` on full lock, braking first if it moves the other way.
         """
         h = jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
         x = jnp.dot(w, h)  # along the heading
         y = w[1] * h[0] - w[0] * h[1]  # to the left
         speed = jnp.sqrt(x * x + y * y + 1e-12)
         s = jnp.where(jnp.abs(jnp.arctan2(y, x)) > p.reverse_angle, -1.0, 1.0)
+        if gear is not None:
+            s = jnp.where(gear > 0, 1.0, jnp.where(gear < 0, -1.0, s))
         xs = s * x  # along the driving direction
         tan_max = math.tan(p.max_steer)
         beta = math.atan(p.reach * tan_max / p.wheelbase)
@@ -267,12 +284,17 @@ class RcCar:
         return jnp.stack([v, delta, a, v * jnp.tan(delta) / p.wheelbase])
 
     @staticmethod
-    def accel_to_action(p: RcCarParams, qvel_r, accel, dt: float, qpos_r=None) -> jnp.ndarray:
-        """Map an acceleration (2,) of the control point to ``u = (v, delta, a, omega)``."""
+    def accel_to_action(p: RcCarParams, qvel_r, accel, dt: float, qpos_r=None,
+                        gear=None) -> jnp.ndarray:
+        """Map an acceleration (2,) of the control point to ``u = (v, delta, a, omega)``.
+
+        ``gear`` (): the gear of the approach plan (:func:`rmpc_jax.rmp.car.car_gear`; +1,
+        -1, or 0/None for the mapping's own rule, :meth:`point_to_command`).
+        """
         if qpos_r is None:
             raise ValueError("RcCar.accel_to_action: qpos_r is required (the car's yaw)")
         w = qvel_r[:2] + clip_norm(accel, p.max_accel) * dt
-        v, delta = RcCar.point_to_command(p, qpos_r[2], w)
+        v, delta = RcCar.point_to_command(p, qpos_r[2], w, gear)
         return RcCar._action(p, qpos_r, qvel_r, v, delta, dt)
 
     @staticmethod

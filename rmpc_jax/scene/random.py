@@ -1,5 +1,13 @@
 """Random valid scenes, deterministic per seed, and the seed policy.
 
+Two scene families, each the setting of one robot:
+
+* ``"table"`` (the pusher's): a 1.2 m x 0.9 m table (:data:`TABLE`), the robot anywhere on
+  it at yaw 0, goals 0.3-0.55 m from the target;
+* ``"floor"`` (a robot that turns, the RC car): a 2 m x 2 m floor (:data:`FLOOR`), sized
+  from the car's turning radius, the car 0.5-1 m from the target at any heading, goals
+  0.3-0.6 m away, the obstacles within 0.8 m of the target (:func:`random_scene`).
+
 Development and tuning use ``DEV_SEEDS = [0, HELDOUT_SEED_START)``; the held-out
 evaluation uses ``HELDOUT_SEEDS``, ``HELDOUT_SEED_START + i`` for ``i`` in ``[0, 500)``.
 """
@@ -17,37 +25,89 @@ HELDOUT_SEED_START = 1_000_000
 DEV_SEEDS = range(0, HELDOUT_SEED_START)
 HELDOUT_SEEDS = range(HELDOUT_SEED_START, HELDOUT_SEED_START + 500)
 
+TABLE = Workspace((-0.6, 0.6), (-0.45, 0.45))
+"""The pusher's table, 1.2 m x 0.9 m (the ``"table"`` family)."""
+
+FLOOR = Workspace((-1.0, 1.0), (-1.0, 1.0))
+"""The RC car's floor, 2 m x 2 m (the ``"floor"`` family).
+
+With the default car (turning radius 0.48 m) the target stands at least 0.64 m from the
+edge, the radius swept by the car's outer front corner on a full-lock turn
+(``hypot(R + width / 2, length / 2 + b)``), so that a full-lock turn round the pre-push pose,
+on either side, stays on the floor: a 0.73 m x 0.73 m square for the target in the middle.
+"""
+
+FAMILIES = ("table", "floor")
+
+# The "floor" family (a robot that turns), in metres.
+FLOOR_GOAL = (0.3, 0.6)  # target-goal distance
+FLOOR_START = (0.5, 1.0)  # robot centre to target centre at the start
+FLOOR_CLUTTER = 0.8  # obstacles (other than the one on the path) lie within this of the target
+FLOOR_GAP = 0.05  # least gap between objects, and between the robot and any object
+FLOOR_LANE = 0.2  # kept clear behind the car's footprint lined up in contact behind the target
+
 
 def random_scene(
     seed: int,
     num_objects: int = 5,
     robot: str = "pusher",
-    workspace: Workspace = Workspace((-0.6, 0.6), (-0.45, 0.45)),
+    workspace: Workspace | None = None,
     clutter_on_path: float = 0.5,
+    family: str | None = None,
 ) -> Scene:
     """A random valid scene, deterministic per ``seed``.
 
-    Objects are drawn from the library without overlap. Object 0 is the target; the goal
-    lies 0.3-0.55 m from it, inside the workspace, with room around it for the target and
-    room behind the target for the robot to push. With probability ``clutter_on_path`` one
-    obstacle is placed near the straight target-goal line (the interesting case).
+    Objects are drawn from the library without overlap. Object 0 is the target. With
+    probability ``clutter_on_path`` one obstacle is placed near the straight target-goal line
+    (the interesting case), 0.4-0.8 of the way to the goal and N(0, 4 cm) across it.
+
+    ``"table"`` (the pusher's family; :data:`TABLE`): the goal lies 0.3-0.55 m from the
+    target, inside the workspace, with room around it for the target and room behind the
+    target for the robot to push; the robot stands anywhere free, at yaw 0, at least
+    0.15 m from the target.
+
+    ``"floor"`` (a robot that turns, e.g. the RC car; :data:`FLOOR`): the target stands at
+    least the car's full-lock swept radius from the edge (:data:`FLOOR`); the goal lies
+    0.3-0.6 m from it (:data:`FLOOR_GOAL`); the lane behind the target is kept clear: the
+    car's footprint lined up in contact behind the target, toward the goal, and
+    :data:`FLOOR_LANE` behind it, with :data:`FLOOR_GAP` to spare on every side; the other
+    obstacles lie within :data:`FLOOR_CLUTTER` of the target; objects keep
+    :data:`FLOOR_GAP` apart; the car starts 0.5-1.0 m from the target
+    (:data:`FLOOR_START`), at a uniformly random heading, :data:`FLOOR_GAP` clear of every
+    object.
 
     Args:
       seed: development seeds are below ``HELDOUT_SEED_START``; held-out evaluation uses
         ``HELDOUT_SEEDS``.
       num_objects: N >= 1, including the target.
       robot: robot kind.
-      workspace: table area.
+      workspace: the area scenes are drawn in; default: the family's (:data:`TABLE`,
+        :data:`FLOOR`).
       clutter_on_path: probability of an obstacle near the target-goal line.
+      family: ``"table"`` or ``"floor"``; default: ``"floor"`` for a robot that turns
+        (``RobotKind.turning``), else ``"table"``.
+
+    Raises:
+      ValueError: for ``num_objects < 1``, an unknown family, or a floor too small for the
+        car to turn round the target.
     """
     if num_objects < 1:
         raise ValueError(f"num_objects: must be >= 1, got {num_objects}")
-    rng = np.random.default_rng(seed)
-    names = list(library.LIBRARY)
     rk = get_robot(robot)
     rp = rk.Params()
+    if family is None:
+        family = "table" if rk.turning(rp) is None else "floor"
+    if family not in FAMILIES:
+        raise ValueError(f"family: unknown {family!r}; known: {', '.join(FAMILIES)}")
+    if family == "floor" and rk.turning(rp) is None:
+        raise ValueError(f"family: 'floor' is for a robot that turns, not {robot!r}")
+    if workspace is None:
+        workspace = TABLE if family == "table" else FLOOR
+    rng = np.random.default_rng(seed)
+    names = list(library.LIBRARY)
+    draw = _try_random_scene if family == "table" else _try_floor_scene
     for _ in range(1000):
-        scene = _try_random_scene(rng, names, num_objects, robot, rk, rp, workspace, clutter_on_path)
+        scene = draw(rng, names, num_objects, robot, rk, rp, workspace, clutter_on_path)
         if scene is not None:
             return scene
     raise RuntimeError(f"random_scene: no valid scene found for seed {seed}")
@@ -121,6 +181,92 @@ def _try_random_scene(rng, names, n, robot, rk, rp, ws, clutter_on_path):
     scene = Scene(
         ws,
         Robot(robot, float(rx), float(ry), 0.0),
+        tuple(objs),
+        0,
+        Goal(float(gx), float(gy), 0.05),
+    )
+    scene.validate()
+    return scene
+
+
+def _floor_room(rk, rp) -> float:
+    """Distance the target keeps to the floor's edge: the car's full-lock swept radius (m)."""
+    turn_radius, axle = rk.turning(rp)
+    hx, hy = rk.half_extents(rp)
+    return float(np.hypot(turn_radius + hy, hx + axle))
+
+
+def _try_floor_scene(rng, names, n, robot, rk, rp, ws, clutter_on_path):
+    m = 0.08  # margin of the goal to the workspace edge
+    room = _floor_room(rk, rp)
+    if ws.x[1] - ws.x[0] <= 2 * room or ws.y[1] - ws.y[0] <= 2 * room:
+        raise ValueError(
+            f"workspace: a floor for {robot!r} needs more than {2 * room:.2f} m on each side "
+            f"(twice its full-lock swept radius), got {ws}"
+        )
+    hx, hy = rk.half_extents(rp)
+    objs: list[Object] = []
+    polys: list[np.ndarray] = []
+
+    def free(poly: np.ndarray, gap: float) -> bool:
+        return inside(poly, ws) and not any(overlap(poly, p, gap) for p in polys)
+
+    # Target and goal.
+    cat = names[rng.integers(len(names))]
+    tx = rng.uniform(ws.x[0] + room, ws.x[1] - room)
+    ty = rng.uniform(ws.y[0] + room, ws.y[1] - room)
+    target = Object(cat, float(tx), float(ty), float(rng.uniform(-np.pi, np.pi)))
+    tpoly = polygon(target.x, target.y, target.yaw, target.footprint)
+    objs.append(target)
+    polys.append(tpoly)
+    dist = rng.uniform(*FLOOR_GOAL)
+    ang = rng.uniform(-np.pi, np.pi)
+    gx, gy = tx + dist * np.cos(ang), ty + dist * np.sin(ang)
+    r_t = target.footprint.radius
+    if not (ws.x[0] + m + r_t <= gx <= ws.x[1] - m - r_t and ws.y[0] + m + r_t <= gy <= ws.y[1] - m - r_t):
+        return None
+    goal_dir = np.array([np.cos(ang), np.sin(ang)])
+    # The lane: the car lined up in contact behind the target (bounding radius), and
+    # FLOOR_LANE behind it.
+    lane_c = np.array([tx, ty]) - goal_dir * (r_t + hx + FLOOR_LANE / 2)
+    lane = box_polygon(lane_c[0], lane_c[1], ang, (hx + FLOOR_LANE / 2, hy))
+
+    # Obstacles: the first one optionally near the straight path, the rest near the target.
+    on_path = rng.uniform() < clutter_on_path
+    tries = 0
+    while len(objs) < n and tries < 200:
+        tries += 1
+        cat = names[rng.integers(len(names))]
+        if on_path and len(objs) == 1:
+            s = rng.uniform(0.4, 0.8)
+            off = rng.normal(0, 0.04)
+            p = np.array([tx, ty]) + s * dist * goal_dir + off * np.array([-goal_dir[1], goal_dir[0]])
+        else:
+            r, a = FLOOR_CLUTTER * np.sqrt(rng.uniform()), rng.uniform(-np.pi, np.pi)
+            p = np.array([tx + r * np.cos(a), ty + r * np.sin(a)])
+        o = Object(cat, float(p[0]), float(p[1]), float(rng.uniform(-np.pi, np.pi)))
+        fp = o.footprint
+        if np.hypot(p[0] - gx, p[1] - gy) < r_t + fp.radius + 0.03:  # the goal region
+            continue
+        poly = polygon(o.x, o.y, o.yaw, fp)
+        if overlap(poly, lane, FLOOR_GAP) or not free(poly, FLOOR_GAP):
+            continue
+        objs.append(o)
+        polys.append(poly)
+    if len(objs) < n:
+        return None
+
+    # Robot: FLOOR_START from the target, any heading, clear of every object.
+    for _ in range(100):
+        r, a = rng.uniform(*FLOOR_START), rng.uniform(-np.pi, np.pi)
+        rx, ry, ryaw = tx + r * np.cos(a), ty + r * np.sin(a), rng.uniform(-np.pi, np.pi)
+        if free(box_polygon(rx, ry, ryaw, (hx, hy)), FLOOR_GAP):
+            break
+    else:
+        return None
+    scene = Scene(
+        ws,
+        Robot(robot, float(rx), float(ry), float(ryaw)),
         tuple(objs),
         0,
         Goal(float(gx), float(gy), 0.05),
