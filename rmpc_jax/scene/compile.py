@@ -36,6 +36,7 @@ class CompiledScene:
         else None.
       plan_data: its initial MJX data, or None.
       plan_mj_model: the C MuJoCo model of ``plan_model``, or None.
+      impl: the MJX physics implementation of the MJX models (:data:`IMPLS`).
       arrays: per-scene arrays (:class:`SceneArrays`).
       order: scene object index of each compiled object slot (slot 0 is the target).
       robot_qpos: (nr,) qpos addresses of the robot's joints.
@@ -55,6 +56,7 @@ class CompiledScene:
     plan_model: Any = None
     plan_data: Any = None
     plan_mj_model: Any = None
+    impl: str = "jax"
 
     @property
     def lookahead_mj_model(self):
@@ -177,6 +179,7 @@ def compile_scene(
         plan_model=plan_model,
         plan_data=plan_data,
         plan_mj_model=plan_mj_model,
+        impl=impl,
     )
 
 
