@@ -11,7 +11,7 @@ random development scene, it prints one JSON object and writes the list to ``--o
 * ``plan_hz``: jitted ``make_planner(c, "rmpc", samples=K, horizon=H).step`` calls per second;
 * ``c_rollout_steps_per_s``: ``mujoco.rollout.rollout`` of open-loop controls of the same
   shape (K rollouts of ``H * S`` steps) on ``compiled.mj_model``, one thread per core;
-* ``reference_steps_per_s``: :mod:`experiments.reference_rmpc` (NumPy RMPflow + ``mj_step`` in
+* ``reference_steps_per_s``: :mod:`rmpc_jax.reference` (NumPy RMPflow + ``mj_step`` in
   Python loops), run on ``--reference-samples`` samples and extrapolated per step;
 * ``physics_only_steps_per_s``: the same batched MJX steps with a constant control and no
   RMPflow or reward, the profile of where the look-ahead's time goes;
@@ -20,306 +20,33 @@ random development scene, it prints one JSON object and writes the list to ``--o
 Every timing is the median of ``--repeats`` calls after a first (compile) call, which is
 dropped. ``--levers`` also times the look-ahead with 4 instead of 6 solver iterations and
 with the obstacle-obstacle contact pairs removed (measurements only: the library's model is
-unchanged). ``--devices N`` (0: all local devices) splits the K samples of the look-ahead and
-physics-only timings over N devices (:func:`shard_samples`); the planner step and the C
+unchanged). The timers live in :mod:`rmpc_jax.study.bench`. ``--devices N`` (0: all local devices) splits the K samples of the look-ahead and
+physics-only timings over N devices (:func:`rmpc_jax.study.bench.shard_samples`); the planner step and the C
 MuJoCo and reference timings stay on one device.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
-import os
 import pathlib
-import statistics
-import time
-from typing import Any, Callable
 
 import jax
-import jax.numpy as jnp
-import mujoco
-import numpy as np
-from mujoco import mjx
-from mujoco import rollout as mj_rollout
 from tqdm import tqdm
 
-from experiments import reference_rmpc
-from rmpc_jax import rmp
-from rmpc_jax.planners import make_planner, observe
-from rmpc_jax.planners.base import (
-    controller,
-    make_spec,
-    rmp_policy,
-    scene_params,
-    start_data,
-    task,
+from rmpc_jax.rollout import DEFAULT_SUBSTEPS
+from rmpc_jax.scene import IMPLS, compile_scene, random_scene
+from rmpc_jax.study.bench import (  # noqa: F401  (importable from here as before)
+    DEFAULT_SEED,
+    c_rollout_steps_per_s,
+    lookahead_fn,
+    measure,
+    parse_batch_size,
+    physics_only_fn,
+    reference_steps_per_s,
+    shard_samples,
+    variant_model,
 )
-from rmpc_jax.rollout import DEFAULT_SUBSTEPS, cpu_safe_batch, lookahead, physics_step
-from rmpc_jax.scene import CompiledScene, compile_scene, random_scene
-from rmpc_jax.sharding import replicate, shard_leading
-
-DEFAULT_SEED = 0  # development scene (rmpc_jax.scene.DEV_SEEDS)
-
-
-def _timed(fn: Callable[[], Any], repeats: int) -> tuple[float, float]:
-    """``(first_call_s, median_s)`` of ``fn``; the first (compile) call is not in the median."""
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn())
-    first = time.perf_counter() - t0
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        times.append(time.perf_counter() - t0)
-    return first, statistics.median(times)
-
-
-def _cache_size(jitted) -> int:
-    """XLA executables held by a jitted function (-1 where this JAX does not say)."""
-    size = getattr(jitted, "_cache_size", None)  # private, but the only per-function count
-    return int(size()) if callable(size) else -1
-
-
-def shard_samples(tree, devices):
-    """Place a pytree with a leading K axis so that K is split across ``devices``.
-
-    A one-axis mesh (axis ``"k"``, :func:`rmpc_jax.sharding.shard_leading`): a jitted
-    ``vmap`` over K whose other inputs are replicated on the same mesh is then partitioned
-    by XLA, each device running its share of the rollouts (they are independent). K must be
-    a multiple of the device count.
-    """
-    return shard_leading(tree, devices, "k", "--samples: K")
-
-
-def _placement(devices):
-    """``(shard, replicate)`` for K-sharded timings; identities for one device or None."""
-    if devices is None or len(devices) < 2:
-        return (lambda x: x), (lambda x: x)
-    return (lambda x: shard_samples(x, devices)), (lambda x: replicate(x, devices, "k"))
-
-
-def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: int,
-                 variant: tuple[Any, Any] | None = None, batch_size: int | None = None,
-                 devices=None):  # fmt: skip
-    """A jitted RMPC look-ahead ``weights (K, W) -> returns (K,)`` and its compile counts.
-
-    Args:
-      compiled: the scene; its template fixes the compiled function.
-      samples: K (the weights passed in fix it; kept for symmetry with the other timers).
-      horizon: H.
-      substeps: S.
-      variant: ``(mjx.Model, mjx.Data)`` to use instead of the compiled scene's (levers).
-      batch_size: sequential rollout batches (:func:`rmpc_jax.rollout.lookahead`).
-      devices: more than one: split the K samples over them (:func:`shard_samples`).
-
-    Returns:
-      ``(run, counts)``: ``run(weights)`` calls the jitted look-ahead; ``counts()`` is
-      ``(traces, XLA executables in its cache)``.
-    """
-    spec = make_spec(compiled, substeps)
-    params = scene_params(compiled)
-    if variant is not None:
-        params = dataclasses.replace(params, model=variant[0], data=variant[1], plan_model=None,
-                                     plan_data=None)  # fmt: skip
-    count = [0]
-
-    @jax.jit
-    def f(params, obs, weights):
-        count[0] += 1  # Python side effect: runs once per trace
-        traj = lookahead(
-            params.lookahead_model()[0], start_data(params, obs), rmp_policy(spec, params.arrays),
-            controller(spec), weights, task(spec, params.arrays), horizon, spec.substeps,
-            batch_size=batch_size,
-        )  # fmt: skip
-        return traj.returns
-
-    shard, rep = _placement(devices)
-    params, obs = rep((params, observe(compiled)))
-    return (lambda w: f(params, obs, shard(w))), (lambda: (count[0], _cache_size(f)))
-
-
-def physics_only_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: int,
-                    batch_size: int | None = None, devices=None):  # fmt: skip
-    """Jitted K x (H * S) batched ``mjx.step`` with a constant control: no RMPflow, no reward."""
-    shard, rep = _placement(devices)
-    m, d0 = rep(scene_params(compiled).lookahead_model())  # the look-ahead's (maybe pruned) model
-
-    @jax.jit
-    def f(m, d0, ctrl):  # ctrl (K, nu)
-        def one(c):
-            body = lambda _, d: physics_step(m, d, c, substeps)  # noqa: E731
-            return jax.lax.fori_loop(0, horizon, body, d0).qpos
-
-        if batch_size is None or batch_size >= samples:
-            return jax.vmap(one)(ctrl)
-        return jax.lax.map(one, ctrl, batch_size=batch_size)
-
-    ctrl = shard(jnp.full((samples, compiled.mj_model.nu), 0.1, jnp.float32))
-    return lambda: f(m, d0, ctrl)
-
-
-def c_rollout_steps_per_s(compiled: CompiledScene, samples: int, steps: int, repeats: int,
-                          nthread: int, seed: int = 0) -> float:  # fmt: skip
-    """Steps/s of ``mujoco.rollout.rollout``: K open-loop rollouts of ``steps`` steps."""
-    m = compiled.mj_model
-    d = compiled.new_data()
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state0 = np.empty(mujoco.mj_stateSize(m, spec))
-    mujoco.mj_getState(m, d, state0, spec)
-    lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
-    ctrl = np.random.default_rng(seed).uniform(lo, hi, (samples, steps, m.nu))
-    datas = [mujoco.MjData(m) for _ in range(max(nthread, 1))]
-    initial = np.tile(state0, (samples, 1))
-    with mj_rollout.Rollout(nthread=nthread if nthread > 1 else 0) as r:
-        run = lambda: r.rollout(m, datas, initial, ctrl)  # noqa: E731
-        _, t = _timed(run, repeats)
-    return samples * steps / t
-
-
-def reference_steps_per_s(compiled: CompiledScene, samples: int, horizon: int, substeps: int,
-                          repeats: int, seed: int = 0) -> float:  # fmt: skip
-    """Steps/s of :func:`experiments.reference_rmpc.lookahead` on ``samples`` samples."""
-    w = np.asarray(rmp.sample_weights(jax.random.PRNGKey(seed), samples, include_default=True))
-    q0, v0 = compiled.qpos0(), np.zeros(compiled.mj_model.nv)
-    run = lambda: reference_rmpc.lookahead(compiled, q0, v0, w, horizon, substeps)  # noqa: E731
-    _, t = _timed(run, repeats)
-    return samples * horizon * substeps / t
-
-
-def variant_model(compiled: CompiledScene, iterations: int | None = None,
-                  prune_obstacle_pairs: bool = False):  # fmt: skip
-    """``(mjx.Model, mjx.Data)`` of the compiled scene with fewer solver iterations or pairs."""
-    if prune_obstacle_pairs:
-        spec = mujoco.MjSpec.from_string(compiled.scene.to_mjcf(visual=False, posed=False))
-        # Slot 0 is the target (obj0); keep robot-object and target-obstacle pairs.
-        for p in list(spec.pairs):
-            if p.geomname1.startswith("obj") and p.geomname1 != "obj0_col":
-                spec.delete(p)
-        m = spec.compile()
-    else:
-        m = mujoco.MjModel.from_xml_string(compiled.scene.to_mjcf(visual=False, posed=False))
-    if iterations is not None:
-        m.opt.iterations = iterations
-    d = mujoco.MjData(m)
-    d.qpos[:] = compiled.qpos0()
-    mujoco.mj_forward(m, d)
-    return mjx.put_model(m), mjx.put_data(m, d)
-
-
-def measure(compiled: CompiledScene, samples: int, horizon: int,
-            substeps: int = DEFAULT_SUBSTEPS, repeats: int = 3, reference_samples: int = 4,
-            levers: bool = False, seed: int = 0, profile: bool = True,
-            batch_size: int | None = None, devices=None) -> dict:  # fmt: skip
-    """All measurements of one configuration (K, H, S) on one compiled scene (a JSON-ready dict).
-
-    ``profile=False`` skips the physics-only timing (one MJX compile less; its keys are NaN).
-    ``batch_size`` runs the K rollouts of every MJX timing in sequential batches of that size.
-    ``devices`` (a list of more than one) shards K of the look-ahead and physics-only timings.
-    """
-    K, H, S = samples, horizon, substeps
-    B = batch_size
-    steps = K * H * S
-    devices = list(devices or jax.devices()[:1])
-    weights = rmp.sample_weights(jax.random.PRNGKey(seed), K, include_default=True)
-
-    run, traces = lookahead_fn(compiled, K, H, S, batch_size=B, devices=devices)
-    keys = iter(jax.random.split(jax.random.PRNGKey(seed + 1), repeats + 1))
-    # New weights every call: the same compiled function must serve every call.
-    first_la, t_la = _timed(lambda: run(rmp.sample_weights(next(keys), K)), repeats)
-
-    planner = make_planner(compiled, "rmpc", substeps=S, samples=K, horizon=H, batch_size=B)
-    plan_traces = [0]
-
-    def counted_step(state, obs):
-        plan_traces[0] += 1
-        return planner.step(state, obs)
-
-    step = jax.jit(counted_step)
-    # Commit the initial state to the device: init()'s uncommitted arrays and step()'s
-    # committed outputs are different jit cache keys, so an uncommitted start would compile
-    # the planner a second time on the second call (measured: docs/benchmarks.md).
-    state0 = jax.device_put(planner.init(jax.random.PRNGKey(seed)), jax.devices()[0])
-    box = {"state": state0, "obs": observe(compiled)}
-
-    def plan_once():
-        u, box["state"] = step(box["state"], box["obs"])
-        return u
-
-    first_plan, t_plan = _timed(plan_once, repeats)
-
-    t_phys = (_timed(physics_only_fn(compiled, K, H, S, B, devices), repeats)[1] if profile
-              else float("nan"))  # fmt: skip
-    nthread = os.cpu_count() or 1
-    c_steps = c_rollout_steps_per_s(compiled, K, H * S, repeats, nthread, seed)
-    c_steps_1 = c_rollout_steps_per_s(compiled, K, H * S, repeats, 1, seed)
-    ref_steps = reference_steps_per_s(compiled, reference_samples, H, S, max(1, repeats // 2), seed)
-    la_steps = steps / t_la
-    dev = jax.devices()[0]
-    out = {
-        "device": dev.device_kind,
-        "platform": dev.platform,
-        "cores": os.cpu_count(),
-        "devices": len(devices),
-        "jax": jax.__version__,
-        "mujoco": mujoco.__version__,
-        "template": [compiled.template[0], list(compiled.template[1])],
-        "pruned_obstacle_pairs": compiled.plan_model is not None,
-        "K": K,
-        "H": H,
-        "substeps": S,
-        "batch_size": B,
-        "repeats": repeats,
-        "compile_s": round(first_la - t_la, 2),
-        "compilations": traces()[0],
-        "xla_compilations": traces()[1],
-        "plan_compile_s": round(first_plan - t_plan, 2),
-        "plan_compilations": plan_traces[0],
-        "plan_xla_compilations": _cache_size(step),
-        "lookahead_s": t_la,
-        "lookahead_steps_per_s": la_steps,
-        "plan_s": t_plan,
-        "plan_hz": 1.0 / t_plan,
-        "physics_only_steps_per_s": steps / t_phys,
-        "rmp_and_reward_fraction": max(0.0, 1.0 - t_phys / t_la),
-        "c_rollout_steps_per_s": c_steps,
-        "c_rollout_nthread": nthread,
-        "c_rollout_1thread_steps_per_s": c_steps_1,
-        "reference_steps_per_s": ref_steps,
-        "reference_samples": reference_samples,
-        "ratio_vs_c_rollout": la_steps / c_steps,
-        "ratio_vs_reference": la_steps / ref_steps,
-    }
-    if levers:
-        for name, kw in {
-            "iterations_4": {"iterations": 4},
-            "no_obstacle_pairs": {"prune_obstacle_pairs": True},
-        }.items():
-            run_v, _ = lookahead_fn(compiled, K, H, S, variant=variant_model(compiled, **kw),
-                                    batch_size=B, devices=devices)  # fmt: skip
-            _, t_v = _timed(lambda: run_v(weights), repeats)  # noqa: B023
-            _, t_base = _timed(lambda: run(weights), repeats)  # side by side, same load
-            out[f"lever_{name}_speedup"] = t_base / t_v
-            out[f"lever_{name}_steps_per_s"] = steps / t_v
-    return out
-
-
-def _batch_size(arg: str, K: int, compiled: CompiledScene) -> int | None:
-    """``--batch-size`` for K samples: None means all K in one batch."""
-    if arg == "none":
-        return None
-    if arg == "auto":
-        if jax.devices()[0].platform != "cpu":
-            return None
-        b = cpu_safe_batch(compiled.mj_model.nv)
-        return b if b < K else None
-    try:
-        b = int(arg)
-    except ValueError:
-        raise SystemExit(f"--batch-size: expected auto, none or a positive integer, got {arg!r}") from None
-    if b < 1:
-        raise SystemExit(f"--batch-size: must be >= 1, got {b}")
-    return b if b < K else None
 
 
 def main(argv=None) -> None:
@@ -335,6 +62,10 @@ def main(argv=None) -> None:
     p.add_argument("--repeats", type=int, default=3, help="timed calls after the compile call")
     p.add_argument("--reference-samples", type=int, default=4)
     p.add_argument("--levers", action="store_true", help="also time solver/pair levers")
+    p.add_argument("--impl", choices=IMPLS, default="jax",
+                   help="MJX physics implementation (compile_scene(impl=...)); 'warp' needs the warp extra")
+    p.add_argument("--backend", choices=("mjx", "c"), default="mjx",
+                   help="look-ahead physics: MJX, or C MuJoCo on a thread pool (rmpc_jax.c_lookahead)")
     p.add_argument("--prune-pairs", action="store_true",
                    help="plan with compile_scene(prune_obstacle_pairs=True): no obstacle-obstacle "
                         "contact pairs in the look-ahead (the C MuJoCo references keep them)")
@@ -353,19 +84,25 @@ def main(argv=None) -> None:
         if K % len(devices):
             p.error(f"--samples: K = {K} is not a multiple of the {len(devices)} devices")
     if len(args.samples) != len(args.horizon):
-        raise ValueError(
-            f"--samples ({len(args.samples)} values) and --horizon ({len(args.horizon)}) "
-            "pair element-wise: give as many of each"
-        )
+        p.error(f"--samples ({len(args.samples)} values) and --horizon ({len(args.horizon)}) "
+                "pair element-wise: give as many of each")  # fmt: skip
     # No XLA flags are set: the defaults already use every core for XLA:CPU.
-    compiled = compile_scene(random_scene(args.seed, num_objects=args.num_objects),
-                             prune_obstacle_pairs=args.prune_pairs)  # fmt: skip
+    try:
+        compiled = compile_scene(random_scene(args.seed, num_objects=args.num_objects),
+                                 prune_obstacle_pairs=args.prune_pairs, impl=args.impl)  # fmt: skip
+    except ValueError as e:
+        p.error(str(e))
+    try:
+        batch_sizes = [parse_batch_size(args.batch_size, K, compiled) for K in args.samples]
+    except ValueError as e:
+        p.error(str(e))
     print(json.dumps({"seed": args.seed, "template": compiled.template}))
     results = []
-    for K, H in tqdm(list(zip(args.samples, args.horizon)), desc="configs", unit="config"):
+    configs = list(zip(args.samples, args.horizon, batch_sizes))
+    for K, H, B in tqdm(configs, desc="configs", unit="config"):
         r = measure(compiled, K, H, args.substeps, args.repeats, args.reference_samples,
-                    args.levers, args.seed, batch_size=_batch_size(args.batch_size, K, compiled),
-                    devices=devices)  # fmt: skip
+                    args.levers, args.seed, batch_size=B, devices=devices,
+                    backend=args.backend)  # fmt: skip
         tqdm.write(json.dumps(r))
         results.append(r)
         # Written after every configuration, so a slow or interrupted run keeps what it has.

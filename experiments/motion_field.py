@@ -20,6 +20,7 @@ import numpy as np
 from tqdm import tqdm
 
 from rmpc_jax import rmp
+from rmpc_jax.vec import clip_norm
 
 ROBOT_RADIUS = 0.104  # the 0.06 x 0.20 m bumper's bounding radius
 DT = 0.02  # s
@@ -34,11 +35,6 @@ def sample_scene() -> rmp.SceneState:
         obstacle_shape=jnp.array([[0.0, 0.0, 0.05], [0.06, 0.03, 0.0], [0.0, 0.0, 0.04]]),
         goal=jnp.array([0.70, 0.22]),
     )
-
-
-def _clip_norm(v: jax.Array, max_norm: float) -> jax.Array:
-    n = jnp.sqrt(jnp.sum(v * v) + 1e-12)
-    return v * jnp.minimum(1.0, max_norm / n)
 
 
 def _project_out(p, v, pose, shape, radius):
@@ -61,7 +57,7 @@ def rollout(p0: jax.Array, scene: rmp.SceneState, weights: jax.Array, steps: int
     def step(carry, _):
         p, v = carry
         a = rmp.rmp_accel(rmp.RobotState(p, v, jnp.float32(ROBOT_RADIUS)), scene, weights)
-        v = _clip_norm(v + DT * _clip_norm(a, rmp.MAX_ACCEL), rmp.MAX_SPEED)
+        v = clip_norm(v + DT * clip_norm(a, rmp.MAX_ACCEL), rmp.MAX_SPEED)
         p, v = _project_out(p + DT * v, v, scene.target_pose, scene.target_shape, ROBOT_RADIUS)
         sdf = jax.vmap(rmp.footprint_sdf, (None, 0, 0))
         obs = jnp.min(sdf(p, scene.obstacle_pose, scene.obstacle_shape)) - ROBOT_RADIUS

@@ -23,6 +23,7 @@ import numpy as np
 from tqdm import tqdm
 
 from rmpc_jax.perception import detect, model, segment, synth
+from rmpc_jax.scene import HELDOUT_SEED_START
 
 
 def _examples(args: tuple[list[int], synth.DropConfig, segment.SegmentConfig]) -> model.Examples:
@@ -133,8 +134,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.scenes < 1:
         raise ValueError(f"--scenes: must be >= 1, got {args.scenes}")
     seeds = list(range(args.seed_start, args.seed_start + args.scenes))
-    if seeds and seeds[-1] >= synth.HELDOUT_SEED_START:
-        raise ValueError(f"--seed-start: training seeds must stay below {synth.HELDOUT_SEED_START}")
+    if seeds and seeds[-1] >= HELDOUT_SEED_START:
+        raise ValueError(f"--seed-start: training seeds must stay below {HELDOUT_SEED_START}")
     drop_config = dataclasses.replace(synth.DropConfig(), views=args.views)
     seg_config = segment.SegmentConfig()
     t0 = time.perf_counter()

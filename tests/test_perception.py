@@ -14,7 +14,6 @@ import numpy as np
 import optax
 import pytest
 
-from experiments.recompose_eval import score_scene, summarise
 from rmpc_jax import library
 from rmpc_jax.perception import (
     NOISELESS,
@@ -43,6 +42,7 @@ from rmpc_jax.scene import (
     initial_qpos,
     random_scene,
 )
+from rmpc_jax.study.recompose import score_scene, summarise
 
 # Ray casting is float64 in MuJoCo; the cloud is float32 (6e-8 relative at ~1 m).
 _RAY_TOL = 1e-6

@@ -1,21 +1,26 @@
-"""experiments.render_episode: one episode drawn from above as a GIF, for the RC car.
+"""One episode drawn from above as a GIF, for the RC car (``python -m experiments.render_episode``).
 
 Uses the ``direct`` planner (no look-ahead) so that it compiles little.
 """
 
 import json
+import os
+import pathlib
+import subprocess
+import sys
 
 import pytest
 from PIL import Image
 
-from experiments import render_episode
-from rmpc_jax.scene import Scene
+from rmpc_jax.scene import Scene, compile_scene
+from rmpc_jax.study.render import record_episode, summary_path
 
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 STEPS = 6
 
 
-def _car_scene(tmp_path):
-    scene = Scene.from_dict(
+def _car_scene():
+    return Scene.from_dict(
         {
             "version": 1,
             "workspace": {"x": [-0.6, 0.8], "y": [-0.5, 0.5]},
@@ -25,18 +30,21 @@ def _car_scene(tmp_path):
             "goal": {"x": 0.5, "y": 0.0, "tolerance": 0.05},
         }
     )
-    path = tmp_path / "scene.json"
-    path.write_text(scene.to_json())
-    return path
+
+
+def _cli(args):
+    return subprocess.run([sys.executable, "-m", "experiments.render_episode", *map(str, args)],
+                          cwd=ROOT, env=dict(os.environ, JAX_PLATFORMS="cpu"), capture_output=True,
+                          text=True, timeout=900)  # fmt: skip
 
 
 def test_gif_has_one_frame_per_state_and_a_summary(tmp_path):
-    scene = _car_scene(tmp_path)
+    scene = tmp_path / "scene.json"
+    scene.write_text(_car_scene().to_json())
     out = tmp_path / "ep.gif"
-    render_episode.main(
-        ["--scene", str(scene), "--method", "direct", "--steps", str(STEPS), "--out", str(out)]
-    )
-    summary = json.loads(render_episode.summary_path(out).read_text())
+    res = _cli(["--scene", scene, "--method", "direct", "--steps", STEPS, "--out", out])
+    assert res.returncode == 0, res.stderr[-3000:]
+    summary = json.loads(summary_path(out).read_text())
     assert summary["robot"] == "rccar" and summary["method"] == "direct"
     assert summary["steps"] == STEPS  # the box is 0.45 m from the car: no success in 0.6 s
     with Image.open(out) as gif:
@@ -45,7 +53,11 @@ def test_gif_has_one_frame_per_state_and_a_summary(tmp_path):
 
 
 def test_lookahead_is_only_for_rmpc(tmp_path):
-    with pytest.raises(SystemExit):
-        render_episode.parse_args(["--scene", "x.json", "--method", "mpc", "--lookahead"])
-    with pytest.raises(SystemExit):
-        render_episode.parse_args(["--scene", "x.json", "--steps", "0"])
+    compiled = compile_scene(_car_scene())
+    with pytest.raises(ValueError, match="--lookahead"):
+        record_episode(compiled, "mpc", lookahead=True)
+    with pytest.raises(ValueError, match="--steps"):
+        record_episode(compiled, "direct", steps=0)
+    for args in (["--method", "mpc", "--lookahead"], ["--steps", "0"]):
+        res = _cli(["--scene", "x.json", *args])
+        assert res.returncode == 2 and "error:" in res.stderr, res.stderr[-1000:]

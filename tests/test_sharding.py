@@ -17,12 +17,13 @@ SCRIPT = r"""
 import json, pathlib, sys, tempfile
 import jax
 assert len(jax.local_devices()) == 2, jax.local_devices()
-from experiments import sim_eval
+from rmpc_jax.study.config import EvalConfig
+from rmpc_jax.study.evaluate import run_study
 out = {}
 for n in (1, 2):
     d = pathlib.Path(tempfile.mkdtemp())
-    sim_eval.main(["--scenes", "2", "--num-objects", "2", "--steps", "5", "--methods", "direct",
-                   "--batch", "2", "--devices", str(n), "--out", str(d)])
+    run_study(EvalConfig(scenes=2, num_objects=2, steps=5, methods=("direct",), batch=2,
+                         devices=n, out=d), progress=False)
     rows = [json.loads(x) for x in (d / "episodes.jsonl").read_text().splitlines()]
     for r in rows:
         r.pop("wall_s")
@@ -35,7 +36,7 @@ BENCH_SCRIPT = r"""
 import json
 import jax, numpy as np
 assert len(jax.local_devices()) == 2, jax.local_devices()
-from experiments import bench
+from rmpc_jax.study import bench
 from rmpc_jax import rmp
 from rmpc_jax.scene import compile_scene, random_scene
 c = compile_scene(random_scene(0, num_objects=1))

@@ -1,31 +1,94 @@
-"""The evaluation command: output schema, resume without loss or duplicates, recall."""
+"""The evaluation command: output schema, resume without loss or duplicates, reproducibility.
+
+The command runs as a subprocess (``python -m experiments.sim_eval``), as a user runs it;
+the subprocesses share one JAX compilation cache so that each unit compiles once.
+"""
 
 import json
+import os
+import pathlib
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
 
-from experiments import sim_eval
 from rmpc_jax.metrics import recall_at, summarize_method
+from rmpc_jax.planners import METHODS
+from rmpc_jax.study.config import (
+    PLANNER_KEYS,
+    ConfigError,
+    EvalConfig,
+    check_planner_keys,
+    planner_config,
+)
+from rmpc_jax.study.evaluate import cpu_cap, run_study, unit_batch_size
+from rmpc_jax.study.runner import assign_units
 
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 ROW_KEYS = {
     "scene", "seed", "method", "world", "template", "num_objects", "success", "steps",
     "collision_events", "collision_ratio", "final_distance", "nan_count", "wall_s",
     "robot_path", "target_path", "objects_final", "order",
-}
-ARGS = ["--scenes", "2", "--num-objects", "2", "--steps", "6", "--methods", "rmp,direct"]
+}  # fmt: skip
+# Two scenes of one template, two cheap methods: two units, each compiled once.
+ARGS = ["--scenes", "2", "--single-template", "--num-objects", "2", "--steps", "6",
+        "--methods", "rmp,direct"]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory):
+def jax_cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("jax_cache")
+
+
+def _env(cache):
+    env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONUNBUFFERED="1")
+    if cache is not None:
+        env["JAX_COMPILATION_CACHE_DIR"] = str(cache)
+    return env
+
+
+def _cli(args, cache, check=True, timeout=900):
+    """Run ``python -m experiments.sim_eval args``; the finished process."""
+    res = subprocess.run([sys.executable, "-m", "experiments.sim_eval", *map(str, args)],
+                         cwd=ROOT, env=_env(cache), capture_output=True, text=True,
+                         timeout=timeout)  # fmt: skip
+    if check:
+        assert res.returncode == 0, res.stderr[-3000:]
+    return res
+
+
+def _lines(folder):
+    return (folder / "episodes.jsonl").read_text().splitlines()
+
+
+def _episodes(folder):
+    """``{(scene, method): row without wall_s}``, checking that no pair appears twice."""
+    rows = [json.loads(x) for x in _lines(folder)]
+    out = {(r["scene"], r["method"]): {k: v for k, v in r.items() if k != "wall_s"} for r in rows}
+    assert len(out) == len(rows), "a (scene, method) pair appears twice"
+    return out
+
+
+def _copy_run(src, dst, names=("scenes.json", "config.json", "episodes.jsonl")):
+    dst.mkdir(parents=True, exist_ok=True)
+    for name in names:
+        shutil.copy(src / name, dst / name)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory, jax_cache):
     out = tmp_path_factory.mktemp("eval")
-    sim_eval.main(ARGS + ["--out", str(out)])
+    _cli(ARGS + ["--out", out], jax_cache)
     return out
 
 
 def test_outputs_and_schema(tiny_run):
-    lines = (tiny_run / "episodes.jsonl").read_text().splitlines()
-    rows = [json.loads(x) for x in lines]
+    rows = [json.loads(x) for x in _lines(tiny_run)]
     assert len(rows) == 4
     assert {(r["scene"], r["method"]) for r in rows} == {(s, m) for s in (0, 1) for m in ("rmp", "direct")}
     for r in rows:
@@ -36,7 +99,7 @@ def test_outputs_and_schema(tiny_run):
     summary = json.loads((tiny_run / "summary.json").read_text())
     assert set(summary) == {"rmp", "direct"}
     for s in summary.values():
-        assert s["trials"] == 2
+        assert s["trials"] == 2 and s["diverged"] == 0
         for k in (0, 5, 10, 20, 30, 50):
             assert 0.0 <= s[f"success_recall@{k}"] <= s[f"all_recall@{k}"] <= 1.0
     assert (tiny_run / "summary.csv").read_text().startswith("method,trials,success_rate")
@@ -46,39 +109,56 @@ def test_outputs_and_schema(tiny_run):
     assert len(scenes) == 2 and scenes[0]["version"] == 1
 
 
-def test_resume_after_interruption_loses_and_duplicates_nothing(tiny_run, tmp_path):
-    full = (tiny_run / "episodes.jsonl").read_text().splitlines()
+def test_resume_after_interruption_loses_and_duplicates_nothing(tiny_run, tmp_path, jax_cache):
+    full = _lines(tiny_run)
     # An interrupted run: the first three episodes finished, the fourth was cut mid-write.
-    for name in ("scenes.json", "config.json"):
-        (tmp_path / name).write_text((tiny_run / name).read_text())
+    _copy_run(tiny_run, tmp_path, ("scenes.json", "config.json"))
     (tmp_path / "episodes.jsonl").write_text("\n".join(full[:3]) + "\n" + full[3][:25])
-    sim_eval.main(ARGS + ["--resume", str(tmp_path)])
-    rows = [json.loads(x) for x in (tmp_path / "episodes.jsonl").read_text().splitlines()]
-    keys = [(r["scene"], r["method"]) for r in rows]
-    assert len(keys) == len(set(keys)) == 4
-    assert (tmp_path / "episodes.jsonl").read_text().splitlines()[:3] == full[:3]
+    _cli(ARGS + ["--resume", tmp_path], jax_cache)
+    assert _lines(tmp_path)[:3] == full[:3]
+    assert _episodes(tmp_path) == _episodes(tiny_run)
     # Resuming a finished run adds nothing.
-    sim_eval.main(ARGS + ["--resume", str(tmp_path)])
-    assert len((tmp_path / "episodes.jsonl").read_text().splitlines()) == 4
+    _cli(ARGS + ["--resume", tmp_path], jax_cache)
+    assert len(_lines(tmp_path)) == 4
 
 
-def test_resume_refuses_different_flags(tiny_run, tmp_path):
-    for name in ("scenes.json", "config.json", "episodes.jsonl"):
-        (tmp_path / name).write_text((tiny_run / name).read_text())
+def test_resume_refuses_different_flags(tiny_run, tmp_path, jax_cache):
+    _copy_run(tiny_run, tmp_path)
     before = (tmp_path / "episodes.jsonl").read_text()
-    with pytest.raises(SystemExit, match=r"--steps was 6, now 7"):
-        sim_eval.main(ARGS + ["--steps", "7", "--resume", str(tmp_path)])
+    res = _cli(ARGS + ["--steps", "7", "--resume", tmp_path], jax_cache, check=False)
+    assert res.returncode == 2 and "--steps was 6, now 7" in res.stderr, res.stderr[-2000:]
     assert (tmp_path / "episodes.jsonl").read_text() == before
     assert json.loads((tmp_path / "config.json").read_text())["steps"] == 6
     # `--resume DIR` alone takes the run's own flags (not the quick default's) and adds nothing.
-    sim_eval.main(["--resume", str(tmp_path)])
+    _cli(["--resume", tmp_path], jax_cache)
     assert (tmp_path / "episodes.jsonl").read_text() == before
     cfg = json.loads((tmp_path / "config.json").read_text())
     assert (cfg["steps"], cfg["scenes"], cfg["methods"]) == (6, 2, ["rmp", "direct"])
     # A folder that holds no run (a typo, say) is refused instead of starting a new run there.
-    with pytest.raises(SystemExit):
-        sim_eval.parse_args(["--resume", str(tmp_path / "no_such_run")])
+    res = _cli(["--resume", tmp_path / "no_such_run"], jax_cache, check=False)
+    assert res.returncode == 2 and "holds no sim_eval run" in res.stderr
     assert not (tmp_path / "no_such_run").exists()
+    # The library refuses too.
+    with pytest.raises(ValueError, match=r"--steps was 6, now 7"):
+        run_study(EvalConfig(scenes=2, single_template=True, num_objects=2, steps=7,
+                             methods=("rmp", "direct"), resume=tmp_path), progress=False)  # fmt: skip
+
+
+def test_out_refuses_a_folder_that_holds_a_run(tiny_run, tmp_path, jax_cache):
+    """--out on a finished (or started) run: refused, naming --resume and another folder."""
+    _copy_run(tiny_run, tmp_path)
+    files = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    res = _cli(ARGS + ["--samples", "4", "--out", tmp_path], jax_cache, check=False)
+    assert res.returncode == 2, res.stderr[-2000:]
+    assert f"--resume {tmp_path}" in res.stderr and "another folder" in res.stderr
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == files  # nothing touched
+    with pytest.raises(ConfigError, match="--resume"):
+        run_study(EvalConfig(scenes=2, out=tmp_path), progress=False)
+    # A started run (episodes, no config yet) is a run too.
+    (tmp_path / "config.json").unlink()
+    with pytest.raises(ValueError, match="already holds a run"):
+        run_study(EvalConfig(scenes=2, out=tmp_path), progress=False)
+    assert {p.name for p in tmp_path.iterdir()} == set(files) - {"config.json"}
 
 
 def test_recall_by_hand():
@@ -87,11 +167,11 @@ def test_recall_by_hand():
     success = [True, False, True, True, False]
     r = recall_at(ratios, (0, 5, 10, 20, 30, 50))
     assert r == {"recall@0": 0.2, "recall@5": 0.6, "recall@10": 0.6, "recall@20": 0.6,
-                 "recall@30": 0.8, "recall@50": 0.8}
+                 "recall@30": 0.8, "recall@50": 0.8}  # fmt: skip
     s = recall_at(ratios, (0, 5, 30, 50), success)
     assert s == {"recall@0": 0.2, "recall@5": 0.4, "recall@30": 0.6, "recall@50": 0.6}
     rows = [{"collision_ratio": c, "success": ok, "final_distance": 0.1, "nan_count": 0}
-            for c, ok in zip(ratios, success)]
+            for c, ok in zip(ratios, success)]  # fmt: skip
     summ = summarize_method(rows)
     assert summ["success_rate"] == pytest.approx(0.6)
     assert summ["collision_ratio_median"] == pytest.approx(0.05)
@@ -99,68 +179,140 @@ def test_recall_by_hand():
 
 
 @pytest.mark.parametrize("extra", [["--no-perception"], []])
-def test_perturbed_world_runs(tmp_path, extra):
+def test_perturbed_world_runs(tmp_path, jax_cache, extra):
     """The C MuJoCo world (free 3D objects, perturbed physics), perceived or with noisy poses."""
-    sim_eval.main(["--scenes", "1", "--num-objects", "2", "--steps", "3", "--methods", "direct",
-                   "--world", "perturbed", "--out", str(tmp_path)] + extra)
-    (row,) = [json.loads(x) for x in (tmp_path / "episodes.jsonl").read_text().splitlines()]
+    _cli(["--scenes", "1", "--num-objects", "2", "--steps", "3", "--methods", "direct",
+          "--world", "perturbed", "--out", tmp_path] + extra, jax_cache)  # fmt: skip
+    (row,) = [json.loads(x) for x in _lines(tmp_path)]
     assert row["world"] == "perturbed" and row["steps"] == 3 and "tipped" in row
-    assert row["world_resets"] == 0
+    assert row["world_resets"] == 0 and row["diverged"] is False
     assert np.all(np.isfinite(row["robot_path"]))
+    assert json.loads((tmp_path / "summary.json").read_text())["direct"]["diverged"] == 0
 
 
-def test_bad_arguments():
-    with pytest.raises(SystemExit):
-        sim_eval.parse_args(["--methods", "rmpc,teleport"])
-    with pytest.raises(SystemExit):
-        sim_eval.parse_args(["--samples", "0"])
-    with pytest.raises(SystemExit):
-        sim_eval.parse_args(["--perception"])
-    assert sim_eval.parse_args(["--world", "perturbed"]).perception
-    assert not sim_eval.parse_args(["--world", "perturbed", "--no-perception"]).perception
-    assert not sim_eval.parse_args([]).perception
-    for bad in ("-0.5", "nan"):
-        with pytest.raises(SystemExit):
-            sim_eval.parse_args(["--shaping", bad])
-    args = sim_eval.parse_args(["--shaping", "2"])
-    assert sim_eval.planner_config("rmpc", args)["shaping"] == 2.0
-    assert "shaping" not in sim_eval.planner_config("mpc", args)
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"methods": ("rmpc", "teleport")},
+        {"methods": ()},
+        {"samples": 0},
+        {"perception": True},
+        {"shaping": -0.5},
+        {"shaping": float("nan")},
+        {"batch": -1},
+        {"robot": "hovercraft"},
+        {"pose_approach": True},
+        {"part": (2, 2)},
+    ],
+)
+def test_bad_config_is_a_value_error(kw):
+    with pytest.raises(ValueError, match="--"):
+        EvalConfig(**kw)
+
+
+def test_config_defaults_and_planner_settings():
+    assert EvalConfig(world="perturbed").perception
+    assert not EvalConfig(world="perturbed", perception=False).perception
+    quick, full = EvalConfig(), EvalConfig(scenes=500)
+    assert (quick.quick, quick.samples, quick.horizon, quick.single_template) == (True, 16, 12, True)
+    assert (full.quick, full.samples, full.horizon, full.single_template) == (False, 32, 15, False)
+    assert not quick.perception
+    cfg = EvalConfig(shaping=2)
+    assert planner_config("rmpc", cfg)["shaping"] == 2.0
+    assert "shaping" not in planner_config("mpc", cfg)
+    assert planner_config("open_loop", cfg) == {"samples": 16, "steps": 80}
+
+
+def test_bad_arguments_exit_with_a_usage_error(jax_cache):
+    for args, says in ((["--methods", "rmpc,teleport"], "unknown 'teleport'"),
+                       (["--samples", "0"], "--samples: must be >= 1"),
+                       (["--perception"], "--perception needs --world perturbed"),
+                       (["--shaping", "nan"], "--shaping: must be >= 0")):  # fmt: skip
+        res = _cli(args, jax_cache, check=False)
+        assert res.returncode == 2 and says in res.stderr, (args, res.stderr[-1000:])
 
 
 def test_assign_units_is_balanced_and_deterministic():
     units = [("rmpc", "a", 193), ("rmpc", "b", 151), ("rmpc", "c", 7), ("rmp", "a", 193)]
-    owner = sim_eval.assign_units(units, 2)
-    assert owner == sim_eval.assign_units(units, 2)
+    owner = assign_units(units, 2)
+    assert owner == assign_units(units, 2)
     # The two biggest units go to different parts; every part gets work.
     assert owner[0] != owner[3] and set(owner) == {0, 1}
-    assert sim_eval.assign_units(units, 1) == [0, 0, 0, 0]
+    assert assign_units(units, 1) == [0, 0, 0, 0]
 
 
-def test_workers_match_a_single_process_run(tiny_run, tmp_path):
-    """--workers 2: two processes split the units and append to one file under a lock."""
-    sim_eval.main(ARGS + ["--workers", "2", "--out", str(tmp_path)])
-    rows = [json.loads(x) for x in (tmp_path / "episodes.jsonl").read_text().splitlines()]
-    keys = [(r["scene"], r["method"]) for r in rows]
-    assert len(keys) == len(set(keys)) == 4
-    ref = {(r["scene"], r["method"]): r for r in
-           (json.loads(x) for x in (tiny_run / "episodes.jsonl").read_text().splitlines())}
-    for r in rows:
-        want = ref[(r["scene"], r["method"])]
-        assert r["success"] == want["success"] and r["steps"] == want["steps"]
-        np.testing.assert_allclose(r["robot_path"], want["robot_path"], atol=1e-4)
+def test_workers_give_the_same_episodes_as_one_process(tiny_run, tmp_path, jax_cache):
+    """--workers 2: two processes split the units, append to one file, same episodes."""
+    _cli(ARGS + ["--workers", "2", "--out", tmp_path], jax_cache)
+    assert _episodes(tmp_path) == _episodes(tiny_run)  # every field but wall_s, exactly
     assert (tmp_path / "worker0.log").exists() and (tmp_path / "worker1.log").exists()
     assert json.loads((tmp_path / "summary.json").read_text()).keys() == {"rmp", "direct"}
 
 
-def test_perturbed_world_batched_matches_one_by_one(tmp_path):
+def test_sigkill_at_a_random_point_then_resume(tiny_run, tmp_path, jax_cache):
+    """Kill a run (SIGKILL) once it has written a row; the resumed run equals an uninterrupted one.
+
+    The killed process compiles without the shared cache, so that it is still running (its
+    second unit compiling, or its first unit's episodes) when the kill comes.
+    """
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "experiments.sim_eval", *ARGS, "--out", str(out)],
+                            cwd=ROOT, env=_env(None), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)  # fmt: skip
+    episodes = out / "episodes.jsonl"
+    deadline = time.monotonic() + 900
+    try:
+        while not (episodes.exists() and b"\n" in episodes.read_bytes()):
+            assert proc.poll() is None, f"sim_eval ended (status {proc.returncode}) before any row"
+            assert time.monotonic() < deadline, "no row within 15 minutes"
+            time.sleep(0.02)
+        delay = random.uniform(0.0, 2.0)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL, f"the run ended by itself {delay:.2f} s after its first row"
+    _cli(["--resume", out], jax_cache)
+    assert _episodes(out) == _episodes(tiny_run), f"killed {delay:.2f} s after the first row"
+
+
+def test_resumed_run_batches_as_the_uninterrupted_one(tmp_path, jax_cache):
+    """--batch 0 resumed with one scene left: same compiled batch (padded), same episodes.
+
+    One scene alone would be a batch of one: a different program, whose floats differ in
+    the last bits from the batch of two (final_distance did, measured on CPU).
+    """
+    whole = tmp_path / "whole"
+    _cli(ARGS + ["--batch", "0", "--out", whole], jax_cache)
+    part = tmp_path / "part"
+    _copy_run(whole, part, ("scenes.json", "config.json"))
+    done = [x for x in _lines(whole) if json.loads(x)["scene"] == 0]
+    (part / "episodes.jsonl").write_text("\n".join(done) + "\n")
+    _cli(ARGS + ["--batch", "0", "--resume", part], jax_cache)
+    assert _episodes(part) == _episodes(whole)
+    assert unit_batch_size(2, 0, 1) == 2 and unit_batch_size(5, 2, 1) == 2
+    assert unit_batch_size(3, 0, 2) == 4 and unit_batch_size(1, 4, 2) == 2
+
+
+def test_runs_with_other_planner_keys_are_not_resumed(tmp_path):
+    check_planner_keys({"planner_keys": PLANNER_KEYS, "methods": ["mpc"]}, tmp_path)
+    check_planner_keys({"methods": list(METHODS)}, tmp_path)  # an older run, keys agree
+    check_planner_keys({"methods": ["rmpc", "rmp"]}, tmp_path)
+    with pytest.raises(ConfigError, match="place in --methods mpc"):
+        check_planner_keys({"methods": ["mpc"]}, tmp_path)  # mpc drew with index 0, now 2
+    with pytest.raises(ConfigError, match="new --out"):
+        check_planner_keys({"planner_keys": "something else", "methods": list(METHODS)}, tmp_path)
+
+
+def test_perturbed_world_batched_matches_one_by_one(tmp_path, jax_cache):
     """Batched host episodes (one planner call for S worlds) equal the per-scene loop."""
     base = ["--scenes", "2", "--single-template", "--num-objects", "2", "--steps", "3",
-            "--methods", "direct", "--world", "perturbed", "--no-perception"]
+            "--methods", "direct", "--world", "perturbed", "--no-perception"]  # fmt: skip
     paths = {}
     for b in (1, 0):  # one scene per call; the whole template (both scenes) in one call
-        sim_eval.main(base + ["--batch", str(b), "--out", str(tmp_path / str(b))])
-        rows = [json.loads(x) for x in (tmp_path / str(b) / "episodes.jsonl").read_text().splitlines()]
-        paths[b] = {r["scene"]: r for r in rows}
+        _cli(base + ["--batch", str(b), "--out", tmp_path / str(b)], jax_cache)
+        paths[b] = {s: r for (s, _), r in _episodes(tmp_path / str(b)).items()}
     assert set(paths[1]) == set(paths[0]) == {0, 1}
     for s in (0, 1):
         np.testing.assert_allclose(paths[0][s]["robot_path"], paths[1][s]["robot_path"], atol=1e-4)
@@ -169,8 +321,8 @@ def test_perturbed_world_batched_matches_one_by_one(tmp_path):
 
 def test_perturbed_world_counts_unstable_resets():
     """C MuJoCo resets an exploding state; the world counts each reset until reset()."""
+    from rmpc_jax.loop import PerturbedWorld
     from rmpc_jax.scene import compile_scene, random_scene
-    from rmpc_jax.worlds import PerturbedWorld
 
     world = PerturbedWorld(compile_scene(random_scene(3, num_objects=2)), np.random.default_rng(0), 5)
     world.reset()
@@ -187,13 +339,10 @@ def test_perturbed_world_counts_unstable_resets():
 
 
 def test_cpu_batches_are_capped_below_the_lapack_deadlock_size():
-    import argparse
-
     from rmpc_jax.rollout import cpu_safe_batch
 
-    a = argparse.Namespace(samples=32)
-    size = sim_eval._cpu_cap(193, "rmpc", a, 12, 1)
+    size = cpu_cap(193, "rmpc", 32, 12, 1)
     assert 1 <= size < 193 and size * 32 <= cpu_safe_batch(12)
-    assert sim_eval._cpu_cap(3, "rmpc", a, 12, 1) == 3  # the quick run is untouched
-    assert sim_eval._cpu_cap(193, "direct", a, 12, 1) == 193  # one rollout per scene
-    assert sim_eval._cpu_cap(8, "rmpc", a, 12, 2) % 2 == 0  # still splits over 2 devices
+    assert cpu_cap(3, "rmpc", 32, 12, 1) == 3  # the quick run is untouched
+    assert cpu_cap(193, "direct", 32, 12, 1) == 193  # one rollout per scene
+    assert cpu_cap(8, "rmpc", 32, 12, 2) % 2 == 0  # still splits over 2 devices

@@ -1,0 +1,47 @@
+"""Perception in the closed loop: the planner sees the scene rebuilt from rendered point clouds.
+
+:func:`perception_hook` makes an ``on_step`` hook for the host-world episode runners
+(:func:`rmpc_jax.loop.run_host_episodes`): before every planner step it renders the C
+MuJoCo world, recomposes its objects and hands the planner that view instead of the world's
+true state.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from rmpc_jax.loop.observation import Observation
+from rmpc_jax.perception import Camera, perceive_scene
+
+
+def perception_hook(compiled, rng: np.random.Generator):
+    """An ``on_step(world, obs) -> Observation`` that rebuilds the planner's view by perception.
+
+    The robot's own state comes from proprioception (the world's joints); object poses come
+    from :func:`rmpc_jax.perception.perceive_scene`, tracked from step to step (each step's
+    scene is the next step's template), and object velocities are taken as zero
+    (quasi-static pushing). The camera looks at the workspace centre from 0.9 m in front of
+    it and 1.2 m up.
+
+    Args:
+      compiled: the planner's compiled scene (its layout and first template).
+      rng: generator of the sensor noise (the world's own, so that one seed fixes both).
+    """
+    ws = compiled.scene.workspace
+    cx, cy = (ws.x[0] + ws.x[1]) / 2, (ws.y[0] + ws.y[1]) / 2
+    camera = Camera.look_at((cx, cy - 0.9, 1.2), (cx, cy, 0.0))
+    belief = {"scene": compiled.scene}
+    oq = compiled.object_qpos
+
+    def on_step(world, obs):
+        belief["scene"] = perceive_scene(world.model, world.data, camera, rng, belief["scene"])
+        q = np.asarray(world.planar_qpos(), np.float32).copy()
+        v = np.asarray(world.planar_qvel(), np.float32).copy()
+        for k, i in enumerate(compiled.order):
+            o = belief["scene"].objects[i]
+            q[oq[k]] = (o.x, o.y, o.yaw)
+            v[oq[k]] = 0.0
+        return Observation(jnp.asarray(q), jnp.asarray(v))
+
+    return on_step

@@ -1,0 +1,15 @@
+"""Library code behind the ``experiments/`` commands: the studies, their store and reports.
+
+* :mod:`~rmpc_jax.study.config`: what the simulation study (``experiments.sim_eval``) runs,
+  :class:`~rmpc_jax.study.config.EvalConfig`, and its scenes.
+* :mod:`~rmpc_jax.study.evaluate`: the study itself, :func:`~rmpc_jax.study.evaluate.run_study`.
+* :mod:`~rmpc_jax.study.store`: the resumable ``episodes.jsonl`` / ``config.json`` store.
+* :mod:`~rmpc_jax.study.runner`: worker processes that share a study's units.
+* :mod:`~rmpc_jax.study.report`: summary, table and figures of a study.
+* :mod:`~rmpc_jax.study.bench`: throughput timers (``experiments.bench``).
+* :mod:`~rmpc_jax.study.planar`: the planar physics sketch (``experiments.planar_estimate``).
+* :mod:`~rmpc_jax.study.recompose`: recomposition scores (``experiments.recompose_eval``).
+* :mod:`~rmpc_jax.study.render`: one episode as a GIF (``experiments.render_episode``).
+
+Nothing is imported here, so that ``import rmpc_jax.study.store`` stays light.
+"""

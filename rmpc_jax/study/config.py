@@ -1,0 +1,221 @@
+"""What a simulation study runs: :class:`EvalConfig`, its scenes and per-method settings.
+
+The field names of :class:`EvalConfig` are the ``sim_eval`` flags, and every check raises a
+:class:`ConfigError` that names the flag. :func:`load_scenes` gives the held-out scenes (or
+those of a scenes file); :data:`PLANNER_KEYS` says how each episode's planner key is drawn.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import pathlib
+
+from rmpc_jax.planners import METHODS
+
+DEFAULT_SCENES = 3  # the quick run: the first held-out scenes of one template
+FULL_K, FULL_H = 32, 15  # the study's K and H
+QUICK_K, QUICK_H = 16, 12  # the quick run's, so that it fits ~10 minutes on 2 CPU cores
+SAMPLED = ("rmpc", "mpc", "open_loop")  # methods that roll out K samples per scene
+# How the planner key of an episode is drawn, recorded in config.json. Runs written before
+# this entry existed drew with the method's index in their own --methods list instead.
+PLANNER_KEYS = "fold_in(PRNGKey(seed), 1000 * scene + METHODS.index(method))"
+
+
+class ConfigError(ValueError):
+    """A study's flags or input files are wrong; the message names the flag."""
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalConfig:
+    """What a study runs. Field names are the ``sim_eval`` flags (``--num-objects``: ``num_objects``).
+
+    ``None`` fields take the defaults of the run's kind: a quick run (neither ``scenes`` nor
+    ``scenes_file`` given) uses K = 16, H = 12 and one template, a full run K = 32, H = 15
+    and every template; ``perception`` defaults to on in the perturbed world.
+
+    Attributes:
+      scenes: number of held-out scenes (or of the first scenes of ``scenes_file``).
+      scenes_file: a JSON list of version-1 scenes instead of random held-out scenes.
+      methods: the methods to run, a subset of :data:`rmpc_jax.planners.METHODS`.
+      seed: the planner PRNG seed (and the perturbed worlds').
+      num_objects: objects per random scene, target included.
+      robot: robot kind of random scenes.
+      pose_approach: RC car: approach along Reeds-Shepp paths (rmp, rmpc).
+      shaping: rmpc: scale of the potential-based reward shaping.
+      samples: K, samples per planning step (rmpc, mpc, open_loop).
+      horizon: H, look-ahead control steps (rmpc, mpc).
+      steps: T, control steps per episode.
+      world: ``"ideal"`` (MJX, the planning model) or ``"perturbed"`` (C MuJoCo).
+      perception: perturbed world: observe through rendered, recomposed point clouds.
+      batch: scenes per batched episode call (0: all scenes of a template at once).
+      workers: P, processes that share the units.
+      part: ``(I, P)``: this process runs part I of P of the units.
+      devices: shard each batch over this many local devices (None: 1; 0: all).
+      single_template: keep only held-out scenes of the first scene's template.
+      prune_pairs: plan without obstacle-obstacle contact pairs.
+      out: the run's folder (None: ``results/<timestamp>``).
+      resume: continue the run in this folder.
+      quick: whether this is the quick run (derived; kept in ``config.json``).
+    """
+
+    scenes: int | None = None
+    scenes_file: pathlib.Path | None = None
+    methods: tuple[str, ...] = METHODS
+    seed: int = 0
+    num_objects: int = 3
+    robot: str = "pusher"
+    pose_approach: bool = False
+    shaping: float = 0.0
+    samples: int | None = None
+    horizon: int | None = None
+    steps: int = 80
+    world: str = "ideal"
+    perception: bool | None = None
+    batch: int = 1
+    workers: int = 1
+    part: tuple[int, int] | None = None
+    devices: int | None = None
+    single_template: bool | None = None
+    prune_pairs: bool = False
+    out: pathlib.Path | None = None
+    resume: pathlib.Path | None = None
+    quick: bool | None = None
+
+    def __post_init__(self):
+        from rmpc_jax.robots import ROBOTS
+
+        fill = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
+        quick = self.scenes is None and self.scenes_file is None
+        fill("quick", quick)
+        fill("methods", tuple(self.methods))
+        for name, path in (("scenes_file", self.scenes_file), ("out", self.out), ("resume", self.resume)):
+            if path is not None:
+                fill(name, pathlib.Path(path))
+        if self.samples is None:
+            fill("samples", QUICK_K if quick else FULL_K)
+        if self.horizon is None:
+            fill("horizon", QUICK_H if quick else FULL_H)
+        if self.perception is None:
+            fill("perception", self.world == "perturbed")
+        if self.single_template is None:
+            fill("single_template", quick)
+        if self.part is not None:
+            fill("part", tuple(self.part))
+        bad = [m for m in self.methods if m not in METHODS]
+        if bad:
+            raise ConfigError(f"--methods: unknown {bad[0]!r}; known: {', '.join(METHODS)}")
+        if not self.methods:
+            raise ConfigError(f"--methods: none given; known: {', '.join(METHODS)}")
+        for name in ("samples", "horizon", "steps", "workers", "num_objects"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"--{name.replace('_', '-')}: must be >= 1")
+        if self.batch < 0:
+            raise ConfigError("--batch: must be >= 0")
+        if not self.shaping >= 0.0:
+            raise ConfigError("--shaping: must be >= 0")
+        if self.pose_approach and self.scenes_file is None and self.robot != "rccar":
+            raise ConfigError("--pose-approach: only for --robot rccar")
+        if self.part is not None and not (len(self.part) == 2 and 0 <= self.part[0] < self.part[1]):
+            raise ConfigError(f"--part: expected I/P with 0 <= I < P, got {self.part!r}")
+        if self.scenes is not None and self.scenes < 1:
+            raise ConfigError("--scenes: must be >= 1")
+        if self.robot not in ROBOTS:
+            raise ConfigError(f"--robot: unknown {self.robot!r}; known: {', '.join(ROBOTS)}")
+        if self.perception and self.world != "perturbed":
+            raise ConfigError("--perception needs --world perturbed")
+        if self.world not in ("ideal", "perturbed"):
+            raise ConfigError(f"--world: unknown {self.world!r}; known: ideal, perturbed")
+        if self.devices is not None and self.devices < 0:
+            raise ConfigError("--devices: must be >= 0")
+
+    def to_json(self) -> dict:
+        """The config as written to ``config.json`` (paths as strings), with :data:`PLANNER_KEYS`."""
+        out = {k: (str(v) if isinstance(v, pathlib.Path) else v)
+               for k, v in dataclasses.asdict(self).items()}  # fmt: skip
+        return {**out, "planner_keys": PLANNER_KEYS}
+
+    def folder(self) -> pathlib.Path:
+        """The run's folder: ``resume``, else ``out``, else ``results/<timestamp>``."""
+        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+        return self.resume or self.out or pathlib.Path("results") / stamp
+
+
+# ----------------------------------------------------------------------------- inputs
+
+
+def load_scenes(cfg: EvalConfig) -> list[dict]:
+    """The evaluation scenes as ``{"scene": i, "seed": s or None, "obj": Scene}``.
+
+    Raises:
+      ConfigError: an unreadable ``scenes_file`` or too few held-out scenes.
+    """
+    from rmpc_jax.scene import HELDOUT_SEED_START, HELDOUT_SEEDS, Scene, random_scene
+
+    if cfg.scenes_file is not None:
+        try:
+            raw = json.loads(cfg.scenes_file.read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise ConfigError(f"--scenes-file: cannot read {cfg.scenes_file}: {e}") from None
+        if not isinstance(raw, list):
+            raise ConfigError("--scenes-file: expected a JSON list of scenes")
+        items = []
+        for i, r in enumerate(raw):
+            try:
+                items.append({"scene": i, "seed": None, "obj": Scene.from_dict(r)})
+            except ValueError as e:
+                raise ConfigError(f"--scenes-file: scenes[{i}]: {e}") from None
+        return items[: cfg.scenes] if cfg.scenes else items
+    n = cfg.scenes or DEFAULT_SCENES
+    items, seed = [], HELDOUT_SEED_START
+    first_template = None
+    while len(items) < n:
+        if seed >= HELDOUT_SEEDS.stop:
+            raise ConfigError(f"--scenes: only {len(items)} held-out scenes (of {len(HELDOUT_SEEDS)})"
+                              + (" match the first template" if cfg.single_template else ""))  # fmt: skip
+        s = random_scene(seed, num_objects=cfg.num_objects, robot=cfg.robot)
+        key = s.template_key()
+        first_template = first_template or key
+        if not cfg.single_template or key == first_template:
+            items.append({"scene": len(items), "seed": seed, "obj": s})
+        seed += 1
+    return items
+
+
+def planner_config(method: str, cfg: EvalConfig) -> dict:
+    """The :func:`rmpc_jax.planners.make_planner` settings of ``method``."""
+    if method == "rmpc":
+        return {"samples": cfg.samples, "horizon": cfg.horizon, "shaping": cfg.shaping}
+    if method == "mpc":
+        return {"samples": cfg.samples, "horizon": cfg.horizon}
+    if method == "open_loop":
+        return {"samples": cfg.samples, "steps": cfg.steps}
+    return {}
+
+
+def method_index(method: str) -> int:
+    """The index of ``method`` in :data:`rmpc_jax.planners.METHODS` (its planner-key stream)."""
+    return METHODS.index(method)
+
+
+def check_planner_keys(saved: dict, folder: pathlib.Path) -> None:
+    """Refuse to resume a run whose planner keys were drawn otherwise than :data:`PLANNER_KEYS`.
+
+    A run written before ``config.json`` recorded ``planner_keys`` drew each method's keys
+    with its index in that run's ``--methods``; resuming it is safe only where every method
+    has the same index in :data:`rmpc_jax.planners.METHODS` (e.g. all methods, in order).
+
+    Raises:
+      ConfigError: the resumed episodes would be drawn with other keys than the saved ones.
+    """
+    if saved.get("planner_keys") == PLANNER_KEYS:
+        return
+    listed = list(saved.get("methods") or [])
+    moved = [m for i, m in enumerate(listed) if m in METHODS and METHODS.index(m) != i]
+    if "planner_keys" in saved or moved:
+        how = (f"as {saved['planner_keys']}" if "planner_keys" in saved
+               else f"by each method's place in --methods {','.join(listed)}")  # fmt: skip
+        raise ConfigError(f"--resume: {folder} drew its planner keys {how}, this version as "
+                          f"{PLANNER_KEYS}; resuming would mix the two in one run: write to a "
+                          "new --out")  # fmt: skip

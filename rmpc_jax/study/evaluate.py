@@ -1,0 +1,320 @@
+"""The simulation study: every method on every scene, written to a resumable study folder.
+
+:func:`run_study` takes an :class:`~rmpc_jax.study.config.EvalConfig` and writes into its
+folder:
+
+* ``episodes.jsonl``: one line per (scene, method) (:func:`episode_row`), appended as each
+  episode (or its batch) ends (:class:`rmpc_jax.study.store.EpisodeStore`);
+* ``config.json`` and ``scenes.json``: the run's flags and scenes;
+* the summary and figures of :mod:`rmpc_jax.study.report`.
+
+The work comes in units, one per (method, template): a unit builds its planner, compiles
+one batched episode function and runs its scenes in batches of one fixed size.
+
+Reproducibility. An episode depends only on the config and its scene, never on how the
+run was scheduled:
+
+* the planner key of (scene, method) is ``fold_in(PRNGKey(seed), 1000 * scene + m)`` with
+  ``m`` the method's index in :data:`rmpc_jax.planners.METHODS`, whatever ``--methods``
+  lists or in which order (``config.json`` records this as ``planner_keys``; an older run,
+  which used the index in its own ``--methods``, is resumed only where the two agree);
+* the perturbed world of a scene draws from ``default_rng([seed, scene])``, the same for
+  every method;
+* the batch size of a unit follows from its full scene count (and ``--batch``,
+  ``--devices`` and the CPU cap), not from how many of its scenes a resumed run has left,
+  so that a resumed run, and every ``--workers`` layout (a unit is never split), compiles
+  the same shapes as an uninterrupted one. Batches are padded with copies of their last
+  scene, and scenes of one batch do not interact.
+
+Episodes do depend on the batch size itself (``--batch``, ``--devices``): XLA compiles a
+different program per shape and floating-point results may differ in the last bits, which
+contacts can amplify. On GPUs, XLA's autotuning (its kernel choices depend on timings) and
+atomic scatter-adds (their order changes the sums) can make even reruns differ; the
+``sim_eval`` command turns both off (``--deterministic``, on by default).
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import sys
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from rmpc_jax.study import report, runner, store
+from rmpc_jax.study.config import (
+    SAMPLED,
+    ConfigError,
+    EvalConfig,
+    check_planner_keys,
+    load_scenes,
+    method_index,
+    planner_config,
+)
+
+
+def select_devices(devices: int | None) -> list:
+    """The local devices to shard batches over: ``devices`` of them (None: 1; 0: all).
+
+    Raises:
+      ConfigError: more devices requested than there are.
+    """
+    import jax
+
+    local = jax.local_devices()
+    if devices:
+        if devices > len(local):
+            raise ConfigError(f"--devices: {devices} requested, {len(local)} available")
+        return local[:devices]
+    return local if devices == 0 else local[:1]
+
+
+def cpu_cap(size: int, method: str, samples: int, nv: int, nd: int) -> int:
+    """Cap a CPU batch of scenes so that jaxlib 0.10's LAPACK kernels run inline.
+
+    Larger batched factorizations can deadlock XLA:CPU's thread pool (docs/benchmarks.md).
+
+    Args:
+      size: the batch size asked for (scenes).
+      method: the method (sampled methods roll out K per scene).
+      samples: K.
+      nv: degrees of freedom of the scene's model.
+      nd: devices the batch is split over (the cap stays a multiple of it).
+    """
+    from rmpc_jax.rollout import cpu_safe_batch
+
+    per_scene = samples if method in SAMPLED else 1
+    cap = max(nd, cpu_safe_batch(nv) // per_scene // nd * nd)
+    if size > cap:
+        print(f"sim_eval: {method}: batch {size} -> {cap} scenes on CPU (K = {per_scene}, "
+              f"nv = {nv}: larger batches can deadlock jaxlib 0.10's LAPACK kernels)",
+              file=sys.stderr)  # fmt: skip
+        return cap
+    return size
+
+
+def unit_batch_size(scenes: int, batch: int, nd: int) -> int:
+    """Scenes per batched call of a unit of ``scenes`` scenes (before the CPU cap).
+
+    ``batch`` scenes (0: all), at most the unit's, rounded up to a multiple of the ``nd``
+    devices. It depends on the unit's full scene count only, so that a resumed run batches
+    as an uninterrupted one did.
+    """
+    size = scenes if batch == 0 else min(batch, scenes)
+    return -(-size // nd) * nd
+
+
+# ----------------------------------------------------------------------------- rows
+
+
+def episode_row(item: dict, method: str, world: str, log, k: int, compiled, wall: float) -> dict:
+    """One ``episodes.jsonl`` line from row ``k`` of a batched :class:`EpisodeLog`."""
+    pick = lambda x: np.asarray(x)[k]  # noqa: E731
+    qpos = pick(log.qpos)
+    steps = int(pick(log.steps))
+    oq = compiled.object_qpos
+    rq = compiled.robot_qpos
+    path = qpos[: steps + 1]
+    return {
+        "scene": item["scene"],
+        "seed": item["seed"],
+        "method": method,
+        "world": world,
+        "template": "/".join([compiled.template[0], *compiled.template[1]]),
+        "num_objects": compiled.num_objects,
+        "success": bool(pick(log.success)),
+        "steps": steps,
+        "collision_events": int(pick(log.collision_events)),
+        "collision_ratio": float(pick(log.collision_ratio)),
+        "final_distance": float(pick(log.final_distance)),
+        "nan_count": int(pick(log.nan_count)),
+        "wall_s": round(wall, 3),
+        "order": list(compiled.order),
+        "robot_path": np.round(path[:, rq[:2]], 4).tolist(),
+        "target_path": np.round(path[:, oq[0, :2]], 4).tolist(),
+        "objects_final": np.round(path[-1][oq], 4).tolist(),
+    }
+
+
+def world_fields(world, log, k: int) -> dict:
+    """The host world's fields of row ``k``: tipped objects, MuJoCo's resets, divergence."""
+    return {
+        "tipped": int(world.tipped().sum()),
+        "world_resets": world.resets,
+        "diverged": bool(np.asarray(log.diverged)[k]),
+    }
+
+
+# ----------------------------------------------------------------------------- run
+
+
+def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequence[str] | None = None,
+              progress: bool = True) -> dict | None:  # fmt: skip
+    """Run the study of ``cfg``, writing results as they come.
+
+    Args:
+      cfg: the study.
+      items: its scenes (default :func:`load_scenes`).
+      command: the command line that runs this study (``cfg.workers > 1`` starts copies).
+      progress: show a progress bar.
+
+    Returns:
+      The summary (:func:`rmpc_jax.study.report.write_summary`); None in a worker (``part``).
+
+    Raises:
+      ConfigError: a new run's folder already holds a run, or a resumed one's flags differ.
+    """
+    out = cfg.folder()
+    if cfg.resume is None:
+        try:
+            store.check_new_folder(out)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+    elif cfg.part is None:
+        try:
+            saved = store.read_config(out)
+            store.check_resume(saved, cfg.to_json(), out)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+        check_planner_keys(saved, out)
+    items = load_scenes(cfg) if items is None else items
+    out.mkdir(parents=True, exist_ok=True)
+    scenes = {it["scene"]: it["obj"] for it in items}
+    if cfg.part is None:
+        store.write_config(out, cfg.to_json())
+        store.write_atomic(out / "scenes.json", json.dumps([it["obj"].to_dict() for it in items]))
+    episodes = store.EpisodeStore(out / store.EPISODES)
+    groups: dict = {}
+    for it in items:
+        groups.setdefault(it["obj"].template_key(), []).append(it)
+    units = [(m, t, len(g)) for m in cfg.methods for t, g in groups.items()]
+    total = len(items) * len(cfg.methods)
+    initial = len(episodes.done & {(it["scene"], m) for it in items for m in cfg.methods})
+    if cfg.part is None:
+        note = (" (quick default: first held-out scenes of one template; --scenes 500 for the study)"
+                if cfg.quick else "")  # fmt: skip
+        print(f"sim_eval: {len(items)} scenes in {len(groups)} template(s) x {len(cfg.methods)} "
+              f"methods, world={cfg.world}, K={cfg.samples}, H={cfg.horizon}, T={cfg.steps}{note}",
+              file=sys.stderr)  # fmt: skip
+    if cfg.workers > 1:
+        if command is None:
+            raise ValueError("command: workers > 1 needs the study's command line to start them")
+        print(f"sim_eval: writing to {out}; {cfg.workers} worker processes", file=sys.stderr)
+        runner.run_workers(command, cfg.workers, out, total, initial)
+        episodes.refresh()
+    else:
+        if cfg.part is not None:
+            owner = runner.assign_units(units, cfg.part[1])
+            units = [u for u, o in zip(units, owner) if o == cfg.part[0]]
+        evaluate_units(cfg, out, units, groups, episodes, total, initial,
+                       progress=progress and cfg.part is None)  # fmt: skip
+    if cfg.part is not None:
+        return None
+    rows = [r for r in episodes.rows if r["scene"] in scenes and r["method"] in cfg.methods]
+    summary = report.write_summary(out, rows, cfg.methods)
+    report.plot_recall(out, rows, cfg.methods)
+    report.plot_trajectories(out, rows, scenes, cfg.methods)
+    print(report.format_table(summary))
+    return summary
+
+
+def evaluate_units(cfg: EvalConfig, out: pathlib.Path, units: list[tuple], groups: dict,
+                   episodes: store.EpisodeStore, total: int, initial: int,
+                   progress: bool = True) -> None:  # fmt: skip
+    """Run the episodes of ``units`` not yet in ``episodes``, appending rows as they finish.
+
+    Args:
+      cfg: the study.
+      out: its folder.
+      units: ``(method, template key, scene count)`` to run.
+      groups: ``{template key: [scene item, ...]}``.
+      episodes: the run's store.
+      total: episodes of the whole run (progress bar).
+      initial: episodes already done (progress bar).
+      progress: show a progress bar.
+    """
+    import jax
+    from tqdm import tqdm
+
+    from rmpc_jax.loop import (
+        PerturbedWorld,
+        episode_fn,
+        run_host_episodes,
+        shard_scenes,
+        stack_params,
+    )
+    from rmpc_jax.loop.perception import perception_hook
+    from rmpc_jax.planners import make_planner, scene_params
+    from rmpc_jax.scene import compile_scene
+
+    devices = select_devices(cfg.devices)
+    nd = len(devices)
+    watch = runner.ParentWatch() if cfg.part is not None else None
+    if cfg.part is None:
+        print(f"sim_eval: writing to {out}; devices: {nd} x {devices[0].device_kind}", file=sys.stderr)
+    bar = tqdm(total=total, initial=initial, desc="episodes", unit="ep", disable=not progress)
+    compiled_cache: dict = {}
+
+    def compiled_of(it):
+        if it["scene"] not in compiled_cache:
+            compiled_cache[it["scene"]] = compile_scene(it["obj"], prune_obstacle_pairs=cfg.prune_pairs)
+        return compiled_cache[it["scene"]]
+
+    for method, tkey, _ in units:
+        mi = method_index(method)
+        group = groups[tkey]
+        todo = [it for it in group if (it["scene"], method) not in episodes.done]
+        if not todo:
+            continue
+        # One batch size per unit, from the unit's full scene count: the last chunk is
+        # padded to it, so every chunk (and a resumed run) reuses the one compiled call.
+        size = unit_batch_size(len(group), cfg.batch, nd)
+        first = compiled_of(group[0])
+        if devices[0].platform == "cpu":
+            size = cpu_cap(size, method, cfg.samples, first.mj_model.nv, nd)
+        planner = make_planner(first, method, pose_approach=cfg.pose_approach,
+                               **planner_config(method, cfg))  # fmt: skip
+        bar.set_postfix_str(f"{method} / {len(tkey[1])} objects: compiling")
+        if cfg.part is not None:
+            print(f"{time.strftime('%H:%M:%S')} {method} {tkey}: {len(todo)} scenes, batch {size}",
+                  file=sys.stderr, flush=True)  # fmt: skip
+        if cfg.world == "ideal":
+            ep = jax.jit(jax.vmap(episode_fn(planner, cfg.steps)))
+        else:
+            step = jax.jit(jax.vmap(planner.step))
+        for b in range(0, len(todo), size):
+            if watch is not None:
+                watch.check()
+            chunk = todo[b : b + size]
+            padded = chunk + [chunk[-1]] * (size - len(chunk))
+            comp = [compiled_of(it) for it in padded]
+            keys = jax.numpy.stack([
+                jax.random.fold_in(jax.random.PRNGKey(cfg.seed), 1000 * it["scene"] + mi)
+                for it in padded])  # fmt: skip
+            params = stack_params([scene_params(c) for c in comp])
+            t0 = time.time()
+            if cfg.world == "ideal":
+                batch_in = (params, keys)
+                if nd > 1:
+                    batch_in = shard_scenes(batch_in, devices)
+                logs = ep(*batch_in)
+                jax.block_until_ready(logs.success)
+                worlds = None
+            else:
+                rngs = [np.random.default_rng([cfg.seed, it["scene"]]) for it in padded]
+                worlds = [PerturbedWorld(c, r, planner.spec.substeps) for c, r in zip(comp, rngs)]
+                hooks = ([perception_hook(c, r) for c, r in zip(comp, rngs)] if cfg.perception
+                         else None)  # fmt: skip
+                logs = run_host_episodes(planner, worlds, cfg.steps, keys, params,
+                                         step_fn=step, on_step=hooks)  # fmt: skip
+            wall = (time.time() - t0) / len(chunk)
+            for k, (it, c) in enumerate(zip(chunk, comp[: len(chunk)])):
+                row = episode_row(it, method, cfg.world, logs, k, c, wall)
+                if worlds is not None:
+                    row.update(world_fields(worlds[k], logs, k))
+                if episodes.append(row):
+                    bar.update(1)
+            bar.set_postfix_str(f"{method}")
+    bar.close()

@@ -1,0 +1,101 @@
+"""The study folder's store: appends, torn lines, exactly-once, config and resume checks."""
+
+import json
+import multiprocessing
+
+import pytest
+
+from rmpc_jax.study import store
+from rmpc_jax.study.store import EpisodeStore
+
+
+def _row(scene, method="rmp", **kw):
+    return {"scene": scene, "method": method, "steps": 3, **kw}
+
+
+def test_append_then_read_back(tmp_path):
+    path = tmp_path / "episodes.jsonl"
+    s = EpisodeStore(path)
+    assert s.rows == [] and s.done == set() and not path.exists()
+    assert s.append(_row(0)) and s.append(_row(1)) and s.append(_row(0, "direct"))
+    rows, done = store.read_done(path)
+    assert rows == [_row(0), _row(1), _row(0, "direct")]
+    assert done == {(0, "rmp"), (1, "rmp"), (0, "direct")}
+    assert path.read_text().count("\n") == 3
+
+
+@pytest.mark.parametrize("cut", [1, 20, -1])
+def test_a_torn_last_line_is_cut_before_the_next_append(tmp_path, cut):
+    """A killed writer leaves part of a line; cut=-1: all of it but the newline."""
+    path = tmp_path / "episodes.jsonl"
+    good = json.dumps(_row(0)) + "\n"
+    torn = json.dumps(_row(1))
+    path.write_text(good + torn[:cut] if cut > 0 else good + torn)
+    s = EpisodeStore(path)
+    assert s.done == {(0, "rmp")}
+    assert path.read_text() == good  # cut on open
+    assert s.append(_row(1, extra=True))
+    assert [json.loads(x) for x in path.read_text().splitlines()] == [_row(0), _row(1, extra=True)]
+
+
+def test_a_pair_is_written_once_whoever_writes_it(tmp_path):
+    path = tmp_path / "episodes.jsonl"
+    a, b = EpisodeStore(path), EpisodeStore(path)  # two processes' views, opened together
+    assert a.append(_row(0))
+    assert not b.append(_row(0, other=True))  # b sees a's row under the lock
+    assert b.done == {(0, "rmp")} and b.rows == [_row(0)]
+    assert b.append(_row(1))
+    assert a.refresh().rows == [_row(0), _row(1)]
+    assert len(path.read_text().splitlines()) == 2
+
+
+def _writer(path, k):
+    s = EpisodeStore(path)
+    for scene in range(30):
+        s.append(_row(scene, "m", writer=k))
+
+
+def test_concurrent_processes_write_every_pair_exactly_once(tmp_path):
+    path = tmp_path / "episodes.jsonl"
+    ctx = multiprocessing.get_context("spawn")  # no fork: JAX may hold threads here
+    procs = [ctx.Process(target=_writer, args=(path, k)) for k in range(4)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(60)
+        assert p.exitcode == 0
+    rows = [json.loads(x) for x in path.read_text().splitlines()]  # every line whole
+    assert sorted(r["scene"] for r in rows) == list(range(30))
+
+
+def test_new_run_refuses_a_folder_that_holds_one(tmp_path):
+    store.check_new_folder(tmp_path)  # empty: fine
+    store.check_new_folder(tmp_path / "not_yet")  # missing: fine
+    (tmp_path / "episodes.jsonl").write_text("")
+    store.check_new_folder(tmp_path)  # an empty episodes file is no run
+    (tmp_path / "episodes.jsonl").write_text(json.dumps(_row(0)) + "\n")
+    with pytest.raises(ValueError, match=rf"--resume {tmp_path}.*another folder"):
+        store.check_new_folder(tmp_path)
+    (tmp_path / "episodes.jsonl").unlink()
+    store.write_config(tmp_path, {"steps": 6})
+    with pytest.raises(ValueError, match="already holds a run"):
+        store.check_new_folder(tmp_path)
+
+
+def test_config_round_trip_and_resume_checks(tmp_path):
+    with pytest.raises(ValueError, match="holds no sim_eval run"):
+        store.read_config(tmp_path)
+    (tmp_path / "config.json").write_text("{not json")
+    with pytest.raises(ValueError, match="cannot read"):
+        store.read_config(tmp_path)
+    saved = {"steps": 6, "seed": 0, "methods": ["rmp", "direct"], "scenes_file": "s.json",
+             "workers": 4, "samples": 16}  # fmt: skip
+    store.write_config(tmp_path, saved)
+    assert store.read_config(tmp_path) == saved
+    assert [p.name for p in tmp_path.iterdir()] == ["config.json"]  # no temporary left
+    flags = store.saved_flags(saved)
+    assert flags["methods"] == "rmp,direct" and str(flags["scenes_file"]) == "s.json"
+    assert "workers" not in flags  # scheduling is the resumed run's own choice
+    store.check_resume(saved, {**saved, "workers": 1, "methods": ["rmp"]}, tmp_path)
+    with pytest.raises(ValueError, match=r"--samples was 16, now 32; --steps was 6, now 7"):
+        store.check_resume(saved, {**saved, "steps": 7, "samples": 32}, tmp_path)
