@@ -57,6 +57,16 @@ from rmpc_jax.study.store import RESUME_KEYS, append_row, read_config, read_done
 DETERMINISTIC_XLA_FLAGS = "--xla_gpu_deterministic_ops=true"
 
 
+def _steps(text: str) -> int | str:
+    """``--steps``: a number of control steps, or ``auto``."""
+    if text == "auto":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a number of control steps or 'auto', got {text!r}") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line."""
     p = argparse.ArgumentParser(prog="python -m experiments.sim_eval", description=__doc__,
@@ -79,7 +89,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"K, samples per planning step (rmpc, mpc); default {FULL_K} ({QUICK_K} in the quick run)")
     p.add_argument("--horizon", type=int, default=None,
                    help=f"H, look-ahead control steps (rmpc, mpc); default {FULL_H} ({QUICK_H} in the quick run)")
-    p.add_argument("--steps", type=int, default=80, help="T, control steps per episode (0.1 s each)")
+    p.add_argument("--steps", type=_steps, default=80,
+                   help="T, control steps per episode (0.1 s each), or 'auto': each scene's own "
+                        "budget from its path length (rmpc_jax.study.budget.auto_steps)")
     p.add_argument("--world", choices=("ideal", "perturbed"), default="ideal")
     p.add_argument("--perception", action=argparse.BooleanOptionalAction, default=None,
                    help="perturbed world: rebuild the planner's scene from rendered, recomposed "

@@ -52,3 +52,31 @@ def test_plot_success_by_steps_writes_a_png(tmp_path):
     grid = [10, 50, 300]
     budget.plot_success_by_steps(budget.success_by_steps(_rows(), grid), grid, tmp_path / "t.png", 80)
     assert (tmp_path / "t.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cut_episode_is_the_episode_of_the_shorter_budget():
+    from rmpc_jax.loop import cut_episode, run_episode
+    from rmpc_jax.planners import make_planner
+    from rmpc_jax.scene import compile_scene
+
+    c = compile_scene(random_scene(3, num_objects=2))
+    planner = make_planner(c, "direct")
+    long, short = run_episode(c, planner, T=12), run_episode(c, planner, T=5)
+    assert not bool(short.success)  # a budget that ends the episode early
+    cut = cut_episode(long, c.arrays.goal, c.arrays.tolerance, c.object_qpos, 5)
+    for name in ("success", "steps", "collision_events", "collision_ratio", "final_distance",
+                 "nan_count", "diverged"):
+        assert np.asarray(getattr(cut, name)) == np.asarray(getattr(short, name)), name
+    np.testing.assert_array_equal(np.asarray(cut.qpos), np.asarray(short.qpos))
+    with pytest.raises(ValueError, match=r"^end: must lie in \[1, 12\]"):
+        cut_episode(long, c.arrays.goal, c.arrays.tolerance, c.object_qpos, 13)
+
+
+def test_steps_auto_is_a_config_value():
+    from rmpc_jax.study.config import ConfigError, EvalConfig
+
+    assert EvalConfig(steps="auto").steps == "auto"
+    with pytest.raises(ConfigError, match="^--steps: a number of control steps or 'auto'"):
+        EvalConfig(steps="soon")
+    with pytest.raises(ConfigError, match="^--steps: must be >= 1"):
+        EvalConfig(steps=0)

@@ -28,6 +28,7 @@ from rmpc_jax.loop.log import (
     MOVE_THRESHOLD,
     TURN_THRESHOLD,
     EpisodeLog,
+    cut_episode,
     planner_nan_count,
     summarize,
 )
@@ -36,6 +37,7 @@ from rmpc_jax.loop.observation import Observation, observe
 from rmpc_jax.loop.scan import episode_fn
 
 __all__ = [
+    "cut_episode",
     "DIVERGED_MARGIN",
     "DIVERGED_SPEED",
     "MAX_PLANNERS",

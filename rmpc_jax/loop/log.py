@@ -99,3 +99,27 @@ def summarize(qpos, actions, goal, tolerance, object_qpos, nan_count, end=None,
 def planner_nan_count(state) -> jax.Array:
     """The look-ahead NaN count a planner keeps in its state (0 for planners without one)."""
     return getattr(state, "nan_count", jnp.int32(0))
+
+
+def cut_episode(log: EpisodeLog, goal, tolerance, object_qpos, end: int) -> EpisodeLog:
+    """One episode's log (no leading axis) as if its budget had been ``end`` control steps.
+
+    A closed-loop episode does not depend on its budget before the budget ends it, so the
+    first ``end`` steps of a longer episode are the episode of budget ``end``. A host world
+    that diverged within them still ends there.
+
+    Args:
+      log: an :class:`EpisodeLog` of T >= ``end`` control steps.
+      goal: (2,) goal position.
+      tolerance: () goal tolerance (m).
+      object_qpos: (N, 3) object qpos addresses, target first.
+      end: the budget, at most T.
+    """
+    T = log.actions.shape[0]
+    if not 1 <= end <= T:
+        raise ValueError(f"end: must lie in [1, {T}], got {end}")
+    qpos = np.asarray(log.qpos)
+    world_end = int(log.steps) if bool(log.diverged) else T
+    planner_nan = int(log.nan_count) - int(np.sum(~np.all(np.isfinite(qpos), axis=-1)))
+    return summarize(qpos[: end + 1], np.asarray(log.actions)[:end], goal, tolerance, object_qpos,
+                     planner_nan, end=min(end, world_end), diverged=world_end <= end and bool(log.diverged))  # fmt: skip

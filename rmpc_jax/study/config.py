@@ -46,7 +46,8 @@ class EvalConfig:
       shaping: rmpc: scale of the potential-based reward shaping.
       samples: K, samples per planning step (rmpc, mpc, open_loop).
       horizon: H, look-ahead control steps (rmpc, mpc).
-      steps: T, control steps per episode.
+      steps: T, control steps per episode, or ``"auto"``: each scene's own budget
+        (:func:`rmpc_jax.study.budget.auto_steps`, from its path length).
       world: ``"ideal"`` (MJX, the planning model) or ``"perturbed"`` (C MuJoCo).
       perception: perturbed world: observe through rendered, recomposed point clouds.
       batch: scenes per batched episode call (0: all scenes of a template at once).
@@ -70,7 +71,7 @@ class EvalConfig:
     shaping: float = 0.0
     samples: int | None = None
     horizon: int | None = None
-    steps: int = 80
+    steps: int | str = 80
     world: str = "ideal"
     perception: bool | None = None
     batch: int = 1
@@ -108,7 +109,11 @@ class EvalConfig:
             raise ConfigError(f"--methods: unknown {bad[0]!r}; known: {', '.join(METHODS)}")
         if not self.methods:
             raise ConfigError(f"--methods: none given; known: {', '.join(METHODS)}")
+        if isinstance(self.steps, str) and self.steps != "auto":
+            raise ConfigError(f"--steps: a number of control steps or 'auto', got {self.steps!r}")
         for name in ("samples", "horizon", "steps", "workers", "num_objects"):
+            if name == "steps" and self.steps == "auto":
+                continue
             if getattr(self, name) < 1:
                 raise ConfigError(f"--{name.replace('_', '-')}: must be >= 1")
         if self.batch < 0:
@@ -183,14 +188,17 @@ def load_scenes(cfg: EvalConfig) -> list[dict]:
     return items
 
 
-def planner_config(method: str, cfg: EvalConfig) -> dict:
-    """The :func:`rmpc_jax.planners.make_planner` settings of ``method``."""
+def planner_config(method: str, cfg: EvalConfig, steps: int | None = None) -> dict:
+    """The :func:`rmpc_jax.planners.make_planner` settings of ``method``.
+
+    ``steps``: the episode budget of the scenes it plans for (default ``cfg.steps``).
+    """
     if method == "rmpc":
         return {"samples": cfg.samples, "horizon": cfg.horizon, "shaping": cfg.shaping}
     if method == "mpc":
         return {"samples": cfg.samples, "horizon": cfg.horizon}
     if method == "open_loop":
-        return {"samples": cfg.samples, "steps": cfg.steps}
+        return {"samples": cfg.samples, "steps": cfg.steps if steps is None else steps}
     return {}
 
 

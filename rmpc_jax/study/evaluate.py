@@ -31,6 +31,11 @@ different program per shape and floating-point results may differ in the last bi
 contacts can amplify. On GPUs, XLA's autotuning (its kernel choices depend on timings) and
 atomic scatter-adds (their order changes the sums) can make even reruns differ; the
 ``sim_eval`` command turns both off (``--deterministic``, on by default).
+
+Budgets. With ``steps="auto"`` each scene gets its own T (:func:`scene_budget`). A unit
+runs the longest of its scenes' budgets and cuts every episode at its own
+(:func:`rmpc_jax.loop.cut_episode`): a closed-loop episode does not depend on its budget
+before the budget ends it, except ``open_loop``, which plans over the unit's T.
 """
 
 from __future__ import annotations
@@ -43,7 +48,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from rmpc_jax.study import report, runner, store
+from rmpc_jax.study import budget, report, runner, store
 from rmpc_jax.study.config import (
     SAMPLED,
     ConfigError,
@@ -53,6 +58,11 @@ from rmpc_jax.study.config import (
     method_index,
     planner_config,
 )
+
+
+def scene_budget(item: dict, cfg: EvalConfig) -> int:
+    """T of one scene: ``cfg.steps``, or its own :func:`~rmpc_jax.study.budget.auto_steps`."""
+    return budget.auto_steps(item["obj"]) if cfg.steps == "auto" else cfg.steps
 
 
 def select_devices(devices: int | None) -> list:
@@ -240,6 +250,7 @@ def evaluate_units(cfg: EvalConfig, out: pathlib.Path, units: list[tuple], group
 
     from rmpc_jax.loop import (
         PerturbedWorld,
+        cut_episode,
         episode_fn,
         run_host_episodes,
         shard_scenes,
@@ -274,14 +285,18 @@ def evaluate_units(cfg: EvalConfig, out: pathlib.Path, units: list[tuple], group
         first = compiled_of(group[0])
         if devices[0].platform == "cpu":
             size = cpu_cap(size, method, cfg.samples, first.mj_model.nv, nd)
+        # One static T per unit: the longest budget of its scenes; each scene's episode is
+        # then cut at its own budget (loop.cut_episode), which the closed loop allows.
+        budgets = {it["scene"]: scene_budget(it, cfg) for it in group}
+        T = max(budgets.values())
         planner = make_planner(first, method, pose_approach=cfg.pose_approach,
-                               **planner_config(method, cfg))  # fmt: skip
+                               **planner_config(method, cfg, T))  # fmt: skip
         bar.set_postfix_str(f"{method} / {len(tkey[1])} objects: compiling")
         if cfg.part is not None:
             print(f"{time.strftime('%H:%M:%S')} {method} {tkey}: {len(todo)} scenes, batch {size}",
                   file=sys.stderr, flush=True)  # fmt: skip
         if cfg.world == "ideal":
-            ep = jax.jit(jax.vmap(episode_fn(planner, cfg.steps)))
+            ep = jax.jit(jax.vmap(episode_fn(planner, T)))
         else:
             step = jax.jit(jax.vmap(planner.step))
         for b in range(0, len(todo), size):
@@ -307,13 +322,21 @@ def evaluate_units(cfg: EvalConfig, out: pathlib.Path, units: list[tuple], group
                 worlds = [PerturbedWorld(c, r, planner.spec.substeps) for c, r in zip(comp, rngs)]
                 hooks = ([perception_hook(c, r) for c, r in zip(comp, rngs)] if cfg.perception
                          else None)  # fmt: skip
-                logs = run_host_episodes(planner, worlds, cfg.steps, keys, params,
+                logs = run_host_episodes(planner, worlds, T, keys, params,
                                          step_fn=step, on_step=hooks)  # fmt: skip
             wall = (time.time() - t0) / len(chunk)
             for k, (it, c) in enumerate(zip(chunk, comp[: len(chunk)])):
-                row = episode_row(it, method, cfg.world, logs, k, c, wall)
+                log, j = logs, k
+                if budgets[it["scene"]] < T:  # this scene's own budget ends it earlier
+                    one = jax.tree_util.tree_map(lambda x: np.asarray(x)[k], logs)  # noqa: B023
+                    cut = cut_episode(one, c.arrays.goal, c.arrays.tolerance, c.object_qpos,
+                                      budgets[it["scene"]])  # fmt: skip
+                    log, j = jax.tree_util.tree_map(lambda x: np.asarray(x)[None], cut), 0
+                row = episode_row(it, method, cfg.world, log, j, c, wall)
+                if cfg.steps == "auto":
+                    row["budget"] = budgets[it["scene"]]
                 if worlds is not None:
-                    row.update(world_fields(worlds[k], logs, k))
+                    row.update(world_fields(worlds[k], log, j))
                 if episodes.append(row):
                     bar.update(1)
             bar.set_postfix_str(f"{method}")
