@@ -110,6 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--single-template", action=argparse.BooleanOptionalAction, default=None,
                    help="keep only held-out scenes of the first scene's template "
                         "(default: on for the quick run, off with --scenes/--scenes-file)")
+    p.add_argument("--backend", choices=("mjx", "c"), default="mjx",
+                   help="look-ahead physics of rmpc, mpc and open_loop: MJX, or C MuJoCo on a "
+                        "thread pool (rmpc_jax.c_lookahead; faster on CPU hosts)")
     p.add_argument("--prune-pairs", action="store_true",
                    help="plan without obstacle-obstacle contact pairs (compile_scene("
                         "prune_obstacle_pairs=True): ~1.5x faster look-aheads on CPU); the worlds keep them")

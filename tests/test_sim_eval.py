@@ -203,6 +203,8 @@ def test_perturbed_world_runs(tmp_path, jax_cache, extra):
         {"robot": "hovercraft"},
         {"pose_approach": True},
         {"part": (2, 2)},
+        {"backend": "gpu"},
+        {"steps": "soon"},
     ],
 )
 def test_bad_config_is_a_value_error(kw):
@@ -221,6 +223,9 @@ def test_config_defaults_and_planner_settings():
     assert planner_config("rmpc", cfg)["shaping"] == 2.0
     assert "shaping" not in planner_config("mpc", cfg)
     assert planner_config("open_loop", cfg) == {"samples": 16, "steps": 80}
+    c = EvalConfig(backend="c")
+    assert all(planner_config(m, c)["backend"] == "c" for m in ("rmpc", "mpc", "open_loop"))
+    assert "backend" not in planner_config("rmpc", cfg) and planner_config("direct", c) == {}
 
 
 def test_bad_arguments_exit_with_a_usage_error(jax_cache):

@@ -56,6 +56,8 @@ class EvalConfig:
       devices: shard each batch over this many local devices (None: 1; 0: all).
       single_template: keep only held-out scenes of the first scene's template.
       prune_pairs: plan without obstacle-obstacle contact pairs.
+      backend: the look-ahead's physics of the sampling planners, ``"mjx"`` or ``"c"``
+        (C MuJoCo on a thread pool, :mod:`rmpc_jax.c_lookahead`).
       out: the run's folder (None: ``results/<timestamp>``).
       resume: continue the run in this folder.
       quick: whether this is the quick run (derived; kept in ``config.json``).
@@ -80,6 +82,7 @@ class EvalConfig:
     devices: int | None = None
     single_template: bool | None = None
     prune_pairs: bool = False
+    backend: str = "mjx"
     out: pathlib.Path | None = None
     resume: pathlib.Path | None = None
     quick: bool | None = None
@@ -116,6 +119,8 @@ class EvalConfig:
                 continue
             if getattr(self, name) < 1:
                 raise ConfigError(f"--{name.replace('_', '-')}: must be >= 1")
+        if self.backend not in ("mjx", "c"):
+            raise ConfigError(f"--backend: unknown {self.backend!r}; known: mjx, c")
         if self.batch < 0:
             raise ConfigError("--batch: must be >= 0")
         if not self.shaping >= 0.0:
@@ -193,12 +198,13 @@ def planner_config(method: str, cfg: EvalConfig, steps: int | None = None) -> di
 
     ``steps``: the episode budget of the scenes it plans for (default ``cfg.steps``).
     """
+    look = {} if cfg.backend == "mjx" else {"backend": cfg.backend}
     if method == "rmpc":
-        return {"samples": cfg.samples, "horizon": cfg.horizon, "shaping": cfg.shaping}
+        return {"samples": cfg.samples, "horizon": cfg.horizon, "shaping": cfg.shaping, **look}
     if method == "mpc":
-        return {"samples": cfg.samples, "horizon": cfg.horizon}
+        return {"samples": cfg.samples, "horizon": cfg.horizon, **look}
     if method == "open_loop":
-        return {"samples": cfg.samples, "steps": cfg.steps if steps is None else steps}
+        return {"samples": cfg.samples, "steps": cfg.steps if steps is None else steps, **look}
     return {}
 
 

@@ -29,7 +29,7 @@ CONFIG = "config.json"
 # --scenes, --methods, --workers or --batch, only choose or schedule the (scene, method) pairs).
 RESUME_KEYS = ("scenes_file", "seed", "num_objects", "robot", "samples", "horizon", "steps",
                "world", "perception", "prune_pairs", "single_template", "pose_approach",
-               "shaping")  # fmt: skip
+               "shaping", "backend")  # fmt: skip
 
 # Saved flags restored as defaults when a run is resumed: RESUME_KEYS and the pair choice.
 RESTORED_KEYS = RESUME_KEYS + ("scenes", "methods", "batch", "devices")
