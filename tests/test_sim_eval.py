@@ -103,8 +103,13 @@ def test_outputs_and_schema(tiny_run):
         for k in (0, 5, 10, 20, 30, 50):
             assert 0.0 <= s[f"success_recall@{k}"] <= s[f"all_recall@{k}"] <= 1.0
     assert (tiny_run / "summary.csv").read_text().startswith("method,trials,success_rate")
-    for png in ("recall_collision.png", "recall_collision_success.png", "trajectories.png"):
+    for png in ("recall_collision.png", "recall_collision_success.png", "trajectories.png",
+                "success_by_steps.png"):
         assert (tiny_run / png).stat().st_size > 1000
+    curves = json.loads((tiny_run / "success_by_steps.json").read_text())
+    assert curves["grid"] == list(range(1, 7))  # --steps 6
+    for m, c in curves["success"].items():  # the last budget is the run's own success
+        assert c[-1] == pytest.approx(summary[m]["success_rate"])
     scenes = json.loads((tiny_run / "scenes.json").read_text())
     assert len(scenes) == 2 and scenes[0]["version"] == 1
 

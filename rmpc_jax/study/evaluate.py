@@ -226,8 +226,27 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
     summary = report.write_summary(out, rows, cfg.methods)
     report.plot_recall(out, rows, cfg.methods)
     report.plot_trajectories(out, rows, scenes, cfg.methods)
+    longest = (max(int(r["budget"]) for r in rows) if cfg.steps == "auto" else cfg.steps)
+    write_budget_curves(out, rows, longest)
     print(report.format_table(summary))
     return summary
+
+
+def write_budget_curves(out: pathlib.Path, rows: list[dict], longest: int) -> dict:
+    """``success_by_steps.json`` and ``.png``: each method's success within every budget.
+
+    The grid runs from 1 to ``longest``, the run's longest budget; ``saturation`` is the least budget
+    past which no method gains more than half a percentage point
+    (:func:`rmpc_jax.study.budget.saturation_steps`). A scene whose own budget is shorter
+    counts with its result at that budget.
+    """
+    grid = list(range(1, longest + 1))
+    curves = budget.success_by_steps(rows, grid)
+    sat = budget.saturation_steps(curves, grid, 0.005)
+    doc = {"grid": grid, "success": curves, "saturation": sat, "saturation_tolerance": 0.005}
+    (out / "success_by_steps.json").write_text(json.dumps(doc))
+    budget.plot_success_by_steps(curves, grid, out / "success_by_steps.png", sat)
+    return doc
 
 
 def evaluate_units(cfg: EvalConfig, out: pathlib.Path, units: list[tuple], groups: dict,
