@@ -1,0 +1,76 @@
+"""Dev-set car episodes (never held-out): batched per template, T_max steps, per-step logs.
+
+usage: python dev_eval.py SCENES.json OUT.npz --method rmp --pose default|on|off --T 300 [--K 16 --H 12]
+"""
+import argparse
+import json
+import time
+
+import jax
+import numpy as np
+
+from rmpc_jax.loop import run_episodes
+from rmpc_jax.planners import make_planner
+from rmpc_jax.scene import Scene, compile_scene
+
+ap = argparse.ArgumentParser()
+ap.add_argument("scenes")
+ap.add_argument("out")
+ap.add_argument("--method", default="rmp")
+ap.add_argument("--pose", default="default")
+ap.add_argument("--T", type=int, default=300)
+ap.add_argument("--K", type=int, default=16)
+ap.add_argument("--H", type=int, default=12)
+ap.add_argument("--limit", type=int, default=0)
+ap.add_argument("--nogear", action="store_true", help="mapping's own gear rule (car_gear -> 0)")
+ap.add_argument("--rp", default="", help="robot overrides, e.g. max_speed=0.5,approach_speed=0.5")
+a = ap.parse_args()
+if a.nogear:
+    import jax.numpy as jnp
+    import rmpc_jax.planners.base as base
+    base.car_gear = lambda *args: jnp.zeros(())
+
+raw = json.load(open(a.scenes))
+for r in raw:
+    for kv in filter(None, a.rp.split(",")):
+        k, v = kv.split("=")
+        r["robot"][k] = float(v)
+scenes = [Scene.from_dict(r) for r in raw]
+if a.limit:
+    scenes = scenes[: a.limit]
+groups = {}
+for i, s in enumerate(scenes):
+    groups.setdefault(s.template_key(), []).append(i)
+kw = {} if a.pose == "default" else {"pose_approach": a.pose == "on"}
+if a.method in ("rmpc", "mpc"):
+    kw.update(samples=a.K, horizon=a.H)
+res = {}
+t0 = time.time()
+for key, idx in groups.items():
+    cs = [compile_scene(scenes[i]) for i in idx]
+    planner = make_planner(cs[0], a.method, **kw)
+    logs = run_episodes(cs, planner, T=a.T, key=jax.random.PRNGKey(0))
+    q = np.asarray(logs.qpos)
+    oq = cs[0].object_qpos
+    rq = cs[0].robot_qpos
+    for j, i in enumerate(idx):
+        g = np.array([scenes[i].goal.x, scenes[i].goal.y])
+        d = np.linalg.norm(q[j][:, oq[0, :2]] - g, axis=1)  # (T+1,)
+        res[i] = dict(
+            dist=d, moved=np.asarray(logs.moved[j]), success=bool(logs.success[j]),
+            steps=int(logs.steps[j]), final=float(logs.final_distance[j]),
+            coll=float(logs.collision_ratio[j]), nan=int(logs.nan_count[j]),
+            robot=q[j][:, rq], target=q[j][:, oq[0]],
+        )
+    print(key, len(idx), f"{time.time() - t0:.0f}s", flush=True)
+n = len(scenes)
+np.savez(a.out, **{f"{k}_{i}": v for i in range(n) for k, v in res[i].items()})
+succ = np.array([res[i]["success"] for i in range(n)])
+steps = np.array([res[i]["steps"] for i in range(n)])
+print(json.dumps(dict(
+    method=a.method, pose=a.pose, T=a.T, n=n, success=int(succ.sum()),
+    final_mean=float(np.mean([res[i]["final"] for i in range(n)])),
+    coll_mean=float(np.mean([res[i]["coll"] for i in range(n)])),
+    steps_success=sorted(int(s) for s in steps[succ]),
+    nan=int(sum(res[i]["nan"] for i in range(n))), secs=round(time.time() - t0),
+)), flush=True)
