@@ -31,8 +31,10 @@ def small_scene(target="sugar_box", obstacles=((0.25, 0.05),), **target_override
             "version": 1,
             "workspace": {"x": [-0.6, 0.9], "y": [-0.6, 0.6]},
             "robot": {"kind": "pusher", "x": -0.3, "y": 0.3, "yaw": 0.0},
-            "objects": [{"category": target, "x": 0.0, "y": 0.0, "yaw": 0.0, **target_overrides},
-                        *cans],
+            "objects": [
+                {"category": target, "x": 0.0, "y": 0.0, "yaw": 0.0, **target_overrides},
+                *cans,
+            ],
             "target": 0,
             "goal": {"x": 0.5, "y": 0.0, "tolerance": 0.05},
         }
@@ -201,3 +203,15 @@ def test_backend_errors(scenes):
     assert pruned.plan_mj_model.npair < pruned.mj_model.npair
     make_planner(pruned, "rmpc", backend="c")
     make_planner(c, "mpc", backend="c")
+
+
+def test_long_horizon_cem_step(scenes):
+    """H = 40, the detour's horizon: a CEM step on the C backend keeps every rollout finite."""
+    c = scenes[0]
+    planner = make_planner(c, "rmpc", samples=K, horizon=40, backend="c", search="cem",
+                           iterations=2, elites=2)  # fmt: skip
+    state = planner.init(jax.random.PRNGKey(0), scene_params(c))
+    u, state = jax.jit(planner.step)(state, at(c, behind_target(c)))
+    assert np.all(np.isfinite(np.asarray(u)))
+    assert int(state.nan_count) == 0
+    assert float(state.best_return) > 0.05  # pushed >= 5 cm toward the goal within 4 s

@@ -7,6 +7,18 @@ and executes the first action of the rollout with the best discounted return. Wi
 samples are drawn (log-space perturbation), otherwise every step samples around the
 defaults, as in the paper.
 
+``search="cem"`` replaces the single draw by a warm-started cross-entropy search over the
+flat weight vector, in the unit space of :func:`to_unit` (log-uniform weights in log
+space, each range mapped to [0, 1]). A step runs ``iterations`` look-aheads of K samples
+from the same state. Each samples K weight vectors from a diagonal Gaussian (mean,
+std), clipped to the unit box; row 0 is the best vector seen so far (at the first
+iteration, the previous step's winner) and row 1 the default weights. The ``elites`` best
+by return refit the mean and std (std floored at ``std_min``). The executed action is the
+first action of the best rollout over all iterations. The next step starts from the
+refitted mean with the std reset to ``std_init``, and from the winner. Iterations whose
+finite returns are all equal (nothing pushed, no shaping) carry no ranking and leave the
+distribution unchanged. The cost per step is ``iterations`` look-aheads of K.
+
 With ``shaping > 0`` the returns get potential-based shaping with
 ``Phi = -shaping * rmp.approach_distance`` (:mod:`rmpc_jax.rollout`): while no rollout moves
 the target the paper's reward is 0 for all K and ``argmax`` takes row 0, the fixed weights;
@@ -14,6 +26,8 @@ shaped, the rollout that ends nearest the pre-push pose wins. Off (0) by default
 
 ``backend="c"`` steps the look-ahead's physics in C MuJoCo on a thread pool instead of MJX
 (:mod:`rmpc_jax.c_lookahead`; for CPU hosts); the field, reward and choice stay jitted.
+
+Shapes: K samples, W weights (:data:`rmpc_jax.rmp.WEIGHT_NAMES`), E elites.
 """
 
 from __future__ import annotations
@@ -22,6 +36,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from rmpc_jax import rmp
 from rmpc_jax.c_lookahead import physics_backend
@@ -37,6 +52,10 @@ from rmpc_jax.planners.base import (
     task,
 )
 from rmpc_jax.rollout import DEFAULT_GAMMA, lookahead
+
+SEARCHES = ("sample", "cem")
+DEFAULT_STD = 0.25  # unit space: a draw's spread is about half of a uniform draw's (0.29)
+DEFAULT_STD_MIN = 0.02  # unit space: 2 % of each weight's range
 
 
 @jax.tree_util.register_dataclass
@@ -59,6 +78,32 @@ class RmpcState:
     last_best: jax.Array
 
 
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class CemState:
+    """Planner state of ``search="cem"`` (module docstring).
+
+    Attributes:
+      key: PRNG key.
+      params: the scene's traced inputs.
+      mean: (W,) mean of the search distribution in unit space (:func:`to_unit`).
+      std: (W,) its std in unit space after the last refit.
+      best: (W,) the winning weights of the last step.
+      best_return: () their return at the last step.
+      nan_count: () look-ahead rollouts that went non-finite so far.
+      last_best: () iteration (0-based) that found the last step's winner.
+    """
+
+    key: jax.Array
+    params: SceneParams
+    mean: jax.Array
+    std: jax.Array
+    best: jax.Array
+    best_return: jax.Array
+    nan_count: jax.Array
+    last_best: jax.Array
+
+
 def sample_around(key, mean, K: int, ranges=None):
     """K weight vectors (K, W): row 0 is ``mean``, rows 1.. random draws re-centred on it.
 
@@ -75,10 +120,77 @@ def sample_around(key, mean, K: int, ranges=None):
     return w.at[0].set(mean)
 
 
+def _unit_bounds(ranges, ndim: int):
+    """``(log?, low, width)`` of the unit map, shaped (1, ..., W) for an ``ndim`` input."""
+    ranges = jnp.asarray(rmp.DEFAULT_RANGES if ranges is None else ranges, jnp.float32)
+    log = jnp.asarray(rmp.LOG_UNIFORM)
+    lo, hi = ranges[:, 0], ranges[:, 1]
+    lo = jnp.where(log, jnp.log(jnp.where(log, lo, 1.0)), lo)
+    hi = jnp.where(log, jnp.log(jnp.where(log, hi, 1.0)), hi)
+    width = jnp.where(hi > lo, hi - lo, 1.0)  # a fixed weight (low == high) maps to 0
+    shape = (1,) * (ndim - 1) + log.shape
+    return log.reshape(shape), lo.reshape(shape), width.reshape(shape)
+
+
+def to_unit(weights: jax.Array, ranges=None) -> jax.Array:
+    """Weights (..., W) to the unit space of the search: each range onto [0, 1].
+
+    Log-uniform weights (:data:`rmpc_jax.rmp.LOG_UNIFORM`) map by their log, so that a
+    uniform draw in unit space is :func:`rmpc_jax.rmp.sample_weights`' draw.
+    """
+    log, lo, width = _unit_bounds(ranges, weights.ndim)
+    x = jnp.where(log, jnp.log(jnp.where(log, weights, 1.0)), weights)
+    return (x - lo) / width
+
+
+def from_unit(z: jax.Array, ranges=None) -> jax.Array:
+    """The inverse of :func:`to_unit` for ``z`` (..., W), clipped to the unit box first."""
+    log, lo, width = _unit_bounds(ranges, z.ndim)
+    x = lo + jnp.clip(z, 0.0, 1.0) * width
+    return jnp.where(log, jnp.exp(x), x)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
+def check_search(samples: int, search: str, iterations: int, elites: int | None,
+                 std_init: float, std_min: float, keep_best: bool) -> int:  # fmt: skip
+    """Check the search settings of :func:`make`; returns E, the number of elites.
+
+    Raises:
+      ValueError: naming the first invalid field.
+    """
+    if search not in SEARCHES:
+        raise ValueError(f"search: unknown {search!r}; known: {', '.join(SEARCHES)}")
+    check_positive(iterations=iterations)
+    if search == "sample":
+        if iterations != 1:
+            raise ValueError(f"iterations: search='sample' draws once per step, got {iterations}; "
+                             "use search='cem' for iterative refinement")  # fmt: skip
+        if elites is not None:
+            raise ValueError("elites: only for search='cem'")
+        return 1
+    if keep_best:
+        raise ValueError("keep_best: only for search='sample' (search='cem' always warm-starts)")
+    if samples < 3:
+        raise ValueError(f"samples: search='cem' needs >= 3 (2 fixed rows + draws), got {samples}")
+    n = max(2, samples // 8) if elites is None else elites
+    check_positive(elites=n)
+    if n > samples:
+        raise ValueError(f"elites: must be <= samples ({samples}), got {n}")
+    if not (_is_number(std_init) and 0.0 < std_init <= 1.0):
+        raise ValueError(f"std_init: must be a number in (0, 1], got {std_init!r}")
+    if not (_is_number(std_min) and 0.0 <= std_min <= std_init):
+        raise ValueError(f"std_min: must be a number in [0, std_init], got {std_min!r}")
+    return int(n)
+
+
 def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
          gamma: float = DEFAULT_GAMMA, keep_best: bool = False, ranges=None,
          batch_size: int | None = None, shaping: float = 0.0, backend: str = "mjx",
-         mj_model=None) -> Planner:  # fmt: skip
+         mj_model=None, search: str = "sample", iterations: int = 1, elites: int | None = None,
+         std_init: float = DEFAULT_STD, std_min: float = DEFAULT_STD_MIN) -> Planner:  # fmt: skip
     """Build the RMPC planner (see the module docstring).
 
     ``batch_size`` runs the K look-ahead rollouts in sequential batches of that size
@@ -86,14 +198,27 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
     ``shaping`` (>= 0, unitless) scales the shaping potential (module docstring).
     ``backend`` is the look-ahead's physics, ``"mjx"`` or ``"c"``; ``"c"`` needs
     ``mj_model``, the C model of the look-ahead (:func:`rmpc_jax.c_lookahead.physics_backend`).
+
+    ``search`` is ``"sample"`` (one draw of K per step, the paper's RMPC) or ``"cem"``
+    (module docstring), whose settings are ``iterations`` (look-aheads per step),
+    ``elites`` (E, default ``max(2, K // 8)``), ``std_init`` (each step's first std, unit
+    space) and ``std_min`` (the floor of a refitted std).
     """
     check_positive(samples=samples, horizon=horizon)
     if not (isinstance(shaping, (int, float)) and not isinstance(shaping, bool) and shaping >= 0.0):
         raise ValueError(f"shaping: must be a number >= 0, got {shaping!r}")
     if batch_size is not None:
         check_positive(batch_size=batch_size)
+    n_elites = check_search(samples, search, iterations, elites, std_init, std_min, keep_best)
     physics = physics_backend(backend, mj_model, params0.lookahead_model()[0])
     ctrl = controller(spec)
+
+    def imagine(p: SceneParams, obs, weights):
+        phi = approach_potential(spec, p.arrays, shaping) if shaping > 0 else None
+        return lookahead(
+            p.lookahead_model()[0], start_data(p, obs), rmp_policy(spec, p.arrays), ctrl, weights,
+            task(spec, p.arrays), horizon, spec.substeps, gamma, batch_size, phi, physics,
+        )  # fmt: skip
 
     def init(key, params: SceneParams | None = None) -> RmpcState:
         params = params0 if params is None else params
@@ -103,15 +228,57 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
         key, sub = jax.random.split(state.key)
         weights = sample_around(sub, state.mean, samples, ranges)  # (K, W)
         p = state.params
-        phi = approach_potential(spec, p.arrays, shaping) if shaping > 0 else None
-        traj = lookahead(
-            p.lookahead_model()[0], start_data(p, obs), rmp_policy(spec, p.arrays), ctrl, weights,
-            task(spec, p.arrays), horizon, spec.substeps, gamma, batch_size, phi, physics,
-        )  # fmt: skip
+        traj = imagine(p, obs, weights)
         best = jnp.argmax(traj.returns)
         action = spec.robot.clip_action(spec.robot_params, traj.first_action[best])
         mean = weights[best] if keep_best else state.mean
         nan = state.nan_count + jnp.sum(traj.nan).astype(jnp.int32)
         return action, RmpcState(key, p, mean, nan, best.astype(jnp.int32))
 
-    return Planner(init, step, spec)
+    if search == "sample":
+        return Planner(init, step, spec)
+
+    default = rmp.default_weights()
+    unit_default = to_unit(default, ranges)
+
+    def cem_init(key, params: SceneParams | None = None) -> CemState:
+        params = params0 if params is None else params
+        std = jnp.full_like(unit_default, std_init)
+        return CemState(key, params, unit_default, std, default, jnp.float32(0.0), jnp.int32(0),
+                        jnp.int32(0))  # fmt: skip
+
+    def cem_step(state: CemState, obs):
+        key, sub = jax.random.split(state.key)
+        p = state.params
+        w_dim = default.shape[0]
+
+        def iteration(i, carry):
+            mean, std, best, best_ret, best_act, best_it, nan = carry
+            eps = jax.random.normal(jax.random.fold_in(sub, i), (samples, w_dim))
+            z = mean[None, :] + std[None, :] * eps  # (K, W)
+            weights = from_unit(z, ranges).at[0].set(best).at[1].set(default)  # (K, W)
+            traj = imagine(p, obs, weights)
+            ret = traj.returns  # (K,)
+            k = jnp.argmax(ret)
+            better = (i == 0) | (ret[k] > best_ret)
+            top = jax.lax.top_k(ret, n_elites)[1]  # (E,)
+            elite = to_unit(weights[top], ranges)  # (E, W)
+            # Tied returns (all finite ones equal) rank nothing: keep the distribution.
+            informative = ret[k] > jnp.min(jnp.where(jnp.isfinite(ret), ret, ret[k]))
+            new_mean = jnp.where(informative, jnp.mean(elite, axis=0), mean)
+            new_std = jnp.where(informative, jnp.maximum(jnp.std(elite, axis=0), std_min), std)
+            return (
+                new_mean, new_std,
+                jnp.where(better, weights[k], best), jnp.where(better, ret[k], best_ret),
+                jnp.where(better, traj.first_action[k], best_act), jnp.where(better, i, best_it),
+                nan + jnp.sum(traj.nan).astype(jnp.int32),
+            )  # fmt: skip
+
+        std0 = jnp.full_like(state.std, std_init)
+        carry = (state.mean, std0, state.best, jnp.float32(-jnp.inf), jnp.zeros(4, jnp.float32),
+                 jnp.int32(0), state.nan_count)  # fmt: skip
+        mean, std, best, best_ret, act, it, nan = jax.lax.fori_loop(0, iterations, iteration, carry)
+        action = spec.robot.clip_action(spec.robot_params, act)
+        return action, CemState(key, p, mean, std, best, best_ret, nan, it)
+
+    return Planner(cem_init, cem_step, spec)

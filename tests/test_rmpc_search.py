@@ -1,0 +1,184 @@
+"""RMPC's weight search: the unit space, the CEM step's contract, behaviour and checks."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rmpc_jax import rmp, rollout
+from rmpc_jax.c_lookahead import CPhysics
+from rmpc_jax.planners import Observation, make_planner, observe, scene_params
+from rmpc_jax.planners.base import controller, rmp_policy, start_data, task
+from rmpc_jax.planners.rmpc import from_unit, sample_around, to_unit
+from rmpc_jax.scene import Scene, compile_scene
+
+K, H = 8, 6
+
+
+def push_scene(target="sugar_box", can=(0.3, 0.12), robot=(-0.12, 0.0), **overrides) -> Scene:
+    """The target at the origin, one can, the goal 0.5 m along +x, the robot behind."""
+    return Scene.from_dict(
+        {
+            "version": 1,
+            "workspace": {"x": [-0.6, 0.9], "y": [-0.6, 0.6]},
+            "robot": {"kind": "pusher", "x": robot[0], "y": robot[1], "yaw": 0.0},
+            "objects": [
+                {"category": target, "x": 0.0, "y": 0.0, "yaw": 0.0, **overrides},
+                {"category": "tomato_soup_can", "x": can[0], "y": can[1]},
+            ],
+            "target": 0,
+            "goal": {"x": 0.5, "y": 0.0, "tolerance": 0.05},
+        }
+    )
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    """Two scenes of one template."""
+    a = compile_scene(push_scene())
+    b = compile_scene(push_scene("cracker_box", (0.35, -0.1), (-0.15, 0.05), mass=0.3))
+    assert a.template == b.template
+    return a, b
+
+
+def test_unit_space_round_trip_and_uniform_draws():
+    """A uniform draw in unit space is rmp.sample_weights' draw; to_unit inverts from_unit."""
+    key = jax.random.PRNGKey(3)
+    t = jax.random.uniform(key, (16, rmp.NUM_WEIGHTS), jnp.float32)
+    np.testing.assert_allclose(np.asarray(from_unit(t)), np.asarray(rmp.sample_weights(key, 16)),
+                               rtol=1e-5, atol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(np.asarray(to_unit(from_unit(t))), np.asarray(t), atol=1e-5)
+    ranges = np.asarray(rmp.DEFAULT_RANGES)
+    np.testing.assert_allclose(np.asarray(from_unit(jnp.zeros(rmp.NUM_WEIGHTS))), ranges[:, 0],
+                               rtol=1e-6)  # fmt: skip
+    high = from_unit(jnp.full(rmp.NUM_WEIGHTS, 2.0))  # clipped to the box
+    np.testing.assert_allclose(np.asarray(high), ranges[:, 1], rtol=1e-6)
+
+
+def test_cem_step_jits_once(scenes):
+    """One trace and one executable over 2 steps on each of 2 scenes of a template."""
+    c0, c1 = scenes
+    planner = make_planner(c0, "rmpc", samples=K, horizon=3, backend="c", search="cem",
+                           iterations=3, elites=3)  # fmt: skip
+    traces = []
+
+    def step(state, obs):
+        traces.append(1)
+        return planner.step(state, obs)
+
+    step, init = jax.jit(step), jax.jit(planner.init)
+    for c in (c0, c1):
+        state = init(jax.random.PRNGKey(0), scene_params(c))
+        obs = observe(c)
+        for _ in range(2):
+            u, state = step(state, obs)
+            assert np.asarray(u).shape == (4,) and np.all(np.isfinite(np.asarray(u)))
+            assert np.all((np.asarray(state.mean) >= 0) & (np.asarray(state.mean) <= 1))
+            assert np.all(np.asarray(state.std) >= 0.02 - 1e-7)
+            obs = Observation(obs.qpos + 1e-3, obs.qvel)
+    assert len(traces) == 1, "the step retraced"
+    assert step._cache_size() == 1, "the step compiled a second executable"
+
+
+def test_sample_search_is_plain_rmpc(scenes):
+    """``search="sample", iterations=1`` is the paper's step: one draw of K, argmax.
+
+    Same program, same bits: the default and the explicit setting; against the step
+    written out here, the same winner and key.
+    """
+    c = scenes[0]
+    kw = dict(samples=K, horizon=H, backend="c")
+    plain = make_planner(c, "rmpc", **kw)
+    explicit = make_planner(c, "rmpc", search="sample", iterations=1, **kw)
+    params, obs, key = scene_params(c), observe(c), jax.random.PRNGKey(5)
+    state_a, state_b = plain.init(key, params), explicit.init(key, params)
+    spec = plain.spec
+
+    cphys = CPhysics(c.lookahead_mj_model)
+
+    @jax.jit
+    def reference(state, obs):
+        key, sub = jax.random.split(state.key)
+        w = sample_around(sub, state.mean, K)
+        traj = rollout.lookahead(
+            params.lookahead_model()[0], start_data(params, obs), rmp_policy(spec, params.arrays),
+            controller(spec), w, task(spec, params.arrays), H, spec.substeps, physics=cphys,
+        )  # fmt: skip
+        best = jnp.argmax(traj.returns)
+        return spec.robot.clip_action(spec.robot_params, traj.first_action[best]), key, best
+
+    step_a, step_b = jax.jit(plain.step), jax.jit(explicit.step)
+    for _ in range(2):
+        u_ref, key_ref, best_ref = reference(state_a, obs)
+        u_a, state_a = step_a(state_a, obs)
+        u_b, state_b = step_b(state_b, obs)
+        np.testing.assert_array_equal(np.asarray(u_b), np.asarray(u_a))
+        # Two programs: XLA may fuse the field differently (measured 3e-8).
+        np.testing.assert_allclose(np.asarray(u_a), np.asarray(u_ref), rtol=0, atol=1e-6)
+        np.testing.assert_array_equal(np.asarray(state_a.key), np.asarray(key_ref))
+        assert int(state_a.last_best) == int(best_ref)
+        obs = Observation(obs.qpos + 1e-3, obs.qvel)
+
+
+def behind_target(compiled) -> Observation:
+    """The initial observation with the robot touching the target's -x face."""
+    hx = float(compiled.arrays.shapes[0, 0])
+    x = -hx - float(compiled.arrays.robot_half[0]) - 0.003
+    obs = observe(compiled)
+    return Observation(obs.qpos.at[compiled.robot_qpos[:2]].set(jnp.array([x, 0.0])), obs.qvel)
+
+
+def test_refinement_finds_better_weights(scenes):
+    """On a push, more iterations find a better rollout.
+
+    And the refitted distribution's samples score higher on average than the first's.
+    """
+    c = scenes[0]
+    params, obs, key = scene_params(c), behind_target(c), jax.random.PRNGKey(2)
+    best = {}
+    for n in (1, 4):
+        planner = make_planner(c, "rmpc", samples=K, horizon=H, backend="c", search="cem",
+                               iterations=n, elites=2)  # fmt: skip
+        _, state = jax.jit(planner.step)(planner.init(key, params), obs)
+        best[n] = (float(state.best_return), state)
+    # The first iteration draws the same samples (same key), and the best is kept.
+    assert best[4][0] > best[1][0] + 1e-3, best
+    refined = best[4][1]
+    spec = planner.spec
+    cphys = CPhysics(c.lookahead_mj_model)
+
+    @jax.jit
+    def mean_return(unit_mean):
+        eps = jax.random.normal(jax.random.PRNGKey(9), (32, rmp.NUM_WEIGHTS))
+        z = unit_mean[None, :] + 0.25 * eps
+        traj = rollout.lookahead(
+            params.lookahead_model()[0], start_data(params, obs), rmp_policy(spec, params.arrays),
+            controller(spec), from_unit(z), task(spec, params.arrays), H, spec.substeps,
+            physics=cphys,
+        )  # fmt: skip
+        return jnp.mean(traj.returns)
+
+    before = float(mean_return(to_unit(rmp.default_weights())))
+    after = float(mean_return(refined.mean))
+    assert after > before + 1e-3, (before, after)
+
+
+@pytest.mark.parametrize(
+    ("config", "field"),
+    [
+        (dict(search="mppi"), "search: unknown 'mppi'"),
+        (dict(iterations=0, search="cem"), "iterations: must be a positive integer"),
+        (dict(iterations=3), "iterations: search='sample' draws once"),
+        (dict(elites=2), "elites: only for search='cem'"),
+        (dict(search="cem", elites=0), "elites: must be a positive integer"),
+        (dict(search="cem", elites=K + 1), "elites: must be <= samples"),
+        (dict(search="cem", samples=2), "samples: search='cem' needs >= 3"),
+        (dict(search="cem", keep_best=True), "keep_best: only for search='sample'"),
+        (dict(search="cem", std_init=0.0), "std_init: must be a number in"),
+        (dict(search="cem", std_min=0.5, std_init=0.2), "std_min: must be a number in"),
+        (dict(search="cem", std_min=-0.1), "std_min: must be a number in"),
+    ],
+)
+def test_bad_settings_name_the_field(scenes, config, field):
+    with pytest.raises(ValueError, match=field):
+        make_planner(scenes[0], "rmpc", **{"samples": K, **config})
