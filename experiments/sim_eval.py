@@ -32,11 +32,14 @@ import time
 from rmpc_jax.planners import METHODS
 from rmpc_jax.study import store
 from rmpc_jax.study.config import (  # noqa: F401  (the others: importable from here as before)
+    BACKENDS,
+    CEM_ITERATIONS,
     DEFAULT_SCENES,
     FULL_H,
     FULL_K,
     QUICK_H,
     QUICK_K,
+    SEARCH,
     ConfigError,
     EvalConfig,
     load_scenes,
@@ -79,9 +82,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="planner PRNG seed")
     p.add_argument("--num-objects", type=int, default=3, help="objects per random scene, target included")
     p.add_argument("--robot", default="pusher", help="robot kind of random scenes (rmpc_jax.robots.ROBOTS)")
-    p.add_argument("--pose-approach", action="store_true",
+    p.add_argument("--pose-approach", action=argparse.BooleanOptionalAction, default=None,
                    help="rccar: approach the target along Reeds-Shepp paths to the pre-push pose "
-                        "(rmp, rmpc; docs/rccar.md) instead of the point attractor")
+                        "(rmp, rmpc; docs/rccar.md) instead of the point attractor (default: "
+                        "on for the car; --no-pose-approach: the point attractor)")
     p.add_argument("--shaping", type=float, default=0.0,
                    help="rmpc: scale of the potential-based reward shaping toward the pre-push pose "
                         "(rmpc_jax/planners/rmpc.py; 0, the default, is the paper's reward)")
@@ -89,6 +93,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"K, samples per planning step (rmpc, mpc); default {FULL_K} ({QUICK_K} in the quick run)")
     p.add_argument("--horizon", type=int, default=None,
                    help=f"H, look-ahead control steps (rmpc, mpc); default {FULL_H} ({QUICK_H} in the quick run)")
+    p.add_argument("--search", choices=("cem", "sample"), default=SEARCH,
+                   help="rmpc: 'cem' (default), a warm-started cross-entropy refinement of the "
+                        "weights, --iterations look-aheads of K per step; 'sample': the paper's "
+                        "K independent draws, one look-ahead per step")
+    p.add_argument("--iterations", type=int, default=None,
+                   help=f"rmpc --search cem: look-aheads of K per step (default {CEM_ITERATIONS})")
+    p.add_argument("--elites", type=int, default=None,
+                   help="rmpc --search cem: the best samples that refit the distribution "
+                        "(default max(2, K // 8))")
     p.add_argument("--steps", type=_steps, default=80,
                    help="T, control steps per episode (0.1 s each), or 'auto': each scene's own "
                         "budget from its path length (rmpc_jax.study.budget.auto_steps)")
@@ -110,7 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--single-template", action=argparse.BooleanOptionalAction, default=None,
                    help="keep only held-out scenes of the first scene's template "
                         "(default: on for the quick run, off with --scenes/--scenes-file)")
-    p.add_argument("--backend", choices=("mjx", "c"), default="mjx",
+    p.add_argument("--backend", choices=BACKENDS, default="auto",
                    help="look-ahead physics of rmpc, mpc and open_loop: MJX, or C MuJoCo on a "
                         "thread pool (rmpc_jax.c_lookahead; faster on CPU hosts)")
     p.add_argument("--prune-pairs", action="store_true",

@@ -156,7 +156,7 @@ class CPhysics:
         self._nthread = nthread
         self._lock = threading.Lock()
         self._models: collections.OrderedDict[bytes, Any] = collections.OrderedDict()
-        self._batches: dict[int, tuple[Any, Any]] = {}  # n -> (Batch, models set on it)
+        self._batches: dict[int, tuple[Any, Any, np.ndarray]] = {}  # n -> (Batch, models, cols)
         self._base: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
 
     # ------------------------------------------------------------------ trace time
@@ -259,15 +259,17 @@ class CPhysics:
         n = math.prod(lead)
         rows = np.broadcast_to(state, lead + state.shape[nb:]).reshape(n, -1)
         model_rows = flat.reshape(-1, flat.shape[-1])
-        which = np.broadcast_to(np.arange(len(model_rows)).reshape(flat.shape[:nb]), lead).ravel()
-        names = ("qpos", "qvel", "act", "qacc_warmstart", "ctrl")
-        cols = np.split(rows, np.cumsum(sizes[:-1]), axis=1)
         with self._lock:
-            models = [self._model(layout, r) for r in model_rows]
-            b = self._batch(n, models[0] if len(models) == 1 else [models[i] for i in which])
-            for name, x in zip(names, cols):
-                if x.shape[1]:
-                    b.bind(name)[...] = x
+            if len(model_rows) == 1:
+                models = self._model(layout, model_rows[0])
+            else:
+                per_row = [self._model(layout, r) for r in model_rows]
+                which = np.broadcast_to(
+                    np.arange(len(model_rows)).reshape(flat.shape[:nb]), lead
+                ).ravel()
+                models = [per_row[i] for i in which]
+            b, cols = self._batch(n, models)
+            b.state[:, cols] = rows  # one write: the packed layout's columns of the state rows
             before = b.warning[:, _UNSTABLE, 1].sum(axis=1)
             bad = np.zeros(n, bool)
             try:
@@ -275,24 +277,35 @@ class CPhysics:
             except mj_batch.SimulationError as e:  # those simulations kept their old state
                 bad[e.ids] = True
             bad |= b.warning[:, _UNSTABLE, 1].sum(axis=1) > before
-            out = np.concatenate([b.bind(name) for name in names[:-1]], axis=1).astype(state.dtype)
+            out = b.state[:, cols[: sum(sizes[:4])]].astype(state.dtype)
         out[bad] = np.nan
         return out.reshape(lead + (out.shape[-1],))
 
     def _batch(self, n: int, models: Any):
-        """The batch of n simulations, running on ``models`` (one, or one per simulation)."""
-        b, current = self._batches.get(n, (None, None))
+        """The batch of n simulations on ``models`` (one, or one per simulation), and columns.
+
+        The columns are those of the batch's state rows that hold the packed ``(qpos, qvel,
+        act, qacc_warmstart, ctrl)``.
+        """
+        b, current, cols = self._batches.get(n, (None, None, None))
         if b is None:
             b = mj_batch.Batch(self._template, n, self._nthread)
             b.reset()
+            # bind() gives views of the state rows: their offsets into a row are the columns.
+            names = ("qpos", "qvel", "act", "qacc_warmstart", "ctrl")
+            row0 = b.state.ctypes.data
+            cols = np.concatenate([
+                (b.bind(name).ctypes.data - row0) // b.state.itemsize + np.arange(k)
+                for name, k in zip(names, self._sizes())
+            ]).astype(np.intp)  # fmt: skip
         same = current is models or (
             isinstance(models, list) and isinstance(current, list)
             and len(models) == len(current) and all(x is y for x, y in zip(models, current))
         )  # fmt: skip
         if not same:
             b.set_models(models)
-        self._batches[n] = (b, models)
-        return b
+        self._batches[n] = (b, models, cols)
+        return b, cols
 
     def _model(self, layout, row: np.ndarray):
         """The template with one scene's traced values (cached by value)."""

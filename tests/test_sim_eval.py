@@ -14,20 +14,24 @@ import subprocess
 import sys
 import time
 
+import jax
 import numpy as np
 import pytest
 
 from rmpc_jax.metrics import recall_at, summarize_method
 from rmpc_jax.planners import METHODS
+from rmpc_jax.study import store
 from rmpc_jax.study.config import (
     PLANNER_KEYS,
     ConfigError,
     EvalConfig,
     check_planner_keys,
     planner_config,
+    resolve_backend,
 )
 from rmpc_jax.study.evaluate import cpu_cap, run_study, unit_batch_size
 from rmpc_jax.study.runner import assign_units
+from rmpc_jax.study.store import saved_flags
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ROW_KEYS = {
@@ -210,6 +214,11 @@ def test_perturbed_world_runs(tmp_path, jax_cache, extra):
         {"part": (2, 2)},
         {"backend": "gpu"},
         {"steps": "soon"},
+        {"search": "mppi"},
+        {"search": "sample", "iterations": 3},
+        {"search": "sample", "elites": 4},
+        {"iterations": 0},
+        {"elites": 33},
     ],
 )
 def test_bad_config_is_a_value_error(kw):
@@ -221,16 +230,39 @@ def test_config_defaults_and_planner_settings():
     assert EvalConfig(world="perturbed").perception
     assert not EvalConfig(world="perturbed", perception=False).perception
     quick, full = EvalConfig(), EvalConfig(scenes=500)
-    assert (quick.quick, quick.samples, quick.horizon, quick.single_template) == (True, 16, 12, True)
-    assert (full.quick, full.samples, full.horizon, full.single_template) == (False, 32, 15, False)
+    assert (quick.quick, quick.samples, quick.horizon, quick.single_template) == (True, 32, 40, True)
+    assert (full.quick, full.samples, full.horizon, full.single_template) == (False, 32, 40, False)
+    assert (full.search, full.iterations, full.elites, full.backend) == ("cem", 3, None, "auto")
+    assert EvalConfig(search="sample").iterations == 1
     assert not quick.perception
-    cfg = EvalConfig(shaping=2)
-    assert planner_config("rmpc", cfg)["shaping"] == 2.0
-    assert "shaping" not in planner_config("mpc", cfg)
-    assert planner_config("open_loop", cfg) == {"samples": 16, "steps": 80}
+    assert quick.pose_approach is None  # the robot's default (make_planner's)
+    assert EvalConfig(robot="rccar", pose_approach=False).pose_approach is False
+    cfg = EvalConfig(shaping=2, backend="mjx")
+    rmpc = planner_config("rmpc", cfg)
+    assert (rmpc["shaping"], rmpc["search"], rmpc["iterations"]) == (2.0, "cem", 3)
+    assert "elites" not in rmpc and "backend" not in rmpc
+    assert planner_config("rmpc", EvalConfig(elites=5))["elites"] == 5
+    plain = planner_config("rmpc", EvalConfig(search="sample"))
+    assert plain["search"] == "sample" and "iterations" not in plain
+    assert "shaping" not in planner_config("mpc", cfg) and "search" not in planner_config("mpc", cfg)
+    assert planner_config("open_loop", cfg) == {"samples": 32, "steps": 80}
     c = EvalConfig(backend="c")
     assert all(planner_config(m, c)["backend"] == "c" for m in ("rmpc", "mpc", "open_loop"))
-    assert "backend" not in planner_config("rmpc", cfg) and planner_config("direct", c) == {}
+    assert planner_config("direct", c) == {}
+    # "auto": C MuJoCo where JAX runs on the CPU (as in this suite), MJX on accelerators.
+    auto = "c" if jax.default_backend() == "cpu" else "mjx"
+    assert resolve_backend("auto") == auto and resolve_backend("mjx") == "mjx"
+    assert planner_config("mpc", EvalConfig()).get("backend", "mjx") == auto
+
+
+def test_saved_configs_without_the_search_flags_resume_as_plain_rmpc(tmp_path):
+    """A config.json written before --search existed ran plain RMPC: resuming keeps it so."""
+    old = {"samples": 32, "horizon": 15, "backend": "mjx", "methods": ["rmpc"]}
+    flags = saved_flags(old)
+    assert (flags["search"], flags["iterations"], flags["elites"]) == ("sample", 1, None)
+    store.check_resume(old, EvalConfig(**{**flags, "methods": ("rmpc",)}).to_json(), tmp_path)
+    with pytest.raises(ValueError, match="--search was 'sample', now 'cem'"):
+        store.check_resume(old, EvalConfig(samples=32, horizon=15, backend="mjx").to_json(), tmp_path)
 
 
 def test_bad_arguments_exit_with_a_usage_error(jax_cache):

@@ -15,8 +15,10 @@ import pathlib
 from rmpc_jax.planners import METHODS
 
 DEFAULT_SCENES = 3  # the quick run: the first held-out scenes of one template
-FULL_K, FULL_H = 32, 15  # the study's K and H
-QUICK_K, QUICK_H = 16, 12  # the quick run's, so that it fits ~10 minutes on 2 CPU cores
+FULL_K, FULL_H = 32, 40  # the study's K and H (H = 40: long enough for detours)
+QUICK_K, QUICK_H = 32, 40  # the quick run's (the same; the quick run has fewer scenes)
+SEARCH, CEM_ITERATIONS = "cem", 3  # rmpc's default search and its look-aheads per step
+BACKENDS = ("auto", "mjx", "c")  # "auto": "c" where JAX runs on the CPU, else "mjx"
 SAMPLED = ("rmpc", "mpc", "open_loop")  # methods that roll out K samples per scene
 # How the planner key of an episode is drawn, recorded in config.json. Runs written before
 # this entry existed drew with the method's index in their own --methods list instead.
@@ -42,8 +44,15 @@ class EvalConfig:
       seed: the planner PRNG seed (and the perturbed worlds').
       num_objects: objects per random scene, target included.
       robot: robot kind of random scenes.
-      pose_approach: RC car: approach along Reeds-Shepp paths (rmp, rmpc).
+      pose_approach: RC car: approach along Reeds-Shepp paths (rmp, rmpc); None: the robot's
+        default (on for the car).
       shaping: rmpc: scale of the potential-based reward shaping.
+      search: rmpc's search over the weights, ``"cem"`` (warm-started cross-entropy
+        refinement, the default) or ``"sample"`` (the paper's K independent draws).
+      iterations: rmpc ``search="cem"``: look-aheads of K per step (None: 3; 1 for
+        ``"sample"``).
+      elites: rmpc ``search="cem"``: the best samples that refit the distribution (None:
+        the planner's default, ``max(2, K // 8)``).
       samples: K, samples per planning step (rmpc, mpc, open_loop).
       horizon: H, look-ahead control steps (rmpc, mpc).
       steps: T, control steps per episode, or ``"auto"``: each scene's own budget
@@ -56,8 +65,10 @@ class EvalConfig:
       devices: shard each batch over this many local devices (None: 1; 0: all).
       single_template: keep only held-out scenes of the first scene's template.
       prune_pairs: plan without obstacle-obstacle contact pairs.
-      backend: the look-ahead's physics of the sampling planners, ``"mjx"`` or ``"c"``
-        (C MuJoCo on a thread pool, :mod:`rmpc_jax.c_lookahead`).
+      backend: the look-ahead's physics of the sampling planners, ``"mjx"``, ``"c"`` (C
+        MuJoCo on a thread pool, :mod:`rmpc_jax.c_lookahead`) or ``"auto"`` (``"c"`` where
+        JAX runs on the CPU, else ``"mjx"``; :func:`resolve_backend`, applied by
+        :func:`rmpc_jax.study.evaluate.run_study` before the config is saved).
       out: the run's folder (None: ``results/<timestamp>``).
       resume: continue the run in this folder.
       quick: whether this is the quick run (derived; kept in ``config.json``).
@@ -69,8 +80,11 @@ class EvalConfig:
     seed: int = 0
     num_objects: int = 3
     robot: str = "pusher"
-    pose_approach: bool = False
+    pose_approach: bool | None = None
     shaping: float = 0.0
+    search: str = SEARCH
+    iterations: int | None = None
+    elites: int | None = None
     samples: int | None = None
     horizon: int | None = None
     steps: int | str = 80
@@ -82,7 +96,7 @@ class EvalConfig:
     devices: int | None = None
     single_template: bool | None = None
     prune_pairs: bool = False
-    backend: str = "mjx"
+    backend: str = "auto"
     out: pathlib.Path | None = None
     resume: pathlib.Path | None = None
     quick: bool | None = None
@@ -101,6 +115,8 @@ class EvalConfig:
             fill("samples", QUICK_K if quick else FULL_K)
         if self.horizon is None:
             fill("horizon", QUICK_H if quick else FULL_H)
+        if self.iterations is None:
+            fill("iterations", CEM_ITERATIONS if self.search == "cem" else 1)
         if self.perception is None:
             fill("perception", self.world == "perturbed")
         if self.single_template is None:
@@ -119,13 +135,22 @@ class EvalConfig:
                 continue
             if getattr(self, name) < 1:
                 raise ConfigError(f"--{name.replace('_', '-')}: must be >= 1")
-        if self.backend not in ("mjx", "c"):
-            raise ConfigError(f"--backend: unknown {self.backend!r}; known: mjx, c")
+        if self.backend not in BACKENDS:
+            raise ConfigError(f"--backend: unknown {self.backend!r}; known: {', '.join(BACKENDS)}")
+        if self.search not in ("sample", "cem"):
+            raise ConfigError(f"--search: unknown {self.search!r}; known: sample, cem")
+        if self.iterations < 1:
+            raise ConfigError("--iterations: must be >= 1")
+        if self.search == "sample" and (self.iterations != 1 or self.elites is not None):
+            raise ConfigError("--iterations/--elites: only for --search cem (--search sample "
+                              "draws K samples once per step)")  # fmt: skip
+        if self.elites is not None and not 1 <= self.elites <= self.samples:
+            raise ConfigError(f"--elites: must be in [1, K = {self.samples}], got {self.elites}")
         if self.batch < 0:
             raise ConfigError("--batch: must be >= 0")
         if not self.shaping >= 0.0:
             raise ConfigError("--shaping: must be >= 0")
-        if self.pose_approach and self.scenes_file is None and self.robot != "rccar":
+        if self.pose_approach is True and self.scenes_file is None and self.robot != "rccar":
             raise ConfigError("--pose-approach: only for --robot rccar")
         if self.part is not None and not (len(self.part) == 2 and 0 <= self.part[0] < self.part[1]):
             raise ConfigError(f"--part: expected I/P with 0 <= I < P, got {self.part!r}")
@@ -193,14 +218,33 @@ def load_scenes(cfg: EvalConfig) -> list[dict]:
     return items
 
 
+def resolve_backend(backend: str) -> str:
+    """``"auto"`` to ``"c"`` where JAX's default device is a CPU, else ``"mjx"``; others as given.
+
+    Starts JAX's backend: call it after ``XLA_FLAGS`` are set.
+    """
+    if backend != "auto":
+        return backend
+    import jax
+
+    return "c" if jax.default_backend() == "cpu" else "mjx"
+
+
 def planner_config(method: str, cfg: EvalConfig, steps: int | None = None) -> dict:
     """The :func:`rmpc_jax.planners.make_planner` settings of ``method``.
 
     ``steps``: the episode budget of the scenes it plans for (default ``cfg.steps``).
     """
-    look = {} if cfg.backend == "mjx" else {"backend": cfg.backend}
+    backend = resolve_backend(cfg.backend)
+    look = {} if backend == "mjx" else {"backend": backend}
     if method == "rmpc":
-        return {"samples": cfg.samples, "horizon": cfg.horizon, "shaping": cfg.shaping, **look}
+        search = {"search": cfg.search}
+        if cfg.search == "cem":
+            search["iterations"] = cfg.iterations
+            if cfg.elites is not None:
+                search["elites"] = cfg.elites
+        return {"samples": cfg.samples, "horizon": cfg.horizon, "shaping": cfg.shaping,
+                **search, **look}  # fmt: skip
     if method == "mpc":
         return {"samples": cfg.samples, "horizon": cfg.horizon, **look}
     if method == "open_loop":

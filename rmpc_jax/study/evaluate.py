@@ -40,6 +40,7 @@ before the budget ends it, except ``open_loop``, which plans over the unit's T.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import pathlib
 import sys
@@ -57,6 +58,7 @@ from rmpc_jax.study.config import (
     load_scenes,
     method_index,
     planner_config,
+    resolve_backend,
 )
 
 
@@ -176,6 +178,7 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
     Raises:
       ConfigError: a new run's folder already holds a run, or a resumed one's flags differ.
     """
+    cfg = dataclasses.replace(cfg, backend=resolve_backend(cfg.backend))  # saved resolved
     out = cfg.folder()
     if cfg.resume is None:
         try:

@@ -29,7 +29,9 @@ CONFIG = "config.json"
 # --scenes, --methods, --workers or --batch, only choose or schedule the (scene, method) pairs).
 RESUME_KEYS = ("scenes_file", "seed", "num_objects", "robot", "samples", "horizon", "steps",
                "world", "perception", "prune_pairs", "single_template", "pose_approach",
-               "shaping", "backend")  # fmt: skip
+               "shaping", "backend", "search", "iterations", "elites")  # fmt: skip
+# What a config.json written before a key existed ran with (the key's meaning then).
+LEGACY_FLAGS = {"search": "sample", "iterations": 1, "elites": None}
 
 # Saved flags restored as defaults when a run is resumed: RESUME_KEYS and the pair choice.
 RESTORED_KEYS = RESUME_KEYS + ("scenes", "methods", "batch", "devices")
@@ -195,6 +197,8 @@ def read_config(folder: pathlib.Path) -> dict:
 def saved_flags(saved: dict) -> dict:
     """The flags of a saved ``config.json`` that a resumed run takes as its defaults."""
     flags = {k: saved[k] for k in RESTORED_KEYS if k in saved}
+    for k, v in LEGACY_FLAGS.items():
+        flags.setdefault(k, v)
     if isinstance(flags.get("methods"), list):
         flags["methods"] = ",".join(flags["methods"])
     if flags.get("scenes_file") is not None:
@@ -213,6 +217,7 @@ def check_resume(saved: dict, new: dict, folder: pathlib.Path) -> None:
     Raises:
       ValueError: naming every flag of :data:`RESUME_KEYS` that differs.
     """
+    saved = {**LEGACY_FLAGS, **saved}
     diff = [k for k in RESUME_KEYS if k in saved and saved[k] != new[k]]
     if diff:
         raise ValueError(
