@@ -22,6 +22,7 @@ import pathlib
 
 from rmpc_jax.planners import METHODS
 from rmpc_jax.scene import Scene, compile_scene
+from rmpc_jax.study.config import CEM_ITERATIONS, FULL_H, FULL_K, SEARCH
 from rmpc_jax.study.render import (  # noqa: F401  (importable from here as before)
     CONFIG,
     draw_objects,
@@ -50,8 +51,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="output GIF (a .summary.json is written beside it)",
     )
     p.add_argument("--steps", type=int, default=80, help="T, control steps (0.1 s each)")
-    p.add_argument("--samples", type=int, default=32, help="K (rmpc, mpc, open_loop)")
-    p.add_argument("--horizon", type=int, default=15, help="H (rmpc, mpc)")
+    p.add_argument("--samples", type=int, default=FULL_K, help="K (rmpc, mpc, open_loop)")
+    p.add_argument("--horizon", type=int, default=FULL_H, help="H (rmpc, mpc)")
+    p.add_argument("--search", choices=("cem", "sample"), default=SEARCH,
+                   help="rmpc: the search over the weights, as sim_eval's --search")
+    p.add_argument("--iterations", type=int, default=None,
+                   help=f"rmpc --search cem: look-aheads per step (default {CEM_ITERATIONS})")
     p.add_argument("--seed", type=int, default=0, help="planner PRNG seed")
     p.add_argument("--fps", type=int, default=10, help="frames per second (10 = real time)")
     p.add_argument(
@@ -62,6 +67,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     args = p.parse_args(argv)
     if args.lookahead and args.method != "rmpc":
         p.error("--lookahead: only for --method rmpc")
+    if args.lookahead and args.method == "rmpc" and args.search != "sample":
+        p.error("--lookahead: shows the draws of --search sample only")
+    if args.search == "sample" and args.iterations not in (None, 1):
+        p.error("--iterations: only for --search cem")
     if args.steps < 1:
         p.error(f"--steps: must be >= 1, got {args.steps}")
     return args
@@ -73,8 +82,12 @@ def main(argv=None) -> None:
     if summary_path(args.out).resolve() == args.scene.resolve():
         raise SystemExit(f"--out: its summary {summary_path(args.out)} would overwrite --scene")
     compiled = compile_scene(Scene.from_json(args.scene.read_text()))
+    search = {"search": args.search} if args.method == "rmpc" else {}
+    if search and args.search == "cem":
+        search["iterations"] = args.iterations or CEM_ITERATIONS
     log, qs, us, looks = record_episode(compiled, args.method, args.steps, args.samples,
-                                        args.horizon, args.seed, args.lookahead)  # fmt: skip
+                                        args.horizon, args.seed, args.lookahead,
+                                        search=search)  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
     title = f"{args.method} / {compiled.scene.robot.kind}"
     render_gif(compiled, qs, us, looks, args.out, args.fps, title)

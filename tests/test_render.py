@@ -58,6 +58,11 @@ def test_lookahead_is_only_for_rmpc(tmp_path):
         record_episode(compiled, "mpc", lookahead=True)
     with pytest.raises(ValueError, match="--steps"):
         record_episode(compiled, "direct", steps=0)
-    for args in (["--method", "mpc", "--lookahead"], ["--steps", "0"]):
+    with pytest.raises(ValueError, match="search='sample' only"):
+        record_episode(compiled, "rmpc", lookahead=True, search={"search": "cem"})
+    with pytest.raises(ValueError, match="only for rmpc"):
+        record_episode(compiled, "rmp", search={"search": "cem"})
+    for args in (["--method", "mpc", "--lookahead"], ["--steps", "0"], ["--lookahead"],
+                 ["--search", "sample", "--iterations", "3"]):
         res = _cli(["--scene", "x.json", *args])
         assert res.returncode == 2 and "error:" in res.stderr, res.stderr[-1000:]

@@ -50,7 +50,8 @@ def lookahead_fn(planner, samples: int, horizon: int):
 
 
 def record_episode(compiled, method: str = "rmpc", steps: int = 80, samples: int = 32,
-                   horizon: int = 15, seed: int = 0, lookahead: bool = False, progress: bool = True):  # fmt: skip
+                   horizon: int = 15, seed: int = 0, lookahead: bool = False, progress: bool = True,
+                   search: dict | None = None):  # fmt: skip
     """Run one episode of ``method`` in the MJX world in a host loop, recording every state.
 
     Args:
@@ -62,23 +63,31 @@ def record_episode(compiled, method: str = "rmpc", steps: int = 80, samples: int
       seed: planner PRNG seed.
       lookahead: rmpc: also record each step's K imagined control-point paths.
       progress: show a progress bar.
+      search: rmpc: the search settings of :func:`rmpc_jax.planners.make_planner`
+        (``{"search": "cem", "iterations": 3}``; default: the paper's single draw).
 
     Returns:
       ``(log, qs (T' + 1, nq), us (T', 4), looks)``: the :class:`EpisodeLog`, the states and
       actions, and per step ``(paths (K, H, 2), best)`` (empty without ``lookahead``).
 
     Raises:
-      ValueError: ``lookahead`` for another method than rmpc, or ``steps < 1``.
+      ValueError: ``lookahead`` for another method than rmpc or with ``search="cem"``,
+        ``search`` for another method, or ``steps < 1``.
     """
+    search = dict(search or {})
     if lookahead and method != "rmpc":
         raise ValueError("--lookahead: only for --method rmpc")
+    if lookahead and search.get("search", "sample") != "sample":
+        raise ValueError("--lookahead: shows the draws of search='sample' only")
+    if search and method != "rmpc":
+        raise ValueError(f"search: only for rmpc, got method {method!r}")
     if steps < 1:
         raise ValueError(f"--steps: must be >= 1, got {steps}")
     given = {"samples": samples, "horizon": horizon}
     kw = {k: given[k] for k in CONFIG.get(method, ())}
     if method == "open_loop":
         kw["steps"] = steps
-    planner = make_planner(compiled, method, **kw)
+    planner = make_planner(compiled, method, **kw, **search)
     spec = planner.spec
     params = scene_params(compiled)
     step = jax.jit(planner.step)
