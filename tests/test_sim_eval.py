@@ -388,3 +388,5 @@ def test_cpu_batches_are_capped_below_the_lapack_deadlock_size():
     assert cpu_cap(3, "rmpc", 32, 12, 1) == 3  # the quick run is untouched
     assert cpu_cap(193, "direct", 32, 12, 1) == 193  # one rollout per scene
     assert cpu_cap(8, "rmpc", 32, 12, 2) % 2 == 0  # still splits over 2 devices
+    # C MuJoCo look-aheads: only the world's S scenes factorize in XLA.
+    assert cpu_cap(193, "rmpc", 32, 12, 1, backend="c") == min(193, cpu_safe_batch(12))

@@ -83,7 +83,7 @@ def select_devices(devices: int | None) -> list:
     return local if devices == 0 else local[:1]
 
 
-def cpu_cap(size: int, method: str, samples: int, nv: int, nd: int) -> int:
+def cpu_cap(size: int, method: str, samples: int, nv: int, nd: int, backend: str = "mjx") -> int:
     """Cap a CPU batch of scenes so that jaxlib 0.10's LAPACK kernels run inline.
 
     Larger batched factorizations can deadlock XLA:CPU's thread pool (docs/benchmarks.md).
@@ -94,10 +94,12 @@ def cpu_cap(size: int, method: str, samples: int, nv: int, nd: int) -> int:
       samples: K.
       nv: degrees of freedom of the scene's model.
       nd: devices the batch is split over (the cap stays a multiple of it).
+      backend: the look-ahead's physics; with ``"c"`` the K samples step in C MuJoCo, and
+        only the world's S scenes factorize in XLA.
     """
     from rmpc_jax.rollout import cpu_safe_batch
 
-    per_scene = samples if method in SAMPLED else 1
+    per_scene = samples if method in SAMPLED and backend == "mjx" else 1
     cap = max(nd, cpu_safe_batch(nv) // per_scene // nd * nd)
     if size > cap:
         print(f"sim_eval: {method}: batch {size} -> {cap} scenes on CPU (K = {per_scene}, "
@@ -306,7 +308,7 @@ def evaluate_units(cfg: EvalConfig, out: pathlib.Path, units: list[tuple], group
         size = unit_batch_size(len(group), cfg.batch, nd)
         first = compiled_of(group[0])
         if devices[0].platform == "cpu":
-            size = cpu_cap(size, method, cfg.samples, first.mj_model.nv, nd)
+            size = cpu_cap(size, method, cfg.samples, first.mj_model.nv, nd, cfg.backend)
         # One static T per unit: the longest budget of its scenes; each scene's episode is
         # then cut at its own budget (loop.cut_episode), which the closed loop allows.
         budgets = {it["scene"]: scene_budget(it, cfg) for it in group}
