@@ -11,29 +11,16 @@ import jax.numpy as jnp
 TINY = 1e-12  # squared-norm floor below which a direction is undefined (m^2)
 
 
-def dot(a: jax.Array, b: jax.Array) -> jax.Array:
-    """``sum_i a[i] b[i]`` over the first axis: the dot product of two (d,) vectors.
-
-    Summed term by term, so under ``vmap`` (or for (d, M) stacks of M vectors) it stays
-    elementwise, with no dot or reduction op of size d: XLA fuses it with the expressions
-    around it.
-    """
-    out = a[0] * b[0]
-    for i in range(1, a.shape[0]):
-        out = out + a[i] * b[i]
-    return out
-
-
 def safe_norm(x: jax.Array) -> jax.Array:
     """Euclidean norm of ``x`` (d,) with a finite (zero) gradient at 0."""
-    s = dot(x, x)
+    s = jnp.sum(x * x)
     ok = s > TINY
     return jnp.where(ok, jnp.sqrt(jnp.where(ok, s, 1.0)), 0.0)
 
 
 def clip_norm(v: jax.Array, max_norm) -> jax.Array:
     """Scale ``v`` (d,) down so that its norm is at most ``max_norm``; NaN-safe at zero."""
-    n = jnp.sqrt(dot(v, v) + TINY)
+    n = jnp.sqrt(jnp.sum(v * v) + TINY)
     return v * jnp.minimum(1.0, max_norm / n)
 
 

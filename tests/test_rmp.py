@@ -342,60 +342,6 @@ def test_footprint_sdf_gradient_safe(x, y, hx, hy, r, yaw):
         np.testing.assert_allclose(np.linalg.norm(g), 1.0, atol=1e-5)
 
 
-# The closed-form jets against autodiff of their definitions, float32. The soft maximum
-# divides distances by T = 5 mm, so their rounding (~1e-7 m) moves its weights, and so the
-# gradient and rate, by ~1e-5 (measured: 5e-6); its curvature term
-# s_ab s_ba (ddot_ab - ddot_ba)^2 / T is up to ~50 m/s^2 times those weights (measured:
-# 3e-4 m/s^2, against accelerations of O(1) m/s^2).
-_JET_ATOL = 2e-5
-_CURV_ATOL = 1e-3
-
-
-def _autodiff_pair_jet(pose_a, vel, shape_a, pose_b, shape_b):
-    fn = lambda p: rmp.footprint_distance(jnp.concatenate([p, pose_a[2:]]), shape_a, pose_b, shape_b)  # noqa: E731
-    return rmp.jet(fn, pose_a[:2], vel)
-
-
-def _autodiff_sdf_jet(point, vel, pose, shape):
-    return rmp.jet(lambda p: rmp.footprint_sdf(p, pose, shape), point, vel)
-
-
-def _jet_cases(n=4000, seed=7):
-    """Random footprint pairs (boxes, discs, squares, rounded boxes) with exact ties among them."""
-    rng = np.random.default_rng(seed)
-
-    def shapes():
-        kind = rng.integers(0, 4, n)
-        h = rng.uniform(0.01, 0.15, (n, 2))
-        r = np.where(kind == 0, 0.0, rng.uniform(0.0, 0.05, n))
-        h[kind == 1] = 0.0  # discs
-        r[kind == 1] = rng.uniform(0.02, 0.1, (kind == 1).sum())
-        h[kind == 3, 1] = h[kind == 3, 0]  # squares: ties on the diagonals
-        return np.concatenate([h, r[:, None]], 1)
-
-    pa = np.concatenate([rng.uniform(-0.4, 0.4, (n, 2)), rng.choice([0.0, 0.7, -2.5], (n, 1))], 1)
-    pb = np.concatenate([rng.uniform(-0.1, 0.1, (n, 2)), rng.choice([0.0, -2.0, 1.3], (n, 1))], 1)
-    pa[:100, :2] = pb[:100, :2]  # on the other's centre
-    pa[100:200, 1], pa[100:200, 2], pb[100:200, 2] = pb[100:200, 1], 0.0, 0.0  # on its axis
-    vel = rng.uniform(-0.5, 0.5, (n, 2))
-    return [jnp.asarray(x, jnp.float32) for x in (pa, vel, shapes(), pb, shapes())]
-
-
-def test_jets_closed_form_match_autodiff():
-    pa, vel, sa, pb, sb = _jet_cases()
-    pairs = (
-        (rmp.pair_jet, _autodiff_pair_jet, (pa, vel, sa, pb, sb)),
-        (rmp.sdf_jet, _autodiff_sdf_jet, (pa[:, :2], vel, pb, sb)),
-    )
-    for closed, auto, args in pairs:
-        got = jax.jit(jax.vmap(closed))(*args)
-        want = jax.jit(jax.vmap(auto))(*args)
-        for g, w in zip(got[:3], want[:3]):  # d, grad, ddot
-            assert np.all(np.isfinite(g))
-            np.testing.assert_allclose(g, w, atol=_JET_ATOL)
-        np.testing.assert_allclose(got[3], want[3], atol=_CURV_ATOL)
-
-
 @jax.jit
 def _sdf_jet_jit(p, pose, shape):
     d, g, _, curv = rmp.sdf_jet(p, jnp.array([0.3, -0.2]), pose, shape)

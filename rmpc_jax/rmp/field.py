@@ -63,7 +63,7 @@ from rmpc_jax.rmp.tuning import (
     ORBIT_ANGLE,
 )
 from rmpc_jax.rmp.weights import unpack
-from rmpc_jax.vec import dot, perp, safe_norm, smoothstep
+from rmpc_jax.vec import perp, safe_norm, smoothstep
 
 
 def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.Array:
@@ -147,7 +147,7 @@ def _approach_leaf(robot: RobotState, scene: SceneState, geo: PushGeometry, clea
             w["approach_scale"],
         )  # fmt: skip
         g_front = smoothstep(-cos_behind / COS_FRONT)
-        M_axis = dot(u, jnp.stack([dot(M_app[0], u), dot(M_app[1], u)])) * jnp.outer(u, u)
+        M_axis = jnp.dot(u, M_app @ u) * jnp.outer(u, u)
         M_app = (1.0 - g_push) * ((1.0 - g_front) * M_app + g_front * M_axis)
     else:  # a car: the pre-push pose, by Reeds–Shepp paths
         # Its control point arrives lined up, so its reach along u is its half-length.
@@ -218,7 +218,7 @@ def _orbit_leaf(robot: RobotState, geo: PushGeometry, g_cone, w):
     phi = jnp.arctan2(-geo.local[1], -geo.local[0])
     t_hat = perp(geo.rel / jnp.maximum(safe_norm(geo.rel), 1e-6))
     v_t = -w["orbit_speed"] * jnp.clip(phi / ORBIT_ANGLE, -1.0, 1.0)
-    f_orb = w["track_gain"] * (v_t - dot(t_hat, robot.vel))
+    f_orb = w["track_gain"] * (v_t - jnp.dot(t_hat, robot.vel))
     m_orb = w["orbit_scale"] * (1.0 - g_cone)
     if robot.turn_radius is not None:  # the car's path already goes round the target
         m_orb = jnp.zeros_like(m_orb)

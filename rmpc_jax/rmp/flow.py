@@ -37,7 +37,7 @@ from rmpc_jax.rmp.tuning import (
     V_OFF,
 )
 from rmpc_jax.rmp.weights import unpack
-from rmpc_jax.vec import dot, safe_norm, smoothstep
+from rmpc_jax.vec import safe_norm, smoothstep
 
 
 def soft_normalize(v: jax.Array, alpha: float) -> jax.Array:
@@ -78,7 +78,7 @@ def goal_attractor(x, xd, gain, damping, scale):
     """
     s = soft_normalize(x, ATTRACTOR_SOFTNESS)
     f = -gain * s - damping * xd
-    b = jnp.exp(-dot(x, x) / (2.0 * ATTRACTOR_SIGMA**2))
+    b = jnp.exp(-jnp.sum(x * x) / (2.0 * ATTRACTOR_SIGMA**2))
     eye = jnp.eye(x.shape[0], dtype=x.dtype)
     M = scale * ((1.0 - b) * jnp.outer(s, s) + (b + METRIC_FLOOR) * eye)
     return f, M
@@ -126,11 +126,9 @@ def pullback(J, f, M, Jdot_qdot=None):
     """
     if Jdot_qdot is not None:
         f = f - Jdot_qdot
-    # Broadcast products and sums rather than einsum: for these tiny blocks XLA fuses them
-    # with the leaves that produce them instead of emitting one small dot each.
-    JtM = jnp.sum(J[:, :, :, None] * M[:, :, None, :], axis=1)  # (L, n, d)
-    A = jnp.sum(JtM[:, :, :, None] * J[:, None, :, :], axis=(0, 2))
-    b = jnp.sum(JtM * f[:, None, :], axis=(0, 2))
+    JtM = jnp.einsum("ldn,lde->lne", J, M)  # (L, n, d)
+    A = jnp.einsum("lne,lem->nm", JtM, J)
+    b = jnp.einsum("lne,le->n", JtM, f)
     return A, b
 
 
@@ -158,7 +156,7 @@ def solve_metric(A: jax.Array, b: jax.Array) -> jax.Array:
     safe_tr = jnp.where(rank1, tr, 1.0)
     inv_rank1 = (A / safe_tr) / safe_tr  # divide twice: tr^2 may underflow
     P = jnp.where(full, inv_full, jnp.where(rank1, inv_rank1, 0.0))
-    return jnp.stack([P[0, 0] * b[0] + P[0, 1] * b[1], P[1, 0] * b[0] + P[1, 1] * b[1]])
+    return P @ b
 
 
 def resolve(J, f, M, Jdot_qdot=None):
@@ -182,11 +180,7 @@ def sum_pullbacks(groups):
     Returns:
       A (n, n), b (n,): feed them to :func:`solve_metric`.
     """
-    # Groups of one task dimension are pulled back together: one reduction per dimension.
-    by_dim = {}
-    for J, f, M, Jdq in groups:
-        by_dim.setdefault(J.shape[1], []).append((J, f, M, jnp.zeros_like(f) if Jdq is None else Jdq))
-    parts = [pullback(*(jnp.concatenate(x) for x in zip(*gs))) for gs in by_dim.values()]
+    parts = [pullback(*g) for g in groups]
     A = sum(p[0] for p in parts)
     b = sum(p[1] for p in parts)
     return A, b

@@ -47,7 +47,7 @@ from rmpc_jax.rmp.tuning import (
     SIN_CONE_IN,
     SIN_CONE_OUT,
 )
-from rmpc_jax.vec import dot, perp, safe_norm, smoothstep, wrap
+from rmpc_jax.vec import perp, safe_norm, smoothstep, wrap
 
 
 def push_field(local: jax.Array, h: jax.Array, a: jax.Array) -> jax.Array:
@@ -111,7 +111,7 @@ def detour(scene, sweep, margin, gain, side, clip=True, u0=None):
     L = safe_norm(to_goal)
     n0 = perp(u0)
     o = scene.obstacle_pose[:, :2] - c[None, :]  # (M, 2)
-    s, e = dot(o.T, u0), dot(o.T, n0)  # (M,) along and across the goal direction
+    s, e = o @ u0, o @ n0  # (M,) along and across the goal direction
     d = jnp.sqrt(s * s + e * e + 1e-12)
     oh = scene.obstacle_shape
     rho = jnp.sqrt(oh[:, 0] ** 2 + oh[:, 1] ** 2) + oh[:, 2]  # (M,) bounding radii
@@ -125,8 +125,7 @@ def detour(scene, sweep, margin, gain, side, clip=True, u0=None):
     # (target and obstacle bounds) and the disc's radius.
     touch = jnp.sqrt(scene.target_shape[0] ** 2 + scene.target_shape[1] ** 2)
     touch = touch + scene.target_shape[2] + rho
-    to_obstacle = scene.goal[None, :] - scene.obstacle_pose[:, :2]  # (M, 2)
-    goal_gap = jnp.sqrt(dot(to_obstacle.T, to_obstacle.T))
+    goal_gap = jnp.sqrt(jnp.sum((scene.goal[None, :] - scene.obstacle_pose[:, :2]) ** 2, -1))
     reachable = smoothstep((goal_gap - touch) / jnp.maximum(R - touch, 1e-6))
     w = (jnp.abs(alpha) < beta) * smoothstep(4.0 * (R - gap) / R) * reachable  # (M,)
     psi_l = jnp.max(w * (alpha + beta))  # >= 0: blocked discs have |alpha| < beta
@@ -214,11 +213,11 @@ def snap_direction(
       (2,) unit vector.
     """
     e1, e2 = frame_axes(yaw)
-    a = jnp.arctan2(dot(u, e2), dot(u, e1))  # angle in the box frame
+    a = jnp.arctan2(jnp.dot(u, e2), jnp.dot(u, e1))  # angle in the box frame
     quarter = 0.5 * jnp.pi
     q = jnp.round(a / quarter) * quarter  # nearest face normal
     if facing is not None:
-        f = jnp.arctan2(dot(facing, e2), dot(facing, e1))
+        f = jnp.arctan2(jnp.dot(facing, e2), jnp.dot(facing, e1))
         qf = jnp.round(f / quarter) * quarter  # the face looking at the object
         keep = jnp.abs(wrap(a - qf)) < quarter / 2 + FACE_HYSTERESIS
         q = jnp.where(keep, qf, q)
@@ -266,9 +265,9 @@ def push_gates(rel: jax.Array, u: jax.Array, clearance: jax.Array, reach: jax.Ar
       cos_behind () cosine of the angle between robot - target and -u.
     """
     rho = safe_norm(rel)
-    along = -dot(rel, u)
+    along = -jnp.dot(rel, u)
     cos_behind = along / jnp.maximum(rho, 1e-6)
-    across = jnp.abs(dot(rel, perp(u))) - slack
+    across = jnp.abs(jnp.dot(rel, perp(u))) - slack
     g_lat = smoothstep((reach * SIN_CONE_OUT - across) / (reach * (SIN_CONE_OUT - SIN_CONE_IN)))
     g_cone = g_lat * smoothstep(along / (0.5 * reach))
     g_contact = 1.0 - smoothstep((clearance - CONTACT_NEAR) / (CONTACT_FAR - CONTACT_NEAR))
@@ -340,9 +339,9 @@ def push_geometry(robot: RobotState, scene: SceneState, pose_r, shape_r, w) -> P
     # The shift runs along the robot's lateral axis e_r (its bumper face), not across u: the
     # bumper then slides along the face it pushes and stays in contact at p_pre.
     e_r = frame_axes(pose_r[2])[1]
-    c_v = c + (w["push_offset"] * slack * toward * dot(e_r, u_perp)) * e_r
+    c_v = c + (w["push_offset"] * slack * toward * jnp.dot(e_r, u_perp)) * e_r
     rel = robot.pos - c_v
-    local = jnp.stack([dot(rel, u), dot(rel, u_perp)])
+    local = jnp.stack([jnp.dot(rel, u), jnp.dot(rel, u_perp)])
     # p_pre is where the two footprints' boundaries meet on the push axis (ray distances of
     # the target along -u and of the robot along u): at or inside contact, for any yaws.
     reach_r = ray_distance(u, shape_r, pose_r[2])
