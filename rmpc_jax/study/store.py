@@ -217,7 +217,7 @@ def check_resume(saved: dict, new: dict, folder: pathlib.Path) -> None:
     Raises:
       ValueError: naming every flag of :data:`RESUME_KEYS` that differs.
     """
-    saved = {**LEGACY_FLAGS, **saved}
+    saved, new = {**LEGACY_FLAGS, **saved}, {**LEGACY_FLAGS, **new}
     diff = [k for k in RESUME_KEYS if k in saved and saved[k] != new[k]]
     if diff:
         raise ValueError(
