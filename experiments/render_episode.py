@@ -22,7 +22,7 @@ import pathlib
 
 from rmpc_jax.planners import METHODS
 from rmpc_jax.scene import Scene, compile_scene
-from rmpc_jax.study.config import CEM_ITERATIONS, FULL_H, FULL_K, SEARCH
+from rmpc_jax.study.config import CEM_ITERATIONS, FULL_H, FULL_K, SEARCH, search_config
 from rmpc_jax.study.render import (  # noqa: F401  (importable from here as before)
     CONFIG,
     draw_objects,
@@ -82,9 +82,7 @@ def main(argv=None) -> None:
     if summary_path(args.out).resolve() == args.scene.resolve():
         raise SystemExit(f"--out: its summary {summary_path(args.out)} would overwrite --scene")
     compiled = compile_scene(Scene.from_json(args.scene.read_text()))
-    search = {"search": args.search} if args.method == "rmpc" else {}
-    if search and args.search == "cem":
-        search["iterations"] = args.iterations or CEM_ITERATIONS
+    search = search_config(args.search, args.iterations) if args.method == "rmpc" else {}
     log, qs, us, looks = record_episode(compiled, args.method, args.steps, args.samples,
                                         args.horizon, args.seed, args.lookahead,
                                         search=search)  # fmt: skip

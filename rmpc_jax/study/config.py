@@ -230,6 +230,17 @@ def resolve_backend(backend: str) -> str:
     return "c" if jax.default_backend() == "cpu" else "mjx"
 
 
+def search_config(search: str, iterations: int | None = None, elites: int | None = None) -> dict:
+    """Rmpc's :func:`rmpc_jax.planners.make_planner` search settings of these flags.
+
+    ``iterations`` None: :data:`CEM_ITERATIONS` for ``"cem"``; ``elites`` None: the planner's.
+    """
+    if search != "cem":
+        return {"search": search}
+    out = {"search": search, "iterations": iterations or CEM_ITERATIONS}
+    return out if elites is None else {**out, "elites": elites}
+
+
 def planner_config(method: str, cfg: EvalConfig, steps: int | None = None) -> dict:
     """The :func:`rmpc_jax.planners.make_planner` settings of ``method``.
 
@@ -238,13 +249,8 @@ def planner_config(method: str, cfg: EvalConfig, steps: int | None = None) -> di
     backend = resolve_backend(cfg.backend)
     look = {} if backend == "mjx" else {"backend": backend}
     if method == "rmpc":
-        search = {"search": cfg.search}
-        if cfg.search == "cem":
-            search["iterations"] = cfg.iterations
-            if cfg.elites is not None:
-                search["elites"] = cfg.elites
         return {"samples": cfg.samples, "horizon": cfg.horizon, "shaping": cfg.shaping,
-                **search, **look}  # fmt: skip
+                **search_config(cfg.search, cfg.iterations, cfg.elites), **look}  # fmt: skip
     if method == "mpc":
         return {"samples": cfg.samples, "horizon": cfg.horizon, **look}
     if method == "open_loop":
