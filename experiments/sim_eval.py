@@ -14,7 +14,10 @@ no run yet (continue a run with ``--resume DIR``):
 
 Worlds: ``ideal`` steps the planning model itself in MJX (episodes batched over scenes);
 ``perturbed`` is C MuJoCo with free 3D objects and +-30% friction and mass, observed
-through rendered point clouds and recomposition (``--no-perception``: true poses plus noise).
+through rendered point clouds and recomposition (``--no-perception``: true poses plus noise;
+``--no-perception --no-pose-noise``: exact poses; ``--true-yaw``: perceived positions with the
+true yaw). Each floor contact of the perturbed world takes the object's perturbed friction
+(world version 2, ``rmpc_jax.loop.host.WORLD_VERSION``; a run of version 1 cannot be resumed).
 
 The same flags give the same episodes on one machine, whatever ``--workers`` and however
 often the run was interrupted and resumed; ``--batch`` and ``--devices`` change the
@@ -110,6 +113,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="perturbed world: rebuild the planner's scene from rendered, recomposed "
                         "point clouds (default on there; --no-perception: true poses plus "
                         "5 mm / 2 deg noise)")
+    p.add_argument("--true-yaw", action="store_true",
+                   help="perturbed world with perception: the perceived positions with the "
+                        "world's true yaw (the perception ablation)")
+    p.add_argument("--pose-noise", action=argparse.BooleanOptionalAction, default=True,
+                   help="perturbed world with --no-perception: true poses plus 5 mm / 2 deg "
+                        "noise (default), or exact poses (--no-pose-noise)")
     p.add_argument("--batch", type=int, default=1,
                    help="scenes per batched episode call (0 = all scenes of a template at once)")
     p.add_argument("--workers", type=int, default=1,

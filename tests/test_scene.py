@@ -15,6 +15,7 @@ from rmpc_jax.scene import (
     HELDOUT_SEED_START,
     Scene,
     compile_scene,
+    initial_qpos,
     random_scene,
 )
 
@@ -205,6 +206,58 @@ def test_mjcf_loads_and_saves(tmp_path):
         path.write_text(s.to_mjcf(world))
         m = mujoco.MjModel.from_xml_path(str(path))
         assert m.nbody == 2 + len(s.objects)
+
+
+def _open_loop_push(scene: Scene, world: str, vel, seconds: float = 2.0) -> np.ndarray:
+    """The target's planar pose (x, y, yaw) after driving the pusher at ``vel`` in C MuJoCo."""
+    m = mujoco.MjModel.from_xml_string(scene.to_mjcf(world))
+    d = mujoco.MjData(m)
+    d.qpos[:] = initial_qpos(scene, world)
+    d.ctrl[:] = vel
+    mujoco.mj_forward(m, d)
+    for _ in range(int(round(seconds / m.opt.timestep))):
+        mujoco.mj_step(m, d)
+    if world == "planar":
+        return d.qpos[2:5].copy()
+    w, x, y, z = d.qpos[5:9]
+    return np.array([d.qpos[2], d.qpos[3], np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))])
+
+
+def _one_object(category: str, friction: float | None = None) -> Scene:
+    obj = {"category": category, "x": 0.0, "y": 0.0, "yaw": 0.0}
+    if friction is not None:
+        obj["friction"] = friction
+    return Scene.from_dict({
+        "version": 1, "workspace": {"x": [-0.6, 0.6], "y": [-0.45, 0.45]},
+        "robot": {"kind": "pusher", "x": -0.2, "y": 0.0, "yaw": 0.0}, "objects": [obj],
+        "target": 0, "goal": {"x": 0.4, "y": 0.0, "tolerance": 0.05},
+    })  # fmt: skip
+
+
+@pytest.mark.parametrize("category", ["cracker_box", "sugar_box", "master_chef_can"])
+def test_free_world_push_matches_the_planar_model_along_the_push(category):
+    # The same 2 s straight push at 0.25 m/s: the 3D world (free joints, floor contact) and
+    # the planar model (frictionloss) move the object within 1.5 cm of each other, about 0.33 m.
+    s = _one_object(category)
+    planar = _open_loop_push(s, "planar", (0.25, 0.0))
+    free = _open_loop_push(s, "free", (0.25, 0.0))
+    assert planar[0] > 0.3
+    assert abs(free[0] - planar[0]) < 0.015
+    assert abs(free[1] - planar[1]) < 0.01
+
+
+def test_free_world_floor_contact_takes_the_objects_friction():
+    # The floor's friction is 1 and MuJoCo combines equal-priority frictions by their
+    # maximum: without the objects' priority every object would slide at friction 1.
+    s = _one_object("sugar_box")
+    m = mujoco.MjModel.from_xml_string(s.to_mjcf("free"))
+    floor, obj = m.geom("table").id, m.geom("obj0_geom").id
+    assert m.geom_priority[obj] > m.geom_priority[floor]
+    assert m.geom_priority[m.geom("robot_bumper").id] == m.geom_priority[obj]
+    slippery = _open_loop_push(_one_object("sugar_box", 0.3), "free", (0.25, 0.0))
+    sticky = _open_loop_push(_one_object("sugar_box", 0.8), "free", (0.25, 0.0))
+    # More friction: the object stops sooner after each contact, as in the planar model.
+    assert slippery[0] - sticky[0] > 0.04
 
 
 def test_qpos_is_world_pose():

@@ -18,8 +18,12 @@ import jax
 import numpy as np
 import pytest
 
+from rmpc_jax.loop import PerturbedWorld
+from rmpc_jax.loop.host import WORLD_VERSION
+from rmpc_jax.loop.perception import perception_hook
 from rmpc_jax.metrics import recall_at, summarize_method
 from rmpc_jax.planners import METHODS
+from rmpc_jax.scene import compile_scene, random_scene
 from rmpc_jax.study import store
 from rmpc_jax.study.config import (
     PLANNER_KEYS,
@@ -219,6 +223,10 @@ def test_perturbed_world_runs(tmp_path, jax_cache, extra):
         {"search": "sample", "elites": 4},
         {"iterations": 0},
         {"elites": 33},
+        {"true_yaw": True},
+        {"world": "perturbed", "perception": False, "true_yaw": True},
+        {"pose_noise": False},
+        {"world": "perturbed", "pose_noise": False},
     ],
 )
 def test_bad_config_is_a_value_error(kw):
@@ -263,6 +271,40 @@ def test_saved_configs_without_the_search_flags_resume_as_plain_rmpc(tmp_path):
     store.check_resume(old, EvalConfig(**{**flags, "methods": ("rmpc",)}).to_json(), tmp_path)
     with pytest.raises(ValueError, match="--search was 'sample', now 'cem'"):
         store.check_resume(old, EvalConfig(samples=32, horizon=15, backend="mjx").to_json(), tmp_path)
+
+
+def test_perturbed_runs_of_another_world_version_are_not_resumed(tmp_path):
+    """Version 1 of the perturbed world slid every object at the floor's friction."""
+    new = EvalConfig(world="perturbed", backend="mjx").to_json()
+    assert new["world_version"] == WORLD_VERSION == 2
+    store.check_resume(dict(new), new, tmp_path)
+    old = {k: v for k, v in new.items() if k != "world_version"}
+    with pytest.raises(ValueError, match="version 1 of the perturbed world"):
+        store.check_resume(old, new, tmp_path)
+    ideal = EvalConfig(backend="mjx").to_json()  # the ideal world is not the free world
+    store.check_resume({k: v for k, v in ideal.items() if k != "world_version"}, ideal, tmp_path)
+    flags = saved_flags(old)
+    assert "world_version" not in flags and (flags["true_yaw"], flags["pose_noise"]) == (False, True)
+
+
+def test_perception_ablation_observations():
+    """--no-pose-noise observes the true state; --true-yaw the perceived position, true yaw."""
+    c = compile_scene(random_scene(3, num_objects=2))
+    exact = PerturbedWorld(c, np.random.default_rng(0), 5, noise=False)
+    obs = exact.reset()
+    np.testing.assert_array_equal(np.asarray(obs.qpos), exact.planar_qpos().astype(np.float32))
+    noisy = PerturbedWorld(c, np.random.default_rng(0), 5).reset()
+    assert np.max(np.abs(np.asarray(noisy.qpos) - np.asarray(obs.qpos))) > 1e-4
+    oq = c.object_qpos
+    seen = {}
+    for true_yaw in (False, True):
+        world = PerturbedWorld(c, np.random.default_rng(1), 5)
+        o = world.reset()
+        seen[true_yaw] = np.asarray(perception_hook(c, np.random.default_rng(2), true_yaw)(world, o).qpos)
+    truth = exact.planar_qpos()
+    np.testing.assert_array_equal(seen[True][oq[:, :2]], seen[False][oq[:, :2]])  # same perception
+    np.testing.assert_allclose(seen[True][oq[:, 2]], truth[oq[:, 2]], atol=1e-6)
+    assert np.max(np.abs(seen[False][oq[:, 2]] - truth[oq[:, 2]])) > 1e-4  # perceived yaw differs
 
 
 def test_bad_arguments_exit_with_a_usage_error(jax_cache):

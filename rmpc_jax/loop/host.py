@@ -38,6 +38,9 @@ if TYPE_CHECKING:  # the planners import this package's Observation
     from rmpc_jax.planners.base import Planner, SceneParams
 
 PERTURBATION = 0.3  # relative range of friction and mass
+# 2: each floor contact takes the object's (perturbed) friction (scene.mjcf.FREE_PRIORITY);
+# 1 (before 2026-12-16): every object slid on the floor at the floor's friction, 1.
+WORLD_VERSION = 2
 POS_NOISE = 0.005  # m
 YAW_NOISE = float(np.deg2rad(2.0))  # rad
 

@@ -15,7 +15,7 @@ from rmpc_jax.loop.observation import Observation
 from rmpc_jax.perception import Camera, perceive_scene
 
 
-def perception_hook(compiled, rng: np.random.Generator):
+def perception_hook(compiled, rng: np.random.Generator, true_yaw: bool = False):
     """An ``on_step(world, obs) -> Observation`` that rebuilds the planner's view by perception.
 
     The robot's own state comes from proprioception (the world's joints); object poses come
@@ -27,6 +27,8 @@ def perception_hook(compiled, rng: np.random.Generator):
     Args:
       compiled: the planner's compiled scene (its layout and first template).
       rng: generator of the sensor noise (the world's own, so that one seed fixes both).
+      true_yaw: hand the planner each object's true yaw with its perceived position (an
+        ablation of what the perceived yaw costs); the tracked belief keeps the perceived one.
     """
     ws = compiled.scene.workspace
     cx, cy = (ws.x[0] + ws.x[1]) / 2, (ws.y[0] + ws.y[1]) / 2
@@ -36,11 +38,12 @@ def perception_hook(compiled, rng: np.random.Generator):
 
     def on_step(world, obs):
         belief["scene"] = perceive_scene(world.model, world.data, camera, rng, belief["scene"])
-        q = np.asarray(world.planar_qpos(), np.float32).copy()
+        truth = np.asarray(world.planar_qpos(), np.float32)
+        q = truth.copy()
         v = np.asarray(world.planar_qvel(), np.float32).copy()
         for k, i in enumerate(compiled.order):
             o = belief["scene"].objects[i]
-            q[oq[k]] = (o.x, o.y, o.yaw)
+            q[oq[k]] = (o.x, o.y, truth[oq[k][2]] if true_yaw else o.yaw)
             v[oq[k]] = 0.0
         return Observation(jnp.asarray(q), jnp.asarray(v))
 

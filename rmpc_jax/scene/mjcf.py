@@ -13,6 +13,10 @@ Physics design of the planning model (MJX-friendly):
   origin and the pose only in ``qpos``, so scenes of one template differ only in ``qpos``
   and a few model values, and reuse the same compiled MJX functions.
 * Solver settings and the timestep are the constants of :mod:`rmpc_jax.scene.arrays`.
+
+The free world stands the objects on a floor plane with their 3D shapes. Each contact with
+the floor takes the object's own friction (:data:`FREE_PRIORITY`), the friction the planar
+model's ``frictionloss`` is built from.
 """
 
 from __future__ import annotations
@@ -35,6 +39,13 @@ from rmpc_jax.scene.arrays import (
 
 if TYPE_CHECKING:
     from rmpc_jax.scene.schema import Object, Scene
+
+# Free world: MuJoCo combines the frictions of two geoms of equal priority by their maximum,
+# and the floor's is 1, so without this every object would slide on the floor at friction 1
+# whatever its own (and the perturbed world's +-30 % on it would do nothing). Objects and the
+# robot outrank the floor: an object-floor contact takes the object's friction, and
+# robot-object and object-object contacts the larger of the two, as the planar model's pairs.
+FREE_PRIORITY = 1
 
 
 def geom_kind(o: Object) -> str:
@@ -84,7 +95,7 @@ def _object_xml(name: str, o: Object, world: str, visual: bool, posed: bool) -> 
             f'<body name="{name}" pos="{o.x:.9g} {o.y:.9g} {z + 1e-4:.9g}" euler="0 0 {o.yaw:.9g}">\n'
             f'  <freejoint name="{name}_free"/>\n  {inert}\n'
             f'  <geom name="{name}_geom" {vis} euler="{rest_euler}" friction="{mu} 0.005 0.0001" '
-            f'condim="4" solref="{CONTACT_SOLREF}" rgba="{rgba}"/>\n</body>\n'
+            f'condim="4" priority="{FREE_PRIORITY}" solref="{CONTACT_SOLREF}" rgba="{rgba}"/>\n</body>\n'
         )
         return asset, body
 
@@ -203,8 +214,12 @@ def scene_mjcf(
     r = scene.robot
     robot_xml = rk.mjcf_body(rp, r.x if posed else 0.0, r.y if posed else 0.0, r.yaw)
     if world == "free":
-        # In the free world the bumper collides with every object (it floats 1 cm above the floor).
-        robot_xml = robot_xml.replace('contype="0" conaffinity="0"', 'contype="1" conaffinity="1"')
+        # In the free world the bumper collides with every object (it floats 1 cm above the floor),
+        # with its own friction, and outranks the floor as the objects do (FREE_PRIORITY).
+        robot_xml = robot_xml.replace(
+            'contype="0" conaffinity="0"',
+            f'contype="1" conaffinity="1" priority="{FREE_PRIORITY}" friction="{rp.friction} 0.005 0.0001"',
+        )
     contact = "<contact>\n" + "\n".join(pairs) + "\n</contact>\n" if pairs else ""
     # MJX keeps key_qpos as static metadata: a keyframe in the compiled model would make
     # every scene of a template recompile, so compile_scene leaves it out.

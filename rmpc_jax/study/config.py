@@ -34,8 +34,9 @@ class EvalConfig:
     """What a study runs. Field names are the ``sim_eval`` flags (``--num-objects``: ``num_objects``).
 
     ``None`` fields take the defaults of the run's kind: a quick run (neither ``scenes`` nor
-    ``scenes_file`` given) uses K = 16, H = 12 and one template, a full run K = 32, H = 15
-    and every template; ``perception`` defaults to on in the perturbed world.
+    ``scenes_file`` given) uses one template, a full run every template (K and H:
+    :data:`QUICK_K`, :data:`QUICK_H` and :data:`FULL_K`, :data:`FULL_H`); ``perception``
+    defaults to on in the perturbed world.
 
     Attributes:
       scenes: number of held-out scenes (or of the first scenes of ``scenes_file``).
@@ -59,6 +60,10 @@ class EvalConfig:
         (:func:`rmpc_jax.study.budget.auto_steps`, from its path length).
       world: ``"ideal"`` (MJX, the planning model) or ``"perturbed"`` (C MuJoCo).
       perception: perturbed world: observe through rendered, recomposed point clouds.
+      true_yaw: perturbed world with perception: the objects' positions from perception,
+        their yaw from the world (the perception ablation).
+      pose_noise: perturbed world without perception: true poses with 5 mm / 2 deg noise
+        (True) or exact (False).
       batch: scenes per batched episode call (0: all scenes of a template at once).
       workers: P, processes that share the units.
       part: ``(I, P)``: this process runs part I of P of the units.
@@ -90,6 +95,8 @@ class EvalConfig:
     steps: int | str = 80
     world: str = "ideal"
     perception: bool | None = None
+    true_yaw: bool = False
+    pose_noise: bool = True
     batch: int = 1
     workers: int = 1
     part: tuple[int, int] | None = None
@@ -160,16 +167,26 @@ class EvalConfig:
             raise ConfigError(f"--robot: unknown {self.robot!r}; known: {', '.join(ROBOTS)}")
         if self.perception and self.world != "perturbed":
             raise ConfigError("--perception needs --world perturbed")
+        if self.true_yaw and not self.perception:
+            raise ConfigError("--true-yaw needs --world perturbed with perception")
+        if not self.pose_noise and (self.world != "perturbed" or self.perception):
+            raise ConfigError("--no-pose-noise needs --world perturbed --no-perception")
         if self.world not in ("ideal", "perturbed"):
             raise ConfigError(f"--world: unknown {self.world!r}; known: ideal, perturbed")
         if self.devices is not None and self.devices < 0:
             raise ConfigError("--devices: must be >= 0")
 
     def to_json(self) -> dict:
-        """The config as written to ``config.json`` (paths as strings), with :data:`PLANNER_KEYS`."""
+        """The config as written to ``config.json``: paths as strings, and extra keys.
+
+        The extra keys are :data:`PLANNER_KEYS` and ``world_version``, the perturbed world's
+        version (:data:`rmpc_jax.loop.host.WORLD_VERSION`).
+        """
+        from rmpc_jax.loop.host import WORLD_VERSION
+
         out = {k: (str(v) if isinstance(v, pathlib.Path) else v)
                for k, v in dataclasses.asdict(self).items()}  # fmt: skip
-        return {**out, "planner_keys": PLANNER_KEYS}
+        return {**out, "planner_keys": PLANNER_KEYS, "world_version": WORLD_VERSION}
 
     def folder(self) -> pathlib.Path:
         """The run's folder: ``resume``, else ``out``, else ``results/<timestamp>``."""

@@ -343,9 +343,10 @@ def evaluate_units(cfg: EvalConfig, out: pathlib.Path, units: list[tuple], group
                 worlds = None
             else:
                 rngs = [np.random.default_rng([cfg.seed, it["scene"]]) for it in padded]
-                worlds = [PerturbedWorld(c, r, planner.spec.substeps) for c, r in zip(comp, rngs)]
-                hooks = ([perception_hook(c, r) for c, r in zip(comp, rngs)] if cfg.perception
-                         else None)  # fmt: skip
+                worlds = [PerturbedWorld(c, r, planner.spec.substeps, noise=cfg.pose_noise)
+                          for c, r in zip(comp, rngs)]  # fmt: skip
+                hooks = ([perception_hook(c, r, true_yaw=cfg.true_yaw) for c, r in zip(comp, rngs)]
+                         if cfg.perception else None)  # fmt: skip
                 logs = run_host_episodes(planner, worlds, T, keys, params,
                                          step_fn=step, on_step=hooks)  # fmt: skip
             wall = (time.time() - t0) / len(chunk)

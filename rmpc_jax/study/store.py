@@ -29,9 +29,14 @@ CONFIG = "config.json"
 # --scenes, --methods, --workers or --batch, only choose or schedule the (scene, method) pairs).
 RESUME_KEYS = ("scenes_file", "seed", "num_objects", "robot", "samples", "horizon", "steps",
                "world", "perception", "prune_pairs", "single_template", "pose_approach",
-               "shaping", "backend", "search", "iterations", "elites")  # fmt: skip
+               "shaping", "backend", "search", "iterations", "elites", "true_yaw",
+               "pose_noise")  # fmt: skip
 # What a config.json written before a key existed ran with (the key's meaning then).
-LEGACY_FLAGS = {"search": "sample", "iterations": 1, "elites": None}
+LEGACY_FLAGS = {"search": "sample", "iterations": 1, "elites": None, "true_yaw": False,
+                "pose_noise": True}  # fmt: skip
+# The perturbed world of a config.json without "world_version" (floor friction 1 for every
+# object; rmpc_jax.loop.host.WORLD_VERSION). It is checked on resume, never restored.
+LEGACY_WORLD_VERSION = 1
 
 # Saved flags restored as defaults when a run is resumed: RESUME_KEYS and the pair choice.
 RESTORED_KEYS = RESUME_KEYS + ("scenes", "methods", "batch", "devices")
@@ -215,9 +220,19 @@ def check_resume(saved: dict, new: dict, folder: pathlib.Path) -> None:
       folder: the run's folder (named in the message).
 
     Raises:
-      ValueError: naming every flag of :data:`RESUME_KEYS` that differs.
+      ValueError: naming every flag of :data:`RESUME_KEYS` that differs, or a perturbed
+        world of another version than this code's.
     """
     saved, new = {**LEGACY_FLAGS, **saved}, {**LEGACY_FLAGS, **new}
+    if saved.get("world") == "perturbed" and "world_version" in new:
+        was = saved.get("world_version", LEGACY_WORLD_VERSION)
+        if was != new["world_version"]:
+            raise ValueError(
+                f"--resume: {pathlib.Path(folder) / CONFIG} ran version {was} of the perturbed "
+                f"world, this code runs version {new['world_version']} "
+                "(rmpc_jax.loop.host.WORLD_VERSION); its episodes would mix two worlds: write "
+                "to a new --out"
+            )  # fmt: skip
     diff = [k for k in RESUME_KEYS if k in saved and saved[k] != new[k]]
     if diff:
         raise ValueError(
