@@ -105,6 +105,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--elites", type=int, default=None,
                    help="rmpc --search cem: the best samples that refit the distribution "
                         "(default max(2, K // 8))")
+    p.add_argument("--variants", type=int, default=1,
+                   help="rmpc: imagine each sample in G model variants whose objects' friction "
+                        "and mass are scaled within 1 +- --variation (robust RMPC; 1 = plain)")
+    p.add_argument("--variation", type=float, default=0.3,
+                   help="robust rmpc: relative range of the variants' friction and mass")
+    p.add_argument("--quantile", type=float, default=None,
+                   help="robust rmpc: score a sample by this quantile of its G returns "
+                        "(default: their mean)")
     p.add_argument("--steps", type=_steps, default=80,
                    help="T, control steps per episode (0.1 s each), or 'auto': each scene's own "
                         "budget from its path length (rmpc_jax.study.budget.auto_steps)")

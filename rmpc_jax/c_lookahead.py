@@ -66,7 +66,7 @@ _STRUCTURE = (
 )  # fmt: skip
 _OPTIONS = ("iterations", "ls_iterations", "jacobian", "cone", "disableflags", "enableflags",
             "integrator", "solver")  # fmt: skip
-_MODEL_CACHE = 16  # per-scene C models kept (an LRU): more than the scenes one batch steps
+_MODEL_CACHE = 256  # C models kept (an LRU): more than the scenes x model variants one call steps
 
 
 def physics_backend(backend: str, mj_model: Any = None, model: Any = None,

@@ -193,6 +193,7 @@ def lookahead(
     batch_size: int | None = None,
     potential: Callable[[jax.Array, jax.Array], jax.Array] | None = None,
     physics: PhysicsStep = physics_step,
+    model_fields: dict | None = None,
 ) -> Trajectory:
     """K imagined futures at once: the one place where rollouts are batched.
 
@@ -218,18 +219,23 @@ def lookahead(
       physics: how a control step is taken (:data:`PhysicsStep`); ``model`` is its first
         argument. :class:`rmpc_jax.c_lookahead.CPhysics` receives the K samples of a
         control step in one host call.
+      model_fields: optional ``{name: (K, ...)}`` of ``mjx.Model`` fields, one value per
+        rollout: rollout k imagines in ``model.replace(name=value[k], ...)``
+        (:mod:`rmpc_jax.variants`).
 
     Returns:
       A :class:`Trajectory` with leading axis K.
     """
-    def one(p):
-        return rollout_one(model, data, policy, controller, p, task, horizon, substeps, gamma,
+    def one(args):
+        p, fields = args
+        m = model if fields is None else model.replace(**fields)
+        return rollout_one(m, data, policy, controller, p, task, horizon, substeps, gamma,
                            potential, physics)  # fmt: skip
 
     k = jax.tree_util.tree_leaves(policy_params)[0].shape[0]
     if batch_size is None or batch_size >= k:
-        return jax.vmap(one)(policy_params)
-    return jax.lax.map(one, policy_params, batch_size=batch_size)
+        return jax.vmap(one)((policy_params, model_fields))
+    return jax.lax.map(one, (policy_params, model_fields), batch_size=batch_size)
 
 
 def cpu_safe_batch(nv: int) -> int:

@@ -227,6 +227,10 @@ def test_perturbed_world_runs(tmp_path, jax_cache, extra):
         {"world": "perturbed", "perception": False, "true_yaw": True},
         {"pose_noise": False},
         {"world": "perturbed", "pose_noise": False},
+        {"variants": 0},
+        {"variants": 2, "variation": 1.0},
+        {"quantile": 0.25},
+        {"variants": 2, "quantile": 1.5},
     ],
 )
 def test_bad_config_is_a_value_error(kw):
@@ -250,6 +254,9 @@ def test_config_defaults_and_planner_settings():
     assert (rmpc["shaping"], rmpc["search"], rmpc["iterations"]) == (2.0, "cem", 3)
     assert "elites" not in rmpc and "backend" not in rmpc
     assert planner_config("rmpc", EvalConfig(elites=5))["elites"] == 5
+    robust = planner_config("rmpc", EvalConfig(variants=4, quantile=0.25))
+    assert (robust["variants"], robust["variation"], robust["quantile"]) == (4, 0.3, 0.25)
+    assert "variants" not in rmpc
     plain = planner_config("rmpc", EvalConfig(search="sample"))
     assert plain["search"] == "sample" and "iterations" not in plain
     assert "shaping" not in planner_config("mpc", cfg) and "search" not in planner_config("mpc", cfg)

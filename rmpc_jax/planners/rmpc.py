@@ -27,7 +27,15 @@ shaped, the rollout that ends nearest the pre-push pose wins. Off (0) by default
 ``backend="c"`` steps the look-ahead's physics in C MuJoCo on a thread pool instead of MJX
 (:mod:`rmpc_jax.c_lookahead`; for CPU hosts); the field, reward and choice stay jitted.
 
-Shapes: K samples, W weights (:data:`rmpc_jax.rmp.WEIGHT_NAMES`), E elites.
+Robust RMPC (``variants = G > 1``): every weight vector is imagined in G versions of the
+planning model, the nominal one and G - 1 whose objects' table friction and mass are
+scaled by factors drawn uniformly within ``1 +- variation`` (:mod:`rmpc_jax.variants`),
+drawn afresh each step and shared by all K samples and all iterations of the step (common
+random numbers). A sample's score is the mean of its G returns, or with ``quantile=q``
+their q-quantile; it replaces the return in the choice and in CEM's elites. A look-ahead
+then runs G K rollouts.
+
+Shapes: K samples, W weights (:data:`rmpc_jax.rmp.WEIGHT_NAMES`), E elites, G variants.
 """
 
 from __future__ import annotations
@@ -39,6 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from rmpc_jax import rmp
+from rmpc_jax import variants as model_variants
 from rmpc_jax.c_lookahead import physics_backend
 from rmpc_jax.planners.base import (
     Planner,
@@ -56,6 +65,7 @@ from rmpc_jax.rollout import DEFAULT_GAMMA, lookahead
 SEARCHES = ("sample", "cem")
 DEFAULT_STD = 0.25  # unit space: a draw's spread is about half of a uniform draw's (0.29)
 DEFAULT_STD_MIN = 0.02  # unit space: 2 % of each weight's range
+_VARIANT_STREAM = 0x7A41  # fold_in data of the step key's model-variant stream
 
 
 @jax.tree_util.register_dataclass
@@ -150,6 +160,20 @@ def from_unit(z: jax.Array, ranges=None) -> jax.Array:
     return jnp.where(log, jnp.exp(x), x)
 
 
+def check_robust(variants: int, variation: float, quantile: float | None) -> None:
+    """Check robust RMPC's settings of :func:`make`.
+
+    Raises:
+      ValueError: naming the first invalid field.
+    """
+    if not (_is_number(variation) and 0.0 <= variation < 1.0):
+        raise ValueError(f"variation: must be a number in [0, 1), got {variation!r}")
+    if quantile is not None and not (_is_number(quantile) and 0.0 < quantile < 1.0):
+        raise ValueError(f"quantile: must be None (the mean) or a number in (0, 1), got {quantile!r}")
+    if variants == 1 and quantile is not None:
+        raise ValueError("quantile: scores the returns of variants > 1 model variants")
+
+
 def _is_number(v) -> bool:
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
 
@@ -190,7 +214,9 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
          gamma: float = DEFAULT_GAMMA, keep_best: bool = False, ranges=None,
          batch_size: int | None = None, shaping: float = 0.0, backend: str = "mjx",
          mj_model=None, search: str = "sample", iterations: int = 1, elites: int | None = None,
-         std_init: float = DEFAULT_STD, std_min: float = DEFAULT_STD_MIN) -> Planner:  # fmt: skip
+         std_init: float = DEFAULT_STD, std_min: float = DEFAULT_STD_MIN, variants: int = 1,
+         variation: float = model_variants.DEFAULT_VARIATION,
+         quantile: float | None = None) -> Planner:  # fmt: skip
     """Build the RMPC planner (see the module docstring).
 
     ``batch_size`` runs the K look-ahead rollouts in sequential batches of that size
@@ -203,8 +229,12 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
     (module docstring), whose settings are ``iterations`` (look-aheads per step),
     ``elites`` (E, default ``max(2, K // 8)``), ``std_init`` (each step's first std, unit
     space) and ``std_min`` (the floor of a refitted std).
+
+    ``variants`` (G), ``variation`` (in [0, 1)) and ``quantile`` (None: the mean; else in
+    (0, 1)) make it robust RMPC (module docstring).
     """
-    check_positive(samples=samples, horizon=horizon)
+    check_positive(samples=samples, horizon=horizon, variants=variants)
+    check_robust(variants, variation, quantile)
     if not (isinstance(shaping, (int, float)) and not isinstance(shaping, bool) and shaping >= 0.0):
         raise ValueError(f"shaping: must be a number >= 0, got {shaping!r}")
     if batch_size is not None:
@@ -213,12 +243,31 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
     physics = physics_backend(backend, mj_model, params0.lookahead_model()[0])
     ctrl = controller(spec)
 
-    def imagine(p: SceneParams, obs, weights):
+    object_dofs = spec.oq()
+
+    def imagine(p: SceneParams, obs, weights, key):
+        """Scores (K,), first actions (K, 4) and non-finite flags (K,) of the K samples."""
         phi = approach_potential(spec, p.arrays, shaping) if shaping > 0 else None
-        return lookahead(
-            p.lookahead_model()[0], start_data(p, obs), rmp_policy(spec, p.arrays), ctrl, weights,
+        model = p.lookahead_model()[0]
+        fields = None
+        if variants > 1:
+            scales = model_variants.variant_scales(key, variants, spec.num_objects, variation)
+            fields = model_variants.vary_objects(model, object_dofs, scales)  # (G, ...)
+            fields = {k: jnp.repeat(v, samples, axis=0) for k, v in fields.items()}  # (G K, ...)
+            weights = jnp.tile(weights, (variants, 1))  # (G K, W)
+        traj = lookahead(
+            model, start_data(p, obs), rmp_policy(spec, p.arrays), ctrl, weights,
             task(spec, p.arrays), horizon, spec.substeps, gamma, batch_size, phi, physics,
+            fields,
         )  # fmt: skip
+        if variants == 1:
+            return traj.returns, traj.first_action, traj.nan
+        score = model_variants.robust_score(traj.returns.reshape(variants, samples), quantile)
+        nan = jnp.any(traj.nan.reshape(variants, samples), axis=0)
+        return score, traj.first_action[:samples], nan  # the first action is the state's
+
+    def variant_key(sub):
+        return jax.random.fold_in(sub, _VARIANT_STREAM)
 
     def init(key, params: SceneParams | None = None) -> RmpcState:
         params = params0 if params is None else params
@@ -228,11 +277,11 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
         key, sub = jax.random.split(state.key)
         weights = sample_around(sub, state.mean, samples, ranges)  # (K, W)
         p = state.params
-        traj = imagine(p, obs, weights)
-        best = jnp.argmax(traj.returns)
-        action = spec.robot.clip_action(spec.robot_params, traj.first_action[best])
+        ret, first, bad = imagine(p, obs, weights, variant_key(sub))
+        best = jnp.argmax(ret)
+        action = spec.robot.clip_action(spec.robot_params, first[best])
         mean = weights[best] if keep_best else state.mean
-        nan = state.nan_count + jnp.sum(traj.nan).astype(jnp.int32)
+        nan = state.nan_count + jnp.sum(bad).astype(jnp.int32)
         return action, RmpcState(key, p, mean, nan, best.astype(jnp.int32))
 
     if search == "sample":
@@ -251,14 +300,14 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
         key, sub = jax.random.split(state.key)
         p = state.params
         w_dim = default.shape[0]
+        vkey = variant_key(sub)  # one set of variants for every iteration of the step
 
         def iteration(i, carry):
             mean, std, best, best_ret, best_act, best_it, nan = carry
             eps = jax.random.normal(jax.random.fold_in(sub, i), (samples, w_dim))
             z = mean[None, :] + std[None, :] * eps  # (K, W)
             weights = from_unit(z, ranges).at[0].set(best).at[1].set(default)  # (K, W)
-            traj = imagine(p, obs, weights)
-            ret = traj.returns  # (K,)
+            ret, first, bad = imagine(p, obs, weights, vkey)  # (K,), (K, 4), (K,)
             k = jnp.argmax(ret)
             better = (i == 0) | (ret[k] > best_ret)
             top = jax.lax.top_k(ret, n_elites)[1]  # (E,)
@@ -270,8 +319,8 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
             return (
                 new_mean, new_std,
                 jnp.where(better, weights[k], best), jnp.where(better, ret[k], best_ret),
-                jnp.where(better, traj.first_action[k], best_act), jnp.where(better, i, best_it),
-                nan + jnp.sum(traj.nan).astype(jnp.int32),
+                jnp.where(better, first[k], best_act), jnp.where(better, i, best_it),
+                nan + jnp.sum(bad).astype(jnp.int32),
             )  # fmt: skip
 
         std0 = jnp.full_like(state.std, std_init)

@@ -54,6 +54,10 @@ class EvalConfig:
         ``"sample"``).
       elites: rmpc ``search="cem"``: the best samples that refit the distribution (None:
         the planner's default, ``max(2, K // 8)``).
+      variants: rmpc: G, model variants each sample is imagined in (1: plain; > 1: robust
+        RMPC, :mod:`rmpc_jax.variants`).
+      variation: robust rmpc: the variants' objects' friction and mass within ``1 +- this``.
+      quantile: robust rmpc: score a sample by this quantile of its G returns (None: mean).
       samples: K, samples per planning step (rmpc, mpc, open_loop).
       horizon: H, look-ahead control steps (rmpc, mpc).
       steps: T, control steps per episode, or ``"auto"``: each scene's own budget
@@ -90,6 +94,9 @@ class EvalConfig:
     search: str = SEARCH
     iterations: int | None = None
     elites: int | None = None
+    variants: int = 1
+    variation: float = 0.3
+    quantile: float | None = None
     samples: int | None = None
     horizon: int | None = None
     steps: int | str = 80
@@ -153,6 +160,12 @@ class EvalConfig:
                               "draws K samples once per step)")  # fmt: skip
         if self.elites is not None and not 1 <= self.elites <= self.samples:
             raise ConfigError(f"--elites: must be in [1, K = {self.samples}], got {self.elites}")
+        if self.variants < 1:
+            raise ConfigError("--variants: must be >= 1")
+        if not 0.0 <= self.variation < 1.0:
+            raise ConfigError(f"--variation: must be in [0, 1), got {self.variation}")
+        if self.quantile is not None and not (0.0 < self.quantile < 1.0 and self.variants > 1):
+            raise ConfigError(f"--quantile: must be in (0, 1), with --variants > 1, got {self.quantile}")
         if self.batch < 0:
             raise ConfigError("--batch: must be >= 0")
         if not self.shaping >= 0.0:
@@ -266,8 +279,10 @@ def planner_config(method: str, cfg: EvalConfig, steps: int | None = None) -> di
     backend = resolve_backend(cfg.backend)
     look = {} if backend == "mjx" else {"backend": backend}
     if method == "rmpc":
+        robust = ({"variants": cfg.variants, "variation": cfg.variation, "quantile": cfg.quantile}
+                  if cfg.variants > 1 else {})  # fmt: skip
         return {"samples": cfg.samples, "horizon": cfg.horizon, "shaping": cfg.shaping,
-                **search_config(cfg.search, cfg.iterations, cfg.elites), **look}  # fmt: skip
+                **search_config(cfg.search, cfg.iterations, cfg.elites), **robust, **look}  # fmt: skip
     if method == "mpc":
         return {"samples": cfg.samples, "horizon": cfg.horizon, **look}
     if method == "open_loop":

@@ -91,7 +91,7 @@ def cpu_cap(size: int, method: str, samples: int, nv: int, nd: int, backend: str
     Args:
       size: the batch size asked for (scenes).
       method: the method (sampled methods roll out K per scene).
-      samples: K.
+      samples: look-ahead rollouts per scene of a sampled method (K; K G for robust rmpc).
       nv: degrees of freedom of the scene's model.
       nd: devices the batch is split over (the cap stays a multiple of it).
       backend: the look-ahead's physics; with ``"c"`` the K samples step in C MuJoCo, and
@@ -308,7 +308,8 @@ def evaluate_units(cfg: EvalConfig, out: pathlib.Path, units: list[tuple], group
         size = unit_batch_size(len(group), cfg.batch, nd)
         first = compiled_of(group[0])
         if devices[0].platform == "cpu":
-            size = cpu_cap(size, method, cfg.samples, first.mj_model.nv, nd, cfg.backend)
+            rollouts = cfg.samples * (cfg.variants if method == "rmpc" else 1)
+            size = cpu_cap(size, method, rollouts, first.mj_model.nv, nd, cfg.backend)
         # One static T per unit: the longest budget of its scenes; each scene's episode is
         # then cut at its own budget (loop.cut_episode), which the closed loop allows.
         budgets = {it["scene"]: scene_budget(it, cfg) for it in group}
