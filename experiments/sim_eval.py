@@ -127,6 +127,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pose-noise", action=argparse.BooleanOptionalAction, default=True,
                    help="perturbed world with --no-perception: true poses plus 5 mm / 2 deg "
                         "noise (default), or exact poses (--no-pose-noise)")
+    p.add_argument("--table-friction", choices=("axes", "isotropic"), default="axes",
+                   help="the planar model's table friction: per slide axis (default) or in four "
+                        "directions, so that objects slide sideways as in the 3D world (the "
+                        "planner's look-ahead; in the ideal world the world's too)")
     p.add_argument("--batch", type=int, default=1,
                    help="scenes per batched episode call (0 = all scenes of a template at once)")
     p.add_argument("--workers", type=int, default=1,

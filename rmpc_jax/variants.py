@@ -12,7 +12,9 @@ mass by ``s`` is therefore
 * ``body_mass``, ``body_subtreemass``, ``body_inertia`` and ``dof_M0`` times ``s``,
   ``body_invweight0`` and ``dof_invweight0`` divided by ``s``,
 
-which is what MuJoCo's compiler gives for the scene with that object's ``mass`` and
+and, with ``table_friction="isotropic"`` (friction tendons over an object's slides),
+``tendon_frictionloss`` times ``f s`` and ``tendon_invweight0`` divided by ``s``; which is
+what MuJoCo's compiler gives for the scene with that object's ``mass`` and
 ``friction`` changed (tested). The contact pairs' frictions (robot-object, object-object)
 stay nominal.
 
@@ -27,7 +29,8 @@ import numpy as np
 
 # The mjx.Model fields a variant replaces.
 FIELDS = ("body_mass", "body_subtreemass", "body_inertia", "body_invweight0", "dof_invweight0",
-          "dof_M0", "dof_damping", "dof_frictionloss")  # fmt: skip
+          "dof_M0", "dof_damping", "dof_frictionloss", "tendon_frictionloss",
+          "tendon_invweight0")  # fmt: skip
 DEFAULT_VARIATION = 0.3  # the perturbed world's range (rmpc_jax.loop.host.PERTURBATION)
 
 
@@ -66,7 +69,20 @@ def vary_objects(model, object_dofs: np.ndarray, scales: jax.Array) -> dict:
     body_s = jnp.ones((g, nbody), scales.dtype).at[:, bodies].set(mass)  # (G, nbody)
     dof_s = jnp.ones((g, nv), scales.dtype).at[:, dofs].set(jnp.repeat(mass[..., None], 3, -1))
     dof_f = jnp.ones((g, nv), scales.dtype).at[:, dofs].set(jnp.repeat(fric[..., None], 3, -1))
+    # A friction tendon's first wrap is one of its object's slide joints.
+    jnt_body = np.asarray(model.jnt_bodyid)
+    wrap = np.asarray(model.wrap_objid)[np.asarray(model.tendon_adr)]  # (ntendon,) joint ids
+    obj_of = {int(b): k for k, b in enumerate(bodies)}
+    ten = np.array([obj_of.get(int(jnt_body[j]), -1) for j in wrap], np.int32)  # (ntendon,)
+    ten_s = jnp.ones((g, len(ten)), scales.dtype)
+    ten_f = jnp.ones((g, len(ten)), scales.dtype)
+    if len(ten):
+        on = np.flatnonzero(ten >= 0)
+        ten_s = ten_s.at[:, on].set(mass[:, ten[on]])
+        ten_f = ten_f.at[:, on].set(fric[:, ten[on]])
     return {
+        "tendon_frictionloss": model.tendon_frictionloss[None] * ten_s * ten_f,
+        "tendon_invweight0": model.tendon_invweight0[None] / ten_s,
         "body_mass": model.body_mass[None] * body_s,
         "body_subtreemass": model.body_subtreemass[None] * body_s,
         "body_inertia": model.body_inertia[None] * body_s[..., None],

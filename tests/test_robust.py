@@ -36,25 +36,28 @@ def _float_fields(model) -> dict:
     return out
 
 
-def test_variants_are_the_compilers_model_of_the_scaled_objects():
+@pytest.mark.parametrize("table_friction", ["axes", "isotropic"])
+def test_variants_are_the_compilers_model_of_the_scaled_objects(table_friction):
     """Scaled variants are the mjx.Model MuJoCo compiles for the scene with scaled objects.
 
     Every float field that changes with the objects' mass and friction is a variant field.
     """
-    nominal = compile_scene(scene())
+    nominal = compile_scene(scene(), table_friction=table_friction)
     target, can = nominal.scene.objects
     fric, mass = (0.8, 1.0), (1.2, 0.9)  # the target's friction stays below the bumper's 0.5
     scaled = compile_scene(scene(
         {"mass": target.resolved_mass * mass[0], "friction": target.resolved_friction * fric[0]},
         {"mass": can.resolved_mass * mass[1], "friction": can.resolved_friction * fric[1]},
-    ))  # fmt: skip
+    ), table_friction=table_friction)  # fmt: skip
     scales = jnp.asarray([[[1.0, 1.0], [1.0, 1.0]],
                           [[fric[0], mass[0]], [fric[1], mass[1]]]], jnp.float32)  # fmt: skip
     dofs = nominal.object_qpos  # every planar joint is 1-DoF: qpos and DoF addresses agree
     fields = variants.vary_objects(nominal.mjx_model, dofs, scales)
     a, b = _float_fields(nominal.mjx_model), _float_fields(scaled.mjx_model)
     changed = {k for k in a if not np.allclose(a[k], b[k], rtol=1e-6, atol=0)}
-    assert changed - {"light_poscom0"} == set(variants.FIELDS)  # lights: rendering only
+    tendons = {"tendon_frictionloss", "tendon_invweight0"}
+    want = set(variants.FIELDS) - (set() if table_friction == "isotropic" else tendons)
+    assert changed - {"light_poscom0"} == want  # lights: rendering only
     world = 0  # the world body's subtree mass is no object's
     for k, v in fields.items():
         np.testing.assert_allclose(v[0], a[k], rtol=1e-6)  # variant 0: nominal

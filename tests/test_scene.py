@@ -325,6 +325,42 @@ def test_mjx_matches_c_mujoco_while_pushing(mjx_step_n):
     assert err.max() < _PHYSICS_TOL, f"max |MJX - C| = {err.max():.2e}"
 
 
+def test_isotropic_table_friction_in_mjx_matches_c_mujoco(mjx_step_n):
+    """The friction tendons of table_friction="isotropic" step in MJX as in C MuJoCo."""
+    roll, _ = mjx_step_n
+    # No obstacle: a diagonal push grazes the can, a contact that parts MJX and C by cm.
+    c = compile_scene(push_scene(), table_friction="isotropic")
+    assert c.mj_model.ntendon == 4 and c.table_friction == "isotropic"
+    ctrl = np.array([0.25, 0.06])  # diagonal: the tendons slide the block sideways
+    ref = _step_c(c.mj_model, c.new_data(), ctrl, 100)
+    got = np.asarray(roll(c.mjx_model, c.mjx_data, jnp.asarray(ctrl, jnp.float32)))
+    assert ref[-1, c.object_qpos[0, 1]] > 0.02
+    err = np.abs(got - ref)
+    assert err.max() < 1.5 * _PHYSICS_TOL, f"max |MJX - C| = {err.max():.2e}"
+
+
+def test_isotropic_table_friction_slides_like_the_3d_world():
+    """Under a diagonal push the 3D world slides a box sideways; "axes" holds it, "isotropic" not."""
+    s = _one_object("sugar_box")
+    free = _open_loop_push(s, "free", (0.25, 0.06))
+    axes = _open_loop_push(s, "planar", (0.25, 0.06))
+    iso = _open_loop_push_planar(s, (0.25, 0.06), "isotropic")
+    assert free[1] > 0.03 and axes[1] < 0.015  # measured 0.044 and 0.008 m
+    assert abs(iso[1] - free[1]) < 0.03 and abs(iso[2] - free[2]) < abs(axes[2] - free[2])
+    straight = _open_loop_push_planar(s, (0.25, 0.0), "isotropic")
+    np.testing.assert_allclose(straight, _open_loop_push(s, "planar", (0.25, 0.0)), atol=5e-3)
+
+
+def _open_loop_push_planar(scene: Scene, vel, table_friction: str) -> np.ndarray:
+    m = mujoco.MjModel.from_xml_string(scene.to_mjcf("planar", table_friction=table_friction))
+    d = mujoco.MjData(m)
+    d.qpos[:] = initial_qpos(scene, "planar")
+    d.ctrl[:] = vel
+    for _ in range(int(round(2.0 / m.opt.timestep))):
+        mujoco.mj_step(m, d)
+    return d.qpos[2:5].copy()
+
+
 def test_pushed_object_stops_when_push_stops():
     c = compile_scene(push_scene())
     d = c.new_data()

@@ -231,6 +231,7 @@ def test_perturbed_world_runs(tmp_path, jax_cache, extra):
         {"variants": 2, "variation": 1.0},
         {"quantile": 0.25},
         {"variants": 2, "quantile": 1.5},
+        {"table_friction": "square"},
     ],
 )
 def test_bad_config_is_a_value_error(kw):

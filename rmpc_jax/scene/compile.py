@@ -37,6 +37,7 @@ class CompiledScene:
       plan_data: its initial MJX data, or None.
       plan_mj_model: the C MuJoCo model of ``plan_model``, or None.
       impl: the MJX physics implementation of the MJX models (:data:`IMPLS`).
+      table_friction: the planar models' table friction (:data:`rmpc_jax.scene.mjcf.TABLE_FRICTIONS`).
       arrays: per-scene arrays (:class:`SceneArrays`).
       order: scene object index of each compiled object slot (slot 0 is the target).
       robot_qpos: (nr,) qpos addresses of the robot's joints.
@@ -57,6 +58,7 @@ class CompiledScene:
     plan_data: Any = None
     plan_mj_model: Any = None
     impl: str = "jax"
+    table_friction: str = "axes"
 
     @property
     def lookahead_mj_model(self):
@@ -133,7 +135,8 @@ def _to_mjx(mj_model, qpos_init: np.ndarray, impl: str = "jax"):
 
 
 def compile_scene(
-    scene: Scene, visual: bool = False, prune_obstacle_pairs: bool = False, impl: str = "jax"
+    scene: Scene, visual: bool = False, prune_obstacle_pairs: bool = False, impl: str = "jax",
+    table_friction: str = "axes",
 ) -> CompiledScene:
     """Compile a validated scene to C MuJoCo and MJX (host side, done once per scene).
 
@@ -149,16 +152,21 @@ def compile_scene(
       impl: MJX physics implementation, one of :data:`IMPLS`: ``"jax"`` (MJX-JAX, the
         default, any JAX device) or ``"warp"`` (MuJoCo Warp through MJX, for NVIDIA GPUs;
         needs the ``warp`` extra). Both step with ``mjx.step`` and batch with ``jax.vmap``.
+      table_friction: ``"axes"`` (the default: ``frictionloss`` on each slide joint) or
+        ``"isotropic"`` (friction tendons in four directions: an object slides sideways under
+        a diagonal push as in the 3D world); :mod:`rmpc_jax.scene.mjcf`.
     """
     if impl not in IMPLS:
         raise ValueError(f"impl: unknown {impl!r}; known: {', '.join(IMPLS)}")
     qpos_init = initial_qpos(scene, "planar")
-    xml = scene_mjcf(scene, "planar", visual, posed=False, keyframe=False)
+    xml = scene_mjcf(scene, "planar", visual, posed=False, keyframe=False,
+                     table_friction=table_friction)  # fmt: skip
     mj_model = mujoco.MjModel.from_xml_string(xml)
     mjx_model, mjx_data = _to_mjx(mj_model, qpos_init, impl)
     plan_model = plan_data = plan_mj_model = None
     if prune_obstacle_pairs:
-        xml = scene_mjcf(scene, "planar", visual, posed=False, keyframe=False, obstacle_pairs=False)
+        xml = scene_mjcf(scene, "planar", visual, posed=False, keyframe=False, obstacle_pairs=False,
+                         table_friction=table_friction)  # fmt: skip
         plan_mj_model = mujoco.MjModel.from_xml_string(xml)
         plan_model, plan_data = _to_mjx(plan_mj_model, qpos_init, impl)
     order = scene.compiled_order()
@@ -180,6 +188,7 @@ def compile_scene(
         plan_data=plan_data,
         plan_mj_model=plan_mj_model,
         impl=impl,
+        table_friction=table_friction,
     )
 
 

@@ -4,8 +4,18 @@ Physics design of the planning model (MJX-friendly):
 
 * Each object has planar joints (slide x, slide y, hinge z) and 5 DoF in the paper's
   sense: its SE(2) pose plus its discrete resting orientation. There is no floor contact
-  to solve; table friction is joint ``frictionloss`` (Coulomb: ``mu m g`` on the slides,
-  ``mu m g * 0.6 r`` on the hinge), so a pushed object stops when the push stops.
+  to solve; table friction is Coulomb ``frictionloss``, so a pushed object stops when the
+  push stops: ``mu m g * 0.6 r`` on the hinge and, by ``table_friction``, either
+
+  - ``"axes"`` (the default): ``mu m g`` on each slide joint, a square friction limit
+    (a sideways push meets the full ``mu m g`` across, whatever the object's speed along
+    the push), or
+  - ``"isotropic"``: the slides free, and :data:`FRICTION_DIRECTIONS` fixed tendons per
+    object along directions ``pi i / n`` of the plane, each with ``mu m g pi / (2 n)``: the
+    sum of their friction limits is a regular 2n-gon whose mean radius is ``mu m g``
+    (within +-4 % of the Coulomb circle for n = 4), so that an object slides sideways
+    under a diagonal push as on a real table (docs/results.md, "The planar model's table
+    friction").
 * Collision geoms are footprint prisms inside one horizontal slab (boxes, and vertical
   capsules for discs) and contacts are explicit ``<pair>`` elements: robot-object and
   object-object. Visual geoms never collide.
@@ -46,6 +56,8 @@ if TYPE_CHECKING:
 # robot outrank the floor: an object-floor contact takes the object's friction, and
 # robot-object and object-object contacts the larger of the two, as the planar model's pairs.
 FREE_PRIORITY = 1
+TABLE_FRICTIONS = ("axes", "isotropic")
+FRICTION_DIRECTIONS = 4  # tendons per object of table_friction="isotropic"
 
 
 def geom_kind(o: Object) -> str:
@@ -60,8 +72,9 @@ def _fmt(v) -> str:
     return " ".join(f"{float(x):.9g}" for x in np.ravel(v))
 
 
-def _object_xml(name: str, o: Object, world: str, visual: bool, posed: bool) -> tuple[str, str]:
-    """Returns (asset xml, body xml) for one object."""
+def _object_xml(name: str, o: Object, world: str, visual: bool, posed: bool,
+                slide_friction: bool = True) -> tuple[str, str]:  # fmt: skip
+    """Returns (asset xml, body xml) for one object (``slide_friction``: on its slides)."""
     shape, dims = o.shape_dims
     fp = o.footprint
     mass = o.resolved_mass
@@ -101,7 +114,7 @@ def _object_xml(name: str, o: Object, world: str, visual: bool, posed: bool) -> 
 
     # Planar: slide axes are given in the yawed body frame so that they are world x and y.
     g = mass * GRAVITY
-    fl_slide = mu * g
+    fl_slide = mu * g if slide_friction else 0.0
     fl_hinge = mu * g * 0.6 * fp.radius
     jc = f'damping="{0.5 * mass:.6g}" solreffriction="{CONTACT_SOLREF}" armature="0"'
     zc = CONTACT_Z - z
@@ -151,6 +164,7 @@ def scene_mjcf(
     posed: bool,
     keyframe: bool,
     obstacle_pairs: bool = True,
+    table_friction: str = "axes",
 ) -> str:
     """MJCF string of ``scene``, behind :meth:`Scene.to_mjcf` and :func:`compile_scene`.
 
@@ -162,15 +176,21 @@ def scene_mjcf(
       keyframe: add the keyframe ``init`` holding the scene's qpos.
       obstacle_pairs: include the contact pairs between obstacles (those with the target
         stay either way).
+      table_friction: the planar model's table friction, one of :data:`TABLE_FRICTIONS`
+        (module docstring); the free world has a floor.
     """
+    if table_friction not in TABLE_FRICTIONS:
+        raise ValueError(f"table_friction: unknown {table_friction!r}; known: {', '.join(TABLE_FRICTIONS)}")
+    iso = world == "planar" and table_friction == "isotropic"
     rk = scene.robot.kind_cls()
     rp = scene.robot.resolved_params()
     order = scene.compiled_order()
     assets, bodies, pairs = [], [], []
     for k, i in enumerate(order):
-        a, b = _object_xml(f"obj{k}", scene.objects[i], world, visual, posed)
+        a, b = _object_xml(f"obj{k}", scene.objects[i], world, visual, posed, not iso)
         assets.append(a)
         bodies.append(b)
+    tendons = _friction_tendons(scene, order) if iso else ""
     ws = scene.workspace
     cx, cy = (ws.x[0] + ws.x[1]) / 2, (ws.y[0] + ws.y[1]) / 2
     hx, hy = (ws.x[1] - ws.x[0]) / 2, (ws.y[1] - ws.y[0]) / 2
@@ -240,12 +260,30 @@ def scene_mjcf(
         + "".join(bodies)
         + "</worldbody>\n"
         + contact
+        + tendons
         + "<actuator>\n"
         + rk.mjcf_actuators(rp)
         + "</actuator>\n"
         + key
         + "</mujoco>\n"
     )
+
+
+def _friction_tendons(scene: Scene, order) -> str:
+    """The ``<tendon>`` block of ``table_friction="isotropic"`` (module docstring)."""
+    n = FRICTION_DIRECTIONS
+    rows = []
+    for k, i in enumerate(order):
+        o = scene.objects[i]
+        f = o.resolved_friction * o.resolved_mass * GRAVITY * math.pi / (2 * n)
+        for j in range(n):
+            a = math.pi * j / n
+            rows.append(
+                f'<fixed name="obj{k}_friction{j}" frictionloss="{f:.6g}" '
+                f'solreffriction="{CONTACT_SOLREF}"><joint joint="obj{k}_x" coef="{math.cos(a):.9g}"/>'
+                f'<joint joint="obj{k}_y" coef="{math.sin(a):.9g}"/></fixed>'
+            )  # fmt: skip
+    return "<tendon>\n" + "\n".join(rows) + "\n</tendon>\n"
 
 
 def initial_qpos(scene: Scene, world: str = "planar") -> np.ndarray:

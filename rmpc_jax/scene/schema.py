@@ -218,7 +218,8 @@ class Scene:
         check_mjx_pairs(self)
 
     # ---------------------------------------------------------------- MJCF
-    def to_mjcf(self, world: str = "planar", visual: bool = True, posed: bool = True) -> str:
+    def to_mjcf(self, world: str = "planar", visual: bool = True, posed: bool = True,
+                table_friction: str = "axes") -> str:  # fmt: skip
         """MJCF string of the scene (loads in C MuJoCo and ``python -m mujoco.viewer``).
 
         Args:
@@ -231,10 +232,12 @@ class Scene:
             the origin, the pose only in ``qpos`` (keyframe ``init``). Both have the same
             dynamics; the template is what MJX compiles, because a yawed body with world
             slide axes changes the static sparsity of the mass matrix.
+          table_friction: the planar model's table friction, ``"axes"`` or ``"isotropic"``
+            (:mod:`rmpc_jax.scene.mjcf`).
         """
         if world not in ("planar", "free"):
             raise ValueError(f"world: unknown {world!r}; known: planar, free")
-        return scene_mjcf(self, world, visual, posed, keyframe=True)
+        return scene_mjcf(self, world, visual, posed, keyframe=True, table_friction=table_friction)
 
     def compiled_order(self) -> tuple[int, ...]:
         """Scene object indices in compiled order: target first, then the rest by template."""

@@ -74,6 +74,8 @@ class EvalConfig:
       devices: shard each batch over this many local devices (None: 1; 0: all).
       single_template: keep only held-out scenes of the first scene's template.
       prune_pairs: plan without obstacle-obstacle contact pairs.
+      table_friction: the planar model's table friction, ``"axes"`` or ``"isotropic"``
+        (:func:`rmpc_jax.scene.compile_scene`); in the ideal world it is the world's too.
       backend: the look-ahead's physics of the sampling planners, ``"mjx"``, ``"c"`` (C
         MuJoCo on a thread pool, :mod:`rmpc_jax.c_lookahead`) or ``"auto"`` (``"c"`` where
         JAX runs on the CPU, else ``"mjx"``; :func:`resolve_backend`, applied by
@@ -110,6 +112,7 @@ class EvalConfig:
     devices: int | None = None
     single_template: bool | None = None
     prune_pairs: bool = False
+    table_friction: str = "axes"
     backend: str = "auto"
     out: pathlib.Path | None = None
     resume: pathlib.Path | None = None
@@ -160,6 +163,8 @@ class EvalConfig:
                               "draws K samples once per step)")  # fmt: skip
         if self.elites is not None and not 1 <= self.elites <= self.samples:
             raise ConfigError(f"--elites: must be in [1, K = {self.samples}], got {self.elites}")
+        if self.table_friction not in ("axes", "isotropic"):
+            raise ConfigError(f"--table-friction: unknown {self.table_friction!r}; known: axes, isotropic")
         if self.variants < 1:
             raise ConfigError("--variants: must be >= 1")
         if not 0.0 <= self.variation < 1.0:

@@ -294,7 +294,8 @@ def evaluate_units(cfg: EvalConfig, out: pathlib.Path, units: list[tuple], group
 
     def compiled_of(it):
         if it["scene"] not in compiled_cache:
-            compiled_cache[it["scene"]] = compile_scene(it["obj"], prune_obstacle_pairs=cfg.prune_pairs)
+            compiled_cache[it["scene"]] = compile_scene(it["obj"], prune_obstacle_pairs=cfg.prune_pairs,
+                                                        table_friction=cfg.table_friction)  # fmt: skip
         return compiled_cache[it["scene"]]
 
     for method, tkey, _ in units:
