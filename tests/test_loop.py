@@ -174,7 +174,11 @@ def test_a_diverging_world_ends_its_episode_at_its_last_state_within_bounds(scen
     xy = q[:, np.r_[c.robot_qpos[:2], c.object_qpos[:, :2].ravel()]].reshape(len(q), -1, 2)
     lo, hi = np.array([ws.x[0], ws.y[0]]), np.array([ws.x[1], ws.y[1]])
     assert np.all((xy > lo - DIVERGED_MARGIN) & (xy < hi + DIVERGED_MARGIN))
-    assert float(log.final_distance) < 1.0  # not the km of a diverged state
+    # The final distance is the frozen state's, within the bounds: not the km of a diverged state.
+    goal = np.asarray(c.arrays.goal)
+    np.testing.assert_allclose(float(log.final_distance),
+                               np.linalg.norm(q[steps, c.object_qpos[0, :2]] - goal), rtol=1e-5)
+    assert float(log.final_distance) < np.linalg.norm(hi - lo + 2 * DIVERGED_MARGIN)
     assert int(log.nan_count) == 0
     # reset() clears the flag; the nominal timestep never trips it.
     world.reset()
