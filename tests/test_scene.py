@@ -208,9 +208,10 @@ def test_mjcf_loads_and_saves(tmp_path):
         assert m.nbody == 2 + len(s.objects)
 
 
-def _open_loop_push(scene: Scene, world: str, vel, seconds: float = 2.0) -> np.ndarray:
+def _open_loop_push(scene: Scene, world: str, vel, seconds: float = 2.0,
+                    table_friction: str = "axes") -> np.ndarray:  # fmt: skip
     """The target's planar pose (x, y, yaw) after driving the pusher at ``vel`` in C MuJoCo."""
-    m = mujoco.MjModel.from_xml_string(scene.to_mjcf(world))
+    m = mujoco.MjModel.from_xml_string(scene.to_mjcf(world, table_friction=table_friction))
     d = mujoco.MjData(m)
     d.qpos[:] = initial_qpos(scene, world)
     d.ctrl[:] = vel
@@ -344,21 +345,12 @@ def test_isotropic_table_friction_slides_like_the_3d_world():
     s = _one_object("sugar_box")
     free = _open_loop_push(s, "free", (0.25, 0.06))
     axes = _open_loop_push(s, "planar", (0.25, 0.06))
-    iso = _open_loop_push_planar(s, (0.25, 0.06), "isotropic")
+    iso = _open_loop_push(s, "planar", (0.25, 0.06), table_friction="isotropic")
     assert free[1] > 0.03 and axes[1] < 0.015  # measured 0.044 and 0.008 m
     assert abs(iso[1] - free[1]) < 0.03 and abs(iso[2] - free[2]) < abs(axes[2] - free[2])
-    straight = _open_loop_push_planar(s, (0.25, 0.0), "isotropic")
+    straight = _open_loop_push(s, "planar", (0.25, 0.0), table_friction="isotropic")
     np.testing.assert_allclose(straight, _open_loop_push(s, "planar", (0.25, 0.0)), atol=5e-3)
 
-
-def _open_loop_push_planar(scene: Scene, vel, table_friction: str) -> np.ndarray:
-    m = mujoco.MjModel.from_xml_string(scene.to_mjcf("planar", table_friction=table_friction))
-    d = mujoco.MjData(m)
-    d.qpos[:] = initial_qpos(scene, "planar")
-    d.ctrl[:] = vel
-    for _ in range(int(round(2.0 / m.opt.timestep))):
-        mujoco.mj_step(m, d)
-    return d.qpos[2:5].copy()
 
 
 def test_pushed_object_stops_when_push_stops():
