@@ -352,7 +352,6 @@ def test_isotropic_table_friction_slides_like_the_3d_world():
     np.testing.assert_allclose(straight, _open_loop_push(s, "planar", (0.25, 0.0)), atol=5e-3)
 
 
-
 def test_pushed_object_stops_when_push_stops():
     c = compile_scene(push_scene())
     d = c.new_data()
