@@ -33,6 +33,7 @@ import sys
 import time
 
 from rmpc_jax.planners import METHODS
+from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
 from rmpc_jax.study import store
 from rmpc_jax.study.config import (  # noqa: F401  (the others: importable from here as before)
     BACKENDS,
@@ -57,6 +58,7 @@ from rmpc_jax.study.report import (  # noqa: F401
 )
 from rmpc_jax.study.runner import COMPILE_COST, assign_units  # noqa: F401
 from rmpc_jax.study.store import RESUME_KEYS, append_row, read_config, read_done, saved_flags  # noqa: F401
+from rmpc_jax.variants import DEFAULT_VARIATION
 
 # Run-to-run reproducibility on GPUs: no autotuning (its timing-dependent picks change the
 # kernels, hence the rounding) and no atomic scatter-adds (their order changes the sums).
@@ -108,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--variants", type=int, default=1,
                    help="rmpc: imagine each sample in G model variants whose objects' friction "
                         "and mass are scaled within 1 +- --variation (robust RMPC; 1 = plain)")
-    p.add_argument("--variation", type=float, default=0.3,
+    p.add_argument("--variation", type=float, default=DEFAULT_VARIATION,
                    help="robust rmpc: relative range of the variants' friction and mass")
     p.add_argument("--quantile", type=float, default=None,
                    help="robust rmpc: score a sample by this quantile of its G returns "
@@ -127,7 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pose-noise", action=argparse.BooleanOptionalAction, default=True,
                    help="perturbed world with --no-perception: true poses plus 5 mm / 2 deg "
                         "noise (default), or exact poses (--no-pose-noise)")
-    p.add_argument("--table-friction", choices=("axes", "isotropic"), default="axes",
+    p.add_argument("--table-friction", choices=TABLE_FRICTIONS, default="axes",
                    help="the planar model's table friction: per slide axis (default) or in four "
                         "directions, so that objects slide sideways as in the 3D world (the "
                         "planner's look-ahead; in the ideal world the world's too)")

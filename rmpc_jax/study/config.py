@@ -13,6 +13,8 @@ import json
 import pathlib
 
 from rmpc_jax.planners import METHODS
+from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
+from rmpc_jax.variants import DEFAULT_VARIATION
 
 DEFAULT_SCENES = 3  # the quick run: the first held-out scenes of one template
 FULL_K, FULL_H = 32, 40  # the study's K and H (H = 40: long enough for detours)
@@ -97,7 +99,7 @@ class EvalConfig:
     iterations: int | None = None
     elites: int | None = None
     variants: int = 1
-    variation: float = 0.3
+    variation: float = DEFAULT_VARIATION
     quantile: float | None = None
     samples: int | None = None
     horizon: int | None = None
@@ -163,8 +165,9 @@ class EvalConfig:
                               "draws K samples once per step)")  # fmt: skip
         if self.elites is not None and not 1 <= self.elites <= self.samples:
             raise ConfigError(f"--elites: must be in [1, K = {self.samples}], got {self.elites}")
-        if self.table_friction not in ("axes", "isotropic"):
-            raise ConfigError(f"--table-friction: unknown {self.table_friction!r}; known: axes, isotropic")
+        if self.table_friction not in TABLE_FRICTIONS:
+            raise ConfigError(f"--table-friction: unknown {self.table_friction!r}; "
+                              f"known: {', '.join(TABLE_FRICTIONS)}")  # fmt: skip
         if self.variants < 1:
             raise ConfigError("--variants: must be >= 1")
         if not 0.0 <= self.variation < 1.0:
