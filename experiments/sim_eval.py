@@ -39,6 +39,7 @@ from rmpc_jax.study.config import (  # noqa: F401  (the others: importable from 
     BACKENDS,
     CEM_ITERATIONS,
     DEFAULT_SCENES,
+    DISTURBANCE,
     FULL_H,
     FULL_K,
     QUICK_H,
@@ -94,6 +95,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shaping", type=float, default=0.0,
                    help="rmpc: scale of the potential-based reward shaping toward the pre-push pose "
                         "(rmpc_jax/planners/rmpc.py; 0, the default, is the paper's reward)")
+    p.add_argument("--disturbance", type=float, default=DISTURBANCE,
+                   help="rmpc: the look-ahead reward's weight of the obstacles' motion "
+                        f"(rmpc_jax.rollout.reward; default {DISTURBANCE:g}, 1 is the paper's)")
     p.add_argument("--samples", type=int, default=None,
                    help=f"K, samples per planning step (rmpc, mpc); default {FULL_K} ({QUICK_K} in the quick run)")
     p.add_argument("--horizon", type=int, default=None,

@@ -9,10 +9,10 @@ default) or :class:`rmpc_jax.c_lookahead.CPhysics` (C MuJoCo through a host call
 
 Reward (Section 3 of the paper), per control step t::
 
-    r_t = (d_{t-1} - d_t) - sum_{i != target} || p_i^t - p_i^{t-1} ||
+    r_t = (d_{t-1} - d_t) - w sum_{i != target} || p_i^t - p_i^{t-1} ||
 
-with ``d`` the target-goal distance and ``p_i = (x_i, y_i, rho_i * yaw_i)`` an obstacle's
-planar pose. The yaw is weighted by the obstacle's footprint radius ``rho_i``, so a turn is
+with ``d`` the target-goal distance, ``p_i = (x_i, y_i, rho_i * yaw_i)`` an obstacle's
+planar pose and ``w`` the disturbance weight (``disturbance``; 1 is the paper's reward). The yaw is weighted by the obstacle's footprint radius ``rho_i``, so a turn is
 counted as the arc length its rim travels and is commensurate with a translation. The
 return is ``R = sum_j gamma^j r_j`` with ``gamma = 0.95`` by default: over H = 20 steps
 the last reward still weighs 0.38, so the score looks across the whole horizon while
@@ -103,7 +103,8 @@ def object_poses(qpos: jax.Array, object_qpos: jax.Array) -> jax.Array:
     return qpos[object_qpos]
 
 
-def reward(prev: jax.Array, cur: jax.Array, goal: jax.Array, radii: jax.Array) -> jax.Array:
+def reward(prev: jax.Array, cur: jax.Array, goal: jax.Array, radii: jax.Array,
+           disturbance: float = 1.0) -> jax.Array:
     """The paper's one-step reward.
 
     Args:
@@ -111,9 +112,10 @@ def reward(prev: jax.Array, cur: jax.Array, goal: jax.Array, radii: jax.Array) -
       cur: (N, 3) object poses after the step.
       goal: (2,) goal of the target.
       radii: (N,) footprint radii; they weight yaw in the obstacles' pose distance.
+      disturbance: w, the weight of the obstacles' motion (1: the paper's reward).
 
     Returns:
-      () ``(d_prev - d_cur) - sum_{i>0} ||p_i - p_i_prev||``.
+      () ``(d_prev - d_cur) - w sum_{i>0} ||p_i - p_i_prev||``.
     """
     d_prev = jnp.linalg.norm(prev[0, :2] - goal)
     d_cur = jnp.linalg.norm(cur[0, :2] - goal)
@@ -122,7 +124,7 @@ def reward(prev: jax.Array, cur: jax.Array, goal: jax.Array, radii: jax.Array) -
     disp = jnp.stack([delta[:, 0], delta[:, 1], radii[1:] * dyaw], axis=-1)
     # sqrt(x + eps) keeps the gradient finite when an obstacle does not move.
     moved = jnp.sqrt(jnp.sum(disp * disp, axis=-1) + 1e-12) - 1e-6
-    return (d_prev - d_cur) - jnp.sum(moved)
+    return (d_prev - d_cur) - disturbance * jnp.sum(moved)
 
 
 def discounted_return(rewards: jax.Array, gamma: float) -> jax.Array:
@@ -158,6 +160,7 @@ def rollout_one(
     gamma: float = DEFAULT_GAMMA,
     potential: Callable[[jax.Array, jax.Array], jax.Array] | None = None,
     physics: PhysicsStep = physics_step,
+    disturbance: float = 1.0,
 ) -> Trajectory:
     """One imagined future (unbatched: every output lacks the leading K axis)."""
 
@@ -166,7 +169,7 @@ def rollout_one(
         u = policy(d.qpos, d.qvel, t, policy_params)
         d = physics(model, d, controller(d.qpos, d.qvel, u), substeps)
         cur = object_poses(d.qpos, task.object_qpos)
-        r = reward(prev, cur, task.goal, task.radii)
+        r = reward(prev, cur, task.goal, task.radii, disturbance)
         ok = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
         return (d, cur), (d.qpos[task.robot_qpos], cur, u, r, ok)
 
@@ -194,6 +197,7 @@ def lookahead(
     potential: Callable[[jax.Array, jax.Array], jax.Array] | None = None,
     physics: PhysicsStep = physics_step,
     model_fields: dict | None = None,
+    disturbance: float = 1.0,
 ) -> Trajectory:
     """K imagined futures at once: the one place where rollouts are batched.
 
@@ -222,6 +226,7 @@ def lookahead(
       model_fields: optional ``{name: (K, ...)}`` of ``mjx.Model`` fields, one value per
         rollout: rollout k imagines in ``model.replace(name=value[k], ...)``
         (:mod:`rmpc_jax.variants`).
+      disturbance: the reward's weight of the obstacles' motion (:func:`reward`).
 
     Returns:
       A :class:`Trajectory` with leading axis K.
@@ -230,7 +235,7 @@ def lookahead(
         p, fields = args
         m = model if fields is None else model.replace(**fields)
         return rollout_one(m, data, policy, controller, p, task, horizon, substeps, gamma,
-                           potential, physics)  # fmt: skip
+                           potential, physics, disturbance)  # fmt: skip
 
     k = jax.tree_util.tree_leaves(policy_params)[0].shape[0]
     if batch_size is None or batch_size >= k:

@@ -91,6 +91,8 @@ def test_unknown_method_and_config(simple):
         make_planner(simple, "mpc", steps=3)
     with pytest.raises(ValueError, match="shaping"):
         make_planner(simple, "rmpc", shaping=-0.5)
+    with pytest.raises(ValueError, match="disturbance"):
+        make_planner(simple, "rmpc", disturbance=-1.0)
     # A TypeError raised inside a builder is the builder's own, not a config key's.
     with pytest.raises(TypeError):
         make_planner(simple, "rmp", weights="heavy")

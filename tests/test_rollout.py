@@ -59,6 +59,10 @@ def test_reward_closed_form_cases():
     # Pushed 3 cm sideways while the target backs off 0.1 m: r = -0.1 - 0.03.
     both = still.at[0, 0].set(-0.1).at[1, 1].add(0.03)
     assert float(rollout.reward(still, both, goal, radii)) == pytest.approx(-0.13, abs=REWARD_TOL)
+    # The disturbance weight w scales the obstacles' term only: r = -0.1 - w 0.03.
+    for w in (0.0, 4.0):
+        got = float(rollout.reward(still, both, goal, radii, disturbance=w))
+        assert got == pytest.approx(-0.1 - w * 0.03, abs=REWARD_TOL)
 
 
 def test_discounted_return_matches_numpy():

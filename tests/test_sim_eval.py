@@ -26,6 +26,7 @@ from rmpc_jax.planners import METHODS
 from rmpc_jax.scene import compile_scene, random_scene
 from rmpc_jax.study import store
 from rmpc_jax.study.config import (
+    DISTURBANCE,
     PLANNER_KEYS,
     ConfigError,
     EvalConfig,
@@ -232,6 +233,8 @@ def test_perturbed_world_runs(tmp_path, jax_cache, extra):
         {"quantile": 0.25},
         {"variants": 2, "quantile": 1.5},
         {"table_friction": "square"},
+        {"disturbance": -1.0},
+        {"disturbance": float("nan")},
     ],
 )
 def test_bad_config_is_a_value_error(kw):
@@ -254,6 +257,9 @@ def test_config_defaults_and_planner_settings():
     rmpc = planner_config("rmpc", cfg)
     assert (rmpc["shaping"], rmpc["search"], rmpc["iterations"]) == (2.0, "cem", 3)
     assert "elites" not in rmpc and "backend" not in rmpc
+    assert rmpc["disturbance"] == DISTURBANCE
+    assert planner_config("rmpc", EvalConfig(disturbance=3.0))["disturbance"] == 3.0
+    assert "disturbance" not in planner_config("mpc", EvalConfig(disturbance=3.0))
     assert planner_config("rmpc", EvalConfig(elites=5))["elites"] == 5
     robust = planner_config("rmpc", EvalConfig(variants=4, quantile=0.25))
     assert (robust["variants"], robust["variation"], robust["quantile"]) == (4, 0.3, 0.25)

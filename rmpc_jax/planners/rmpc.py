@@ -216,7 +216,7 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
          mj_model=None, search: str = "sample", iterations: int = 1, elites: int | None = None,
          std_init: float = DEFAULT_STD, std_min: float = DEFAULT_STD_MIN, variants: int = 1,
          variation: float = model_variants.DEFAULT_VARIATION,
-         quantile: float | None = None) -> Planner:  # fmt: skip
+         quantile: float | None = None, disturbance: float = 1.0) -> Planner:  # fmt: skip
     """Build the RMPC planner (see the module docstring).
 
     ``batch_size`` runs the K look-ahead rollouts in sequential batches of that size
@@ -232,11 +232,16 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
 
     ``variants`` (G), ``variation`` (in [0, 1)) and ``quantile`` (None: the mean; else in
     (0, 1)) make it robust RMPC (module docstring).
+
+    ``disturbance`` (>= 0) weighs the obstacles' motion in the look-ahead's reward
+    (:func:`rmpc_jax.rollout.reward`; 1 is the paper's reward).
     """
     check_positive(samples=samples, horizon=horizon, variants=variants)
     check_robust(variants, variation, quantile)
     if not (isinstance(shaping, (int, float)) and not isinstance(shaping, bool) and shaping >= 0.0):
         raise ValueError(f"shaping: must be a number >= 0, got {shaping!r}")
+    if not (_is_number(disturbance) and disturbance >= 0.0):
+        raise ValueError(f"disturbance: must be a number >= 0, got {disturbance!r}")
     if batch_size is not None:
         check_positive(batch_size=batch_size)
     n_elites = check_search(samples, search, iterations, elites, std_init, std_min, keep_best)
@@ -258,7 +263,7 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
         traj = lookahead(
             model, start_data(p, obs), rmp_policy(spec, p.arrays), ctrl, weights,
             task(spec, p.arrays), horizon, spec.substeps, gamma, batch_size, phi, physics,
-            fields,
+            fields, float(disturbance),
         )  # fmt: skip
         if variants == 1:
             return traj.returns, traj.first_action, traj.nan

@@ -20,6 +20,7 @@ DEFAULT_SCENES = 3  # the quick run: the first held-out scenes of one template
 FULL_K, FULL_H = 32, 40  # the study's K and H (H = 40: long enough for detours)
 QUICK_K, QUICK_H = 32, 40  # the quick run's (the same; the quick run has fewer scenes)
 SEARCH, CEM_ITERATIONS = "cem", 3  # rmpc's default search and its look-aheads per step
+DISTURBANCE = 1.0  # rmpc's weight of the obstacles' motion in the reward (1: the paper's)
 BACKENDS = ("auto", "mjx", "c")  # "auto": "c" where JAX runs on the CPU, else "mjx"
 SAMPLED = ("rmpc", "mpc", "open_loop")  # methods that roll out K samples per scene
 # How the planner key of an episode is drawn, recorded in config.json. Runs written before
@@ -60,6 +61,8 @@ class EvalConfig:
         RMPC, :mod:`rmpc_jax.variants`).
       variation: robust rmpc: the variants' objects' friction and mass within ``1 +- this``.
       quantile: robust rmpc: score a sample by this quantile of its G returns (None: mean).
+      disturbance: rmpc: the look-ahead reward's weight of the obstacles' motion
+        (:func:`rmpc_jax.rollout.reward`).
       samples: K, samples per planning step (rmpc, mpc, open_loop).
       horizon: H, look-ahead control steps (rmpc, mpc).
       steps: T, control steps per episode, or ``"auto"``: each scene's own budget
@@ -101,6 +104,7 @@ class EvalConfig:
     variants: int = 1
     variation: float = DEFAULT_VARIATION
     quantile: float | None = None
+    disturbance: float = DISTURBANCE
     samples: int | None = None
     horizon: int | None = None
     steps: int | str = 80
@@ -178,6 +182,8 @@ class EvalConfig:
             raise ConfigError("--batch: must be >= 0")
         if not self.shaping >= 0.0:
             raise ConfigError("--shaping: must be >= 0")
+        if not self.disturbance >= 0.0:
+            raise ConfigError("--disturbance: must be >= 0")
         if self.pose_approach is True and self.scenes_file is None and self.robot != "rccar":
             raise ConfigError("--pose-approach: only for --robot rccar")
         if self.part is not None and not (len(self.part) == 2 and 0 <= self.part[0] < self.part[1]):
@@ -290,7 +296,7 @@ def planner_config(method: str, cfg: EvalConfig, steps: int | None = None) -> di
         robust = ({"variants": cfg.variants, "variation": cfg.variation, "quantile": cfg.quantile}
                   if cfg.variants > 1 else {})  # fmt: skip
         return {"samples": cfg.samples, "horizon": cfg.horizon, "shaping": cfg.shaping,
-                **search_config(cfg.search, cfg.iterations, cfg.elites), **robust, **look}  # fmt: skip
+                "disturbance": cfg.disturbance, **search_config(cfg.search, cfg.iterations, cfg.elites), **robust, **look}  # fmt: skip
     if method == "mpc":
         return {"samples": cfg.samples, "horizon": cfg.horizon, **look}
     if method == "open_loop":
