@@ -22,7 +22,15 @@ import pathlib
 
 from rmpc_jax.planners import METHODS
 from rmpc_jax.scene import Scene, compile_scene
-from rmpc_jax.study.config import CEM_ITERATIONS, FULL_H, FULL_K, SEARCH, search_config
+from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
+from rmpc_jax.study.config import (
+    CEM_ITERATIONS,
+    DISTURBANCE,
+    FULL_H,
+    FULL_K,
+    SEARCH,
+    search_config,
+)
 from rmpc_jax.study.render import (  # noqa: F401  (importable from here as before)
     CONFIG,
     draw_objects,
@@ -57,6 +65,10 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="rmpc: the search over the weights, as sim_eval's --search")
     p.add_argument("--iterations", type=int, default=None,
                    help=f"rmpc --search cem: look-aheads per step (default {CEM_ITERATIONS})")
+    p.add_argument("--disturbance", type=float, default=DISTURBANCE,
+                   help="rmpc: the reward's weight of the obstacles' motion, as sim_eval's")
+    p.add_argument("--table-friction", choices=TABLE_FRICTIONS, default="axes",
+                   help="the planar model's table friction, as sim_eval's")
     p.add_argument("--seed", type=int, default=0, help="planner PRNG seed")
     p.add_argument("--fps", type=int, default=10, help="frames per second (10 = real time)")
     p.add_argument(
@@ -73,6 +85,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         p.error("--iterations: only for --search cem")
     if args.steps < 1:
         p.error(f"--steps: must be >= 1, got {args.steps}")
+    if not args.disturbance >= 0.0:
+        p.error(f"--disturbance: must be >= 0, got {args.disturbance}")
     return args
 
 
@@ -81,8 +95,10 @@ def main(argv=None) -> None:
     args = parse_args(argv)
     if summary_path(args.out).resolve() == args.scene.resolve():
         raise SystemExit(f"--out: its summary {summary_path(args.out)} would overwrite --scene")
-    compiled = compile_scene(Scene.from_json(args.scene.read_text()))
-    search = search_config(args.search, args.iterations) if args.method == "rmpc" else {}
+    compiled = compile_scene(Scene.from_json(args.scene.read_text()),
+                             table_friction=args.table_friction)  # fmt: skip
+    search = ({**search_config(args.search, args.iterations), "disturbance": args.disturbance}
+              if args.method == "rmpc" else {})  # fmt: skip
     log, qs, us, looks = record_episode(compiled, args.method, args.steps, args.samples,
                                         args.horizon, args.seed, args.lookahead,
                                         search=search)  # fmt: skip

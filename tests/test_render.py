@@ -63,6 +63,7 @@ def test_lookahead_is_only_for_rmpc(tmp_path):
     with pytest.raises(ValueError, match="only for rmpc"):
         record_episode(compiled, "rmp", search={"search": "cem"})
     for args in (["--method", "mpc", "--lookahead"], ["--steps", "0"], ["--lookahead"],
-                 ["--search", "sample", "--iterations", "3"]):
+                 ["--search", "sample", "--iterations", "3"], ["--disturbance", "-1"],
+                 ["--table-friction", "square"]):
         res = _cli(["--scene", "x.json", *args])
         assert res.returncode == 2 and "error:" in res.stderr, res.stderr[-1000:]

@@ -23,11 +23,12 @@ from rmpc_jax.planners import make_planner, scene_params
 CONFIG = {"rmpc": ("samples", "horizon"), "mpc": ("samples", "horizon"), "open_loop": ("samples",)}
 
 
-def lookahead_fn(planner, samples: int, horizon: int):
+def lookahead_fn(planner, samples: int, horizon: int, disturbance: float = 1.0):
     """Jitted ``(state, obs) -> (paths (K, H, 2), best ())`` of an rmpc step's look-ahead.
 
     It draws the same K weight vectors from the state's key as ``rmpc``'s step does and
-    returns the imagined control-point paths.
+    returns the imagined control-point paths; ``disturbance`` is the planner's reward weight
+    (:func:`rmpc_jax.rollout.reward`), so that ``best`` is the planner's choice.
     """
     from rmpc_jax.planners.base import controller, rmp_policy, start_data, task
     from rmpc_jax.planners.rmpc import sample_around
@@ -42,6 +43,7 @@ def lookahead_fn(planner, samples: int, horizon: int):
         traj = lookahead(
             p.model, start_data(p, obs), rmp_policy(spec, p.arrays), controller(spec), weights,
             task(spec, p.arrays), horizon, spec.substeps, DEFAULT_GAMMA,
+            disturbance=disturbance,
         )  # fmt: skip
         point = lambda q: spec.robot.control_point(q, jnp.zeros_like(q))[0]
         return jax.vmap(jax.vmap(point))(traj.robot), jnp.argmax(traj.returns)
@@ -64,7 +66,8 @@ def record_episode(compiled, method: str = "rmpc", steps: int = 80, samples: int
       lookahead: rmpc: also record each step's K imagined control-point paths.
       progress: show a progress bar.
       search: rmpc: the search settings of :func:`rmpc_jax.planners.make_planner`
-        (``{"search": "cem", "iterations": 3}``; default: the paper's single draw).
+        (``{"search": "cem", "iterations": 3}``; default: the paper's single draw), and
+        optionally its ``disturbance``.
 
     Returns:
       ``(log, qs (T' + 1, nq), us (T', 4), looks)``: the :class:`EpisodeLog`, the states and
@@ -91,7 +94,8 @@ def record_episode(compiled, method: str = "rmpc", steps: int = 80, samples: int
     spec = planner.spec
     params = scene_params(compiled)
     step = jax.jit(planner.step)
-    imagine = lookahead_fn(planner, samples, horizon) if lookahead else None
+    disturbance = float(search.get("disturbance", 1.0))
+    imagine = lookahead_fn(planner, samples, horizon, disturbance) if lookahead else None
     world = MjxWorld(params, spec.substeps)
     state = planner.init(jax.random.PRNGKey(seed), params)
     obs = world.reset()
