@@ -36,6 +36,7 @@ from tqdm import tqdm
 
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS
 from rmpc_jax.scene import IMPLS, compile_scene, random_scene
+from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
 from rmpc_jax.study.bench import (  # noqa: F401  (importable from here as before)
     DEFAULT_SEED,
     c_rollout_steps_per_s,
@@ -69,6 +70,8 @@ def main(argv=None) -> None:
     p.add_argument("--prune-pairs", action="store_true",
                    help="plan with compile_scene(prune_obstacle_pairs=True): no obstacle-obstacle "
                         "contact pairs in the look-ahead (the C MuJoCo references keep them)")
+    p.add_argument("--table-friction", choices=TABLE_FRICTIONS, default="axes",
+                   help="the planar model's table friction (compile_scene(table_friction=...))")
     p.add_argument("--batch-size", default="auto",
                    help="run the K rollouts in sequential batches of this size; 'auto' (default): "
                         "on CPU the largest batch that jaxlib 0.10 factorizes inline "
@@ -89,7 +92,8 @@ def main(argv=None) -> None:
     # No XLA flags are set: the defaults already use every core for XLA:CPU.
     try:
         compiled = compile_scene(random_scene(args.seed, num_objects=args.num_objects),
-                                 prune_obstacle_pairs=args.prune_pairs, impl=args.impl)  # fmt: skip
+                                 prune_obstacle_pairs=args.prune_pairs, impl=args.impl,
+                                 table_friction=args.table_friction)  # fmt: skip
     except ValueError as e:
         p.error(str(e))
     try:
