@@ -9,7 +9,8 @@ from rmpc_jax.scene import compile_scene, random_scene
 from rmpc_jax.study import bench, planar
 
 _KEYS = {
-    "device", "platform", "impl", "table_friction", "cores", "jax", "mujoco", "template", "K", "H", "substeps", "batch_size",
+    "device", "platform", "cores", "jax", "mujoco", "template", "impl", "table_friction", "K", "H",
+    "substeps", "batch_size",
     "compile_s", "compilations", "xla_compilations", "plan_compile_s", "plan_compilations",
     "plan_xla_compilations", "lookahead_steps_per_s", "plan_hz", "physics_only_steps_per_s",
     "c_rollout_steps_per_s", "reference_steps_per_s", "ratio_vs_c_rollout", "ratio_vs_reference",
