@@ -296,7 +296,8 @@ def planner_config(method: str, cfg: EvalConfig, steps: int | None = None) -> di
         robust = ({"variants": cfg.variants, "variation": cfg.variation, "quantile": cfg.quantile}
                   if cfg.variants > 1 else {})  # fmt: skip
         return {"samples": cfg.samples, "horizon": cfg.horizon, "shaping": cfg.shaping,
-                "disturbance": cfg.disturbance, **search_config(cfg.search, cfg.iterations, cfg.elites), **robust, **look}  # fmt: skip
+                "disturbance": cfg.disturbance,
+                **search_config(cfg.search, cfg.iterations, cfg.elites), **robust, **look}  # fmt: skip
     if method == "mpc":
         return {"samples": cfg.samples, "horizon": cfg.horizon, **look}
     if method == "open_loop":
