@@ -287,6 +287,18 @@ def test_saved_configs_without_the_search_flags_resume_as_plain_rmpc(tmp_path):
         store.check_resume(old, EvalConfig(samples=32, horizon=15, backend="mjx").to_json(), tmp_path)
 
 
+def test_saved_configs_without_the_disturbance_resume_with_the_papers_reward(tmp_path):
+    """A config.json written before --disturbance existed scored with w = 1 (the paper's)."""
+    assert DISTURBANCE != 1.0  # the study's default differs, so the legacy value matters
+    old = {k: v for k, v in EvalConfig(backend="mjx").to_json().items() if k != "disturbance"}
+    flags = saved_flags(old)
+    assert flags["disturbance"] == 1.0
+    store.check_resume(old, EvalConfig(**{**flags, "methods": tuple(old["methods"])}).to_json(),
+                       tmp_path)  # fmt: skip
+    with pytest.raises(ValueError, match="--disturbance was 1.0, now 2.0"):
+        store.check_resume(old, EvalConfig(backend="mjx").to_json(), tmp_path)
+
+
 def test_perturbed_runs_of_another_world_version_are_not_resumed(tmp_path):
     """Version 1 of the perturbed world slid every object at the floor's friction."""
     new = EvalConfig(world="perturbed", backend="mjx").to_json()

@@ -20,7 +20,7 @@ DEFAULT_SCENES = 3  # the quick run: the first held-out scenes of one template
 FULL_K, FULL_H = 32, 40  # the study's K and H (H = 40: long enough for detours)
 QUICK_K, QUICK_H = 32, 40  # the quick run's (the same; the quick run has fewer scenes)
 SEARCH, CEM_ITERATIONS = "cem", 3  # rmpc's default search and its look-aheads per step
-DISTURBANCE = 1.0  # rmpc's weight of the obstacles' motion in the reward (1: the paper's)
+DISTURBANCE = 2.0  # rmpc's weight of the obstacles' motion in the reward (the paper's: 1)
 BACKENDS = ("auto", "mjx", "c")  # "auto": "c" where JAX runs on the CPU, else "mjx"
 SAMPLED = ("rmpc", "mpc", "open_loop")  # methods that roll out K samples per scene
 # How the planner key of an episode is drawn, recorded in config.json. Runs written before
