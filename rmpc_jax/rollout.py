@@ -12,8 +12,9 @@ Reward (Section 3 of the paper), per control step t::
     r_t = (d_{t-1} - d_t) - w sum_{i != target} || p_i^t - p_i^{t-1} ||
 
 with ``d`` the target-goal distance, ``p_i = (x_i, y_i, rho_i * yaw_i)`` an obstacle's
-planar pose and ``w`` the disturbance weight (``disturbance``; 1 is the paper's reward). The yaw is weighted by the obstacle's footprint radius ``rho_i``, so a turn is
-counted as the arc length its rim travels and is commensurate with a translation. The
+planar pose and ``w`` the disturbance weight (``disturbance``; 1 is the paper's reward).
+The yaw is weighted by the obstacle's footprint radius ``rho_i``, so a turn is counted as
+the arc length its rim travels and is commensurate with a translation. The
 return is ``R = sum_j gamma^j r_j`` with ``gamma = 0.95`` by default: over H = 20 steps
 the last reward still weighs 0.38, so the score looks across the whole horizon while
 preferring progress made early.
