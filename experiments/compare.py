@@ -1,0 +1,71 @@
+"""Paired comparison of a study's methods: ``python -m experiments.compare RUN [RUN ...]``.
+
+Pools the episodes of one or more ``experiments.sim_eval`` run folders over the same world
+(for example RMPC from a GPU run and the baselines from a CPU run, each made with
+``--methods``) and compares every method with ``--reference`` (default ``rmpc``) on the
+scenes that both ran (``rmpc_jax.study.compare``):
+
+* success, with McNemar's exact test on the discordant scenes;
+* successful recall at k = 0, 5, 10 % collision ratio (paper Fig. 5), each with McNemar's
+  test on "succeeded with a collision ratio <= k %";
+* whether the reference is ahead of every method: on success at McNemar p < ``--alpha``, on
+  each successful recall by a higher value.
+
+Prints a Markdown table; with ``--out DIR`` also writes ``compare.json``, ``compare.md`` and
+the recall figures of the pooled episodes (``recall_collision*.png``). A run folder may hold
+``episodes.jsonl`` or its gzipped copy ``episodes.jsonl.gz`` (as under docs/results/).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+
+from rmpc_jax.study.compare import ahead_of_all, format_paired, load_runs, paired
+from rmpc_jax.study.report import plot_recall
+from rmpc_jax.study.store import write_atomic
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line."""
+    p = argparse.ArgumentParser(prog="python -m experiments.compare", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("runs", nargs="+", type=pathlib.Path, help="sim_eval run folders")
+    p.add_argument("--reference", default="rmpc", help="the method compared with every other")
+    p.add_argument("--alpha", type=float, default=0.01,
+                   help="McNemar level for 'ahead on success' (the study's goal: 0.01)")
+    p.add_argument("--out", type=pathlib.Path, default=None,
+                   help="write compare.json, compare.md and the recall figures here")
+    return p
+
+
+def main(argv=None) -> None:
+    """Entry point."""
+    p = build_parser()
+    args = p.parse_args(argv)
+    if not 0 < args.alpha < 1:
+        p.error(f"--alpha: must be in (0, 1), got {args.alpha}")
+    try:
+        rows, methods = load_runs(args.runs)
+        result = paired(rows, args.reference)
+    except ValueError as e:
+        p.error(str(e))
+    verdict = ahead_of_all(result, args.alpha)
+    text = format_paired(result, methods) + "\n\n" + (
+        f"{args.reference} ahead of every other method: "
+        + ", ".join(f"{k} {'yes' if v else 'no'}" for k, v in verdict.items())
+        + f" (success: McNemar p < {args.alpha:g})"
+    )
+    print(text)
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        doc = {**result, "ahead": verdict, "alpha": args.alpha, "planners": methods,
+               "runs": [str(r) for r in args.runs]}  # fmt: skip
+        write_atomic(args.out / "compare.json", json.dumps(doc, indent=2))
+        write_atomic(args.out / "compare.md", text + "\n")
+        plot_recall(args.out, rows, list(result["methods"]))
+
+
+if __name__ == "__main__":
+    main()

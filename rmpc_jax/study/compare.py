@@ -1,0 +1,230 @@
+"""Paired comparison of methods over the same scenes, from one or more study runs.
+
+The study's claim "RMPC is ahead of every baseline" (docs/results.md) is a paired one: each
+method ran on the same scenes, so success is compared with McNemar's exact test on the
+scenes that one method solved and the other did not, and each successful-recall threshold
+k with the same test on the indicator "succeeded with a collision ratio <= k %".
+
+A study may be split over runs, for example RMPC on a GPU host and the baselines on a CPU
+host (``sim_eval --methods``). :func:`load_runs` pools their episodes by scene seed after
+checking that the runs share the world in which the episodes ran (:data:`WORLD_KEYS`); the
+planner settings of each method are those of its own run and are reported with it.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import pathlib
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.stats import binomtest
+
+from rmpc_jax.metrics import recall_at
+from rmpc_jax.study.store import CONFIG, EPISODES, LEGACY_FLAGS
+
+# Keys of config.json that define the world an episode ran in and its budget: runs that are
+# pooled must agree on them (the planner keys, such as samples or horizon, may differ).
+WORLD_KEYS = ("world", "steps", "robot", "perception", "pose_noise", "true_yaw", "world_version")
+# The planner settings reported with each method (those of the run it came from).
+PLANNER_KEYS = ("samples", "horizon", "search", "iterations", "elites", "disturbance",
+                "variants", "quantile", "pose_approach", "shaping", "table_friction",
+                "backend")  # fmt: skip
+PAIRED_KS = (0, 5, 10)  # the successful-recall thresholds (%) of the study's goal
+
+
+def mcnemar_exact(only_a: int, only_b: int) -> float:
+    """Two-sided exact McNemar p-value from the discordant counts.
+
+    Args:
+      only_a: scenes where the first method succeeded and the second did not.
+      only_b: scenes where the second succeeded and the first did not.
+
+    Returns:
+      The binomial test of ``only_a`` out of ``only_a + only_b`` at 1/2; 1 with no discordant
+      scene.
+    """
+    for name, v in (("only_a", only_a), ("only_b", only_b)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise ValueError(f"{name}: must be an integer >= 0, got {v!r}")
+    n = int(only_a) + int(only_b)
+    return float(binomtest(int(only_a), n, 0.5).pvalue) if n else 1.0
+
+
+def read_rows(path: pathlib.Path) -> list[dict]:
+    """The episode rows of an ``episodes.jsonl`` or ``episodes.jsonl.gz``, read only.
+
+    A torn last line (a run killed while writing) is skipped; the file is not changed.
+    """
+    path = pathlib.Path(path)
+    opener = gzip.open if path.suffix == ".gz" else open
+    rows = []
+    with opener(path, "rt") as f:
+        for line in f:
+            if not line.endswith("\n"):
+                break
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                break
+    return rows
+
+
+def _run_files(folder: pathlib.Path) -> tuple[dict, pathlib.Path]:
+    """A run folder's config and its episodes file (``.jsonl`` or ``.jsonl.gz``)."""
+    folder = pathlib.Path(folder)
+    cfg_path = folder / CONFIG
+    if not cfg_path.is_file():
+        raise ValueError(f"runs: {folder} holds no sim_eval run (no {CONFIG})")
+    try:
+        config = json.loads(cfg_path.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ValueError(f"runs: cannot read {cfg_path}: {e}") from None
+    for name in (EPISODES, EPISODES + ".gz"):
+        if (folder / name).is_file():
+            return config, folder / name
+    raise ValueError(f"runs: {folder} has no {EPISODES} (or {EPISODES}.gz)")
+
+
+def load_runs(folders: Sequence[pathlib.Path]) -> tuple[list[dict], dict]:
+    """Pool the episodes of one or more runs over the same world.
+
+    Args:
+      folders: run folders of ``experiments.sim_eval`` (each with ``config.json`` and
+        ``episodes.jsonl`` or ``episodes.jsonl.gz``).
+
+    Returns:
+      ``(rows, methods)``: every episode row, and for each method the run it came from and
+      that run's planner settings (:data:`PLANNER_KEYS`).
+
+    Raises:
+      ValueError: no folder; a folder that holds no run; runs that differ in a key of
+        :data:`WORLD_KEYS` (named); a method found in two runs; or one seed with two
+        scene templates.
+    """
+    if not folders:
+        raise ValueError("runs: give at least one run folder")
+    rows, methods, first = [], {}, None
+    for folder in folders:
+        config, path = _run_files(folder)
+        world = {k: config.get(k, LEGACY_FLAGS.get(k)) for k in WORLD_KEYS}
+        world["world_version"] = world["world_version"] if world["world"] == "perturbed" else None
+        if first is None:
+            first = (folder, world)
+        else:
+            diff = [k for k in WORLD_KEYS if world[k] != first[1][k]]
+            if diff:
+                shown = ", ".join(f"{k} {first[1][k]!r} against {world[k]!r}" for k in diff)
+                raise ValueError(f"runs: {first[0]} and {folder} differ in {shown}")
+        run_rows = read_rows(path)
+        for m in sorted({r["method"] for r in run_rows}):
+            if m in methods:
+                raise ValueError(f"runs: method {m!r} is in both {methods[m]['run']} and {folder}")
+            methods[m] = {"run": str(folder),
+                          **{k: config.get(k, LEGACY_FLAGS.get(k)) for k in PLANNER_KEYS}}
+        rows.extend(run_rows)
+    templates: dict[int, str] = {}
+    for r in rows:
+        if templates.setdefault(r["seed"], r["template"]) != r["template"]:
+            raise ValueError(f"runs: seed {r['seed']} has two templates, "
+                             f"{templates[r['seed']]!r} and {r['template']!r}")  # fmt: skip
+    return rows, methods
+
+
+def paired(rows: Sequence[dict], reference: str = "rmpc", ks: Sequence[float] = PAIRED_KS) -> dict:
+    """Each method against ``reference`` on the scenes that both ran.
+
+    Args:
+      rows: episode rows (``seed``, ``method``, ``success``, ``collision_ratio``).
+      reference: the method every other one is compared with.
+      ks: successful-recall thresholds in percent.
+
+    Returns:
+      ``{"reference": ..., "methods": {m: {...}}}``. Each entry holds ``scenes`` (the
+      number of shared scenes), ``success`` and ``success_ref`` (counts), ``only_ref`` and
+      ``only_method`` (discordant scenes), ``p`` (:func:`mcnemar_exact`), the mean collision
+      ratios, and per k ``recall@k`` / ``recall_ref@k`` (successful recall on the shared
+      scenes) with ``p@k``, McNemar on "succeeded with collision ratio <= k %".
+
+    Raises:
+      ValueError: ``reference`` has no episode, or a method has two rows for one seed.
+    """
+    by: dict[str, dict[int, dict]] = {}
+    for r in rows:
+        seen = by.setdefault(r["method"], {})
+        if r["seed"] in seen:
+            raise ValueError(f"rows: method {r['method']!r} has two episodes of seed {r['seed']}")
+        seen[r["seed"]] = r
+    if reference not in by:
+        raise ValueError(f"reference: no episode of {reference!r}; methods: {', '.join(sorted(by))}")
+    ref = by[reference]
+    out = {"reference": reference, "ks": list(ks), "methods": {}}
+    for m in sorted(by, key=lambda m: (m != reference, m)):
+        seeds = sorted(set(ref) & set(by[m]))
+        a = [ref[s] for s in seeds]
+        b = [by[m][s] for s in seeds]
+        ok_a = np.array([bool(r["success"]) for r in a], bool)
+        ok_b = np.array([bool(r["success"]) for r in b], bool)
+        ca = np.array([r["collision_ratio"] for r in a], float)
+        cb = np.array([r["collision_ratio"] for r in b], float)
+        e = {"scenes": len(seeds), "success": int(ok_b.sum()), "success_ref": int(ok_a.sum()),
+             "collision_mean": float(cb.mean()) if seeds else float("nan"),
+             "collision_mean_ref": float(ca.mean()) if seeds else float("nan")}  # fmt: skip
+        e["only_ref"], e["only_method"] = int(np.sum(ok_a & ~ok_b)), int(np.sum(ok_b & ~ok_a))
+        e["p"] = mcnemar_exact(e["only_ref"], e["only_method"])
+        ra, rb = recall_at(ca, ks, ok_a), recall_at(cb, ks, ok_b)
+        for k in ks:
+            tag = f"recall@{k:g}"
+            hit_a = ok_a & (ca <= k / 100 + 1e-9)
+            hit_b = ok_b & (cb <= k / 100 + 1e-9)
+            e[tag], e[f"recall_ref@{k:g}"] = rb[tag], ra[tag]
+            e[f"p@{k:g}"] = mcnemar_exact(int(np.sum(hit_a & ~hit_b)), int(np.sum(hit_b & ~hit_a)))
+        out["methods"][m] = e
+    return out
+
+
+def ahead_of_all(result: dict, alpha: float = 0.01) -> dict[str, bool]:
+    """Whether the reference is ahead of every other method.
+
+    Returns:
+      ``{"success": ..., "recall@k": ...}``: on success, more successes than each method
+      with McNemar ``p < alpha``; on each successful recall, a higher recall than each
+      method. False when there is no other method.
+    """
+    others = [e for m, e in result["methods"].items() if m != result["reference"]]
+    verdict = {"success": bool(others) and all(
+        e["success_ref"] > e["success"] and e["p"] < alpha for e in others)}  # fmt: skip
+    for k in result["ks"]:
+        tag = f"recall@{k:g}"
+        verdict[tag] = bool(others) and all(e[f"recall_ref@{k:g}"] > e[tag] for e in others)
+    return verdict
+
+
+def format_paired(result: dict, methods: dict | None = None) -> str:
+    """A Markdown table of :func:`paired`'s result (and each method's planner settings)."""
+    ks = result["ks"]
+    ref = result["reference"]
+    head = ["method", "scenes", "success", "mean collision ratio",
+            "successful recall@" + "/".join(f"{k:g}" for k in ks),
+            f"{ref} only / method only", "McNemar p (success)",
+            "McNemar p (recall@" + "/".join(f"{k:g}" for k in ks) + ")"]  # fmt: skip
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for m, e in result["methods"].items():
+        n = e["scenes"]
+        rate = f"{e['success']}/{n} = {e['success'] / n:.1%}" if n else "0/0"
+        rec = "/".join(f"{e[f'recall@{k:g}']:.2f}" for k in ks)
+        if m == ref:
+            cells = [f"**{m}**", str(n), rate, f"{e['collision_mean']:.2%}", rec, "—", "—", "—"]
+        else:
+            pk = "/".join(f"{e[f'p@{k:g}']:.2g}" for k in ks)
+            cells = [m, str(n), rate, f"{e['collision_mean']:.2%}", rec,
+                     f"{e['only_ref']} / {e['only_method']}", f"{e['p']:.2g}", pk]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    if methods:
+        lines.append("")
+        for m in result["methods"]:
+            s = methods[m]
+            shown = ", ".join(f"{k} {s[k]}" for k in PLANNER_KEYS if s.get(k) is not None)
+            lines.append(f"* {m}: {s['run']} ({shown})")
+    return "\n".join(lines)

@@ -1,0 +1,163 @@
+"""Paired comparison of runs (rmpc_jax.study.compare, experiments.compare): no JAX compile."""
+
+import gzip
+import json
+import math
+
+import pytest
+from scipy.stats import binomtest
+
+from experiments import compare as cli
+from rmpc_jax.study.compare import ahead_of_all, format_paired, load_runs, mcnemar_exact, paired
+
+
+def _row(seed, method, success, ratio, template="pusher/box/box/box"):
+    return {"scene": seed - 1_000_000, "seed": seed, "method": method, "template": template,
+            "success": success, "collision_ratio": ratio, "final_distance": 0.0, "nan_count": 0}
+
+
+def _run(folder, rows, gz=False, **config):
+    folder.mkdir(parents=True)
+    cfg = {"world": "ideal", "steps": 80, "robot": "pusher", "perception": False,
+           "pose_noise": True, "true_yaw": False, "samples": 32, "horizon": 40, **config}
+    (folder / "config.json").write_text(json.dumps(cfg))
+    text = "".join(json.dumps(r) + "\n" for r in rows)
+    if gz:
+        with gzip.open(folder / "episodes.jsonl.gz", "wt") as f:
+            f.write(text)
+    else:
+        (folder / "episodes.jsonl").write_text(text)
+    return folder
+
+
+def test_mcnemar_exact_against_the_binomial_closed_form_and_scipy():
+    # All 5 discordant scenes one way: p = 2 * 0.5**5.
+    assert mcnemar_exact(5, 0) == pytest.approx(2 * 0.5**5)
+    assert mcnemar_exact(0, 5) == pytest.approx(0.0625)
+    # 3 against 1: p = 2 * (C(4,0) + C(4,1)) / 16 = 0.625.
+    assert mcnemar_exact(3, 1) == pytest.approx(0.625)
+    assert mcnemar_exact(17, 4) == pytest.approx(binomtest(17, 21, 0.5).pvalue)
+    assert mcnemar_exact(0, 0) == 1.0
+    with pytest.raises(ValueError, match="only_a"):
+        mcnemar_exact(-1, 2)
+    with pytest.raises(ValueError, match="only_b"):
+        mcnemar_exact(1, 2.5)
+
+
+def test_paired_counts_recall_and_p_by_hand():
+    # Four scenes. The reference solves all four, collision-free except seed 3 (4 %).
+    # "b" solves seeds 0 and 1 only, seed 1 with 8 % collision; seed 4 is b's alone.
+    ref = [_row(1_000_000 + i, "rmpc", True, 0.04 if i == 3 else 0.0) for i in range(4)]
+    b = [_row(1_000_000, "b", True, 0.0), _row(1_000_001, "b", True, 0.08),
+         _row(1_000_002, "b", False, 0.0), _row(1_000_003, "b", False, 0.0),
+         _row(1_000_004, "b", True, 0.0)]
+    res = paired(ref + b)
+    assert list(res["methods"]) == ["rmpc", "b"]  # the reference first
+    e = res["methods"]["b"]
+    assert e["scenes"] == 4  # seed 4 has no reference episode
+    assert (e["success"], e["success_ref"], e["only_ref"], e["only_method"]) == (2, 4, 2, 0)
+    assert e["p"] == pytest.approx(0.5)
+    # Successful recall on the 4 shared scenes.
+    assert (e["recall_ref@0"], e["recall_ref@5"], e["recall_ref@10"]) == (0.75, 1.0, 1.0)
+    assert (e["recall@0"], e["recall@5"], e["recall@10"]) == (0.25, 0.25, 0.5)
+    # recall@0 indicators: ref (1,1,1,0), b (1,0,0,0): discordant 2 / 0.
+    assert e["p@0"] == pytest.approx(0.5)
+    # recall@10: ref (1,1,1,1), b (1,1,0,0): 2 / 0.
+    assert e["p@10"] == pytest.approx(0.5)
+    assert e["collision_mean"] == pytest.approx(0.02)
+    assert e["collision_mean_ref"] == pytest.approx(0.01)
+    # Ahead on recall, but not on success at p < 0.01 with 2 discordant scenes.
+    v = ahead_of_all(res)
+    assert v == {"success": False, "recall@0": True, "recall@5": True, "recall@10": True}
+    assert ahead_of_all(res, alpha=0.6)["success"] is True
+    table = format_paired(res)
+    assert "| b | 4 | 2/4 = 50.0% |" in table and "| 2 / 0 |" in table
+
+
+def test_ahead_of_all_is_false_without_another_method_or_when_one_ties():
+    ref = [_row(1_000_000 + i, "rmpc", True, 0.0) for i in range(12)]
+    assert not any(ahead_of_all(paired(ref)).values())
+    tie = [_row(1_000_000 + i, "t", True, 0.0) for i in range(12)]
+    weak = [_row(1_000_000 + i, "w", False, 0.0) for i in range(12)]
+    v = ahead_of_all(paired(ref + tie + weak))
+    assert v["success"] is False and v["recall@0"] is False
+    assert ahead_of_all(paired(ref + weak))["success"] is True  # 12 / 0: p = 4.9e-4
+
+
+def test_paired_rejects_duplicates_and_a_missing_reference():
+    rows = [_row(1_000_000, "rmpc", True, 0.0), _row(1_000_000, "rmpc", False, 0.0)]
+    with pytest.raises(ValueError, match="two episodes of seed 1000000"):
+        paired(rows)
+    with pytest.raises(ValueError, match="reference: no episode of 'rmpc'"):
+        paired([_row(1_000_000, "direct", True, 0.0)])
+
+
+def test_load_runs_pools_runs_of_one_world(tmp_path):
+    a = _run(tmp_path / "a", [_row(1_000_000, "rmpc", True, 0.0)], disturbance=2.0)
+    b = _run(tmp_path / "b", [_row(1_000_000, "mpc", False, 0.0)], gz=True, horizon=15)
+    rows, methods = load_runs([a, b])
+    assert sorted(r["method"] for r in rows) == ["mpc", "rmpc"]
+    assert methods["rmpc"]["disturbance"] == 2.0
+    assert methods["mpc"]["horizon"] == 15 and methods["mpc"]["run"] == str(b)
+    # A config without "disturbance" ran the paper's reward (store.LEGACY_FLAGS).
+    assert methods["mpc"]["disturbance"] == 1.0
+
+
+def test_load_runs_skips_a_torn_last_line_without_changing_the_file(tmp_path):
+    a = _run(tmp_path / "a", [_row(1_000_000, "rmpc", True, 0.0)])
+    path = a / "episodes.jsonl"
+    with open(path, "a") as f:
+        f.write('{"scene": 1, "se')
+    size = path.stat().st_size
+    rows, _ = load_runs([a])
+    assert len(rows) == 1 and path.stat().st_size == size
+
+
+def test_load_runs_refuses_runs_that_would_mix_worlds_or_methods(tmp_path):
+    a = _run(tmp_path / "a", [_row(1_000_000, "rmpc", True, 0.0)])
+    b = _run(tmp_path / "b", [_row(1_000_000, "mpc", True, 0.0)], world="perturbed")
+    c = _run(tmp_path / "c", [_row(1_000_000, "rmpc", True, 0.0)])
+    d = _run(tmp_path / "d", [_row(1_000_000, "mpc", True, 0.0)], steps=300)
+    e = _run(tmp_path / "e", [_row(1_000_000, "mpc", True, 0.0, template="pusher/box/box")])
+    with pytest.raises(ValueError, match="differ in world 'ideal' against 'perturbed'"):
+        load_runs([a, b])
+    with pytest.raises(ValueError, match="method 'rmpc' is in both"):
+        load_runs([a, c])
+    with pytest.raises(ValueError, match="differ in steps 80 against 300"):
+        load_runs([a, d])
+    with pytest.raises(ValueError, match="seed 1000000 has two templates"):
+        load_runs([a, e])
+    with pytest.raises(ValueError, match="no sim_eval run"):
+        load_runs([tmp_path / "nothing"])
+    with pytest.raises(ValueError, match="at least one run"):
+        load_runs([])
+
+
+def test_cli_writes_the_table_json_and_figures(tmp_path, capsys):
+    ref = [_row(1_000_000 + i, "rmpc", True, 0.0) for i in range(12)]
+    base = [_row(1_000_000 + i, "direct", i < 2, 0.1) for i in range(12)]
+    a = _run(tmp_path / "a", ref)
+    b = _run(tmp_path / "b", base, gz=True)
+    out = tmp_path / "out"
+    cli.main([str(a), str(b), "--out", str(out)])
+    printed = capsys.readouterr().out
+    assert "| direct | 12 | 2/12 = 16.7% |" in printed
+    assert "rmpc ahead of every other method: success yes, recall@0 yes" in printed
+    doc = json.loads((out / "compare.json").read_text())
+    assert doc["methods"]["direct"]["only_ref"] == 10
+    assert math.isclose(doc["methods"]["direct"]["p"], 2 * 0.5**10)
+    assert doc["ahead"]["success"] is True and doc["planners"]["direct"]["run"] == str(b)
+    assert (out / "compare.md").read_text().startswith("| method |")
+    assert (out / "recall_collision_success.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--reference", "nope"], "reference: no episode of 'nope'"),
+    (["--alpha", "0"], "--alpha: must be in"),
+])
+def test_cli_usage_errors_name_the_flag(tmp_path, capsys, argv, message):
+    a = _run(tmp_path / "a", [_row(1_000_000, "rmpc", True, 0.0)])
+    with pytest.raises(SystemExit) as exc:
+        cli.main([str(a), *argv])
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
