@@ -14,6 +14,8 @@ scenes that both ran (``rmpc_jax.study.compare``):
 Prints a Markdown table; with ``--out DIR`` also writes ``compare.json``, ``compare.md`` and
 the recall figures of the pooled episodes (``recall_collision*.png``). A run folder may hold
 ``episodes.jsonl`` or its gzipped copy ``episodes.jsonl.gz`` (as under docs/results/).
+A run given as ``LABEL=DIR`` names its methods ``method[LABEL]``, so that two runs of one
+method can be compared, e.g. ``compare w2=results/a w1=results/b --reference "rmpc[w2]"``.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The command line."""
     p = argparse.ArgumentParser(prog="python -m experiments.compare", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    p.add_argument("runs", nargs="+", type=pathlib.Path, help="sim_eval run folders")
+    p.add_argument("runs", nargs="+", help="sim_eval run folders, each DIR or LABEL=DIR")
     p.add_argument("--reference", default="rmpc", help="the method compared with every other")
     p.add_argument("--alpha", type=float, default=0.01,
                    help="McNemar level for 'ahead on success' (the study's goal: 0.01)")
@@ -46,8 +48,17 @@ def main(argv=None) -> None:
     args = p.parse_args(argv)
     if not 0 < args.alpha < 1:
         p.error(f"--alpha: must be in (0, 1), got {args.alpha}")
+    labels, folders = [], []
+    for spec in args.runs:
+        label, sep, folder = spec.partition("=")
+        if sep and label and "/" not in label:
+            labels.append(label)
+            folders.append(pathlib.Path(folder))
+        else:
+            labels.append(None)
+            folders.append(pathlib.Path(spec))
     try:
-        rows, methods = load_runs(args.runs)
+        rows, methods = load_runs(folders, labels)
         result = paired(rows, args.reference)
     except ValueError as e:
         p.error(str(e))
@@ -61,7 +72,7 @@ def main(argv=None) -> None:
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         doc = {**result, "ahead": verdict, "alpha": args.alpha, "planners": methods,
-               "runs": [str(r) for r in args.runs]}  # fmt: skip
+               "runs": list(args.runs)}  # fmt: skip
         write_atomic(args.out / "compare.json", json.dumps(doc, indent=2))
         write_atomic(args.out / "compare.md", text + "\n")
         plot_recall(args.out, rows, list(result["methods"]))

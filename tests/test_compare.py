@@ -8,7 +8,14 @@ import pytest
 from scipy.stats import binomtest
 
 from experiments import compare as cli
-from rmpc_jax.study.compare import ahead_of_all, format_paired, load_runs, mcnemar_exact, paired
+from rmpc_jax.study.compare import (
+    ahead_of_all,
+    format_paired,
+    load_runs,
+    mcnemar_exact,
+    paired,
+    wilcoxon_paired,
+)
 
 
 def _row(seed, method, success, ratio, template="pusher/box/box/box"):
@@ -44,6 +51,15 @@ def test_mcnemar_exact_against_the_binomial_closed_form_and_scipy():
         mcnemar_exact(1, 2.5)
 
 
+def test_wilcoxon_paired_against_the_exact_null_distribution():
+    # Differences +1, +2, +3 (ranks 1, 2, 3, all positive; the zero pair is left out): the
+    # statistic min(W+, W-) = 0 has exact two-sided p = 2 / 2**3 = 0.25.
+    assert wilcoxon_paired([1.0, 2.0, 3.0, 0.5], [0.0, 0.0, 0.0, 0.5]) == pytest.approx(0.25)
+    assert wilcoxon_paired([0.1, 0.2], [0.1, 0.2]) == 1.0
+    with pytest.raises(ValueError, match="a, b: paired values need one shape"):
+        wilcoxon_paired([0.1, 0.2], [0.1])
+
+
 def test_paired_counts_recall_and_p_by_hand():
     # Four scenes. The reference solves all four, collision-free except seed 3 (4 %).
     # "b" solves seeds 0 and 1 only, seed 1 with 8 % collision; seed 4 is b's alone.
@@ -66,9 +82,13 @@ def test_paired_counts_recall_and_p_by_hand():
     assert e["p@10"] == pytest.approx(0.5)
     assert e["collision_mean"] == pytest.approx(0.02)
     assert e["collision_mean_ref"] == pytest.approx(0.01)
-    # Ahead on recall, but not on success at p < 0.01 with 2 discordant scenes.
+    # Collision differences ref - b: 0, -0.08, 0, +0.04 -> ranks 2 (negative), 1 (positive):
+    # W = 1 of 2 pairs, exact two-sided p = 1.
+    assert e["p_collision"] == pytest.approx(1.0)
+    # Ahead on recall and collision, but not on success at p < 0.01 with 2 discordant scenes.
     v = ahead_of_all(res)
-    assert v == {"success": False, "recall@0": True, "recall@5": True, "recall@10": True}
+    assert v == {"success": False, "collision": True, "recall@0": True, "recall@5": True,
+                 "recall@10": True}
     assert ahead_of_all(res, alpha=0.6)["success"] is True
     table = format_paired(res)
     assert "| b | 4 | 2/4 = 50.0% |" in table and "| 2 / 0 |" in table
@@ -101,6 +121,17 @@ def test_load_runs_pools_runs_of_one_world(tmp_path):
     assert methods["mpc"]["horizon"] == 15 and methods["mpc"]["run"] == str(b)
     # A config without "disturbance" ran the paper's reward (store.LEGACY_FLAGS).
     assert methods["mpc"]["disturbance"] == 1.0
+
+
+def test_labels_tell_two_runs_of_one_method_apart(tmp_path, capsys):
+    a = _run(tmp_path / "a", [_row(1_000_000 + i, "rmpc", True, 0.0) for i in range(3)])
+    b = _run(tmp_path / "b", [_row(1_000_000 + i, "rmpc", i == 0, 0.0) for i in range(3)])
+    rows, methods = load_runs([a, b], ["new", None])
+    assert set(methods) == {"rmpc[new]", "rmpc"}
+    with pytest.raises(ValueError, match="labels: 1 for 2 runs"):
+        load_runs([a, b], ["new"])
+    cli.main([f"new={a}", f"old={b}", "--reference", "rmpc[new]"])
+    assert "| rmpc[old] | 3 | 1/3 = 33.3% |" in capsys.readouterr().out
 
 
 def test_load_runs_skips_a_torn_last_line_without_changing_the_file(tmp_path):
@@ -142,7 +173,7 @@ def test_cli_writes_the_table_json_and_figures(tmp_path, capsys):
     cli.main([str(a), str(b), "--out", str(out)])
     printed = capsys.readouterr().out
     assert "| direct | 12 | 2/12 = 16.7% |" in printed
-    assert "rmpc ahead of every other method: success yes, recall@0 yes" in printed
+    assert "rmpc ahead of every other method: success yes, collision yes, recall@0 yes" in printed
     doc = json.loads((out / "compare.json").read_text())
     assert doc["methods"]["direct"]["only_ref"] == 10
     assert math.isclose(doc["methods"]["direct"]["p"], 2 * 0.5**10)

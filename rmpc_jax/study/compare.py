@@ -19,7 +19,7 @@ import pathlib
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.stats import binomtest
+from scipy.stats import binomtest, wilcoxon
 
 from rmpc_jax.metrics import recall_at
 from rmpc_jax.study.store import CONFIG, EPISODES, LEGACY_FLAGS
@@ -50,6 +50,20 @@ def mcnemar_exact(only_a: int, only_b: int) -> float:
             raise ValueError(f"{name}: must be an integer >= 0, got {v!r}")
     n = int(only_a) + int(only_b)
     return float(binomtest(int(only_a), n, 0.5).pvalue) if n else 1.0
+
+
+def wilcoxon_paired(a: Sequence[float], b: Sequence[float]) -> float:
+    """Two-sided Wilcoxon signed-rank p-value of paired values (S,) and (S,).
+
+    Pairs with no difference are left out (Wilcoxon's original treatment); 1 when every
+    pair is equal.
+    """
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if a.shape != b.shape or a.ndim != 1:
+        raise ValueError(f"a, b: paired values need one shape (S,), got {a.shape} and {b.shape}")
+    d = a - b
+    d = d[d != 0]
+    return float(wilcoxon(d).pvalue) if d.size else 1.0
 
 
 def read_rows(path: pathlib.Path) -> list[dict]:
@@ -87,12 +101,15 @@ def _run_files(folder: pathlib.Path) -> tuple[dict, pathlib.Path]:
     raise ValueError(f"runs: {folder} has no {EPISODES} (or {EPISODES}.gz)")
 
 
-def load_runs(folders: Sequence[pathlib.Path]) -> tuple[list[dict], dict]:
+def load_runs(folders: Sequence[pathlib.Path],
+              labels: Sequence[str | None] | None = None) -> tuple[list[dict], dict]:  # fmt: skip
     """Pool the episodes of one or more runs over the same world.
 
     Args:
       folders: run folders of ``experiments.sim_eval`` (each with ``config.json`` and
         ``episodes.jsonl`` or ``episodes.jsonl.gz``).
+      labels: one per folder, or None: a run with label ``L`` names its methods ``m[L]``,
+        so that two runs of one method (say two reward weights) can be compared.
 
     Returns:
       ``(rows, methods)``: every episode row, and for each method the run it came from and
@@ -105,8 +122,11 @@ def load_runs(folders: Sequence[pathlib.Path]) -> tuple[list[dict], dict]:
     """
     if not folders:
         raise ValueError("runs: give at least one run folder")
+    labels = [None] * len(folders) if labels is None else list(labels)
+    if len(labels) != len(folders):
+        raise ValueError(f"labels: {len(labels)} for {len(folders)} runs")
     rows, methods, first = [], {}, None
-    for folder in folders:
+    for folder, label in zip(folders, labels):
         config, path = _run_files(folder)
         world = {k: config.get(k, LEGACY_FLAGS.get(k)) for k in WORLD_KEYS}
         world["world_version"] = world["world_version"] if world["world"] == "perturbed" else None
@@ -118,6 +138,8 @@ def load_runs(folders: Sequence[pathlib.Path]) -> tuple[list[dict], dict]:
                 shown = ", ".join(f"{k} {first[1][k]!r} against {world[k]!r}" for k in diff)
                 raise ValueError(f"runs: {first[0]} and {folder} differ in {shown}")
         run_rows = read_rows(path)
+        if label is not None:
+            run_rows = [{**r, "method": f"{r['method']}[{label}]"} for r in run_rows]
         for m in sorted({r["method"] for r in run_rows}):
             if m in methods:
                 raise ValueError(f"runs: method {m!r} is in both {methods[m]['run']} and {folder}")
@@ -144,8 +166,9 @@ def paired(rows: Sequence[dict], reference: str = "rmpc", ks: Sequence[float] = 
       ``{"reference": ..., "methods": {m: {...}}}``. Each entry holds ``scenes`` (the
       number of shared scenes), ``success`` and ``success_ref`` (counts), ``only_ref`` and
       ``only_method`` (discordant scenes), ``p`` (:func:`mcnemar_exact`), the mean collision
-      ratios, and per k ``recall@k`` / ``recall_ref@k`` (successful recall on the shared
-      scenes) with ``p@k``, McNemar on "succeeded with collision ratio <= k %".
+      ratios with ``p_collision`` (:func:`wilcoxon_paired` on the per-scene ratios), and per
+      k ``recall@k`` / ``recall_ref@k`` (successful recall on the shared scenes) with
+      ``p@k``, McNemar on "succeeded with collision ratio <= k %".
 
     Raises:
       ValueError: ``reference`` has no episode, or a method has two rows for one seed.
@@ -173,6 +196,7 @@ def paired(rows: Sequence[dict], reference: str = "rmpc", ks: Sequence[float] = 
              "collision_mean_ref": float(ca.mean()) if seeds else float("nan")}  # fmt: skip
         e["only_ref"], e["only_method"] = int(np.sum(ok_a & ~ok_b)), int(np.sum(ok_b & ~ok_a))
         e["p"] = mcnemar_exact(e["only_ref"], e["only_method"])
+        e["p_collision"] = wilcoxon_paired(ca, cb)
         ra, rb = recall_at(ca, ks, ok_a), recall_at(cb, ks, ok_b)
         for k in ks:
             tag = f"recall@{k:g}"
@@ -188,13 +212,16 @@ def ahead_of_all(result: dict, alpha: float = 0.01) -> dict[str, bool]:
     """Whether the reference is ahead of every other method.
 
     Returns:
-      ``{"success": ..., "recall@k": ...}``: on success, more successes than each method
-      with McNemar ``p < alpha``; on each successful recall, a higher recall than each
-      method. False when there is no other method.
+      ``{"success": ..., "collision": ..., "recall@k": ...}``: on success, more successes
+      than each method with McNemar ``p < alpha``; on collision, a lower mean collision
+      ratio than each method; on each successful recall, a higher recall than each method.
+      False when there is no other method.
     """
     others = [e for m, e in result["methods"].items() if m != result["reference"]]
     verdict = {"success": bool(others) and all(
         e["success_ref"] > e["success"] and e["p"] < alpha for e in others)}  # fmt: skip
+    verdict["collision"] = bool(others) and all(
+        e["collision_mean_ref"] < e["collision_mean"] for e in others)
     for k in result["ks"]:
         tag = f"recall@{k:g}"
         verdict[tag] = bool(others) and all(e[f"recall_ref@{k:g}"] > e[tag] for e in others)
@@ -207,7 +234,7 @@ def format_paired(result: dict, methods: dict | None = None) -> str:
     ref = result["reference"]
     head = ["method", "scenes", "success", "mean collision ratio",
             "successful recall@" + "/".join(f"{k:g}" for k in ks),
-            f"{ref} only / method only", "McNemar p (success)",
+            f"{ref} only / method only", "McNemar p (success)", "Wilcoxon p (collision ratio)",
             "McNemar p (recall@" + "/".join(f"{k:g}" for k in ks) + ")"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for m, e in result["methods"].items():
@@ -215,11 +242,12 @@ def format_paired(result: dict, methods: dict | None = None) -> str:
         rate = f"{e['success']}/{n} = {e['success'] / n:.1%}" if n else "0/0"
         rec = "/".join(f"{e[f'recall@{k:g}']:.2f}" for k in ks)
         if m == ref:
-            cells = [f"**{m}**", str(n), rate, f"{e['collision_mean']:.2%}", rec, "—", "—", "—"]
+            cells = [f"**{m}**", str(n), rate, f"{e['collision_mean']:.2%}", rec, "—", "—", "—", "—"]
         else:
             pk = "/".join(f"{e[f'p@{k:g}']:.2g}" for k in ks)
             cells = [m, str(n), rate, f"{e['collision_mean']:.2%}", rec,
-                     f"{e['only_ref']} / {e['only_method']}", f"{e['p']:.2g}", pk]  # fmt: skip
+                     f"{e['only_ref']} / {e['only_method']}", f"{e['p']:.2g}",
+                     f"{e['p_collision']:.2g}", pk]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     if methods:
         lines.append("")
