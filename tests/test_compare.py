@@ -113,14 +113,20 @@ def test_paired_rejects_duplicates_and_a_missing_reference():
 
 
 def test_load_runs_pools_runs_of_one_world(tmp_path):
-    a = _run(tmp_path / "a", [_row(1_000_000, "rmpc", True, 0.0)], disturbance=2.0)
+    a = _run(tmp_path / "a", [_row(1_000_000, "rmpc", True, 0.0)], disturbance=2.0, search="cem",
+             iterations=3)
     b = _run(tmp_path / "b", [_row(1_000_000, "mpc", False, 0.0)], gz=True, horizon=15)
     rows, methods = load_runs([a, b])
     assert sorted(r["method"] for r in rows) == ["mpc", "rmpc"]
     assert methods["rmpc"]["disturbance"] == 2.0
-    assert methods["mpc"]["horizon"] == 15 and methods["mpc"]["run"] == str(b)
-    # A config without "disturbance" ran the paper's reward (store.LEGACY_FLAGS).
-    assert methods["mpc"]["disturbance"] == 1.0
+    assert methods["mpc"] == {"run": str(b), "samples": 32, "horizon": 15, "backend": "auto",
+                              "table_friction": "axes"}  # only the flags mpc uses
+    # A config without "disturbance" or "search" ran the paper's reward and single draw
+    # (store.LEGACY_FLAGS).
+    c = _run(tmp_path / "c", [_row(1_000_000, "rmpc", True, 0.0)])
+    _, methods = load_runs([a, c], [None, "old"])
+    assert methods["rmpc[old]"]["disturbance"] == 1.0 and methods["rmpc[old]"]["search"] == "sample"
+    assert methods["rmpc"]["search"] == "cem" and methods["rmpc"]["iterations"] == 3
 
 
 def test_labels_tell_two_runs_of_one_method_apart(tmp_path, capsys):

@@ -13,6 +13,7 @@ planner settings of each method are those of its own run and are reported with i
 
 from __future__ import annotations
 
+import dataclasses
 import gzip
 import json
 import pathlib
@@ -22,15 +23,12 @@ import numpy as np
 from scipy.stats import binomtest, wilcoxon
 
 from rmpc_jax.metrics import recall_at
+from rmpc_jax.study.config import EvalConfig, planner_config
 from rmpc_jax.study.store import CONFIG, EPISODES, LEGACY_FLAGS
 
 # Keys of config.json that define the world an episode ran in and its budget: runs that are
 # pooled must agree on them (the planner keys, such as samples or horizon, may differ).
 WORLD_KEYS = ("world", "steps", "robot", "perception", "pose_noise", "true_yaw", "world_version")
-# The planner settings reported with each method (those of the run it came from).
-PLANNER_KEYS = ("samples", "horizon", "search", "iterations", "elites", "disturbance",
-                "variants", "quantile", "pose_approach", "shaping", "table_friction",
-                "backend")  # fmt: skip
 PAIRED_KS = (0, 5, 10)  # the successful-recall thresholds (%) of the study's goal
 
 
@@ -101,6 +99,24 @@ def _run_files(folder: pathlib.Path) -> tuple[dict, pathlib.Path]:
     raise ValueError(f"runs: {folder} has no {EPISODES} (or {EPISODES}.gz)")
 
 
+def planner_settings(method: str, config: dict) -> dict:
+    """The planner settings that ``method`` ran with in a run of ``config.json`` ``config``.
+
+    Those of :func:`rmpc_jax.study.config.planner_config` (only the flags that the method
+    uses), plus the run's look-ahead backend and table friction; a config written before a
+    flag existed takes that flag's meaning then (:data:`rmpc_jax.study.store.LEGACY_FLAGS`).
+    """
+    names = {f.name for f in dataclasses.fields(EvalConfig)} - {"out", "resume", "part", "quick"}
+    flags = {k: v for k, v in {**LEGACY_FLAGS, **config}.items() if k in names}
+    flags["methods"] = (method,)
+    try:
+        cfg = EvalConfig(**flags)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"runs: cannot read the planner settings of {method!r}: {e}") from None
+    settings = {k: v for k, v in planner_config(method, cfg).items() if k != "backend"}
+    return {**settings, "backend": cfg.backend, "table_friction": cfg.table_friction}
+
+
 def load_runs(folders: Sequence[pathlib.Path],
               labels: Sequence[str | None] | None = None) -> tuple[list[dict], dict]:  # fmt: skip
     """Pool the episodes of one or more runs over the same world.
@@ -113,7 +129,7 @@ def load_runs(folders: Sequence[pathlib.Path],
 
     Returns:
       ``(rows, methods)``: every episode row, and for each method the run it came from and
-      that run's planner settings (:data:`PLANNER_KEYS`).
+      that run's planner settings (:func:`planner_settings`).
 
     Raises:
       ValueError: no folder; a folder that holds no run; runs that differ in a key of
@@ -143,8 +159,8 @@ def load_runs(folders: Sequence[pathlib.Path],
         for m in sorted({r["method"] for r in run_rows}):
             if m in methods:
                 raise ValueError(f"runs: method {m!r} is in both {methods[m]['run']} and {folder}")
-            methods[m] = {"run": str(folder),
-                          **{k: config.get(k, LEGACY_FLAGS.get(k)) for k in PLANNER_KEYS}}
+            base = m[: -len(f"[{label}]")] if label is not None else m
+            methods[m] = {"run": str(folder), **planner_settings(base, config)}
         rows.extend(run_rows)
     templates: dict[int, str] = {}
     for r in rows:
@@ -253,6 +269,6 @@ def format_paired(result: dict, methods: dict | None = None) -> str:
         lines.append("")
         for m in result["methods"]:
             s = methods[m]
-            shown = ", ".join(f"{k} {s[k]}" for k in PLANNER_KEYS if s.get(k) is not None)
+            shown = ", ".join(f"{k} {v}" for k, v in s.items() if k != "run" and v is not None)
             lines.append(f"* {m}: {s['run']} ({shown})")
     return "\n".join(lines)
