@@ -1,7 +1,7 @@
 """The simulation study (paper Sec. 4.2): RMPC against its baselines on held-out scenes.
 
 Run ``python -m experiments.sim_eval`` for the quick default (a few held-out scenes of one
-template, all five methods, ~10 minutes on a 2-core CPU) or ``--scenes 500`` for the full
+template, all five methods, ~4 minutes on a 2-core CPU) or ``--scenes 500`` for the full
 held-out set. Results go to ``--out`` (default ``results/<timestamp>``), a folder that holds
 no run yet (continue a run with ``--resume DIR``):
 
