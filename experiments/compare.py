@@ -6,10 +6,11 @@ Pools the episodes of one or more ``experiments.sim_eval`` run folders over the 
 scenes that both ran (``rmpc_jax.study.compare``):
 
 * success, with McNemar's exact test on the discordant scenes;
+* the collision ratio, with the Wilcoxon signed-rank test on the per-scene ratios;
 * successful recall at k = 0, 5, 10 % collision ratio (paper Fig. 5), each with McNemar's
   test on "succeeded with a collision ratio <= k %";
 * whether the reference is ahead of every method: on success at McNemar p < ``--alpha``, on
-  each successful recall by a higher value.
+  the mean collision ratio by a lower value, on each successful recall by a higher one.
 
 Prints a Markdown table; with ``--out DIR`` also writes ``compare.json``, ``compare.md`` and
 the recall figures of the pooled episodes (``recall_collision*.png``). A run folder may hold
