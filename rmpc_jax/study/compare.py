@@ -154,13 +154,13 @@ def load_runs(folders: Sequence[pathlib.Path],
                 shown = ", ".join(f"{k} {first[1][k]!r} against {world[k]!r}" for k in diff)
                 raise ValueError(f"runs: {first[0]} and {folder} differ in {shown}")
         run_rows = read_rows(path)
-        if label is not None:
-            run_rows = [{**r, "method": f"{r['method']}[{label}]"} for r in run_rows]
-        for m in sorted({r["method"] for r in run_rows}):
+        for base in sorted({r["method"] for r in run_rows}):
+            m = base if label is None else f"{base}[{label}]"
             if m in methods:
                 raise ValueError(f"runs: method {m!r} is in both {methods[m]['run']} and {folder}")
-            base = m[: -len(f"[{label}]")] if label is not None else m
             methods[m] = {"run": str(folder), **planner_settings(base, config)}
+        if label is not None:
+            run_rows = [{**r, "method": f"{r['method']}[{label}]"} for r in run_rows]
         rows.extend(run_rows)
     templates: dict[int, str] = {}
     for r in rows:
