@@ -119,9 +119,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quantile", type=float, default=None,
                    help="robust rmpc: score a sample by this quantile of its G returns "
                         "(default: their mean)")
-    p.add_argument("--steps", type=_steps, default=80,
-                   help="T, control steps per episode (0.1 s each), or 'auto': each scene's own "
-                        "budget from its path length (rmpc_jax.study.budget.auto_steps)")
+    p.add_argument("--steps", type=_steps, default="auto",
+                   help="T, control steps per episode (0.1 s each), or 'auto' (default): each "
+                        "scene's own budget from its path length, at least 80 steps for the "
+                        "pusher and 300 for the car (rmpc_jax.study.budget.auto_steps)")
     p.add_argument("--world", choices=("ideal", "perturbed"), default="ideal")
     p.add_argument("--perception", action=argparse.BooleanOptionalAction, default=None,
                    help="perturbed world: rebuild the planner's scene from rendered, recomposed "

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from rmpc_jax.robots import Pusher, RcCar
 from rmpc_jax.scene import random_scene
 from rmpc_jax.study import budget
 
@@ -38,14 +39,69 @@ def test_auto_steps_follows_the_path_length():
     s = random_scene(0, num_objects=3)
     t = s.objects[s.target]
     length = math.hypot(t.x - s.robot.x, t.y - s.robot.y) + math.hypot(s.goal.x - t.x, s.goal.y - t.y)
-    speed = budget.BUDGET_SPEED_FRACTION * s.robot.resolved_params().max_speed
-    expect = max(budget.BUDGET_FLOOR, math.ceil(budget.BUDGET_MARGIN * length / (speed * budget.CONTROL_DT)))
+    path = length / (s.robot.resolved_params().max_speed * 0.1)
+    assert np.isclose(budget.path_steps(s), path)
+    assert s.robot.kind == "pusher" and Pusher.BUDGET_FLOOR == 80
+    expect = max(80, math.ceil(budget.BUDGET_FACTOR * path))
     assert budget.auto_steps(s) == expect
-    assert budget.auto_steps(s, floor=0) == math.ceil(budget.BUDGET_MARGIN * length / (speed * budget.CONTROL_DT))
-    assert budget.auto_steps(s, margin=100.0) > budget.auto_steps(s)  # longer with the margin
+    assert budget.auto_steps(s, floor=0) == math.ceil(budget.BUDGET_FACTOR * path)
+    assert budget.auto_steps(s, factor=100.0) == math.ceil(100 * path) > budget.auto_steps(s)
     assert np.isclose(budget.CONTROL_DT, 0.1)
-    with pytest.raises(ValueError, match="^margin: must be positive"):
-        budget.auto_steps(s, margin=0.0)
+    with pytest.raises(ValueError, match="^factor: must be positive"):
+        budget.auto_steps(s, factor=0.0)
+    # The floor is the robot kind's: the car's manoeuvres take longer than its path.
+    car = random_scene(0, num_objects=3, robot="rccar")
+    assert RcCar.BUDGET_FLOOR == 300
+    assert budget.auto_steps(car) == max(300, math.ceil(budget.BUDGET_FACTOR * budget.path_steps(car)))
+    assert budget.auto_steps(car, floor=0) < 300
+
+
+def test_fit_factor_is_the_least_factor_that_keeps_the_successes():
+    steps = np.array([60, 90, 150, 200, 240])
+    paths = np.array([30.0, 20.0, 50.0, 40.0, 100.0])
+    # Needed factors: 0 (within the floor of 80), 4.5, 3, 5, 2.4.
+    assert budget.fit_factor(steps, paths, floor=80) == 5.0
+    assert budget.fit_factor(steps, paths, floor=80, coverage=0.8) == 4.5
+    assert budget.fit_factor(steps, paths, floor=80, coverage=0.2) == 0.0
+    assert budget.fit_factor(steps, paths, floor=300) == 0.0
+    # Brute force: the fitted factor keeps the asked share, and a slightly smaller one does not.
+    rng = np.random.default_rng(0)
+    steps, paths = rng.integers(20, 300, 40), rng.uniform(5, 80, 40)
+    for coverage in (0.5, 0.9, 1.0):
+        c = budget.fit_factor(steps, paths, floor=80, coverage=coverage)
+        def kept(c):
+            return np.mean(steps <= np.maximum(80, c * paths))
+        assert kept(c) >= coverage and kept(c * 0.999) < coverage
+        assert np.mean(steps <= np.maximum(80, np.ceil(c * paths))) >= coverage  # the budget
+    for bad, match in (((steps, paths[:3]), "^steps, paths: must be"), (([], []), "^steps, paths"),
+                       (([10], [0.0]), "^paths: every path"), ):  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            budget.fit_factor(*bad, floor=80)
+    with pytest.raises(ValueError, match="^coverage: must lie in"):
+        budget.fit_factor([10], [5.0], floor=80, coverage=0.0)
+
+
+def test_an_auto_run_records_its_budget_rule_and_refuses_another(tmp_path):
+    from rmpc_jax.study import store
+    from rmpc_jax.study.config import EvalConfig
+
+    assert budget.budget_rule(3.5) == ("max(floor, ceil(3.5 * L / (v_max * 0.1 s))); "
+                                       "floor: pusher 80, rccar 300")  # fmt: skip
+    assert "budget_rule" not in EvalConfig(steps=80).to_json()
+    new = EvalConfig(steps="auto").to_json()
+    assert new["budget_rule"] == budget.budget_rule()
+    store.check_resume(dict(new), new, tmp_path)  # the same rule resumes
+    other = {**new, "budget_rule": budget.budget_rule(1234)}
+    with pytest.raises(ValueError, match=r"ran --steps auto with the budget max\(floor, ceil\(1234 "):
+        store.check_resume(other, new, tmp_path)
+    # A config.json written before budget_rule existed ran the legacy rule.
+    legacy = {k: v for k, v in new.items() if k != "budget_rule"}
+    store.check_resume(legacy, {**new, "budget_rule": store.LEGACY_BUDGET_RULE}, tmp_path)
+    with pytest.raises(ValueError, match=r"ran --steps auto with the budget max\(80, ceil\(4 "):
+        store.check_resume(legacy, other, tmp_path)
+    # A run with a fixed T has no rule to check.
+    fixed = EvalConfig(steps=80).to_json()
+    store.check_resume(fixed, {**fixed, "budget_rule": "anything"}, tmp_path)
 
 
 def test_plot_success_by_steps_writes_a_png(tmp_path):

@@ -29,7 +29,7 @@ from rmpc_jax.scene import Scene, compile_scene
 HOST_VS_SCAN_TOL = 1e-4  # m, rad
 
 
-def pusher_scene(goal_y=0.0, robot=(-0.3, 0.0), can=(0.3, 0.25)) -> Scene:
+def pusher_scene(goal_y=0.0, robot=(-0.3, 0.0), can=(0.3, 0.25), goal_x=0.5) -> Scene:
     """A sugar box to push 0.5 m along x and a soup can off the line: one template."""
     return Scene.from_dict(
         {
@@ -41,7 +41,7 @@ def pusher_scene(goal_y=0.0, robot=(-0.3, 0.0), can=(0.3, 0.25)) -> Scene:
                 {"category": "tomato_soup_can", "x": can[0], "y": can[1]},
             ],
             "target": 0,
-            "goal": {"x": 0.5, "y": goal_y, "tolerance": 0.05},
+            "goal": {"x": goal_x, "y": goal_y, "tolerance": 0.05},
         }
     )
 
@@ -113,6 +113,56 @@ def test_batched_scan_matches_the_host_loop(scenes, direct):
     assert not bool(jnp.any(batch.diverged)) and not bool(host.diverged)
     # The robot moved toward the box: the loop did drive the world.
     assert np.linalg.norm(np.asarray(host.qpos[-1, :2] - host.qpos[0, :2])) > 0.1
+
+
+def _scanned_episode(planner, T):
+    """The episode as one ``lax.scan`` over all T steps (the loop before the early exit)."""
+    from rmpc_jax.loop.log import planner_nan_count
+    from rmpc_jax.loop.observation import Observation
+    from rmpc_jax.rollout import physics_step
+
+    spec, oq = planner.spec, planner.spec.oq()
+
+    def run(params, key):
+        state = planner.init(key, params)
+        goal, tol = params.arrays.goal, params.arrays.tolerance
+
+        def body(carry, _):
+            d, state, done = carry
+            u, state = planner.step(state, Observation(d.qpos, d.qvel))
+            u = jnp.where(done, jnp.zeros_like(u), u)
+            d = physics_step(params.model, d, spec.robot.action_to_ctrl(spec.robot_params, u), spec.substeps)
+            reached = jnp.linalg.norm(d.qpos[oq[0, :2]] - goal) <= tol
+            return (d, state, done | reached), (d.qpos, u)
+
+        (_, state, _), (qs, us) = jax.lax.scan(body, (params.data, state, jnp.bool_(False)), None, length=T)
+        return summarize(jnp.concatenate([params.data.qpos[None], qs]), us, goal, tol, oq,
+                         planner_nan_count(state))  # fmt: skip
+
+    return run
+
+
+def test_a_solved_episode_ends_the_loop_with_the_statistics_of_the_full_scan(scenes, direct):
+    """Success ends the MJX episode; its statistics and states up to success are the scan's."""
+    a, _ = scenes
+    near = compile_scene(pusher_scene(robot=(-0.2, 0.0), goal_x=0.08))
+    assert near.template == a.template
+    T = 20
+    batch = run_episodes([near, a], direct, T=T)
+    params = stack_params([scene_params(near), scene_params(a)])
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    ref = jax.jit(jax.vmap(_scanned_episode(direct, T)))(params, keys)
+    assert bool(batch.success[0]) and not bool(batch.success[1]), np.asarray(batch.steps)  # one solved, one not
+    for name in ("success", "steps", "collision_events", "nan_count", "diverged"):
+        np.testing.assert_array_equal(np.asarray(getattr(batch, name)), np.asarray(getattr(ref, name)), name)
+    np.testing.assert_allclose(np.asarray(batch.final_distance), np.asarray(ref.final_distance), atol=1e-6)
+    n = int(batch.steps[0])
+    np.testing.assert_array_equal(np.asarray(batch.qpos[0, : n + 1]), np.asarray(ref.qpos[0, : n + 1]))
+    np.testing.assert_array_equal(np.asarray(batch.qpos[1]), np.asarray(ref.qpos[1]))
+    # After its success the solved episode stands still: the loop did not step it further.
+    assert np.all(np.asarray(batch.qpos[0, n:]) == np.asarray(batch.qpos[0, n]))
+    assert np.all(np.asarray(batch.actions[0, n:]) == 0)
+    assert not np.all(np.asarray(ref.qpos[0, n:]) == np.asarray(ref.qpos[0, n]))  # the scan's did move
 
 
 def test_batched_episodes_reject_mixed_templates(scenes):

@@ -267,7 +267,8 @@ def test_config_defaults_and_planner_settings():
     plain = planner_config("rmpc", EvalConfig(search="sample"))
     assert plain["search"] == "sample" and "iterations" not in plain
     assert "shaping" not in planner_config("mpc", cfg) and "search" not in planner_config("mpc", cfg)
-    assert planner_config("open_loop", cfg) == {"samples": 32, "steps": 80}
+    assert planner_config("open_loop", cfg, 80) == {"samples": 32, "steps": 80}
+    assert planner_config("open_loop", EvalConfig(steps=120, backend="mjx")) == {"samples": 32, "steps": 120}
     c = EvalConfig(backend="c")
     assert all(planner_config(m, c)["backend"] == "c" for m in ("rmpc", "mpc", "open_loop"))
     assert planner_config("direct", c) == {}

@@ -4,7 +4,7 @@ Modules, in the order an episode uses them:
 
 * ``observation`` – :class:`Observation`, what a planner sees each control step;
 * ``log``         – :class:`EpisodeLog` and :func:`summarize`, the paper's statistics;
-* ``scan``        – :func:`episode_fn`, the whole MJX episode as one ``lax.scan``;
+* ``scan``        – :func:`episode_fn`, the whole MJX episode as one loop that success ends;
 * ``jitted``      – :func:`jit_planner` and :func:`jit_episode`, the one place that jits,
   once per planner;
 * ``mjx_world``   – the ideal world: :func:`run_episode`, :func:`run_episodes` (S scenes of a

@@ -1,6 +1,6 @@
 """Episodes in the ideal world, the planning model itself stepped in MJX.
 
-:func:`run_episode` and :func:`run_episodes` scan whole episodes (:func:`episode_fn`),
+:func:`run_episode` and :func:`run_episodes` run whole episodes as one loop (:func:`episode_fn`),
 one scene or S scenes of a template at once; :class:`MjxWorld` is the same world behind
 the host-world interface, for Python loops around a jitted planner step.
 :func:`stack_params` and :func:`shard_scenes` batch S scenes and spread them over devices.
@@ -41,7 +41,7 @@ def run_episode(compiled, planner: Planner, world: Any = "mjx", T: int = 60, key
     Args:
       compiled: the compiled scene (its params are used unless ``params`` is given).
       planner: from :func:`rmpc_jax.planners.make_planner` for this template.
-      world: ``"mjx"`` (the scanned episode, jitted once per planner and T by
+      world: ``"mjx"`` (the looped episode, jitted once per planner and T by
         :func:`rmpc_jax.loop.jit_episode`) or a host world (:mod:`rmpc_jax.loop.host`).
       T: maximum control steps.
       key: PRNG key (default ``PRNGKey(0)``).
@@ -59,7 +59,9 @@ def run_episode(compiled, planner: Planner, world: Any = "mjx", T: int = 60, key
 
 
 def run_episodes(compiled_list, planner: Planner, T: int = 60, key=None, episode=None) -> EpisodeLog:
-    """S episodes of one template at once: ``vmap`` over scenes of the scanned episode.
+    """S episodes of one template at once: ``vmap`` over scenes of the looped episode.
+
+    The batch runs until its last episode succeeds or T steps have run.
 
     Args:
       compiled_list: S compiled scenes with the same template as ``planner``.

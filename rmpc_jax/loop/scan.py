@@ -16,11 +16,16 @@ if TYPE_CHECKING:  # the planners import this package's Observation
 
 
 def episode_fn(planner: Planner, T: int):
-    """The pure episode ``(params, key) -> EpisodeLog`` in the MJX world, one ``lax.scan``.
+    """The pure episode ``(params, key) -> EpisodeLog`` in the MJX world, one ``lax.while_loop``.
 
     The world is the planning model itself (``params.model``), stepped ``spec.substeps``
-    physics steps per control step for T control steps. Jit or vmap it, or take it jitted
-    from :func:`rmpc_jax.loop.jit_episode`.
+    physics steps per control step until the target reaches the goal or T control steps
+    have run. Jit or vmap it, or take it jitted from :func:`rmpc_jax.loop.jit_episode`.
+
+    Success ends the loop, so a solved episode costs its own steps, not T; under ``vmap`` a
+    batch runs until its last episode ends. The log keeps the shapes of T steps: after the
+    success step the actions are zero and the state repeats the final one (the statistics
+    of :func:`~rmpc_jax.loop.log.summarize` stop at the success step).
     """
     spec = planner.spec
     oq = spec.oq()
@@ -28,21 +33,27 @@ def episode_fn(planner: Planner, T: int):
     def run(params: SceneParams, key: jax.Array) -> EpisodeLog:
         state = planner.init(key, params)
         goal, tol = params.arrays.goal, params.arrays.tolerance
+        q0 = params.data.qpos
 
-        def body(carry, _):
-            d, state, done = carry
+        def cond(carry):
+            t, _, _, done, _, _ = carry
+            return (t < T) & ~done
+
+        def body(carry):
+            t, d, state, _, qs, us = carry
             obs = Observation(d.qpos, d.qvel)
             u, state = planner.step(state, obs)
-            u = jnp.where(done, jnp.zeros_like(u), u)
             ctrl = spec.robot.action_to_ctrl(spec.robot_params, u)
             d = physics_step(params.model, d, ctrl, spec.substeps)
             reached = jnp.linalg.norm(d.qpos[oq[0, :2]] - goal) <= tol
-            return (d, state, done | reached), (d.qpos, u)
+            return t + 1, d, state, reached, qs.at[t].set(d.qpos), us.at[t].set(u)
 
-        (_, state, _), (qs, us) = jax.lax.scan(
-            body, (params.data, state, jnp.bool_(False)), None, length=T
-        )
-        qpos = jnp.concatenate([params.data.qpos[None], qs], axis=0)
+        qs = jnp.zeros((T,) + q0.shape, q0.dtype)
+        us = jnp.zeros((T, 4), q0.dtype)
+        carry = (jnp.int32(0), params.data, state, jnp.bool_(False), qs, us)
+        end, d, state, _, qs, us = jax.lax.while_loop(cond, body, carry)
+        qs = jnp.where((jnp.arange(T) < end)[:, None], qs, d.qpos[None])
+        qpos = jnp.concatenate([q0[None], qs], axis=0)
         return summarize(qpos, us, goal, tol, oq, planner_nan_count(state))
 
     return run

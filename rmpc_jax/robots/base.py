@@ -30,6 +30,8 @@ class RobotKind(Protocol):
       nq: robot joints.
       nu: robot actuators.
       FIXED_FACES: the footprint never turns, so RMPflow snaps pushes onto its faces.
+      BUDGET_FLOOR: the least episode budget of ``--steps auto`` (control steps), read off
+        the kind's success-vs-T curve on development scenes (:mod:`rmpc_jax.study.budget`).
     """
 
     name: str
@@ -37,6 +39,7 @@ class RobotKind(Protocol):
     nq: int
     nu: int
     FIXED_FACES: bool
+    BUDGET_FLOOR: int
 
     # Host side: geometry and MJCF.
     @staticmethod

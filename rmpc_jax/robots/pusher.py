@@ -47,6 +47,7 @@ class Pusher:
     nq: ClassVar[int] = 2
     nu: ClassVar[int] = 2
     FIXED_FACES: ClassVar[bool] = True  # pushes through the faces of a box that never turns
+    BUDGET_FLOOR: ClassVar[int] = 80  # the study's fixed T (docs/results.md, "The episode budget T")
 
     @staticmethod
     def half_extents(p: PusherParams) -> tuple[float, float]:

@@ -166,6 +166,7 @@ class RcCar:
     nq: ClassVar[int] = 3
     nu: ClassVar[int] = 3
     FIXED_FACES: ClassVar[bool] = False  # it turns: push directions are not snapped
+    BUDGET_FLOOR: ClassVar[int] = 300  # RMPC's last development success came at step 253 (docs/rccar.md)
 
     @staticmethod
     def half_extents(p: RcCarParams) -> tuple[float, float]:

@@ -8,10 +8,12 @@ at any shorter T': an episode succeeds within T' exactly when it succeeded at st
 over the whole episode: its curve is the success of a T-step plan cut at T', not of a
 T'-step plan.
 
-:func:`auto_steps` is the default budget of ``sim_eval --steps auto``: the robot's path
-(robot to target, then target to goal) driven at ``BUDGET_SPEED_FRACTION`` of the robot's
-speed limit, with :data:`BUDGET_MARGIN` and at least :data:`BUDGET_FLOOR` steps, so that a
-larger table or a robot that starts far away is not cut short.
+:func:`auto_steps` is the budget of ``sim_eval --steps auto``: :data:`BUDGET_FACTOR` times the
+control steps of the robot's path (robot to target, then target to goal) at its speed limit
+(:func:`path_steps`), and at least the robot kind's ``BUDGET_FLOOR`` (the pusher 80 steps,
+the RC car 300), so that a larger table or a robot that starts far away is not cut short. :func:`fit_factor` chose the factor from a
+development run at a long T (docs/results.md, "The episode budget T"); :func:`budget_rule`
+names the rule in a run's ``config.json``, so that a resumed run never mixes two rules.
 """
 
 from __future__ import annotations
@@ -21,13 +23,12 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
+from rmpc_jax.robots import ROBOTS
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS
 from rmpc_jax.scene.arrays import TIMESTEP
 
 CONTROL_DT = DEFAULT_SUBSTEPS * TIMESTEP  # s per control step
-BUDGET_SPEED_FRACTION = 0.5  # of the robot's max_speed: the mean speed of an episode's path
-BUDGET_MARGIN = 2.0  # factor on the path time: detours, turns and the slow final push
-BUDGET_FLOOR = 80  # control steps: the study's fixed budget, the least auto gives
+BUDGET_FACTOR = 5.0  # on path_steps: fit_factor on development scenes (docs/results.md, "The episode budget T")
 
 
 def success_by_steps(rows: Iterable[dict], grid: Sequence[int]) -> dict[str, list[float]]:
@@ -69,21 +70,74 @@ def saturation_steps(curves: dict[str, list[float]], grid: Sequence[int],
     return int(grid[-1])
 
 
-def auto_steps(scene, margin: float = BUDGET_MARGIN, floor: int = BUDGET_FLOOR) -> int:
-    """Default episode budget of ``scene`` (control steps), from its path length.
+def path_steps(scene) -> float:
+    """Control steps of ``scene``'s path at the robot's speed limit.
 
-    ``T = max(floor, ceil(margin * L / (v * CONTROL_DT)))`` with ``L = |robot - target| +
-    |target - goal|`` and ``v = BUDGET_SPEED_FRACTION * max_speed`` of the scene's robot.
+    ``L / (v_max * CONTROL_DT)`` with ``L = |robot - target| + |target - goal|`` (m) and
+    ``v_max`` the ``max_speed`` of the scene's robot.
     """
-    if margin <= 0:
-        raise ValueError(f"margin: must be positive, got {margin}")
     target = scene.objects[scene.target]
     robot = np.array([scene.robot.x, scene.robot.y])
     t = np.array([target.x, target.y])
     goal = np.array([scene.goal.x, scene.goal.y])
     length = float(np.linalg.norm(t - robot) + np.linalg.norm(goal - t))
-    speed = BUDGET_SPEED_FRACTION * float(scene.robot.resolved_params().max_speed)
-    return max(int(floor), math.ceil(margin * length / (speed * CONTROL_DT)))
+    return length / (float(scene.robot.resolved_params().max_speed) * CONTROL_DT)
+
+
+def auto_steps(scene, factor: float = BUDGET_FACTOR, floor: int | None = None) -> int:
+    """Default episode budget of ``scene`` (control steps), from its path length.
+
+    ``T = max(floor, ceil(factor * path_steps(scene)))``; ``floor`` defaults to the scene's
+    robot kind's ``BUDGET_FLOOR``.
+
+    Raises:
+      ValueError: for ``factor <= 0``.
+    """
+    if not factor > 0:
+        raise ValueError(f"factor: must be positive, got {factor}")
+    if floor is None:
+        floor = scene.robot.kind_cls().BUDGET_FLOOR
+    return max(int(floor), math.ceil(factor * path_steps(scene)))
+
+
+def budget_rule(factor: float = BUDGET_FACTOR) -> str:
+    """The rule of :func:`auto_steps` as written to ``config.json`` (``budget_rule``)."""
+    floors = ", ".join(f"{name} {kind.BUDGET_FLOOR}" for name, kind in ROBOTS.items())
+    return f"max(floor, ceil({factor:g} * L / (v_max * {CONTROL_DT:g} s))); floor: {floors}"
+
+
+def fit_factor(steps: Sequence[int], paths: Sequence[float], floor: int,
+               coverage: float = 1.0) -> float:  # fmt: skip
+    """The least factor with which :func:`auto_steps` keeps ``coverage`` of the successes.
+
+    A success at step ``s`` on a scene of :func:`path_steps` ``p`` is kept by ``c`` when
+    ``s <= max(floor, c p)``, that is when ``s <= floor`` or ``c >= s / p``; then the budget
+    ``max(floor, ceil(c p))`` keeps it too. The fit is the least ``c`` that keeps at least
+    ``coverage`` of them.
+
+    Args:
+      steps: (S,) the step counts of the successful episodes of a run at a long T.
+      paths: (S,) :func:`path_steps` of their scenes.
+      floor: the budget's floor.
+      coverage: the fraction of the successes to keep, in (0, 1].
+
+    Returns:
+      The factor (0 when the floor alone keeps them).
+
+    Raises:
+      ValueError: for an empty or mismatched input, a path of 0 steps, or coverage
+        outside (0, 1].
+    """
+    s, p = np.asarray(steps, float), np.asarray(paths, float)
+    if s.ndim != 1 or s.shape != p.shape or s.size == 0:
+        raise ValueError(f"steps, paths: must be two non-empty 1-D arrays of one length, "
+                         f"got shapes {s.shape} and {p.shape}")  # fmt: skip
+    if not np.all(p > 0):
+        raise ValueError("paths: every path must be longer than 0 steps")
+    if not 0 < coverage <= 1:
+        raise ValueError(f"coverage: must lie in (0, 1], got {coverage}")
+    need = np.sort(np.where(s <= floor, 0.0, s / p))
+    return float(need[math.ceil(coverage * need.size) - 1])
 
 
 def plot_success_by_steps(curves: dict[str, list[float]], grid: Sequence[int], path,

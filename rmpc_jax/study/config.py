@@ -65,8 +65,9 @@ class EvalConfig:
         (:func:`rmpc_jax.rollout.reward`).
       samples: K, samples per planning step (rmpc, mpc, open_loop).
       horizon: H, look-ahead control steps (rmpc, mpc).
-      steps: T, control steps per episode, or ``"auto"``: each scene's own budget
-        (:func:`rmpc_jax.study.budget.auto_steps`, from its path length).
+      steps: T, control steps per episode, or ``"auto"`` (the default): each scene's own
+        budget (:func:`rmpc_jax.study.budget.auto_steps`, from its path length and the
+        robot kind's floor).
       world: ``"ideal"`` (MJX, the planning model) or ``"perturbed"`` (C MuJoCo).
       perception: perturbed world: observe through rendered, recomposed point clouds.
       true_yaw: perturbed world with perception: the objects' positions from perception,
@@ -107,7 +108,7 @@ class EvalConfig:
     disturbance: float = DISTURBANCE
     samples: int | None = None
     horizon: int | None = None
-    steps: int | str = 80
+    steps: int | str = "auto"
     world: str = "ideal"
     perception: bool | None = None
     true_yaw: bool = False
@@ -206,14 +207,19 @@ class EvalConfig:
     def to_json(self) -> dict:
         """The config as written to ``config.json``: paths as strings, and extra keys.
 
-        The extra keys are :data:`PLANNER_KEYS` and ``world_version``, the perturbed world's
-        version (:data:`rmpc_jax.loop.host.WORLD_VERSION`).
+        The extra keys are :data:`PLANNER_KEYS`, ``world_version``, the perturbed world's
+        version (:data:`rmpc_jax.loop.host.WORLD_VERSION`), and with ``steps="auto"``
+        ``budget_rule``, the per-scene budget's rule (:func:`rmpc_jax.study.budget.budget_rule`).
         """
         from rmpc_jax.loop.host import WORLD_VERSION
+        from rmpc_jax.study.budget import budget_rule
 
         out = {k: (str(v) if isinstance(v, pathlib.Path) else v)
                for k, v in dataclasses.asdict(self).items()}  # fmt: skip
-        return {**out, "planner_keys": PLANNER_KEYS, "world_version": WORLD_VERSION}
+        out = {**out, "planner_keys": PLANNER_KEYS, "world_version": WORLD_VERSION}
+        if self.steps == "auto":
+            out["budget_rule"] = budget_rule()
+        return out
 
     def folder(self) -> pathlib.Path:
         """The run's folder: ``resume``, else ``out``, else ``results/<timestamp>``."""

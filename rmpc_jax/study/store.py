@@ -39,6 +39,8 @@ LEGACY_FLAGS = {"search": "sample", "iterations": 1, "elites": None, "true_yaw":
 # The perturbed world of a config.json without "world_version" (floor friction 1 for every
 # object; rmpc_jax.loop.host.WORLD_VERSION). It is checked on resume, never restored.
 LEGACY_WORLD_VERSION = 1
+# The --steps auto rule of a config.json without "budget_rule" (rmpc_jax.study.budget).
+LEGACY_BUDGET_RULE = "max(80, ceil(4 * L / (v_max * 0.1 s)))"
 
 # Saved flags restored as defaults when a run is resumed: RESUME_KEYS and the pair choice.
 RESTORED_KEYS = RESUME_KEYS + ("scenes", "methods", "batch", "devices")
@@ -222,8 +224,9 @@ def check_resume(saved: dict, new: dict, folder: pathlib.Path) -> None:
       folder: the run's folder (named in the message).
 
     Raises:
-      ValueError: naming every flag of :data:`RESUME_KEYS` that differs, or a perturbed
-        world of another version than this code's.
+      ValueError: naming every flag of :data:`RESUME_KEYS` that differs, a perturbed
+        world of another version than this code's, or ``--steps auto`` with another budget
+        rule than this code's.
     """
     saved, new = {**LEGACY_FLAGS, **saved}, {**LEGACY_FLAGS, **new}
     if saved.get("world") == "perturbed" and "world_version" in new:
@@ -234,6 +237,14 @@ def check_resume(saved: dict, new: dict, folder: pathlib.Path) -> None:
                 f"world, this code runs version {new['world_version']} "
                 "(rmpc_jax.loop.host.WORLD_VERSION); its episodes would mix two worlds: write "
                 "to a new --out"
+            )  # fmt: skip
+    if saved.get("steps") == "auto" and "budget_rule" in new:
+        was = saved.get("budget_rule", LEGACY_BUDGET_RULE)
+        if was != new["budget_rule"]:
+            raise ValueError(
+                f"--resume: {pathlib.Path(folder) / CONFIG} ran --steps auto with the budget "
+                f"{was}, this code gives {new['budget_rule']} (rmpc_jax.study.budget); its "
+                "episodes would mix two budgets: write to a new --out"
             )  # fmt: skip
     diff = [k for k in RESUME_KEYS if k in saved and saved[k] != new[k]]
     if diff:
