@@ -11,9 +11,10 @@ T'-step plan.
 :func:`auto_steps` is the budget of ``sim_eval --steps auto``: :data:`BUDGET_FACTOR` times the
 control steps of the robot's path (robot to target, then target to goal) at its speed limit
 (:func:`path_steps`), and at least the robot kind's ``BUDGET_FLOOR`` (the pusher 80 steps,
-the RC car 300), so that a larger table or a robot that starts far away is not cut short. :func:`fit_factor` chose the factor from a
-development run at a long T (docs/results.md, "The episode budget T"); :func:`budget_rule`
-names the rule in a run's ``config.json``, so that a resumed run never mixes two rules.
+the RC car 300), so that a larger table or a robot that starts far away is not cut short.
+:func:`fit_factor` chose the factor from a development run at a long T (docs/results.md,
+"The episode budget T"); :func:`budget_rule` names the rule in a run's ``config.json``, so
+that a resumed run never mixes two rules.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from rmpc_jax.rollout import DEFAULT_SUBSTEPS
 from rmpc_jax.scene.arrays import TIMESTEP
 
 CONTROL_DT = DEFAULT_SUBSTEPS * TIMESTEP  # s per control step
-BUDGET_FACTOR = 5.0  # on path_steps: fit_factor on development scenes (docs/results.md, "The episode budget T")
+BUDGET_FACTOR = 5.0  # on path_steps: fit_factor on development scenes (docs/results.md)
 
 
 def success_by_steps(rows: Iterable[dict], grid: Sequence[int]) -> dict[str, list[float]]:
