@@ -205,8 +205,8 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
     for it in items:
         groups.setdefault(it["obj"].template_key(), []).append(it)
     units = [(m, t, len(g)) for m in cfg.methods for t, g in groups.items()]
-    total = len(items) * len(cfg.methods)
-    initial = len(episodes.done & {(it["scene"], m) for it in items for m in cfg.methods})
+    wanted = {(it["scene"], m) for it in items for m in cfg.methods}
+    total, initial = len(wanted), len(episodes.done & wanted)
     if cfg.part is None:
         note = (" (quick default: first held-out scenes of one template; --scenes 500 for the study)"
                 if cfg.quick else "")  # fmt: skip
@@ -217,7 +217,7 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
         if command is None:
             raise ValueError("command: workers > 1 needs the study's command line to start them")
         print(f"sim_eval: writing to {out}; {cfg.workers} worker processes", file=sys.stderr)
-        runner.run_workers(command, cfg.workers, out, total, initial)
+        runner.run_workers(command, cfg.workers, out, wanted)
         episodes.refresh()
     else:
         if cfg.part is not None:

@@ -16,6 +16,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Sequence
+from collections.abc import Set as AbstractSet
 
 from rmpc_jax.study.store import EPISODES, EpisodeStore
 
@@ -50,16 +51,16 @@ def worker_command(command: Sequence[str], part: int, parts: int, out: pathlib.P
     return [*command, "--workers", "1", "--part", f"{part}/{parts}", "--resume", str(out)]
 
 
-def run_workers(command: Sequence[str], workers: int, out: pathlib.Path, total: int,
-                initial: int) -> None:  # fmt: skip
+def run_workers(command: Sequence[str], workers: int, out: pathlib.Path,
+                wanted: AbstractSet[tuple[int, str]]) -> None:  # fmt: skip
     """Run ``workers`` copies of ``command``, each on its share of the units, and wait.
 
     Args:
       command: the study's command line, e.g. ``[python, -m, experiments.sim_eval, *argv]``.
       workers: P, the number of processes.
       out: the run's folder (the workers resume it; their logs go to ``worker<I>.log``).
-      total: episodes of the whole run (for the progress bar).
-      initial: episodes already done.
+      wanted: the run's ``(scene, method)`` episodes, for the progress bar (the folder may
+        also hold episodes of methods or scenes this run does not ask for).
 
     Raises:
       SystemExit: a worker failed (the finished episodes are kept).
@@ -69,17 +70,20 @@ def run_workers(command: Sequence[str], workers: int, out: pathlib.Path, total: 
     env = dict(os.environ)
     # Processes sharing one accelerator must not each preallocate most of its memory.
     env.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", f"{min(0.75, 0.9 / workers):.3f}")
+    store = EpisodeStore(out / EPISODES)
+    initial = len(store.done & wanted)
     procs = []
     for i in range(workers):
         log = open(out / f"worker{i}.log", "w")
         cmd = worker_command(command, i, workers, out)
         procs.append((subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env), log))
-    store = EpisodeStore(out / EPISODES)
     try:
-        with tqdm(total=total, initial=initial, desc=f"episodes ({workers} workers)", unit="ep") as bar:
+        with tqdm(total=len(wanted), initial=initial, desc=f"episodes ({workers} workers)",
+                  unit="ep") as bar:  # fmt: skip
             while any(pr.poll() is None for pr, _ in procs):
                 time.sleep(2.0)
-                bar.update(max(0, len(store.refresh().done) - bar.n))
+                bar.update(max(0, len(store.refresh().done & wanted) - bar.n))
+            bar.update(max(0, len(store.refresh().done & wanted) - bar.n))  # the last ones
     finally:
         for pr, log in procs:
             if pr.poll() is None:  # this process is being stopped: stop the workers too
