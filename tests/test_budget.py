@@ -92,12 +92,12 @@ def test_an_auto_run_records_its_budget_rule_and_refuses_another(tmp_path):
     assert new["budget_rule"] == budget.budget_rule()
     store.check_resume(dict(new), new, tmp_path)  # the same rule resumes
     other = {**new, "budget_rule": budget.budget_rule(1234)}
-    with pytest.raises(ValueError, match=r"ran --steps auto with the budget max\(floor, ceil\(1234 "):
+    with pytest.raises(ValueError, match=r"records the --steps auto budget rule 'max\(floor, ceil\(1234 "):
         store.check_resume(other, new, tmp_path)
     # A config.json written before budget_rule existed ran the legacy rule.
     legacy = {k: v for k, v in new.items() if k != "budget_rule"}
     store.check_resume(legacy, {**new, "budget_rule": store.LEGACY_BUDGET_RULE}, tmp_path)
-    with pytest.raises(ValueError, match=r"ran --steps auto with the budget max\(80, ceil\(4 "):
+    with pytest.raises(ValueError, match=r"records the --steps auto budget rule 'max\(80, ceil\(4 "):
         store.check_resume(legacy, other, tmp_path)
     # A run with a fixed T has no rule to check.
     fixed = EvalConfig(steps=80).to_json()

@@ -306,7 +306,7 @@ def test_perturbed_runs_of_another_world_version_are_not_resumed(tmp_path):
     assert new["world_version"] == WORLD_VERSION == 2
     store.check_resume(dict(new), new, tmp_path)
     old = {k: v for k, v in new.items() if k != "world_version"}
-    with pytest.raises(ValueError, match="version 1 of the perturbed world"):
+    with pytest.raises(ValueError, match=r"records the perturbed-world version 1; this code's is 2 "):
         store.check_resume(old, new, tmp_path)
     ideal = EvalConfig(backend="mjx").to_json()  # the ideal world is not the free world
     store.check_resume({k: v for k, v in ideal.items() if k != "world_version"}, ideal, tmp_path)

@@ -24,7 +24,7 @@ from scipy.stats import binomtest, wilcoxon
 
 from rmpc_jax.metrics import recall_at
 from rmpc_jax.study.config import EvalConfig, planner_config
-from rmpc_jax.study.store import CONFIG, EPISODES, LEGACY_FLAGS
+from rmpc_jax.study.store import CONFIG, EPISODES, LEGACY_FLAGS, complete_lines
 
 # Keys of config.json that define the world an episode ran in and its budget: runs that are
 # pooled must agree on them (the planner keys, such as samples or horizon, may differ).
@@ -71,16 +71,8 @@ def read_rows(path: pathlib.Path) -> list[dict]:
     """
     path = pathlib.Path(path)
     opener = gzip.open if path.suffix == ".gz" else open
-    rows = []
-    with opener(path, "rt") as f:
-        for line in f:
-            if not line.endswith("\n"):
-                break
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError:
-                break
-    return rows
+    with opener(path, "rb") as f:
+        return [row for _, row in complete_lines(f)]
 
 
 def _run_files(folder: pathlib.Path) -> tuple[dict, pathlib.Path]:

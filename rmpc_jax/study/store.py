@@ -20,7 +20,7 @@ import fcntl
 import json
 import os
 import pathlib
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 
 EPISODES = "episodes.jsonl"
 CONFIG = "config.json"
@@ -41,6 +41,15 @@ LEGACY_FLAGS = {"search": "sample", "iterations": 1, "elites": None, "true_yaw":
 LEGACY_WORLD_VERSION = 1
 # The --steps auto rule of a config.json without "budget_rule" (rmpc_jax.study.budget).
 LEGACY_BUDGET_RULE = "max(80, ceil(4 * L / (v_max * 0.1 s)))"
+# Values that a run records and a resumed run must share, checked but never restored:
+# (the flag and value that make the value count, its key, what a config.json written
+# before the key existed ran, what the value is, where this code's comes from).
+RECORDED = (
+    ("world", "perturbed", "world_version", LEGACY_WORLD_VERSION,
+     "perturbed-world version", "rmpc_jax.loop.host.WORLD_VERSION"),
+    ("steps", "auto", "budget_rule", LEGACY_BUDGET_RULE,
+     "--steps auto budget rule", "rmpc_jax.study.budget"),
+)  # fmt: skip
 
 # Saved flags restored as defaults when a run is resumed: RESUME_KEYS and the pair choice.
 RESTORED_KEYS = RESUME_KEYS + ("scenes", "methods", "batch", "devices")
@@ -60,6 +69,22 @@ def locked(path: pathlib.Path) -> Iterator[None]:
 def episode_key(row: dict) -> tuple:
     """The ``(scene, method)`` pair a row belongs to."""
     return row["scene"], row["method"]
+
+
+def complete_lines(lines: Iterable[bytes]) -> Iterator[tuple[int, dict]]:
+    """``(bytes, row)`` of each complete JSON line, up to the first torn one.
+
+    A last line without its newline, or one that is not JSON, is what a killed writer
+    leaves: reading stops there. ``lines`` is a file opened in binary mode (plain or gzip).
+    """
+    for line in lines:
+        if not line.endswith(b"\n"):
+            return
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            return
+        yield len(line), row
 
 
 class EpisodeStore:
@@ -98,14 +123,8 @@ class EpisodeStore:
         good = self._offset
         with open(self.path, "rb") as f:
             f.seek(self._offset)
-            for line in f:
-                if not line.endswith(b"\n"):
-                    break
-                try:
-                    row = json.loads(line)
-                except json.JSONDecodeError:
-                    break
-                good += len(line)
+            for size_of_line, row in complete_lines(f):
+                good += size_of_line
                 if episode_key(row) not in self.done:
                     self.rows.append(row)
                     self.done.add(episode_key(row))
@@ -229,23 +248,15 @@ def check_resume(saved: dict, new: dict, folder: pathlib.Path) -> None:
         rule than this code's.
     """
     saved, new = {**LEGACY_FLAGS, **saved}, {**LEGACY_FLAGS, **new}
-    if saved.get("world") == "perturbed" and "world_version" in new:
-        was = saved.get("world_version", LEGACY_WORLD_VERSION)
-        if was != new["world_version"]:
-            raise ValueError(
-                f"--resume: {pathlib.Path(folder) / CONFIG} ran version {was} of the perturbed "
-                f"world, this code runs version {new['world_version']} "
-                "(rmpc_jax.loop.host.WORLD_VERSION); its episodes would mix two worlds: write "
-                "to a new --out"
-            )  # fmt: skip
-    if saved.get("steps") == "auto" and "budget_rule" in new:
-        was = saved.get("budget_rule", LEGACY_BUDGET_RULE)
-        if was != new["budget_rule"]:
-            raise ValueError(
-                f"--resume: {pathlib.Path(folder) / CONFIG} ran --steps auto with the budget "
-                f"{was}, this code gives {new['budget_rule']} (rmpc_jax.study.budget); its "
-                "episodes would mix two budgets: write to a new --out"
-            )  # fmt: skip
+    for flag, value, key, legacy, what, source in RECORDED:
+        if saved.get(flag) == value and key in new:
+            was = saved.get(key, legacy)
+            if was != new[key]:
+                raise ValueError(
+                    f"--resume: {pathlib.Path(folder) / CONFIG} records the {what} {was!r}; "
+                    f"this code's is {new[key]!r} ({source}), and its episodes would mix the "
+                    "two: write to a new --out"
+                )  # fmt: skip
     diff = [k for k in RESUME_KEYS if k in saved and saved[k] != new[k]]
     if diff:
         raise ValueError(
