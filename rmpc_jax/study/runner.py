@@ -80,10 +80,12 @@ def run_workers(command: Sequence[str], workers: int, out: pathlib.Path,
     try:
         with tqdm(total=len(wanted), initial=initial, desc=f"episodes ({workers} workers)",
                   unit="ep") as bar:  # fmt: skip
-            while any(pr.poll() is None for pr, _ in procs):
-                time.sleep(2.0)
+            while True:
+                running = any(pr.poll() is None for pr, _ in procs)
                 bar.update(max(0, len(store.refresh().done & wanted) - bar.n))
-            bar.update(max(0, len(store.refresh().done & wanted) - bar.n))  # the last ones
+                if not running:  # counted after the last worker ended: its last episodes too
+                    break
+                time.sleep(2.0)
     finally:
         for pr, log in procs:
             if pr.poll() is None:  # this process is being stopped: stop the workers too
