@@ -14,6 +14,7 @@ import pathlib
 import sys
 
 from rmpc_jax.study import store
+from rmpc_jax.study.compare import read_rows
 
 
 def main(argv):
@@ -21,13 +22,15 @@ def main(argv):
     out, scenes, runs = pathlib.Path(argv[0]), int(argv[1]), [a.split(":") for a in argv[2:]]
     if not runs:
         raise SystemExit(__doc__)
+    if (out / store.EPISODES).exists():
+        raise SystemExit(f"{out}: already holds {store.EPISODES}")
     configs = [store.read_config(pathlib.Path(run)) for run, _ in runs]
     for (run, _), cfg in zip(runs, configs):
         store.check_resume(configs[0], cfg, pathlib.Path(run))
     rows: dict = {}
     for run, methods in runs:
         keep = set(methods.split(","))
-        for row in store.EpisodeStore(pathlib.Path(run) / store.EPISODES).rows:
+        for row in read_rows(pathlib.Path(run) / store.EPISODES):  # read only
             if row["method"] not in keep or row["scene"] >= scenes:
                 continue
             key = store.episode_key(row)
@@ -35,8 +38,6 @@ def main(argv):
                 raise SystemExit(f"{run}: episode {key} differs from the one already merged")
             rows.setdefault(key, row)
     out.mkdir(parents=True, exist_ok=True)
-    if (out / store.EPISODES).exists():
-        raise SystemExit(f"{out}: already holds {store.EPISODES}")
     methods = list(dict.fromkeys(m for _, ms in runs for m in ms.split(",")))
     config = {**configs[0], "scenes": scenes, "methods": methods}
     store.write_config(out, config)
