@@ -279,3 +279,47 @@ def test_a_diverged_world_in_a_batch_leaves_the_others_alone(scenes, direct):
     assert int(logs.steps[1]) == 1  # diverged in its first control step
     np.testing.assert_array_equal(np.asarray(logs.qpos[1, 1:]),
                                   np.broadcast_to(np.asarray(logs.qpos[1, 0]), (T, logs.qpos.shape[-1])))  # fmt: skip
+
+
+def test_a_padded_batch_steps_only_its_worlds_and_gives_what_copies_would(scenes, direct):
+    """B = 2 planner rows for 1 world: the second row plans for the first world's view.
+
+    sim_eval pads a unit's last chunk to its batch size with copies of the last scene; in
+    the perturbed world the copies are not simulated. The one real episode must be the
+    one that a simulated copy beside it gives, and the one that another scene beside it
+    gives (rows of a vmapped step do not interact), exactly.
+    """
+    c0, c1 = scenes
+    p0, p1 = scene_params(c0), scene_params(c1)
+    k0, k1 = jax.random.split(jax.random.PRNGKey(0), 2)
+    T = 6
+
+    def world(c):
+        return PerturbedWorld(c, np.random.default_rng(11), 5)
+
+    copies = run_host_episodes(direct, [world(c0), world(c0)], T, jnp.stack([k0, k0]),
+                               stack_params([p0, p0]))  # fmt: skip
+    other = run_host_episodes(direct, [world(c0), world(c1)], T, jnp.stack([k0, k1]),
+                              stack_params([p0, p1]))  # fmt: skip
+    stepped = []
+
+    class Counted(PerturbedWorld):
+        def step(self, ctrl):
+            stepped.append(1)
+            return super().step(ctrl)
+
+    padded = run_host_episodes(direct, [Counted(c0, np.random.default_rng(11), 5)], T,
+                               jnp.stack([k0, k0]), stack_params([p0, p0]))  # fmt: skip
+    assert len(stepped) == T  # one world stepped, not two
+    assert padded.qpos.shape == (1, T + 1, c0.mj_model.nq)
+    np.testing.assert_array_equal(np.asarray(copies.qpos[0]), np.asarray(copies.qpos[1]))  # copies agree
+    for ref in (copies, other):
+        for name in ("qpos", "actions", "success", "steps", "collision_events", "final_distance",
+                     "nan_count", "diverged"):  # fmt: skip
+            np.testing.assert_array_equal(np.asarray(getattr(padded, name))[0],
+                                          np.asarray(getattr(ref, name))[0], name)  # fmt: skip
+    with pytest.raises(ValueError, match="keys: 1 keys for 2 worlds"):
+        run_host_episodes(direct, [world(c0), world(c1)], T, k0[None], stack_params([p0]))
+    with pytest.raises(ValueError, match="on_step: 2 hooks for 1 worlds"):
+        run_host_episodes(direct, [world(c0)], T, jnp.stack([k0, k0]), stack_params([p0, p0]),
+                          on_step=[None, None])  # fmt: skip

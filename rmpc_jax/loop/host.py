@@ -211,12 +211,18 @@ def run_host_episodes(planner: Planner, worlds: list, T: int, keys: jax.Array,
     plans for all of them in one jitted ``vmap`` of its ``step``, so a GPU sees one large
     call per control step instead of S small ones.
 
+    The planner's batch B may be larger than S, so that a last, smaller chunk of scenes
+    reuses the step compiled for a full one: rows S.. of ``keys`` and ``params`` must then
+    be copies of row S - 1, and they plan for copies of the last world's observation. No
+    world is stepped or observed for them. Their rows are exactly what copies of the last
+    world would give, and rows 0..S-1 do not depend on them (the planner is vmapped).
+
     Args:
       planner: the template's planner.
       worlds: S host worlds of scenes of that template.
       T: control steps.
-      keys: (S, 2) PRNG keys.
-      params: the S scenes' params stacked along a leading axis
+      keys: (B, 2) PRNG keys, B >= S.
+      params: the B scenes' params stacked along a leading axis
         (:func:`rmpc_jax.loop.stack_params`).
       step_fn: a jitted ``jax.vmap(planner.step)`` of the caller's (default
         :func:`rmpc_jax.loop.jit_planner` ``(planner).batched_step``).
@@ -225,8 +231,11 @@ def run_host_episodes(planner: Planner, worlds: list, T: int, keys: jax.Array,
     Returns:
       An :class:`EpisodeLog` with a leading S axis.
     """
-    if len(worlds) != keys.shape[0]:
-        raise ValueError(f"keys: {keys.shape[0]} keys for {len(worlds)} worlds")
+    if not 1 <= len(worlds) <= keys.shape[0]:
+        raise ValueError(f"keys: {keys.shape[0]} keys for {len(worlds)} worlds; "
+                         "need one per world, or more to pad the batch")  # fmt: skip
+    if on_step is not None and len(on_step) != len(worlds):
+        raise ValueError(f"on_step: {len(on_step)} hooks for {len(worlds)} worlds")
     jitted = jit_planner(planner)
     step_fn = jitted.batched_step if step_fn is None else step_fn
     state = jitted.batched_init(keys, params)
@@ -241,8 +250,10 @@ def _host_loop(spec, worlds, T, state, step_fn, to_ctrl, params, hooks, batched)
     bounds, with zero actions, and its trajectory ends at that state.
     """
     S = len(worlds)
-    goal = np.asarray(params.arrays.goal).reshape(S, 2)
-    tol = np.asarray(params.arrays.tolerance).reshape(S)
+    goal = np.asarray(params.arrays.goal).reshape(-1, 2)
+    pad = goal.shape[0] - S if batched else 0  # planner rows that copy the last world
+    goal = goal[:S]
+    tol = np.asarray(params.arrays.tolerance).reshape(-1)[:S]
     oq = spec.oq()
     obs = [w.reset() for w in worlds]
     seen = list(obs)
@@ -256,8 +267,10 @@ def _host_loop(spec, worlds, T, state, step_fn, to_ctrl, params, hooks, batched)
         else:
             seen = obs
         if batched:
-            batch = Observation(jnp.stack([o.qpos for o in seen]), jnp.stack([o.qvel for o in seen]))
+            rows = seen + [seen[-1]] * pad
+            batch = Observation(jnp.stack([o.qpos for o in rows]), jnp.stack([o.qvel for o in rows]))
             u, state = step_fn(state, batch)
+            u = u[:S]
         else:
             u, state = step_fn(state, seen[0])
             u = u[None]
@@ -277,7 +290,8 @@ def _host_loop(spec, worlds, T, state, step_fn, to_ctrl, params, hooks, batched)
             q = np.asarray(w.planar_qpos())
             qs[i].append(q)
             done[i] = done[i] or bool(np.linalg.norm(q[oq[0, :2]] - goal[i]) <= tol[i])
-    nan = np.broadcast_to(np.asarray(planner_nan_count(state)).reshape(-1), (S,))
+    nan = np.asarray(planner_nan_count(state)).reshape(-1)
+    nan = np.broadcast_to(nan[:S] if nan.size > 1 else nan, (S,))
     logs = jax.vmap(summarize, in_axes=(0, 0, 0, 0, None, 0, 0, 0))(
         jnp.asarray(np.array(qs)), jnp.asarray(np.array(us)), jnp.asarray(goal), jnp.asarray(tol),
         oq, jnp.asarray(nan, jnp.int32), jnp.asarray(end, jnp.int32), jnp.asarray(~alive),

@@ -24,7 +24,9 @@ run was scheduled:
   ``--devices`` and the CPU cap), not from how many of its scenes a resumed run has left,
   so that a resumed run, and every ``--workers`` layout (a unit is never split), compiles
   the same shapes as an uninterrupted one. Batches are padded with copies of their last
-  scene, and scenes of one batch do not interact.
+  scene, and scenes of one batch do not interact. In the perturbed world the padding
+  rows are planned for but not simulated or observed: they see the last world's
+  observation (:func:`rmpc_jax.loop.run_host_episodes`).
 
 Episodes do depend on the batch size itself (``--batch``, ``--devices``): XLA compiles a
 different program per shape and floating-point results may differ in the last bits, which
@@ -344,10 +346,14 @@ def evaluate_units(cfg: EvalConfig, out: pathlib.Path, units: list[tuple], group
                 jax.block_until_ready(logs.success)
                 worlds = None
             else:
-                rngs = [np.random.default_rng([cfg.seed, it["scene"]]) for it in padded]
+                # Worlds for the chunk only: the padding rows plan for copies of the last
+                # world's observation (run_host_episodes), which is what copies of that
+                # world would show, at none of their simulation and rendering.
+                real = comp[: len(chunk)]
+                rngs = [np.random.default_rng([cfg.seed, it["scene"]]) for it in chunk]
                 worlds = [PerturbedWorld(c, r, planner.spec.substeps, noise=cfg.pose_noise)
-                          for c, r in zip(comp, rngs)]  # fmt: skip
-                hooks = ([perception_hook(c, r, true_yaw=cfg.true_yaw) for c, r in zip(comp, rngs)]
+                          for c, r in zip(real, rngs)]  # fmt: skip
+                hooks = ([perception_hook(c, r, true_yaw=cfg.true_yaw) for c, r in zip(real, rngs)]
                          if cfg.perception else None)  # fmt: skip
                 logs = run_host_episodes(planner, worlds, T, keys, params,
                                          step_fn=step, on_step=hooks)  # fmt: skip
