@@ -417,17 +417,21 @@ def test_runs_with_other_planner_keys_are_not_resumed(tmp_path):
 
 
 def test_perturbed_world_batched_matches_one_by_one(tmp_path, jax_cache):
-    """Batched host episodes (one planner call for S worlds) equal the per-scene loop."""
-    base = ["--scenes", "2", "--single-template", "--num-objects", "2", "--steps", "3",
+    """Batched host episodes (one planner call for S worlds) equal the per-scene loop.
+
+    With ``--batch 2`` the third scene's chunk is padded to two planner rows, for which
+    no world is simulated (run_host_episodes).
+    """
+    base = ["--scenes", "3", "--single-template", "--num-objects", "2", "--steps", "3",
             "--methods", "direct", "--world", "perturbed", "--no-perception"]  # fmt: skip
     paths = {}
-    for b in (1, 0):  # one scene per call; the whole template (both scenes) in one call
+    for b in (1, 2):  # one scene per call; two scenes, then one scene and a padding row
         _cli(base + ["--batch", str(b), "--out", tmp_path / str(b)], jax_cache)
         paths[b] = {s: r for (s, _), r in _episodes(tmp_path / str(b)).items()}
-    assert set(paths[1]) == set(paths[0]) == {0, 1}
-    for s in (0, 1):
-        np.testing.assert_allclose(paths[0][s]["robot_path"], paths[1][s]["robot_path"], atol=1e-4)
-        np.testing.assert_allclose(paths[0][s]["objects_final"], paths[1][s]["objects_final"], atol=1e-4)
+    assert set(paths[1]) == set(paths[2]) == {0, 1, 2}
+    for s in (0, 1, 2):
+        np.testing.assert_allclose(paths[2][s]["robot_path"], paths[1][s]["robot_path"], atol=1e-4)
+        np.testing.assert_allclose(paths[2][s]["objects_final"], paths[1][s]["objects_final"], atol=1e-4)
 
 
 def test_perturbed_world_counts_unstable_resets():
