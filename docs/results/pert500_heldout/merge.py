@@ -1,6 +1,6 @@
 """Merge sim_eval runs of one study that ran different methods into one run folder.
 
-    python docs/results/pert400_heldout/merge.py OUT SCENES RUN:METHODS [RUN:METHODS ...]
+    python docs/results/pert500_heldout/merge.py OUT SCENES RUN:METHODS [RUN:METHODS ...]
 
 Each RUN is a folder resumed from the same run (same ``config.json`` resume keys); its rows
 of the listed METHODS (comma-separated) on the first SCENES scenes are kept. A (scene,

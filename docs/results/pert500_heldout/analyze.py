@@ -1,6 +1,6 @@
 """Per-block success and the collisions on jointly solved scenes of one merged run.
 
-    python docs/results/pert400_heldout/analyze.py RUN [BLOCK]
+    python docs/results/pert500_heldout/analyze.py RUN [BLOCK]
 
 Prints, for every method: success and mean collision ratio per block of BLOCK scenes
 (default 100); against ``rmpc`` on the scenes that both solve, each one's mean collision
