@@ -282,6 +282,46 @@ def test_the_mapping_drives_in_the_gear_of_the_approach_plan():
             assert float(u[0]) * want > 0, f"{c.scene.robot}: v = {float(u[0]):.3f}"
 
 
+def test_stage_distance_moves_the_approach_goal_back_until_lined_up():
+    """Until the car is lined up its Reeds–Shepp goal lies ``stage_distance`` behind the pose.
+
+    A car turned 34 deg off the push direction (``g_line`` = 0) plans exactly as with no
+    staging toward a pre-push point moved back by that distance, and differently from no
+    staging at the pose itself; lined up behind the box (``g_line`` = 1) it is ignored.
+    """
+    from rmpc_jax.planners.base import field_weights, rmp_inputs
+    from rmpc_jax.rmp.car import car_plan, pose_point
+    from rmpc_jax.rmp.geometry import robot_footprint
+    from rmpc_jax.rmp.push import push_geometry
+
+    box = {"category": "box", "size": [0.08, 0.12, 0.08], "x": 0.0, "y": 0.0}
+    ws = {"x": [-1.5, 1.5], "y": [-1.0, 1.0]}
+    turned, lined = (compile_scene(car_scene(q, [box], goal=(0.5, 0.0), ws=ws))
+                     for q in ((-0.4, 0.05, 0.6), (-0.25, 0.0, 0.0)))  # fmt: skip
+    spec = make_planner(turned, "rmp").spec
+    i = rmp.WEIGHT_NAMES.index("stage_distance")
+
+    @jax.jit
+    def plan(arrays, q, qd, stage, shift):
+        robot, scene = rmp_inputs(spec, arrays, q, qd)
+        w = rmp.unpack(field_weights(spec, rmp.default_weights().at[i].set(stage)))
+        geo = push_geometry(robot, scene, *robot_footprint(robot), w)
+        f, _, g_line, gear = car_plan(robot, scene, pose_point(robot, geo) - shift * geo.u, geo.u,
+                                      geo.slack, w)  # fmt: skip
+        return f, g_line, gear
+
+    def at(c, stage, shift):
+        return [np.asarray(x) for x in plan(c.arrays, c.mjx_data.qpos, c.mjx_data.qvel, stage, shift)]
+
+    staged, moved, bare = at(turned, 0.2, 0.0), at(turned, 0.0, 0.2), at(turned, 0.0, 0.0)
+    assert float(staged[1]) == 0.0
+    np.testing.assert_allclose(staged[0], moved[0], atol=1e-5)
+    assert np.linalg.norm(staged[0] - bare[0]) > 1e-2, (staged, bare)
+    lined_a, lined_b = at(lined, 0.0, 0.0), at(lined, 0.2, 0.0)
+    assert float(lined_a[1]) == pytest.approx(1.0)
+    np.testing.assert_array_equal(lined_a[0], lined_b[0])
+
+
 @pytest.mark.xfail(
     strict=True,
     reason="known limitation (issue 8): with the can on the line (0.45 m ahead, a feasible "

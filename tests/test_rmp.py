@@ -633,6 +633,37 @@ def test_weights_layout_and_sampling():
         rmp.rmp_accel(_robot([0.0, 0.0]), _clutter_scene(), jnp.zeros(3))
 
 
+def test_weight_streams_keep_the_earlier_weights_draws():
+    """Each STREAMS group draws from its own key: appending weights leaves the first draws."""
+    assert sum(rmp.STREAMS) == rmp.NUM_WEIGHTS
+    key = jax.random.key(7)
+    n0 = rmp.STREAMS[0]
+    for normal, draw in ((False, jax.random.uniform), (True, jax.random.normal)):
+        t = np.asarray(rmp.weight_noise(key, 64, normal=normal))
+        assert t.shape == (64, rmp.NUM_WEIGHTS)
+        # The first group is the draw of the key itself, as before the later weights existed.
+        np.testing.assert_array_equal(t[:, :n0], draw(key, (64, n0), jnp.float32))
+        later = np.asarray(draw(jax.random.fold_in(key, rmp.STREAM_TAG + 1), (64, rmp.STREAMS[1])))
+        np.testing.assert_array_equal(t[:, n0:], later)
+    # sample_weights maps those draws: the first group's weights are independent of the rest.
+    s = np.asarray(rmp.sample_weights(key, 64))
+    lo, hi = rmp.DEFAULT_RANGES[:n0, 0], rmp.DEFAULT_RANGES[:n0, 1]
+    u = np.asarray(jax.random.uniform(key, (64, n0), jnp.float32))
+    log = np.array(rmp.LOG_UNIFORM[:n0])
+    llo, lhi = np.log(np.where(log, lo, 1.0)), np.log(np.where(log, hi, 1.0))
+    want = np.where(log, np.exp(llo + u * (lhi - llo)), lo + u * (hi - lo))
+    np.testing.assert_allclose(s[:, :n0], want, rtol=2e-6, atol=1e-7)
+
+
+def test_stage_distance_moves_only_the_cars_approach():
+    """stage_distance is read by the car's pose approach alone: the pusher's field ignores it."""
+    i = rmp.WEIGHT_NAMES.index("stage_distance")
+    w0 = rmp.default_weights()
+    w1 = w0.at[i].set(0.2)
+    robot, scene = _robot([-0.3, 0.1]), _clutter_scene()
+    np.testing.assert_array_equal(rmp.rmp_accel(robot, scene, w0), rmp.rmp_accel(robot, scene, w1))
+
+
 # --------------------------------------------------------------------------- detour
 
 

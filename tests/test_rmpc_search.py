@@ -44,7 +44,7 @@ def scenes():
 def test_unit_space_round_trip_and_uniform_draws():
     """A uniform draw in unit space is rmp.sample_weights' draw; to_unit inverts from_unit."""
     key = jax.random.PRNGKey(3)
-    t = jax.random.uniform(key, (16, rmp.NUM_WEIGHTS), jnp.float32)
+    t = rmp.weight_noise(key, 16)
     np.testing.assert_allclose(np.asarray(from_unit(t)), np.asarray(rmp.sample_weights(key, 16)),
                                rtol=1e-5, atol=1e-6)  # fmt: skip
     np.testing.assert_allclose(np.asarray(to_unit(from_unit(t))), np.asarray(t), atol=1e-5)
@@ -53,6 +53,19 @@ def test_unit_space_round_trip_and_uniform_draws():
                                rtol=1e-6)  # fmt: skip
     high = from_unit(jnp.full(rmp.NUM_WEIGHTS, 2.0))  # clipped to the box
     np.testing.assert_allclose(np.asarray(high), ranges[:, 1], rtol=1e-6)
+
+
+def test_a_fixed_weight_stays_fixed_in_unit_space():
+    """A range with low == high pins its weight under from_unit, whatever the unit value."""
+    i = rmp.WEIGHT_NAMES.index("stage_distance")
+    ranges = np.array(rmp.DEFAULT_RANGES).copy()
+    ranges[i] = 0.07
+    z = jax.random.normal(jax.random.PRNGKey(4), (32, rmp.NUM_WEIGHTS)) + 0.5
+    w = np.asarray(from_unit(z, ranges))
+    np.testing.assert_allclose(w[:, i], 0.07, rtol=1e-6)
+    others = np.delete(np.arange(rmp.NUM_WEIGHTS), i)
+    np.testing.assert_array_equal(w[:, others], np.asarray(from_unit(z))[:, others])
+    assert np.all(np.asarray(to_unit(w, ranges))[:, i] == 0.0)
 
 
 def test_cem_step_jits_once(scenes):

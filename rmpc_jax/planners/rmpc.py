@@ -154,9 +154,14 @@ def to_unit(weights: jax.Array, ranges=None) -> jax.Array:
 
 
 def from_unit(z: jax.Array, ranges=None) -> jax.Array:
-    """The inverse of :func:`to_unit` for ``z`` (..., W), clipped to the unit box first."""
+    """The inverse of :func:`to_unit` for ``z`` (..., W), clipped to the unit box first.
+
+    A fixed weight (``low == high``) comes back as its value whatever ``z``.
+    """
     log, lo, width = _unit_bounds(ranges, z.ndim)
-    x = lo + jnp.clip(z, 0.0, 1.0) * width
+    ranges = jnp.asarray(rmp.DEFAULT_RANGES if ranges is None else ranges, jnp.float32)
+    fixed = (ranges[:, 1] <= ranges[:, 0]).reshape(width.shape)
+    x = lo + jnp.clip(z, 0.0, 1.0) * jnp.where(fixed, 0.0, width)
     return jnp.where(log, jnp.exp(x), x)
 
 
@@ -304,12 +309,11 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
     def cem_step(state: CemState, obs):
         key, sub = jax.random.split(state.key)
         p = state.params
-        w_dim = default.shape[0]
         vkey = variant_key(sub)  # one set of variants for every iteration of the step
 
         def iteration(i, carry):
             mean, std, best, best_ret, best_act, best_it, nan = carry
-            eps = jax.random.normal(jax.random.fold_in(sub, i), (samples, w_dim))
+            eps = rmp.weight_noise(jax.random.fold_in(sub, i), samples, normal=True)  # (K, W)
             z = mean[None, :] + std[None, :] * eps  # (K, W)
             weights = from_unit(z, ranges).at[0].set(best).at[1].set(default)  # (K, W)
             ret, first, bad = imagine(p, obs, weights, vkey)  # (K,), (K, 4), (K,)

@@ -31,7 +31,6 @@ from rmpc_jax.rmp.tuning import (
     RS_GEAR,
     RS_SAMPLES,
     RS_SKIP,
-    RS_STAGE,
 )
 from rmpc_jax.rmp.weights import unpack
 from rmpc_jax.vec import perp, safe_norm, smoothstep
@@ -83,7 +82,7 @@ def car_plan(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Arra
     (off beyond ``LINE_COS_OUT``); from there a forward push with the flat bumper works. The
     pushing field cannot steer a car onto the line, so the push gates of
     :func:`~rmpc_jax.rmp.rmp_accel` take ``g_line``. Until it is lined up the path aims
-    ``RS_STAGE (1 - g_line)`` behind the pose, so that it ends in a straight run clear of the
+    ``stage_distance (1 - g_line)`` behind the pose (a weight, sampled by RMPC), so that it ends in a straight run clear of the
     target's corners; the re-plan of an exact pose is poorly conditioned
     near it (short words of opposite gears), and the staged pose keeps the car from
     shuffling at contact.
@@ -114,8 +113,8 @@ def car_plan(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Arra
         * smoothstep((cos_head - LINE_COS_OUT) / (LINE_COS_IN - LINE_COS_OUT))
         * smoothstep((LINE_AHEAD - jnp.dot(rel, u)) / LINE_AHEAD)
     )
-    # Until then it aims RS_STAGE further back, so that its path ends in a straight run.
-    goal = jnp.concatenate([p_pre - (b + RS_STAGE * (1.0 - g_line)) * u, heading])
+    # Until then it aims stage_distance further back, so that its path ends in a straight run.
+    goal = jnp.concatenate([p_pre - (b + w["stage_distance"] * (1.0 - g_line)) * u, heading])
     words = reeds_shepp.candidates(start, goal, radius)  # (C,) words
     finite = jnp.isfinite(words.length)
     safe = reeds_shepp.Path(words.kinds, jnp.where(finite[:, None], words.lengths, 0.0),

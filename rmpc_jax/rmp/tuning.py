@@ -52,7 +52,6 @@ DETOUR_MAX = float(np.deg2rad(25.0))
 
 # --------------------------------------------------------------------------- car approach
 
-RS_STAGE = 0.05  # m: a car aims this far behind the pre-push pose until lined up (g_line)
 RS_SAMPLES = 16  # count: poses per Reeds–Shepp word checked for collisions
 RS_BRAKE = 1.0  # m/s^2: deceleration planned into a cusp and into the pre-push pose
 RS_COLLISION_COST = 10.0  # m of path charged to a word that collides along its whole length

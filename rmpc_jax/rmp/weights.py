@@ -45,6 +45,8 @@ WEIGHT_TABLE: tuple[tuple[str, float, float, float, bool], ...] = (
     # a face normal of a robot that pushes with fixed faces (RobotState.faces)
     ("push_offset", 0.5, 0.0, 0.9, False),  # fraction of the bumper's spare width shifted
     # away from the obstacles during a detour (0: centred behind the target)
+    ("stage_distance", 0.05, 0.0, 0.2, False),  # m: until lined up, a car's pose approach
+    # aims this far behind the pre-push pose (rmp.car.car_approach); unused by the pusher
 )
 
 WEIGHT_NAMES: tuple[str, ...] = tuple(row[0] for row in WEIGHT_TABLE)
@@ -58,6 +60,18 @@ LOG_UNIFORM: tuple[bool, ...] = tuple(row[4] for row in WEIGHT_TABLE)
 DEFAULT_RANGES: np.ndarray = np.array([row[2:4] for row in WEIGHT_TABLE], np.float32)
 """(W, 2) ``[low, high]`` sampling range of each weight; it contains the default."""
 DEFAULT_RANGES.setflags(write=False)
+
+STREAMS: tuple[int, ...] = (30, 1)
+"""How many weights, in layout order, each PRNG stream of :func:`weight_noise` draws.
+
+Stream 0 draws from the key itself, stream ``i > 0`` from ``fold_in(key, STREAM_TAG + i)``.
+A weight appended to :data:`WEIGHT_TABLE` gets a stream of its own, so that the earlier
+weights' draws, and the episodes of robots that do not use the new weight, stay as they
+were for the same key (stream 1: ``stage_distance``, which only the car uses).
+"""
+
+STREAM_TAG = 0x57A6
+"""``fold_in`` data offset of the streams ``i > 0`` of :func:`weight_noise`."""
 
 _DEFAULTS = np.array([row[1] for row in WEIGHT_TABLE], np.float32)
 _DEFAULTS.setflags(write=False)
@@ -73,13 +87,29 @@ def default_weights() -> jax.Array:
     return jnp.asarray(_DEFAULTS)
 
 
+def weight_noise(key: jax.Array, K: int, normal: bool = False) -> jax.Array:
+    """K rows of standard draws over the weight layout, one PRNG stream per :data:`STREAMS` group.
+
+    Args:
+      key: PRNG key; the same key gives the same draws.
+      K: number of rows (static).
+      normal: standard normal draws (the CEM search's noise) instead of uniform on [0, 1).
+
+    Returns:
+      (K, W) float32.
+    """
+    draw = jax.random.normal if normal else jax.random.uniform
+    keys = [key] + [jax.random.fold_in(key, STREAM_TAG + i) for i in range(1, len(STREAMS))]
+    return jnp.concatenate([draw(k, (K, n), jnp.float32) for k, n in zip(keys, STREAMS)], axis=1)
+
+
 def sample_weights(
     key: jax.Array, K: int, ranges: jax.Array | np.ndarray | None = None, include_default=False
 ) -> jax.Array:
     """Draw K weight vectors, log-uniform for scales and gains, uniform for the rest.
 
     Args:
-      key: PRNG key; the same key gives the same draws.
+      key: PRNG key; the same key gives the same draws (:func:`weight_noise`).
       K: number of samples (static).
       ranges: (W, 2) ``[low, high]`` per weight; :data:`DEFAULT_RANGES` if None. Log-uniform
         entries (:data:`LOG_UNIFORM`) need ``low > 0``.
@@ -94,7 +124,7 @@ def sample_weights(
         raise ValueError(f"ranges: shape {ranges.shape}; expected ({NUM_WEIGHTS}, 2)")
     lo, hi = ranges[None, :, 0], ranges[None, :, 1]  # (1, W)
     log = jnp.asarray(LOG_UNIFORM)[None, :]
-    t = jax.random.uniform(key, (K, NUM_WEIGHTS), jnp.float32)
+    t = weight_noise(key, K)  # (K, W)
     linear = lo + t * (hi - lo)
     # Non-log entries may have low = 0: keep log() away from them.
     llo = jnp.log(jnp.where(log, lo, 1.0))
