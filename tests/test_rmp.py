@@ -653,6 +653,14 @@ def test_weight_streams_keep_the_earlier_weights_draws():
     llo, lhi = np.log(np.where(log, lo, 1.0)), np.log(np.where(log, hi, 1.0))
     want = np.where(log, np.exp(llo + u * (lhi - llo)), lo + u * (hi - lo))
     np.testing.assert_allclose(s[:, :n0], want, rtol=2e-6, atol=1e-7)
+    # stage_distance is pinned by default and sampled over STAGE_RANGE when asked.
+    i = rmp.WEIGHT_NAMES.index("stage_distance")
+    assert np.all(s[:, i] == rmp.default_weights()[i])
+    ranges = np.array(rmp.DEFAULT_RANGES)
+    ranges[i] = rmp.STAGE_RANGE
+    staged = np.asarray(rmp.sample_weights(key, 64, ranges))
+    np.testing.assert_array_equal(staged[:, :n0], s[:, :n0])
+    assert rmp.STAGE_RANGE[0] <= staged[:, i].min() < staged[:, i].max() <= rmp.STAGE_RANGE[1]
 
 
 def test_stage_distance_moves_only_the_cars_approach():

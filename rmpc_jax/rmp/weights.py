@@ -45,8 +45,9 @@ WEIGHT_TABLE: tuple[tuple[str, float, float, float, bool], ...] = (
     # a face normal of a robot that pushes with fixed faces (RobotState.faces)
     ("push_offset", 0.5, 0.0, 0.9, False),  # fraction of the bumper's spare width shifted
     # away from the obstacles during a detour (0: centred behind the target)
-    ("stage_distance", 0.05, 0.0, 0.2, False),  # m: until lined up, a car's pose approach
-    # aims this far behind the pre-push pose (rmp.car.car_approach); unused by the pusher
+    ("stage_distance", 0.05, 0.05, 0.05, False),  # m: until lined up, a car's pose approach
+    # aims this far behind the pre-push pose (rmp.car.car_approach); unused by the pusher.
+    # Pinned by default: sampling it over STAGE_RANGE did not help on development scenes.
 )
 
 WEIGHT_NAMES: tuple[str, ...] = tuple(row[0] for row in WEIGHT_TABLE)
@@ -60,6 +61,9 @@ LOG_UNIFORM: tuple[bool, ...] = tuple(row[4] for row in WEIGHT_TABLE)
 DEFAULT_RANGES: np.ndarray = np.array([row[2:4] for row in WEIGHT_TABLE], np.float32)
 """(W, 2) ``[low, high]`` sampling range of each weight; it contains the default."""
 DEFAULT_RANGES.setflags(write=False)
+
+STAGE_RANGE: tuple[float, float] = (0.0, 0.2)
+"""A sampling range of ``stage_distance`` for RMPC's ``ranges`` (m): opt-in (docs/rccar.md)."""
 
 STREAMS: tuple[int, ...] = (30, 1)
 """How many weights, in layout order, each PRNG stream of :func:`weight_noise` draws.

@@ -1,6 +1,7 @@
 """Dev-set car episodes (never held-out): batched per template, T_max steps, per-step logs.
 
 usage: python dev_eval.py SCENES.json OUT.npz --method rmp --pose default|on|off --T 300 [--K 16 --H 12]
+       [--shaping BETA] [--backend mjx|c] [--sample-stage]
 """
 import argparse
 import json
@@ -22,6 +23,9 @@ ap.add_argument("--T", type=int, default=300)
 ap.add_argument("--K", type=int, default=16)
 ap.add_argument("--H", type=int, default=12)
 ap.add_argument("--limit", type=int, default=0)
+ap.add_argument("--shaping", type=float, default=0.0, help="rmpc: reward shaping scale")
+ap.add_argument("--backend", default="mjx", help="rmpc, mpc: look-ahead physics (mjx or c)")
+ap.add_argument("--sample-stage", action="store_true", help="rmpc: sample stage_distance over rmp.STAGE_RANGE")
 ap.add_argument("--nogear", action="store_true", help="mapping's own gear rule (car_gear -> 0)")
 ap.add_argument("--rp", default="", help="robot overrides, e.g. max_speed=0.5,approach_speed=0.5")
 a = ap.parse_args()
@@ -44,6 +48,16 @@ for i, s in enumerate(scenes):
 kw = {} if a.pose == "default" else {"pose_approach": a.pose == "on"}
 if a.method in ("rmpc", "mpc"):
     kw.update(samples=a.K, horizon=a.H)
+if a.shaping:
+    kw.update(shaping=a.shaping)
+if a.backend != "mjx":
+    kw.update(backend=a.backend)
+if a.sample_stage:  # (commit e09f4b0 sampled it by default: the same draws)
+    from rmpc_jax import rmp
+
+    ranges = np.array(rmp.DEFAULT_RANGES)
+    ranges[rmp.WEIGHT_NAMES.index("stage_distance")] = rmp.STAGE_RANGE
+    kw.update(ranges=ranges)
 res = {}
 t0 = time.time()
 for key, idx in groups.items():
@@ -68,7 +82,7 @@ np.savez(a.out, **{f"{k}_{i}": v for i in range(n) for k, v in res[i].items()})
 succ = np.array([res[i]["success"] for i in range(n)])
 steps = np.array([res[i]["steps"] for i in range(n)])
 print(json.dumps(dict(
-    method=a.method, pose=a.pose, T=a.T, n=n, success=int(succ.sum()),
+    method=a.method, pose=a.pose, T=a.T, shaping=a.shaping, backend=a.backend, sample_stage=a.sample_stage, n=n, success=int(succ.sum()),
     final_mean=float(np.mean([res[i]["final"] for i in range(n)])),
     coll_mean=float(np.mean([res[i]["coll"] for i in range(n)])),
     steps_success=sorted(int(s) for s in steps[succ]),
