@@ -47,8 +47,11 @@ def test_unit_space_round_trip_and_uniform_draws():
     t = rmp.weight_noise(key, 16)
     np.testing.assert_allclose(np.asarray(from_unit(t)), np.asarray(rmp.sample_weights(key, 16)),
                                rtol=1e-5, atol=1e-6)  # fmt: skip
-    np.testing.assert_allclose(np.asarray(to_unit(from_unit(t))), np.asarray(t), atol=1e-5)
     ranges = np.asarray(rmp.DEFAULT_RANGES)
+    free = ranges[:, 1] > ranges[:, 0]  # a pinned weight maps to 0 (next test)
+    back = np.asarray(to_unit(from_unit(t)))
+    np.testing.assert_allclose(back[:, free], np.asarray(t)[:, free], atol=1e-5)
+    assert np.all(back[:, ~free] == 0.0)
     np.testing.assert_allclose(np.asarray(from_unit(jnp.zeros(rmp.NUM_WEIGHTS))), ranges[:, 0],
                                rtol=1e-6)  # fmt: skip
     high = from_unit(jnp.full(rmp.NUM_WEIGHTS, 2.0))  # clipped to the box
