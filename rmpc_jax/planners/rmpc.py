@@ -137,7 +137,7 @@ def _unit_bounds(ranges, ndim: int):
     lo, hi = ranges[:, 0], ranges[:, 1]
     lo = jnp.where(log, jnp.log(jnp.where(log, lo, 1.0)), lo)
     hi = jnp.where(log, jnp.log(jnp.where(log, hi, 1.0)), hi)
-    width = jnp.where(hi > lo, hi - lo, 1.0)  # a fixed weight (low == high) maps to 0
+    width = jnp.maximum(hi - lo, 0.0)  # 0 for a fixed weight (low == high)
     shape = (1,) * (ndim - 1) + log.shape
     return log.reshape(shape), lo.reshape(shape), width.reshape(shape)
 
@@ -150,7 +150,7 @@ def to_unit(weights: jax.Array, ranges=None) -> jax.Array:
     """
     log, lo, width = _unit_bounds(ranges, weights.ndim)
     x = jnp.where(log, jnp.log(jnp.where(log, weights, 1.0)), weights)
-    return (x - lo) / width
+    return (x - lo) / jnp.where(width > 0.0, width, 1.0)  # a fixed weight maps to 0
 
 
 def from_unit(z: jax.Array, ranges=None) -> jax.Array:
@@ -159,9 +159,7 @@ def from_unit(z: jax.Array, ranges=None) -> jax.Array:
     A fixed weight (``low == high``) comes back as its value whatever ``z``.
     """
     log, lo, width = _unit_bounds(ranges, z.ndim)
-    ranges = jnp.asarray(rmp.DEFAULT_RANGES if ranges is None else ranges, jnp.float32)
-    fixed = (ranges[:, 1] <= ranges[:, 0]).reshape(width.shape)
-    x = lo + jnp.clip(z, 0.0, 1.0) * jnp.where(fixed, 0.0, width)
+    x = lo + jnp.clip(z, 0.0, 1.0) * width
     return jnp.where(log, jnp.exp(x), x)
 
 

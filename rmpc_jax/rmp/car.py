@@ -82,8 +82,8 @@ def car_plan(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Arra
     (off beyond ``LINE_COS_OUT``); from there a forward push with the flat bumper works. The
     pushing field cannot steer a car onto the line, so the push gates of
     :func:`~rmpc_jax.rmp.rmp_accel` take ``g_line``. Until it is lined up the path aims
-    ``stage_distance (1 - g_line)`` behind the pose (a weight, sampled by RMPC), so that it ends in a straight run clear of the
-    target's corners; the re-plan of an exact pose is poorly conditioned
+    ``stage_distance (1 - g_line)`` behind the pose (a weight), so that it ends in a straight
+    run clear of the target's corners; the re-plan of an exact pose is poorly conditioned
     near it (short words of opposite gears), and the staged pose keeps the car from
     shuffling at contact.
 
