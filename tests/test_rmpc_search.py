@@ -61,7 +61,7 @@ def test_unit_space_round_trip_and_uniform_draws():
 def test_a_fixed_weight_stays_fixed_in_unit_space():
     """A range with low == high pins its weight under from_unit, whatever the unit value."""
     i = rmp.WEIGHT_NAMES.index("stage_distance")
-    ranges = np.array(rmp.DEFAULT_RANGES).copy()
+    ranges = np.array(rmp.DEFAULT_RANGES)
     ranges[i] = 0.07
     z = jax.random.normal(jax.random.PRNGKey(4), (32, rmp.NUM_WEIGHTS)) + 0.5
     w = np.asarray(from_unit(z, ranges))
