@@ -22,12 +22,9 @@ method can be compared, e.g. ``compare w2=results/a w1=results/b --reference "rm
 from __future__ import annotations
 
 import argparse
-import json
 import pathlib
 
-from rmpc_jax.study.compare import ahead_of_all, format_paired, load_runs, paired
-from rmpc_jax.study.report import plot_recall
-from rmpc_jax.study.store import write_atomic
+from rmpc_jax.study.compare import compare_runs, write_comparison
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,34 +46,13 @@ def main(argv=None) -> None:
     args = p.parse_args(argv)
     if not 0 < args.alpha < 1:
         p.error(f"--alpha: must be in (0, 1), got {args.alpha}")
-    labels, folders = [], []
-    for spec in args.runs:
-        label, sep, folder = spec.partition("=")
-        if sep and label and "/" not in label:
-            labels.append(label)
-            folders.append(pathlib.Path(folder))
-        else:
-            labels.append(None)
-            folders.append(pathlib.Path(spec))
     try:
-        rows, methods = load_runs(folders, labels)
-        result = paired(rows, args.reference)
+        comparison = compare_runs(args.runs, args.reference, args.alpha)
     except ValueError as e:
         p.error(str(e))
-    verdict = ahead_of_all(result, args.alpha)
-    text = format_paired(result, methods) + "\n\n" + (
-        f"{args.reference} ahead of every other method: "
-        + ", ".join(f"{k} {'yes' if v else 'no'}" for k, v in verdict.items())
-        + f" (success: McNemar p < {args.alpha:g})"
-    )
-    print(text)
+    print(comparison.text)
     if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        doc = {**result, "ahead": verdict, "alpha": args.alpha, "planners": methods,
-               "runs": list(args.runs)}  # fmt: skip
-        write_atomic(args.out / "compare.json", json.dumps(doc, indent=2))
-        write_atomic(args.out / "compare.md", text + "\n")
-        plot_recall(args.out, rows, list(result["methods"]))
+        write_comparison(args.out, comparison)
 
 
 if __name__ == "__main__":

@@ -3,19 +3,32 @@
 import gzip
 import json
 import math
+import os
+import pathlib
+import subprocess
+import sys
 
 import pytest
 from scipy.stats import binomtest
 
-from experiments import compare as cli
 from rmpc_jax.study.compare import (
     ahead_of_all,
+    compare_runs,
     format_paired,
     load_runs,
     mcnemar_exact,
     paired,
     wilcoxon_paired,
 )
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def _cli(args):
+    """Run ``python -m experiments.compare args``, as a user runs it; the finished process."""
+    return subprocess.run([sys.executable, "-m", "experiments.compare", *args], cwd=ROOT,
+                          env=dict(os.environ, JAX_PLATFORMS="cpu"), capture_output=True, text=True,
+                          timeout=300)  # fmt: skip
 
 
 def _row(seed, method, success, ratio, template="pusher/box/box/box"):
@@ -129,15 +142,15 @@ def test_load_runs_pools_runs_of_one_world(tmp_path):
     assert methods["rmpc"]["search"] == "cem" and methods["rmpc"]["iterations"] == 3
 
 
-def test_labels_tell_two_runs_of_one_method_apart(tmp_path, capsys):
+def test_labels_tell_two_runs_of_one_method_apart(tmp_path):
     a = _run(tmp_path / "a", [_row(1_000_000 + i, "rmpc", True, 0.0) for i in range(3)])
     b = _run(tmp_path / "b", [_row(1_000_000 + i, "rmpc", i == 0, 0.0) for i in range(3)])
     rows, methods = load_runs([a, b], ["new", None])
     assert set(methods) == {"rmpc[new]", "rmpc"}
     with pytest.raises(ValueError, match="labels: 1 for 2 runs"):
         load_runs([a, b], ["new"])
-    cli.main([f"new={a}", f"old={b}", "--reference", "rmpc[new]"])
-    assert "| rmpc[old] | 3 | 1/3 = 33.3% |" in capsys.readouterr().out
+    text = compare_runs([f"new={a}", f"old={b}"], reference="rmpc[new]").text
+    assert "| rmpc[old] | 3 | 1/3 = 33.3% |" in text
 
 
 def test_load_runs_skips_a_torn_last_line_without_changing_the_file(tmp_path):
@@ -170,14 +183,15 @@ def test_load_runs_refuses_runs_that_would_mix_worlds_or_methods(tmp_path):
         load_runs([])
 
 
-def test_cli_writes_the_table_json_and_figures(tmp_path, capsys):
+def test_cli_writes_the_table_json_and_figures(tmp_path):
     ref = [_row(1_000_000 + i, "rmpc", True, 0.0) for i in range(12)]
     base = [_row(1_000_000 + i, "direct", i < 2, 0.1) for i in range(12)]
     a = _run(tmp_path / "a", ref)
     b = _run(tmp_path / "b", base, gz=True)
     out = tmp_path / "out"
-    cli.main([str(a), str(b), "--out", str(out)])
-    printed = capsys.readouterr().out
+    res = _cli([str(a), str(b), "--out", str(out)])
+    assert res.returncode == 0, res.stderr[-3000:]
+    printed = res.stdout
     assert "| direct | 12 | 2/12 = 16.7% |" in printed
     assert "rmpc ahead of every other method: success yes, collision yes, recall@0 yes" in printed
     doc = json.loads((out / "compare.json").read_text())
@@ -192,9 +206,8 @@ def test_cli_writes_the_table_json_and_figures(tmp_path, capsys):
     (["--reference", "nope"], "reference: no episode of 'nope'"),
     (["--alpha", "0"], "--alpha: must be in"),
 ])
-def test_cli_usage_errors_name_the_flag(tmp_path, capsys, argv, message):
+def test_cli_usage_errors_name_the_flag(tmp_path, argv, message):
     a = _run(tmp_path / "a", [_row(1_000_000, "rmpc", True, 0.0)])
-    with pytest.raises(SystemExit) as exc:
-        cli.main([str(a), *argv])
-    assert exc.value.code == 2
-    assert message in capsys.readouterr().err
+    res = _cli([str(a), *argv])
+    assert res.returncode == 2
+    assert message in res.stderr

@@ -41,6 +41,7 @@ from rmpc_jax.scene import (
     compile_scene,
     initial_qpos,
     random_scene,
+    scene_mjcf,
 )
 from rmpc_jax.study.recompose import score_scene, summarise
 
@@ -412,7 +413,7 @@ def test_match_template_updates_detected_and_keeps_the_rest():
 
 def test_perceive_scene_tracks_a_free_world():
     truth = random_scene(3, num_objects=5)
-    m = mujoco.MjModel.from_xml_string(truth.to_mjcf("free"))
+    m = mujoco.MjModel.from_xml_string(scene_mjcf(truth, "free"))
     d = mujoco.MjData(m)
     d.qpos[:] = initial_qpos(truth, "free")
     mujoco.mj_forward(m, d)

@@ -18,7 +18,7 @@ from rmpc_jax.loop import MjxWorld, run_episode, run_episodes, run_host_episode
 from rmpc_jax.planners import make_planner, scene_params
 from rmpc_jax.robots import ROBOTS, RcCar, RcCarParams
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS, physics_step
-from rmpc_jax.scene import TIMESTEP, Scene, compile_scene
+from rmpc_jax.scene import TIMESTEP, Scene, compile_scene, scene_mjcf
 
 DT = DEFAULT_SUBSTEPS * TIMESTEP  # control period, 0.1 s
 P = RcCarParams()
@@ -71,7 +71,7 @@ def test_schema_overrides_mjcf_and_errors():
     np.testing.assert_allclose(c.qpos0()[:3], [0.1, -0.2, 0.7])
     assert c.template[0] == "rccar"
     # The posed model (C MuJoCo, viewer) has the yaw in its init keyframe.
-    m = mujoco.MjModel.from_xml_string(s.to_mjcf())
+    m = mujoco.MjModel.from_xml_string(scene_mjcf(s))
     np.testing.assert_allclose(m.key("init").qpos[:3], [0.1, -0.2, 0.7])
     with pytest.raises(ValueError, match="scene.robot: rear_overhang"):
         car_scene(wheelbase=0.4)

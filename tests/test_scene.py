@@ -17,6 +17,7 @@ from rmpc_jax.scene import (
     compile_scene,
     initial_qpos,
     random_scene,
+    scene_mjcf,
 )
 
 # MJX runs in float32; C MuJoCo in float64. Over 100 contact-rich steps the two drift by
@@ -196,14 +197,14 @@ def test_side_rest_round_trip_and_footprint():
     assert Scene.from_json(s.to_json()) == s
     fp = s.objects[1].footprint
     assert fp.kind == "box" and fp.half == pytest.approx((0.033, 0.0505))
-    mujoco.MjModel.from_xml_string(s.to_mjcf("free"))
+    mujoco.MjModel.from_xml_string(scene_mjcf(s, "free"))
 
 
 def test_mjcf_loads_and_saves(tmp_path):
     s = random_scene(3, num_objects=6)
     for world in ("planar", "free"):
         path = tmp_path / f"{world}.xml"
-        path.write_text(s.to_mjcf(world))
+        path.write_text(scene_mjcf(s, world))
         m = mujoco.MjModel.from_xml_path(str(path))
         assert m.nbody == 2 + len(s.objects)
 
@@ -211,7 +212,7 @@ def test_mjcf_loads_and_saves(tmp_path):
 def _open_loop_push(scene: Scene, world: str, vel, seconds: float = 2.0,
                     table_friction: str = "axes") -> np.ndarray:  # fmt: skip
     """The target's planar pose (x, y, yaw) after driving the pusher at ``vel`` in C MuJoCo."""
-    m = mujoco.MjModel.from_xml_string(scene.to_mjcf(world, table_friction=table_friction))
+    m = mujoco.MjModel.from_xml_string(scene_mjcf(scene, world, table_friction=table_friction))
     d = mujoco.MjData(m)
     d.qpos[:] = initial_qpos(scene, world)
     d.ctrl[:] = vel
@@ -251,7 +252,7 @@ def test_free_world_floor_contact_takes_the_objects_friction():
     # The floor's friction is 1 and MuJoCo combines equal-priority frictions by their
     # maximum: without the objects' priority every object would slide at friction 1.
     s = _one_object("sugar_box")
-    m = mujoco.MjModel.from_xml_string(s.to_mjcf("free"))
+    m = mujoco.MjModel.from_xml_string(scene_mjcf(s, "free"))
     floor, obj = m.geom("table").id, m.geom("obj0_geom").id
     assert m.geom_priority[obj] > m.geom_priority[floor]
     assert m.geom_priority[m.geom("robot_bumper").id] == m.geom_priority[obj]
@@ -264,7 +265,7 @@ def test_free_world_floor_contact_takes_the_objects_friction():
 def test_qpos_is_world_pose():
     s = random_scene(5, num_objects=4)
     c = compile_scene(s)
-    posed = mujoco.MjModel.from_xml_string(s.to_mjcf("planar"))
+    posed = mujoco.MjModel.from_xml_string(scene_mjcf(s, "planar"))
     d = mujoco.MjData(posed)
     mujoco.mj_forward(posed, d)
     np.testing.assert_allclose(d.qpos, c.qpos0(), atol=1e-9)
@@ -368,7 +369,7 @@ def test_low_solver_iterations_match_converged_solve():
     c = compile_scene(push_scene(obstacle=True))
     ctrl = np.array([0.25, 0.05])
     low = _step_c(c.mj_model, c.new_data(), ctrl, 100)
-    m_hi = mujoco.MjModel.from_xml_string(c.scene.to_mjcf("planar", visual=False))
+    m_hi = mujoco.MjModel.from_xml_string(scene_mjcf(c.scene, "planar", visual=False))
     m_hi.opt.iterations, m_hi.opt.ls_iterations, m_hi.opt.tolerance = 100, 50, 1e-12
     high = _step_c(m_hi, mujoco.MjData(m_hi), ctrl, 100)
     # Compare poses as the reward does: yaw weighted by the footprint radius (arc length).

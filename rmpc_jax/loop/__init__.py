@@ -1,8 +1,8 @@
 """The closed loop: a planner drives a world for up to T control steps.
 
-Modules, in the order an episode uses them:
+Every world observes its state as the planners' input,
+:class:`rmpc_jax.planners.Observation`. Modules, in the order an episode uses them:
 
-* ``observation`` – :class:`Observation`, what a planner sees each control step;
 * ``log``         – :class:`EpisodeLog` and :func:`summarize`, the paper's statistics;
 * ``scan``        – :func:`episode_fn`, the whole MJX episode as one loop that success ends;
 * ``jitted``      – :func:`jit_planner` and :func:`jit_episode`, the one place that jits,
@@ -33,7 +33,6 @@ from rmpc_jax.loop.log import (
     summarize,
 )
 from rmpc_jax.loop.mjx_world import MjxWorld, run_episode, run_episodes, shard_scenes, stack_params
-from rmpc_jax.loop.observation import Observation, observe
 from rmpc_jax.loop.scan import episode_fn
 
 __all__ = [
@@ -49,13 +48,11 @@ __all__ = [
     "EpisodeLog",
     "JittedPlanner",
     "MjxWorld",
-    "Observation",
     "PerturbedWorld",
     "episode_fn",
     "jit_episode",
     "jit_physics",
     "jit_planner",
-    "observe",
     "planner_nan_count",
     "run_episode",
     "run_episodes",

@@ -22,7 +22,7 @@ functions from :func:`rmpc_jax.loop.jit_planner` unless given their own.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -31,11 +31,8 @@ import numpy as np
 
 from rmpc_jax.loop.jitted import jit_planner
 from rmpc_jax.loop.log import EpisodeLog, planner_nan_count, summarize
-from rmpc_jax.loop.observation import Observation
-from rmpc_jax.scene import TIMESTEP, CompiledScene, initial_qpos
-
-if TYPE_CHECKING:  # the planners import this package's Observation
-    from rmpc_jax.planners.base import Planner, SceneParams
+from rmpc_jax.planners import Observation, Planner, SceneParams
+from rmpc_jax.scene import TIMESTEP, CompiledScene, initial_qpos, scene_mjcf
 
 PERTURBATION = 0.3  # relative range of friction and mass
 # 2: each floor contact takes the object's (perturbed) friction (scene.mjcf.FREE_PRIORITY);
@@ -86,7 +83,7 @@ class PerturbedWorld:
         self.compiled = compiled
         self.rng = rng
         self.noise = noise
-        self.model = mujoco.MjModel.from_xml_string(compiled.scene.to_mjcf("free"))
+        self.model = mujoco.MjModel.from_xml_string(scene_mjcf(compiled.scene, "free"))
         self.steps_per_control = int(round(substeps * TIMESTEP / self.model.opt.timestep))
         n = compiled.num_objects
         self.bodies = [self.model.body(f"obj{k}").id for k in range(n)]

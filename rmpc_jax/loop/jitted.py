@@ -17,15 +17,13 @@ a jitted ``step`` compiles once for it and once more for its own committed outpu
 from __future__ import annotations
 
 import functools
-from typing import TYPE_CHECKING, Callable, NamedTuple
+from typing import Callable, NamedTuple
 
 import jax
 
 from rmpc_jax.loop.scan import episode_fn
+from rmpc_jax.planners import Planner
 from rmpc_jax.rollout import physics_step
-
-if TYPE_CHECKING:  # the planners import this package's Observation
-    from rmpc_jax.planners.base import Planner
 
 MAX_PLANNERS = 8  # planners whose jitted functions are kept (least recently used go first)
 

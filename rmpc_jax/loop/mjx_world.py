@@ -8,7 +8,7 @@ the host-world interface, for Python loops around a jitted planner step.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -17,21 +17,11 @@ import numpy as np
 from rmpc_jax.loop.host import run_host_episode
 from rmpc_jax.loop.jitted import jit_episode, jit_physics
 from rmpc_jax.loop.log import EpisodeLog
-from rmpc_jax.loop.observation import Observation
 from rmpc_jax.loop.scan import episode_fn
+from rmpc_jax.planners import Observation, Planner, SceneParams, scene_params
 from rmpc_jax.sharding import shard_leading
 
-if TYPE_CHECKING:  # the planners import this package's Observation
-    from rmpc_jax.planners.base import Planner, SceneParams
-
 __all__ = ["MjxWorld", "episode_fn", "run_episode", "run_episodes", "shard_scenes", "stack_params"]
-
-
-def _scene_params(compiled) -> SceneParams:
-    # Imported on use: rmpc_jax.planners imports Observation from this package.
-    from rmpc_jax.planners.base import scene_params
-
-    return scene_params(compiled)
 
 
 def run_episode(compiled, planner: Planner, world: Any = "mjx", T: int = 60, key=None,
@@ -48,7 +38,7 @@ def run_episode(compiled, planner: Planner, world: Any = "mjx", T: int = 60, key
       params: traced inputs of another scene of the same template.
     """
     key = jax.random.PRNGKey(0) if key is None else key
-    params = _scene_params(compiled) if params is None else params
+    params = scene_params(compiled) if params is None else params
     if T < 1:
         raise ValueError(f"T: must be >= 1, got {T}")
     if isinstance(world, str):
@@ -79,7 +69,7 @@ def run_episodes(compiled_list, planner: Planner, T: int = 60, key=None, episode
         raise ValueError(f"compiled_list: scenes span {len(templates)} templates; group them first")
     key = jax.random.PRNGKey(0) if key is None else key
     keys = jax.random.split(key, len(compiled_list))
-    params = stack_params([_scene_params(c) for c in compiled_list])
+    params = stack_params([scene_params(c) for c in compiled_list])
     fn = jit_episode(planner, T, batched=True) if episode is None else episode
     return fn(params, keys)
 

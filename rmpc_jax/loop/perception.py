@@ -11,8 +11,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from rmpc_jax.loop.observation import Observation
 from rmpc_jax.perception import Camera, perceive_scene
+from rmpc_jax.planners import Observation
 
 
 def perception_hook(compiled, rng: np.random.Generator, true_yaw: bool = False):

@@ -2,17 +2,12 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import jax
 import jax.numpy as jnp
 
 from rmpc_jax.loop.log import EpisodeLog, planner_nan_count, summarize
-from rmpc_jax.loop.observation import Observation
+from rmpc_jax.planners import Observation, Planner, SceneParams
 from rmpc_jax.rollout import physics_step
-
-if TYPE_CHECKING:  # the planners import this package's Observation
-    from rmpc_jax.planners.base import Planner, SceneParams
 
 
 def episode_fn(planner: Planner, T: int):

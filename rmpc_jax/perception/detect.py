@@ -493,7 +493,7 @@ def perceive_scene(
     again with the template's model, since the template's categories are known.
 
     Args:
-      mj_model: the world (``Scene.to_mjcf("free")``, or a planar model built with
+      mj_model: the world (``scene_mjcf(scene, "free")``, or a planar model built with
         visual geoms).
       mj_data: its data, geom poses up to date.
       camera: the camera.

@@ -11,15 +11,8 @@ import dataclasses
 import inspect
 
 from rmpc_jax.planners import direct, fixed, mpc, rmpc
-from rmpc_jax.planners.base import (
-    Observation,
-    Planner,
-    SceneParams,
-    Spec,
-    make_spec,
-    observe,
-    scene_params,
-)
+from rmpc_jax.planners.base import Planner, SceneParams, Spec, make_spec, scene_params
+from rmpc_jax.planners.observation import Observation, observe
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS
 
 METHODS = ("rmpc", "rmp", "mpc", "open_loop", "direct")

@@ -10,7 +10,7 @@ A planner is an ``(init, step)`` pair of pure functions, as in optax; the caller
 Pass the params to the jitted ``init``: the state is then placed where they are, as
 ``step`` returns it, and the second ``step`` does not compile again
 (:mod:`rmpc_jax.loop.jitted`; ``planner.init(key)`` alone falls back to the planner's scene).
-:class:`Observation` and :func:`observe` live in :mod:`rmpc_jax.loop.observation`.
+:class:`Observation` and :func:`observe` live in :mod:`rmpc_jax.planners.observation`.
 
 ``action`` is the robot kind's ``u`` (4,): the paper's ``(vx, vy, ax, ay)`` for the pusher,
 ``(v, delta, a, omega)`` for the RC car (:mod:`rmpc_jax.robots`). Everything that changes from scene to
@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from rmpc_jax import rmp
-from rmpc_jax.loop.observation import Observation, observe  # noqa: F401  (observe: re-exported)
+from rmpc_jax.planners.observation import Observation
 from rmpc_jax.rmp.car import car_gear
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS, Task
 from rmpc_jax.scene import CompiledScene

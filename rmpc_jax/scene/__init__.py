@@ -6,10 +6,12 @@ jitted code in :mod:`rmpc_jax.rollout` only ever sees arrays.
 
 Modules, in the order data flows through them:
 
-* ``schema``   – :class:`Scene` and its parts, parsing and validation (JSON version 1);
+* ``schema``   – :class:`Scene` and its parts, parsing and validation (JSON version 1),
+  including :func:`check_mjx_pairs`, the contact pairs MJX can collide;
 * ``geometry`` – planar footprint polygons, overlap and containment tests;
 * ``random``   – :func:`random_scene` and the development / held-out seed policy;
-* ``mjcf``     – the MJCF of the MJX planning model and of the free-joint world;
+* ``mjcf``     – :func:`scene_mjcf`, the MJCF of the MJX planning model and of the
+  free-joint world;
 * ``compile``  – :func:`compile_scene`: C MuJoCo, MJX and :class:`SceneArrays`, once per scene;
 * ``arrays``   – :class:`SceneArrays` and the physics constants (imports only JAX, so the
   planners depend on it rather than on host code).
@@ -23,15 +25,9 @@ from rmpc_jax.scene.arrays import (
     TIMESTEP,
     SceneArrays,
 )
-from rmpc_jax.scene.compile import (
-    IMPLS,
-    CompiledScene,
-    check_mjx_pairs,
-    compile_scene,
-    scene_arrays,
-)
+from rmpc_jax.scene.compile import IMPLS, CompiledScene, compile_scene, scene_arrays
 from rmpc_jax.scene.geometry import OVERLAP_MARGIN, box_polygon, inside, overlap, polygon
-from rmpc_jax.scene.mjcf import geom_kind, initial_qpos, scene_mjcf
+from rmpc_jax.scene.mjcf import initial_qpos, scene_mjcf
 from rmpc_jax.scene.random import DEV_SEEDS, HELDOUT_SEED_START, HELDOUT_SEEDS, random_scene
 from rmpc_jax.scene.schema import (
     MAX_NESTING,
@@ -41,6 +37,8 @@ from rmpc_jax.scene.schema import (
     Robot,
     Scene,
     Workspace,
+    check_mjx_pairs,
+    geom_kind,
 )
 
 __all__ = [

@@ -8,7 +8,7 @@ setup, never inside a trace.
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import jax.numpy as jnp
 import mujoco
@@ -16,10 +16,8 @@ import numpy as np
 
 from rmpc_jax._mjx import mjx
 from rmpc_jax.scene.arrays import SceneArrays
-from rmpc_jax.scene.mjcf import geom_kind, initial_qpos, scene_mjcf
-
-if TYPE_CHECKING:
-    from rmpc_jax.scene.schema import Scene
+from rmpc_jax.scene.mjcf import initial_qpos, scene_mjcf
+from rmpc_jax.scene.schema import Scene
 
 
 @dataclasses.dataclass(frozen=True)
@@ -190,27 +188,3 @@ def compile_scene(
         impl=impl,
         table_friction=table_friction,
     )
-
-
-def check_mjx_pairs(scene: Scene) -> None:
-    """Raise ``ValueError`` for any planar contact pair that MJX has no collision function for."""
-    from mujoco.mjx._src import collision_driver
-    from mujoco.mjx._src.types import GeomType
-
-    gt = {
-        "box": GeomType.BOX,
-        "capsule": GeomType.CAPSULE,
-        "cylinder": GeomType.CYLINDER,
-        "sphere": GeomType.SPHERE,
-        "mesh": GeomType.MESH,
-    }
-    kinds = [(f"scene.objects[{i}]", geom_kind(o)) for i, o in enumerate(scene.objects)]
-    pairs = [(("scene.robot", "box"), k) for k in kinds]
-    pairs += [(kinds[a], kinds[b]) for a in range(len(kinds)) for b in range(a + 1, len(kinds))]
-    for (na, ka), (nb, kb) in pairs:
-        t1, t2 = sorted((gt[ka], gt[kb]))
-        if (t1, t2) not in collision_driver._COLLISION_FUNC:
-            raise ValueError(
-                f"{nb}.collision: MJX cannot collide {kb} with {ka} ({na}); "
-                "use collision='footprint'"
-            )

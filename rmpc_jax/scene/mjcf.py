@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -46,9 +45,7 @@ from rmpc_jax.scene.arrays import (
     SOLVER_ITERATIONS,
     TIMESTEP,
 )
-
-if TYPE_CHECKING:
-    from rmpc_jax.scene.schema import Object, Scene
+from rmpc_jax.scene.schema import Object, Scene, geom_kind
 
 # Free world: MuJoCo combines the frictions of two geoms of equal priority by their maximum,
 # and the floor's is 1, so without this every object would slide on the floor at friction 1
@@ -58,14 +55,6 @@ if TYPE_CHECKING:
 FREE_PRIORITY = 1
 TABLE_FRICTIONS = ("axes", "isotropic")
 FRICTION_DIRECTIONS = 4  # tendons per object of table_friction="isotropic"
-
-
-def geom_kind(o: Object) -> str:
-    """The MuJoCo geom type used to collide ``o`` in the planar model."""
-    if o.collision == "primitive":
-        shape, _ = o.shape_dims
-        return {"box": "box", "can": "cylinder", "sphere": "sphere", "bottle": "mesh"}[shape]
-    return "box" if o.footprint.kind == "box" else "capsule"
 
 
 def _fmt(v) -> str:
@@ -159,26 +148,36 @@ def _object_xml(name: str, o: Object, world: str, visual: bool, posed: bool,
 
 def scene_mjcf(
     scene: Scene,
-    world: str,
-    visual: bool,
-    posed: bool,
-    keyframe: bool,
+    world: str = "planar",
+    visual: bool = True,
+    posed: bool = True,
+    keyframe: bool = True,
     obstacle_pairs: bool = True,
     table_friction: str = "axes",
 ) -> str:
-    """MJCF string of ``scene``, behind :meth:`Scene.to_mjcf` and :func:`compile_scene`.
+    """MJCF string of ``scene`` (loads in C MuJoCo and ``python -m mujoco.viewer``).
+
+    :func:`~rmpc_jax.scene.compile_scene` builds its models from it.
 
     Args:
       scene: a validated scene.
-      world: ``"planar"`` or ``"free"`` (see :meth:`Scene.to_mjcf`).
-      visual: include non-colliding visual geoms in the planar model.
-      posed: place bodies at their scene poses; ``False`` builds the template model.
+      world: ``"planar"`` (objects on planar joints, footprint contacts: the MJX planning
+        model) or ``"free"`` (objects on free joints standing on a floor with their full 3D
+        shapes: a C MuJoCo world in which objects can tip).
+      visual: include non-colliding visual geoms (meshes) in the planar model.
+      posed: place bodies at their scene poses (so the default configuration shows the
+        scene). ``posed=False`` builds the *template* model: every planar body at the
+        origin, the pose only in ``qpos`` (keyframe ``init``). Both have the same dynamics;
+        the template is what MJX compiles, because a yawed body with world slide axes
+        changes the static sparsity of the mass matrix.
       keyframe: add the keyframe ``init`` holding the scene's qpos.
       obstacle_pairs: include the contact pairs between obstacles (those with the target
         stay either way).
       table_friction: the planar model's table friction, one of :data:`TABLE_FRICTIONS`
         (module docstring); the free world has a floor.
     """
+    if world not in ("planar", "free"):
+        raise ValueError(f"world: unknown {world!r}; known: planar, free")
     if table_friction not in TABLE_FRICTIONS:
         raise ValueError(f"table_friction: unknown {table_friction!r}; known: {', '.join(TABLE_FRICTIONS)}")
     iso = world == "planar" and table_friction == "isotropic"

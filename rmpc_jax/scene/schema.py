@@ -32,9 +32,7 @@ from typing import Any
 
 from rmpc_jax import library
 from rmpc_jax.robots import get_robot
-from rmpc_jax.scene.compile import check_mjx_pairs
 from rmpc_jax.scene.geometry import OVERLAP_MARGIN, box_polygon, inside, overlap, polygon
-from rmpc_jax.scene.mjcf import geom_kind, scene_mjcf
 
 SCHEMA_VERSION = 1
 MAX_NESTING = 32  # lists and objects inside each other; a valid scene nests 4 deep
@@ -115,6 +113,14 @@ class Object:
             return float(self.friction)
         c = library.LIBRARY.get(self.category)
         return c.friction if c else 0.5
+
+
+def geom_kind(o: Object) -> str:
+    """The MuJoCo geom type used to collide ``o`` in the planar model."""
+    if o.collision == "primitive":
+        shape, _ = o.shape_dims
+        return {"box": "box", "can": "cylinder", "sphere": "sphere", "bottle": "mesh"}[shape]
+    return "box" if o.footprint.kind == "box" else "capsule"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -217,28 +223,6 @@ class Scene:
             raise ValueError(f"scene.goal: ({g.x}, {g.y}) lies outside the workspace")
         check_mjx_pairs(self)
 
-    # ---------------------------------------------------------------- MJCF
-    def to_mjcf(self, world: str = "planar", visual: bool = True, posed: bool = True,
-                table_friction: str = "axes") -> str:  # fmt: skip
-        """MJCF string of the scene (loads in C MuJoCo and ``python -m mujoco.viewer``).
-
-        Args:
-          world: ``"planar"`` (objects on planar joints, footprint contacts: the MJX
-            planning model) or ``"free"`` (objects on free joints standing on a floor
-            with their full 3D shapes: a C MuJoCo world in which objects can tip).
-          visual: include non-colliding visual geoms (meshes) in the planar model.
-          posed: place bodies at their scene poses (so the default configuration shows
-            the scene). ``posed=False`` builds the *template* model: every planar body at
-            the origin, the pose only in ``qpos`` (keyframe ``init``). Both have the same
-            dynamics; the template is what MJX compiles, because a yawed body with world
-            slide axes changes the static sparsity of the mass matrix.
-          table_friction: the planar model's table friction, ``"axes"`` or ``"isotropic"``
-            (:mod:`rmpc_jax.scene.mjcf`).
-        """
-        if world not in ("planar", "free"):
-            raise ValueError(f"world: unknown {world!r}; known: planar, free")
-        return scene_mjcf(self, world, visual, posed, keyframe=True, table_friction=table_friction)
-
     def compiled_order(self) -> tuple[int, ...]:
         """Scene object indices in compiled order: target first, then the rest by template."""
         others = [i for i in range(len(self.objects)) if i != self.target]
@@ -249,6 +233,30 @@ class Scene:
         """What fixes array shapes and compiled functions: robot kind and geom kinds in order."""
         order = self.compiled_order()
         return (self.robot.kind, tuple(geom_kind(self.objects[i]) for i in order))
+
+
+def check_mjx_pairs(scene: Scene) -> None:
+    """Raise ``ValueError`` for any planar contact pair that MJX has no collision function for."""
+    from mujoco.mjx._src import collision_driver
+    from mujoco.mjx._src.types import GeomType
+
+    gt = {
+        "box": GeomType.BOX,
+        "capsule": GeomType.CAPSULE,
+        "cylinder": GeomType.CYLINDER,
+        "sphere": GeomType.SPHERE,
+        "mesh": GeomType.MESH,
+    }
+    kinds = [(f"scene.objects[{i}]", geom_kind(o)) for i, o in enumerate(scene.objects)]
+    pairs = [(("scene.robot", "box"), k) for k in kinds]
+    pairs += [(kinds[a], kinds[b]) for a in range(len(kinds)) for b in range(a + 1, len(kinds))]
+    for (na, ka), (nb, kb) in pairs:
+        t1, t2 = sorted((gt[ka], gt[kb]))
+        if (t1, t2) not in collision_driver._COLLISION_FUNC:
+            raise ValueError(
+                f"{nb}.collision: MJX cannot collide {kb} with {ka} ({na}); "
+                "use collision='footprint'"
+            )
 
 
 def _num(raw: dict, key: str, path: str, default: Any = ...) -> float:

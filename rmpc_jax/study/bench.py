@@ -35,7 +35,7 @@ from rmpc_jax.planners.base import (
     task,
 )
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS, cpu_safe_batch, lookahead, physics_step
-from rmpc_jax.scene import CompiledScene
+from rmpc_jax.scene import CompiledScene, scene_mjcf
 from rmpc_jax.sharding import replicate, shard_leading
 
 DEFAULT_SEED = 0  # development scene (rmpc_jax.scene.DEV_SEEDS)
@@ -173,14 +173,14 @@ def variant_model(compiled: CompiledScene, iterations: int | None = None,
                   prune_obstacle_pairs: bool = False):  # fmt: skip
     """``(mjx.Model, mjx.Data)`` of the compiled scene with fewer solver iterations or pairs."""
     if prune_obstacle_pairs:
-        spec = mujoco.MjSpec.from_string(compiled.scene.to_mjcf(visual=False, posed=False))
+        spec = mujoco.MjSpec.from_string(scene_mjcf(compiled.scene, visual=False, posed=False))
         # Slot 0 is the target (obj0); keep robot-object and target-obstacle pairs.
         for p in list(spec.pairs):
             if p.geomname1.startswith("obj") and p.geomname1 != "obj0_col":
                 spec.delete(p)
         m = spec.compile()
     else:
-        m = mujoco.MjModel.from_xml_string(compiled.scene.to_mjcf(visual=False, posed=False))
+        m = mujoco.MjModel.from_xml_string(scene_mjcf(compiled.scene, visual=False, posed=False))
     if iterations is not None:
         m.opt.iterations = iterations
     d = mujoco.MjData(m)

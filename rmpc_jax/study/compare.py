@@ -9,6 +9,8 @@ A study may be split over runs, for example RMPC on a GPU host and the baselines
 host (``sim_eval --methods``). :func:`load_runs` pools their episodes by scene seed after
 checking that the runs share the world in which the episodes ran (:data:`WORLD_KEYS`); the
 planner settings of each method are those of its own run and are reported with it.
+:func:`compare_runs` is the whole comparison of ``python -m experiments.compare``, and
+:func:`write_comparison` writes its files.
 """
 
 from __future__ import annotations
@@ -24,7 +26,8 @@ from scipy.stats import binomtest, wilcoxon
 
 from rmpc_jax.metrics import recall_at
 from rmpc_jax.study.config import EvalConfig, planner_config
-from rmpc_jax.study.store import CONFIG, EPISODES, LEGACY_FLAGS, complete_lines
+from rmpc_jax.study.report import plot_recall
+from rmpc_jax.study.store import CONFIG, EPISODES, LEGACY_FLAGS, complete_lines, write_atomic
 
 # Keys of config.json that define the world an episode ran in and its budget: runs that are
 # pooled must agree on them (the planner keys, such as samples or horizon, may differ).
@@ -264,3 +267,72 @@ def format_paired(result: dict, methods: dict | None = None) -> str:
             shown = ", ".join(f"{k} {v}" for k, v in s.items() if k != "run" and v is not None)
             lines.append(f"* {m}: {s['run']} ({shown})")
     return "\n".join(lines)
+
+
+def parse_runs(runs: Sequence[str]) -> tuple[list[pathlib.Path], list[str | None]]:
+    """The folders and labels of run arguments, each ``DIR`` or ``LABEL=DIR``.
+
+    A label holds no ``/``, so that a folder whose path holds ``=`` stays a folder.
+    """
+    folders, labels = [], []
+    for spec in runs:
+        label, sep, folder = spec.partition("=")
+        if sep and label and "/" not in label:
+            labels.append(label)
+            folders.append(pathlib.Path(folder))
+        else:
+            labels.append(None)
+            folders.append(pathlib.Path(spec))
+    return folders, labels
+
+
+@dataclasses.dataclass(frozen=True)
+class Comparison:
+    """Pooled runs, each method paired with the reference (:func:`compare_runs`).
+
+    Attributes:
+      runs: the run arguments, each ``DIR`` or ``LABEL=DIR``.
+      rows: every pooled episode row.
+      methods: each method's run and planner settings (:func:`load_runs`).
+      result: :func:`paired`'s result.
+      alpha: the McNemar level of ``verdict``.
+      verdict: :func:`ahead_of_all`.
+      text: the Markdown table and the verdict line, as the command prints them.
+    """
+
+    runs: tuple[str, ...]
+    rows: list[dict]
+    methods: dict
+    result: dict
+    alpha: float
+    verdict: dict[str, bool]
+    text: str
+
+
+def compare_runs(runs: Sequence[str], reference: str = "rmpc", alpha: float = 0.01) -> Comparison:
+    """Pool runs (:func:`parse_runs`, :func:`load_runs`) and compare each method with ``reference``.
+
+    Raises:
+      ValueError: as :func:`load_runs` and :func:`paired`.
+    """
+    folders, labels = parse_runs(runs)
+    rows, methods = load_runs(folders, labels)
+    result = paired(rows, reference)
+    verdict = ahead_of_all(result, alpha)
+    text = format_paired(result, methods) + "\n\n" + (
+        f"{reference} ahead of every other method: "
+        + ", ".join(f"{k} {'yes' if v else 'no'}" for k, v in verdict.items())
+        + f" (success: McNemar p < {alpha:g})"
+    )
+    return Comparison(tuple(runs), rows, methods, result, alpha, verdict, text)
+
+
+def write_comparison(out: pathlib.Path, comparison: Comparison) -> None:
+    """Write ``compare.json``, ``compare.md`` and the recall figures of the pooled episodes."""
+    c = comparison
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {**c.result, "ahead": c.verdict, "alpha": c.alpha, "planners": c.methods,
+           "runs": list(c.runs)}  # fmt: skip
+    write_atomic(out / "compare.json", json.dumps(doc, indent=2))
+    write_atomic(out / "compare.md", c.text + "\n")
+    plot_recall(out, c.rows, list(c.result["methods"]))

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from rmpc_jax.episode import MjxWorld, summarize
+from rmpc_jax.loop import MjxWorld, summarize
 from rmpc_jax.planners import make_planner, scene_params
 
 CONFIG = {"rmpc": ("samples", "horizon"), "mpc": ("samples", "horizon"), "open_loop": ("samples",)}

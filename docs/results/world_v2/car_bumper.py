@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 
 sys.path.insert(0, ".")
-from rmpc_jax.scene import Scene, initial_qpos  # noqa: E402
+from rmpc_jax.scene import Scene, initial_qpos, scene_mjcf  # noqa: E402
 
 
 def scene() -> Scene:
@@ -29,7 +29,7 @@ def scene() -> Scene:
 
 def run(world, friction, v, delta, seconds=4.0, straight=1.2, wheelbase=0.26):
     s = scene()
-    m = mujoco.MjModel.from_xml_string(s.to_mjcf(world, table_friction=friction))
+    m = mujoco.MjModel.from_xml_string(scene_mjcf(s, world, table_friction=friction))
     d = mujoco.MjData(m)
     d.qpos[:] = initial_qpos(s, world)
     mujoco.mj_forward(m, d)

@@ -6,7 +6,7 @@ Run from the repository root: .venv/bin/python docs/results/world_v2/push.py
 import sys, numpy as np, mujoco
 sys.path.insert(0, ".")
 from rmpc_jax.scene.schema import Scene
-from rmpc_jax.scene.mjcf import initial_qpos
+from rmpc_jax.scene.mjcf import initial_qpos, scene_mjcf
 def scene(cat, mu=None, kind="pusher"):
     o = {"category": cat, "x": 0.0, "y": 0.0, "yaw": 0.0}
     if mu is not None: o["friction"] = mu
@@ -14,7 +14,7 @@ def scene(cat, mu=None, kind="pusher"):
         "robot": {"kind": kind, "x": -0.2, "y": 0.0, "yaw": 0.0},
         "objects": [o], "target": 0, "goal": {"x": 0.4, "y": 0.0, "tolerance": 0.05}})
 def run(s, world, vel, secs=2.0):
-    m = mujoco.MjModel.from_xml_string(s.to_mjcf(world)); d = mujoco.MjData(m)
+    m = mujoco.MjModel.from_xml_string(scene_mjcf(s, world)); d = mujoco.MjData(m)
     d.qpos[:] = initial_qpos(s, world); mujoco.mj_forward(m, d)
     for _ in range(int(round(secs / m.opt.timestep))):
         d.ctrl[:] = vel; mujoco.mj_step(m, d)

@@ -1,4 +1,7 @@
-"""What a planner sees each control step: the joint state of the planning model's layout."""
+"""The planners' input: each control step, the joint state of the planning model's layout.
+
+Every world of :mod:`rmpc_jax.loop` returns an :class:`Observation` from ``reset`` and ``step``.
+"""
 
 from __future__ import annotations
 
