@@ -28,6 +28,16 @@ over K, and any outer vmap (S scenes), it receives packed states
 ``(*B, nq + 2 nv + na + nu)`` and model vectors ``(*M, P)`` with ``M`` broadcastable to
 ``B``, and steps all ``prod(B)`` simulations in one call, each on its scene's model.
 
+**Integrator.** MJX's ``implicitfast`` solves ``(M - h D) qacc = f`` with the dense
+velocity derivative ``D`` of the actuator forces; C MuJoCo's ``implicitfast`` factors
+``M - h D`` on the sparsity of ``M``, so an entry of ``D`` where ``M`` is structurally zero
+is dropped. A site transmission (the RC car's rear-axle actuators) couples the slides and
+the hinge of a planar base whose ``M`` is diagonal, and C's ``implicitfast`` then lets the
+car slip sideways and turn late. For such a model (:func:`drops_coupling`) the C copy
+steps with ``implicit``, which keeps all of ``D`` (and adds the velocity derivative of the
+bias forces, zero for a planar base); it then steps as MJX does
+(``tests/test_c_backend.py``). Other models keep ``implicitfast``.
+
 **Precision.** C MuJoCo steps in float64; the state crosses back in float32 after each
 control step.
 """
@@ -101,6 +111,50 @@ def physics_backend(backend: str, mj_model: Any = None, model: Any = None,
     raise ValueError(f"backend: unknown {backend!r}; known: {', '.join(BACKENDS)}")
 
 
+def drops_coupling(mj_model: Any) -> bool:
+    """Whether C MuJoCo's ``implicitfast`` drops actuator couplings of ``mj_model``.
+
+    True when the model integrates with ``implicitfast`` and an actuator's force acts on
+    two degrees of freedom whose entry of the mass matrix is outside C MuJoCo's sparsity of
+    ``M`` (a site, body or slider-crank transmission on a body with several joints, or a
+    tendon across joints), so that ``M - h D`` loses that entry of ``D``.
+    """
+    m = mj_model
+    if m.opt.integrator != int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST) or m.nu == 0:
+        return False
+    pattern = set()
+    for i in range(m.nv):
+        adr = m.M_rowadr[i]
+        pattern.update((i, int(j)) for j in m.M_colind[adr:adr + m.M_rownnz[i]])
+    trn = mujoco.mjtTrn
+    for a in range(m.nu):
+        kind, target = int(m.actuator_trntype[a]), int(m.actuator_trnid[a, 0])
+        if kind in (int(trn.mjTRN_JOINT), int(trn.mjTRN_JOINTINPARENT)):
+            continue
+        if kind == int(trn.mjTRN_TENDON):
+            dofs = _tendon_dofs(m, target)
+        else:  # site, body, slider-crank: every dof that moves the body
+            body = int(m.site_bodyid[target]) if kind != int(trn.mjTRN_BODY) else target
+            dofs = _chain_dofs(m, body)
+        if any((i, j) not in pattern for i in dofs for j in dofs if j <= i):
+            return True
+    return False
+
+
+def _chain_dofs(m: Any, body: int) -> list[int]:
+    dofs = []
+    while body > 0:
+        n, adr = int(m.body_dofnum[body]), int(m.body_dofadr[body])
+        dofs.extend(range(adr, adr + n))
+        body = int(m.body_parentid[body])
+    return dofs
+
+
+def _tendon_dofs(m: Any, tendon: int) -> list[int]:
+    adr = int(m.ten_J_rowadr[tendon])
+    return [int(j) for j in m.ten_J_colind[adr:adr + m.ten_J_rownnz[tendon]]]
+
+
 def _fields(obj: Any, path: tuple[str, ...] = ()):
     """``(path, value)`` of every leaf field of an MJX dataclass, nested ones included."""
     for name in obj.__dataclass_fields__:
@@ -153,6 +207,10 @@ class CPhysics:
         if not (isinstance(nthread, int) and nthread >= 0):
             raise ValueError(f"nthread: must be an integer >= 0, got {nthread!r}")
         self._template = copy.copy(mj_model)
+        self._integrator = int(
+            mujoco.mjtIntegrator.mjINT_IMPLICIT if drops_coupling(mj_model)
+            else mj_model.opt.integrator
+        )  # fmt: skip
         self._nthread = nthread
         self._lock = threading.Lock()
         self._models: collections.OrderedDict[bytes, Any] = collections.OrderedDict()
@@ -322,6 +380,7 @@ class CPhysics:
             off += size
             base, base32 = self._template_values(path)
             _mj_set(m, _mj_path(path), np.where(base32 == given, base, given.astype(np.float64)))
+        m.opt.integrator = self._integrator  # module docstring, "Integrator"
         # Let an unstable state show as NaN (as in MJX) rather than be reset to qpos0.
         m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
         self._models[key] = m

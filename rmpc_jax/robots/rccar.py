@@ -47,7 +47,11 @@ class RcCarParams:
       kv_lateral: lateral damping of the rear axle (N s/m), the tyres' no-slip constraint.
       kv_yaw: yaw-rate actuator gain (N m s/rad); ~0.01 s with the default inertia.
       max_force: force limit of the longitudinal and lateral actuators (N).
-      max_torque: torque limit of the yaw-rate actuator (N m).
+      max_torque: torque limit of the yaw-rate actuator (N m). The default, 12, holds a
+        full steering reversal at full speed (``kv_yaw * 2 * max_yaw_rate`` = 10.5 N m)
+        unsaturated: C MuJoCo gives a saturated actuator no velocity derivative, so its
+        implicit step turns into an explicit one that oscillates at this gain, while MJX
+        keeps the derivative (at 5 N m the two parted by 0.6 rad within 1 s of a reversal).
       friction: bumper/chassis-object sliding friction.
     """
 
@@ -68,7 +72,7 @@ class RcCarParams:
     kv_lateral: float = 150.0
     kv_yaw: float = 5.0
     max_force: float = 30.0
-    max_torque: float = 5.0
+    max_torque: float = 12.0
     friction: float = 0.5
 
     def __post_init__(self):
