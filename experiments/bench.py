@@ -1,14 +1,16 @@
 """Throughput of the RMPC look-ahead and planner against C MuJoCo and a sequential reference.
 
 ``python -m experiments.bench [--out FILE] [--samples K ...] [--horizon H ...]
-[--num-objects N] [--substeps S] [--levers] [--devices N]``
+[--num-objects N] [--substeps S] [--levers] [--devices N] [--robot KIND] [--study]``
 
 For each configuration (K, H), pairing ``--samples`` and ``--horizon`` element-wise, on one
 random development scene, it prints one JSON object and writes the list to ``--out``:
 
 * ``lookahead_steps_per_s``: physics steps per second inside one jitted RMPC look-ahead
   (RMPflow field and reward included), ``K * H * S`` over the median call time;
-* ``plan_hz``: jitted ``make_planner(c, "rmpc", samples=K, horizon=H).step`` calls per second;
+* ``plan_hz``: jitted ``make_planner(c, "rmpc", samples=K, horizon=H).step`` calls per second
+  (with ``--study``, at the ``--robot``'s study settings, the ``planner`` key: the search,
+  its look-aheads per step and the reward's disturbance weight, as ``sim_eval`` runs it);
 * ``c_rollout_steps_per_s``: ``mujoco.rollout.rollout`` of open-loop controls of the same
   shape (K rollouts of ``H * S`` steps) on ``compiled.mj_model``, one thread per core;
 * ``reference_steps_per_s``: :mod:`rmpc_jax.reference` (NumPy RMPflow + ``mj_step`` in
@@ -34,6 +36,7 @@ import pathlib
 import jax
 from tqdm import tqdm
 
+from rmpc_jax.planners.defaults import STUDY
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS
 from rmpc_jax.scene import IMPLS, compile_scene, random_scene
 from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
@@ -55,9 +58,16 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="python -m experiments.bench", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     p.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/bench.json"))
-    p.add_argument("--samples", type=int, nargs="+", default=[64, 256], help="K per config")
-    p.add_argument("--horizon", type=int, nargs="+", default=[20, 30], help="H per config")
-    p.add_argument("--num-objects", type=int, default=6, help="N")
+    p.add_argument("--samples", type=int, nargs="+", default=None,
+                   help="K per config (default 64 256; with --study the robot's K)")
+    p.add_argument("--horizon", type=int, nargs="+", default=None,
+                   help="H per config (default 20 30; with --study the robot's H)")
+    p.add_argument("--num-objects", type=int, default=None, help="N (default 6; with --study 3)")
+    p.add_argument("--robot", choices=tuple(STUDY), default="pusher",
+                   help="robot kind of the development scene (random_scene(seed, robot=...))")
+    p.add_argument("--study", action="store_true",
+                   help="time the planner at the robot's study settings (sim_eval's defaults, "
+                        "rmpc_jax.planners.defaults.STUDY: K, H, search, iterations, disturbance)")
     p.add_argument("--substeps", type=int, default=DEFAULT_SUBSTEPS, help="S")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="development scene seed")
     p.add_argument("--repeats", type=int, default=3, help="timed calls after the compile call")
@@ -79,6 +89,16 @@ def main(argv=None) -> None:
     p.add_argument("--devices", type=int, default=1,
                    help="shard the K look-ahead samples over this many local devices (0 = all)")
     args = p.parse_args(argv)
+    study = STUDY[args.robot]
+    if args.samples is None:
+        args.samples = [study.samples] if args.study else [64, 256]
+    if args.horizon is None:
+        args.horizon = [study.horizon] if args.study else [20, 30]
+    if args.num_objects is None:
+        args.num_objects = 3 if args.study else 6
+    settings = ({"search": study.search, "disturbance": study.disturbance,
+                 **({"iterations": study.iterations} if study.search == "cem" else {})}
+                if args.study else {})  # fmt: skip
     local = jax.local_devices()
     if not 0 <= args.devices <= len(local):
         p.error(f"--devices: must lie in [0, {len(local)}] (local devices), got {args.devices}")
@@ -91,7 +111,8 @@ def main(argv=None) -> None:
                 "pair element-wise: give as many of each")  # fmt: skip
     # No XLA flags are set: the defaults already use every core for XLA:CPU.
     try:
-        compiled = compile_scene(random_scene(args.seed, num_objects=args.num_objects),
+        compiled = compile_scene(random_scene(args.seed, num_objects=args.num_objects,
+                                              robot=args.robot),
                                  prune_obstacle_pairs=args.prune_pairs, impl=args.impl,
                                  table_friction=args.table_friction)  # fmt: skip
     except ValueError as e:
@@ -106,7 +127,7 @@ def main(argv=None) -> None:
     for K, H, B in tqdm(configs, desc="configs", unit="config"):
         r = measure(compiled, K, H, args.substeps, args.repeats, args.reference_samples,
                     args.levers, args.seed, batch_size=B, devices=devices,
-                    backend=args.backend)  # fmt: skip
+                    backend=args.backend, planner_settings=settings)  # fmt: skip
         tqdm.write(json.dumps(r))
         results.append(r)
         # Written after every configuration, so a slow or interrupted run keeps what it has.

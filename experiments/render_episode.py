@@ -19,18 +19,13 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
+import sys
 
 from rmpc_jax.planners import METHODS
+from rmpc_jax.planners.defaults import CEM_ITERATIONS, STUDY
 from rmpc_jax.scene import Scene, compile_scene
 from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
-from rmpc_jax.study.config import (
-    CEM_ITERATIONS,
-    DISTURBANCE,
-    FULL_H,
-    FULL_K,
-    SEARCH,
-    search_config,
-)
+from rmpc_jax.study.config import search_config
 from rmpc_jax.study.render import (  # noqa: F401  (importable from here as before)
     CONFIG,
     draw_objects,
@@ -41,6 +36,8 @@ from rmpc_jax.study.render import (  # noqa: F401  (importable from here as befo
     render_gif,
     summary_path,
 )
+
+LOOKAHEAD_SEARCH = "--lookahead: shows the draws of --search sample only"
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -59,13 +56,15 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="output GIF (a .summary.json is written beside it)",
     )
     p.add_argument("--steps", type=int, default=80, help="T, control steps (0.1 s each)")
-    p.add_argument("--samples", type=int, default=FULL_K, help="K (rmpc, mpc, open_loop)")
-    p.add_argument("--horizon", type=int, default=FULL_H, help="H (rmpc, mpc)")
-    p.add_argument("--search", choices=("cem", "sample"), default=SEARCH,
+    p.add_argument("--samples", type=int, default=None,
+                   help="K (rmpc, mpc, open_loop; default: the scene's robot's, as sim_eval's)")
+    p.add_argument("--horizon", type=int, default=None, help="H (rmpc, mpc), as --samples")
+    p.add_argument("--search", choices=("cem", "sample"), default=None,
                    help="rmpc: the search over the weights, as sim_eval's --search")
     p.add_argument("--iterations", type=int, default=None,
-                   help=f"rmpc --search cem: look-aheads per step (default {CEM_ITERATIONS})")
-    p.add_argument("--disturbance", type=float, default=DISTURBANCE,
+                   help="rmpc --search cem: look-aheads per step (default: the robot's with its "
+                        f"own search, else {CEM_ITERATIONS})")
+    p.add_argument("--disturbance", type=float, default=None,
                    help="rmpc: the reward's weight of the obstacles' motion, as sim_eval's")
     p.add_argument("--table-friction", choices=TABLE_FRICTIONS, default="axes",
                    help="the planar model's table friction, as sim_eval's")
@@ -79,15 +78,35 @@ def parse_args(argv=None) -> argparse.Namespace:
     args = p.parse_args(argv)
     if args.lookahead and args.method != "rmpc":
         p.error("--lookahead: only for --method rmpc")
-    if args.lookahead and args.method == "rmpc" and args.search != "sample":
-        p.error("--lookahead: shows the draws of --search sample only")
+    if args.lookahead and args.search == "cem":
+        p.error(LOOKAHEAD_SEARCH)
     if args.search == "sample" and args.iterations not in (None, 1):
         p.error("--iterations: only for --search cem")
     if args.steps < 1:
         p.error(f"--steps: must be >= 1, got {args.steps}")
-    if not args.disturbance >= 0.0:
+    if args.disturbance is not None and not args.disturbance >= 0.0:
         p.error(f"--disturbance: must be >= 0, got {args.disturbance}")
     return args
+
+
+def robot_settings(args: argparse.Namespace, robot: str) -> argparse.Namespace:
+    """``args`` with the study settings of ``robot`` (rmpc_jax.planners.defaults) filled in.
+
+    Raises:
+      SystemExit: (2, a usage error) ``--lookahead`` with the robot's search ``cem``.
+    """
+    study = STUDY[robot]
+    out = argparse.Namespace(**vars(args))
+    for name in ("samples", "horizon", "search", "disturbance"):
+        if getattr(out, name) is None:
+            setattr(out, name, getattr(study, name))
+    if out.iterations is None and out.search == "cem":
+        out.iterations = study.iterations if out.search == study.search else CEM_ITERATIONS
+    if out.lookahead and out.search != "sample":
+        print(f"python -m experiments.render_episode: error: {LOOKAHEAD_SEARCH} (pass it)",
+              file=sys.stderr)  # fmt: skip
+        raise SystemExit(2)
+    return out
 
 
 def main(argv=None) -> None:
@@ -97,6 +116,7 @@ def main(argv=None) -> None:
         raise SystemExit(f"--out: its summary {summary_path(args.out)} would overwrite --scene")
     compiled = compile_scene(Scene.from_json(args.scene.read_text()),
                              table_friction=args.table_friction)  # fmt: skip
+    args = robot_settings(args, compiled.scene.robot.kind)
     search = ({**search_config(args.search, args.iterations), "disturbance": args.disturbance}
               if args.method == "rmpc" else {})  # fmt: skip
     log, qs, us, looks = record_episode(compiled, args.method, args.steps, args.samples,

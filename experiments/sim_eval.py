@@ -33,18 +33,13 @@ import sys
 import time
 
 from rmpc_jax.planners import METHODS
+from rmpc_jax.planners.defaults import STUDY
 from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
 from rmpc_jax.study import store
 from rmpc_jax.study.config import (  # noqa: F401  (the others: importable from here as before)
     BACKENDS,
     CEM_ITERATIONS,
     DEFAULT_SCENES,
-    DISTURBANCE,
-    FULL_H,
-    FULL_K,
-    QUICK_H,
-    QUICK_K,
-    SEARCH,
     ConfigError,
     EvalConfig,
     load_scenes,
@@ -76,6 +71,12 @@ def _steps(text: str) -> int | str:
         raise argparse.ArgumentTypeError(f"a number of control steps or 'auto', got {text!r}") from None
 
 
+def per_robot(name: str) -> str:
+    """A study setting's default per robot kind, for the help (rmpc_jax.planners.defaults)."""
+    return ", ".join(f"{getattr(s, name):g} ({robot})" if isinstance(getattr(s, name), float)
+                     else f"{getattr(s, name)} ({robot})" for robot, s in STUDY.items())  # fmt: skip
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line."""
     p = argparse.ArgumentParser(prog="python -m experiments.sim_eval", description=__doc__,
@@ -95,17 +96,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shaping", type=float, default=0.0,
                    help="rmpc: scale of the potential-based reward shaping toward the pre-push pose "
                         "(rmpc_jax/planners/rmpc.py; 0, the default, is the paper's reward)")
-    p.add_argument("--disturbance", type=float, default=DISTURBANCE,
+    p.add_argument("--disturbance", type=float, default=None,
                    help="rmpc: the look-ahead reward's weight of the obstacles' motion "
-                        f"(rmpc_jax.rollout.reward; default {DISTURBANCE:g}, 1 is the paper's)")
+                        f"(rmpc_jax.rollout.reward; 1 is the paper's; default: {per_robot('disturbance')})")
     p.add_argument("--samples", type=int, default=None,
-                   help=f"K, samples per planning step (rmpc, mpc); default {FULL_K} ({QUICK_K} in the quick run)")
+                   help=f"K, samples per planning step (rmpc, mpc); default: {per_robot('samples')}")
     p.add_argument("--horizon", type=int, default=None,
-                   help=f"H, look-ahead control steps (rmpc, mpc); default {FULL_H} ({QUICK_H} in the quick run)")
-    p.add_argument("--search", choices=("cem", "sample"), default=SEARCH,
-                   help="rmpc: 'cem' (default), a warm-started cross-entropy refinement of the "
-                        "weights, --iterations look-aheads of K per step; 'sample': the paper's "
-                        "K independent draws, one look-ahead per step")
+                   help=f"H, look-ahead control steps (rmpc, mpc); default: {per_robot('horizon')}")
+    p.add_argument("--search", choices=("cem", "sample"), default=None,
+                   help="rmpc: 'cem', a warm-started cross-entropy refinement of the weights, "
+                        "--iterations look-aheads of K per step; 'sample': the paper's K "
+                        f"independent draws, one look-ahead per step; default: {per_robot('search')}")
     p.add_argument("--iterations", type=int, default=None,
                    help=f"rmpc --search cem: look-aheads of K per step (default {CEM_ITERATIONS})")
     p.add_argument("--elites", type=int, default=None,

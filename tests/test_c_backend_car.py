@@ -21,14 +21,14 @@ from rmpc_jax.robots.rccar import RcCar
 from rmpc_jax.scene import Scene, compile_scene
 
 SUBSTEPS = rollout.DEFAULT_SUBSTEPS
-# m, rad: float32 MJX against float64 C on the free drive (measured 6e-7 over 50 steps).
+# m, rad: float32 MJX against float64 C on the free drive (measured 4.9e-7 over 50 steps).
 _FREE_TOLERANCE = 1e-5
 # With the box on the bumper the two contact solvers part slowly (the pusher's look-ahead
 # returns agree to 4.4e-4 m, tests/test_c_backend.py). Measured over the 3 s push: positions
 # 2.4e-3 m, the box's yaw 7.4e-3 rad; with C's own implicitfast 1.9e-2 m and 6.2e-2 rad.
 _PUSH_TOLERANCE = 5e-3  # m
 _PUSH_YAW_TOLERANCE = 2e-2  # rad
-# rad: what C MuJoCo's own implicitfast loses on the free drive (measured 0.06 rad).
+# rad: what C MuJoCo's own implicitfast loses on the free drive (measured 0.037 rad).
 _IMPLICITFAST_YAW_ERROR = 0.02
 
 # (v, delta): straight, full lock left, a flip to full lock right, a stop, reverse.

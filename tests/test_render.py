@@ -62,7 +62,8 @@ def test_lookahead_is_only_for_rmpc(tmp_path):
         record_episode(compiled, "rmpc", lookahead=True, search={"search": "cem"})
     with pytest.raises(ValueError, match="only for rmpc"):
         record_episode(compiled, "rmp", search={"search": "cem"})
-    for args in (["--method", "mpc", "--lookahead"], ["--steps", "0"], ["--lookahead"],
+    for args in (["--method", "mpc", "--lookahead"], ["--steps", "0"],
+                 ["--lookahead", "--search", "cem"],
                  ["--search", "sample", "--iterations", "3"], ["--disturbance", "-1"],
                  ["--table-friction", "square"]):
         res = _cli(["--scene", "x.json", *args])

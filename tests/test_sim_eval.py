@@ -23,10 +23,10 @@ from rmpc_jax.loop.host import WORLD_VERSION
 from rmpc_jax.loop.perception import perception_hook
 from rmpc_jax.metrics import recall_at, summarize_method
 from rmpc_jax.planners import METHODS
+from rmpc_jax.planners.defaults import STUDY
 from rmpc_jax.scene import compile_scene, random_scene
 from rmpc_jax.study import store
 from rmpc_jax.study.config import (
-    DISTURBANCE,
     PLANNER_KEYS,
     ConfigError,
     EvalConfig,
@@ -250,6 +250,14 @@ def test_config_defaults_and_planner_settings():
     assert (full.quick, full.samples, full.horizon, full.single_template) == (False, 32, 40, False)
     assert (full.search, full.iterations, full.elites, full.backend) == ("cem", 3, None, "auto")
     assert EvalConfig(search="sample").iterations == 1
+    # The car's own study settings (rmpc_jax.planners.defaults.STUDY); flags override them.
+    car = EvalConfig(robot="rccar", scenes=10)
+    assert (car.samples, car.horizon, car.search, car.iterations, car.disturbance) == (
+        16, 12, "sample", 1, 1.0)  # fmt: skip
+    assert EvalConfig(robot="rccar", search="cem").iterations == 3
+    assert EvalConfig(robot="rccar", samples=8, disturbance=2.0).samples == 8
+    with pytest.raises(ConfigError, match="--robot: unknown 'tank'"):
+        EvalConfig(robot="tank")
     assert not quick.perception
     assert quick.pose_approach is None  # the robot's default (make_planner's)
     assert EvalConfig(robot="rccar", pose_approach=False).pose_approach is False
@@ -257,7 +265,7 @@ def test_config_defaults_and_planner_settings():
     rmpc = planner_config("rmpc", cfg)
     assert (rmpc["shaping"], rmpc["search"], rmpc["iterations"]) == (2.0, "cem", 3)
     assert "elites" not in rmpc and "backend" not in rmpc
-    assert rmpc["disturbance"] == DISTURBANCE
+    assert rmpc["disturbance"] == STUDY["pusher"].disturbance == 2.0
     assert planner_config("rmpc", EvalConfig(disturbance=3.0))["disturbance"] == 3.0
     assert "disturbance" not in planner_config("mpc", EvalConfig(disturbance=3.0))
     assert planner_config("rmpc", EvalConfig(elites=5))["elites"] == 5
@@ -290,7 +298,7 @@ def test_saved_configs_without_the_search_flags_resume_as_plain_rmpc(tmp_path):
 
 def test_saved_configs_without_the_disturbance_resume_with_the_papers_reward(tmp_path):
     """A config.json written before --disturbance existed scored with w = 1 (the paper's)."""
-    assert DISTURBANCE != 1.0  # the study's default differs, so the legacy value matters
+    assert STUDY["pusher"].disturbance != 1.0  # the study's default differs, so the legacy value matters
     old = {k: v for k, v in EvalConfig(backend="mjx").to_json().items() if k != "disturbance"}
     flags = saved_flags(old)
     assert flags["disturbance"] == 1.0

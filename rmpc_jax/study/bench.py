@@ -192,14 +192,18 @@ def variant_model(compiled: CompiledScene, iterations: int | None = None,
 def measure(compiled: CompiledScene, samples: int, horizon: int,
             substeps: int = DEFAULT_SUBSTEPS, repeats: int = 3, reference_samples: int = 4,
             levers: bool = False, seed: int = 0, profile: bool = True,
-            batch_size: int | None = None, devices=None, backend: str = "mjx") -> dict:  # fmt: skip
+            batch_size: int | None = None, devices=None, backend: str = "mjx",
+            planner_settings: dict | None = None) -> dict:  # fmt: skip
     """All measurements of one configuration (K, H, S) on one compiled scene (a JSON-ready dict).
 
     ``profile=False`` skips the physics-only timing (one MJX compile less; its keys are NaN).
     ``batch_size`` runs the K rollouts of every MJX timing in sequential batches of that size.
     ``devices`` (a list of more than one) shards K of the look-ahead and physics-only timings.
     ``backend`` is the look-ahead's physics (``"mjx"`` or ``"c"``), in the look-ahead and the
-    planner timings; the physics-only profile is MJX's either way.
+    planner timings; the physics-only profile is MJX's either way. ``planner_settings`` are
+    more ``make_planner(..., "rmpc")`` settings of the planner timing (``plan_hz``), e.g. a
+    robot's study settings (``search``, ``iterations``, ``disturbance``); the look-ahead
+    timings are of one look-ahead of K either way.
     """
     K, H, S = samples, horizon, substeps
     B = batch_size
@@ -212,8 +216,9 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
     # New weights every call: the same compiled function must serve every call.
     first_la, t_la = timed(lambda: run(rmp.sample_weights(next(keys), K)), repeats)
 
+    settings = dict(planner_settings or {})
     planner = make_planner(compiled, "rmpc", substeps=S, samples=K, horizon=H, batch_size=B,
-                           backend=backend)  # fmt: skip
+                           backend=backend, **settings)  # fmt: skip
     plan_traces = [0]
 
     def counted_step(state, obs):
@@ -249,6 +254,8 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
         "jax": jax.__version__,
         "mujoco": mujoco.__version__,
         "template": [compiled.template[0], list(compiled.template[1])],
+        "robot": compiled.scene.robot.kind,
+        "planner": {"search": "sample", **settings},
         "pruned_obstacle_pairs": compiled.plan_model is not None,
         "backend": backend,
         "impl": compiled.impl,

@@ -13,14 +13,11 @@ import json
 import pathlib
 
 from rmpc_jax.planners import METHODS
+from rmpc_jax.planners.defaults import CEM_ITERATIONS, STUDY
 from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
 from rmpc_jax.variants import DEFAULT_VARIATION
 
 DEFAULT_SCENES = 3  # the quick run: the first held-out scenes of one template
-FULL_K, FULL_H = 32, 40  # the study's K and H (H = 40: long enough for detours)
-QUICK_K, QUICK_H = 32, 40  # the quick run's (the same; the quick run has fewer scenes)
-SEARCH, CEM_ITERATIONS = "cem", 3  # rmpc's default search and its look-aheads per step
-DISTURBANCE = 2.0  # rmpc's weight of the obstacles' motion in the reward (the paper's: 1)
 BACKENDS = ("auto", "mjx", "c")  # "auto": "c" where JAX runs on the CPU, else "mjx"
 SAMPLED = ("rmpc", "mpc", "open_loop")  # methods that roll out K samples per scene
 # How the planner key of an episode is drawn, recorded in config.json. Runs written before
@@ -37,9 +34,10 @@ class EvalConfig:
     """What a study runs. Field names are the ``sim_eval`` flags (``--num-objects``: ``num_objects``).
 
     ``None`` fields take the defaults of the run's kind: a quick run (neither ``scenes`` nor
-    ``scenes_file`` given) uses one template, a full run every template (K and H:
-    :data:`QUICK_K`, :data:`QUICK_H` and :data:`FULL_K`, :data:`FULL_H`); ``perception``
-    defaults to on in the perturbed world.
+    ``scenes_file`` given) uses one template, a full run every template; ``samples``,
+    ``horizon``, ``search``, ``iterations`` and ``disturbance`` are the robot kind's study
+    settings (:data:`rmpc_jax.planners.defaults.STUDY`, by ``robot``, also for a
+    ``scenes_file``); ``perception`` defaults to on in the perturbed world.
 
     Attributes:
       scenes: number of held-out scenes (or of the first scenes of ``scenes_file``).
@@ -52,8 +50,9 @@ class EvalConfig:
         default (on for the car).
       shaping: rmpc: scale of the potential-based reward shaping.
       search: rmpc's search over the weights, ``"cem"`` (warm-started cross-entropy
-        refinement, the default) or ``"sample"`` (the paper's K independent draws).
-      iterations: rmpc ``search="cem"``: look-aheads of K per step (None: 3; 1 for
+        refinement) or ``"sample"`` (the paper's K independent draws); None: the robot's.
+      iterations: rmpc ``search="cem"``: look-aheads of K per step (None: the robot's for
+        its search, else :data:`~rmpc_jax.planners.defaults.CEM_ITERATIONS`; 1 for
         ``"sample"``).
       elites: rmpc ``search="cem"``: the best samples that refit the distribution (None:
         the planner's default, ``max(2, K // 8)``).
@@ -99,13 +98,13 @@ class EvalConfig:
     robot: str = "pusher"
     pose_approach: bool | None = None
     shaping: float = 0.0
-    search: str = SEARCH
+    search: str | None = None
     iterations: int | None = None
     elites: int | None = None
     variants: int = 1
     variation: float = DEFAULT_VARIATION
     quantile: float | None = None
-    disturbance: float = DISTURBANCE
+    disturbance: float | None = None
     samples: int | None = None
     horizon: int | None = None
     steps: int | str = "auto"
@@ -135,12 +134,18 @@ class EvalConfig:
         for name, path in (("scenes_file", self.scenes_file), ("out", self.out), ("resume", self.resume)):
             if path is not None:
                 fill(name, pathlib.Path(path))
-        if self.samples is None:
-            fill("samples", QUICK_K if quick else FULL_K)
-        if self.horizon is None:
-            fill("horizon", QUICK_H if quick else FULL_H)
+        if self.robot not in ROBOTS:
+            raise ConfigError(f"--robot: unknown {self.robot!r}; known: {', '.join(ROBOTS)}")
+        if self.robot not in STUDY:
+            raise ConfigError(f"--robot: {self.robot!r} has no study settings "
+                              "(rmpc_jax.planners.defaults.STUDY)")  # fmt: skip
+        study = STUDY[self.robot]
+        for name in ("samples", "horizon", "search", "disturbance"):
+            if getattr(self, name) is None:
+                fill(name, getattr(study, name))
         if self.iterations is None:
-            fill("iterations", CEM_ITERATIONS if self.search == "cem" else 1)
+            own = study.iterations if self.search == study.search else CEM_ITERATIONS
+            fill("iterations", own if self.search == "cem" else 1)
         if self.perception is None:
             fill("perception", self.world == "perturbed")
         if self.single_template is None:
@@ -191,8 +196,6 @@ class EvalConfig:
             raise ConfigError(f"--part: expected I/P with 0 <= I < P, got {self.part!r}")
         if self.scenes is not None and self.scenes < 1:
             raise ConfigError("--scenes: must be >= 1")
-        if self.robot not in ROBOTS:
-            raise ConfigError(f"--robot: unknown {self.robot!r}; known: {', '.join(ROBOTS)}")
         if self.perception and self.world != "perturbed":
             raise ConfigError("--perception needs --world perturbed")
         if self.true_yaw and not self.perception:
