@@ -15,7 +15,7 @@ def _rows(scene, method, n, diverged=None):
     objs = [[o.x, o.y, o.yaw] for o in (scene.objects[i] for i in scene.compiled_order())]
     out = []
     for k in range(n):
-        r = {"scene": 0, "method": method, "success": k % 2 == 0, "steps": 4,
+        r = {"scene": 0, "method": method, "success": k % 2 == 0, "steps": 4 + k, "wall_s": 2.0 * k,
              "collision_events": k % 3, "collision_ratio": (k % 3) / 4, "final_distance": 0.1 * k,
              "nan_count": 0, "robot_path": [[0.0, 0.0], [0.1, 0.0]],
              "target_path": [objs[0][:2], objs[0][:2]], "objects_final": objs}  # fmt: skip
@@ -32,6 +32,7 @@ def test_summary_counts_diverged_worlds(tmp_path):
     assert list(summary) == ["rmp", "direct"]
     assert summary["direct"]["diverged"] == 2 and summary["rmp"]["diverged"] == 0
     assert summary["direct"]["trials"] == 5 and summary["direct"]["success_rate"] == 0.6
+    assert summary["direct"]["wall_s_mean"] == 4.0 and summary["rmp"]["steps_mean"] == 5.0
     assert json.loads((tmp_path / "summary.json").read_text()) == summary
     with open(tmp_path / "summary.csv") as f:
         table = list(csv.DictReader(f))

@@ -200,7 +200,9 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
     ``batch_size`` runs the K rollouts of every MJX timing in sequential batches of that size.
     ``devices`` (a list of more than one) shards K of the look-ahead and physics-only timings.
     ``backend`` is the look-ahead's physics (``"mjx"`` or ``"c"``), in the look-ahead and the
-    planner timings; the physics-only profile is MJX's either way. ``planner_settings`` are
+    planner timings; the physics-only profile is MJX's either way. The NumPy reference
+    (``reference_steps_per_s``, ``ratio_vs_reference``) is the pusher's only: NaN for
+    another robot kind. ``planner_settings`` are
     more ``make_planner(..., "rmpc")`` settings of the planner timing (``plan_hz``), e.g. a
     robot's study settings (``search``, ``iterations``, ``disturbance``); the look-ahead
     timings are of one look-ahead of K either way.
@@ -243,7 +245,10 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
     nthread = os.cpu_count() or 1
     c_steps = c_rollout_steps_per_s(compiled, K, H * S, repeats, nthread, seed)
     c_steps_1 = c_rollout_steps_per_s(compiled, K, H * S, repeats, 1, seed)
-    ref_steps = reference_steps_per_s(compiled, reference_samples, H, S, max(1, repeats // 2), seed)
+    # The NumPy reference ports the pusher's field only (rmpc_jax.reference).
+    ref_steps = (reference_steps_per_s(compiled, reference_samples, H, S, max(1, repeats // 2),
+                                       seed) if compiled.scene.robot.kind == "pusher"
+                 else float("nan"))  # fmt: skip
     la_steps = steps / t_la
     dev = jax.devices()[0]
     out = {

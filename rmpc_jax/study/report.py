@@ -22,12 +22,21 @@ def summarize(rows: Sequence[dict], methods: Sequence[str]) -> dict:
     """Per-method summary: :func:`rmpc_jax.metrics.summarize_method` plus world counts.
 
     ``diverged`` counts the episodes whose world diverged (a row's ``diverged`` flag; rows
-    of worlds that cannot diverge have none and count as not diverged).
+    of worlds that cannot diverge have none and count as not diverged). ``wall_s_mean`` is
+    the mean time per episode (a row's ``wall_s``: its batch's wall time over the batch's
+    episodes, compilation included) and ``steps_mean`` the mean control steps run (None
+    without rows that say).
     """
     out = {}
     for m in methods:
         mine = [r for r in rows if r["method"] == m]
-        out[m] = {**summarize_method(mine), "diverged": sum(bool(r.get("diverged")) for r in mine)}
+        walls = [r["wall_s"] for r in mine if "wall_s" in r]
+        out[m] = {
+            **summarize_method(mine),
+            "diverged": sum(bool(r.get("diverged")) for r in mine),
+            "wall_s_mean": float(np.mean(walls)) if walls else None,
+            "steps_mean": float(np.mean([r["steps"] for r in mine])) if mine else None,
+        }
     return out
 
 
