@@ -29,7 +29,8 @@ def main(argv=None) -> None:
     from rmpc_jax.scene import compile_scene, random_scene
 
     c = compile_scene(random_scene(args.seed, num_objects=args.num_objects))
-    planner = make_planner(c, "rmpc", samples=args.samples, horizon=args.horizon)
+    planner = make_planner(c, "rmpc", samples=args.samples, horizon=args.horizon,
+                           search="sample")  # one draw of K per step
     step = jax.jit(planner.step)
     state, obs = planner.init(jax.random.PRNGKey(0)), observe(c)
     t0 = time.perf_counter()

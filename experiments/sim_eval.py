@@ -19,9 +19,11 @@ through rendered point clouds and recomposition (``--no-perception``: true poses
 true yaw). Each floor contact of the perturbed world takes the object's perturbed friction
 (world version 2, ``rmpc_jax.loop.host.WORLD_VERSION``; a run of version 1 cannot be resumed).
 
-The same flags give the same episodes on one machine, whatever ``--workers`` and however
-often the run was interrupted and resumed; ``--batch`` and ``--devices`` change the
-compiled shapes and may change results in the last bits (rmpc_jax/study/evaluate.py).
+The same flags give the same episodes on one machine, whatever ``--workers`` or ``--cluster``
+and however often the run was interrupted and resumed; ``--batch`` and ``--devices`` change
+the compiled shapes and may change results in the last bits (rmpc_jax/study/evaluate.py).
+``--cluster ray`` runs the study as Ray tasks on a local Ray instance or a cluster of
+machines (docs/architecture.md, "Studies on a cluster (Ray)").
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from rmpc_jax.study import store
 from rmpc_jax.study.config import (  # noqa: F401  (the others: importable from here as before)
     BACKENDS,
     CEM_ITERATIONS,
+    CLUSTERS,
     DEFAULT_SCENES,
     ConfigError,
     EvalConfig,
@@ -146,6 +149,17 @@ def build_parser() -> argparse.ArgumentParser:
                         "to overlap compilation on a many-core GPU host; they append to one "
                         "episodes.jsonl under a file lock")
     p.add_argument("--part", default=None, help=argparse.SUPPRESS)  # "I/P": one of --workers' processes
+    p.add_argument("--cluster", choices=CLUSTERS, default="local",
+                   help="who runs the episodes: 'local' (this process, or --workers processes) "
+                        "or 'ray': Ray tasks, each a chunk of one (method, template) unit's "
+                        "scenes, on a local Ray instance or the cluster at --address; this "
+                        "process alone writes the folder (needs pip install -e \".[cluster]\")")
+    p.add_argument("--address", default=None,
+                   help="--cluster ray: the Ray cluster to join, 'auto' (the one this machine "
+                        "belongs to), HOST:PORT or ray://HOST:PORT (default: start a local one)")
+    p.add_argument("--gpus-per-task", type=float, default=None,
+                   help="--cluster ray: the GPU share each task asks for (default 0.25 where the "
+                        "cluster has GPUs, so that four chunks share a GPU; 0: CPU tasks)")
     p.add_argument("--devices", type=int, default=None,
                    help="shard each batch of scenes over this many local devices (default 1; "
                         "0 = all); the batch is rounded up to a multiple of it")

@@ -58,6 +58,8 @@ class Trajectory:
       returns: (K,) discounted returns (``-inf`` for rollouts that went non-finite).
       first_action: (K, 4) the action each rollout takes at its first step.
       nan: (K,) whether the rollout went non-finite.
+      terminal: (K,) the ``terminal`` value of each rollout's last state (0 without one;
+        ``-inf`` for rollouts that went non-finite).
     """
 
     robot: jax.Array
@@ -67,6 +69,7 @@ class Trajectory:
     returns: jax.Array
     first_action: jax.Array
     nan: jax.Array
+    terminal: jax.Array
 
 
 @jax.tree_util.register_dataclass
@@ -162,6 +165,7 @@ def rollout_one(
     potential: Callable[[jax.Array, jax.Array], jax.Array] | None = None,
     physics: PhysicsStep = physics_step,
     disturbance: float = 1.0,
+    terminal: Callable[[jax.Array, jax.Array], jax.Array] | None = None,
 ) -> Trajectory:
     """One imagined future (unbatched: every output lacks the leading K axis)."""
 
@@ -181,7 +185,9 @@ def rollout_one(
     if potential is not None:  # telescoped shaping terms (module docstring)
         ret = ret + gamma**horizon * potential(last.qpos, last.qvel) - potential(data.qpos, data.qvel)
     ret = jnp.where(bad, -jnp.inf, jnp.nan_to_num(ret))
-    return Trajectory(robot, objects, actions, rewards, ret, actions[0], bad)
+    value = jnp.zeros((), ret.dtype) if terminal is None else terminal(last.qpos, last.qvel)
+    value = jnp.where(bad | ~jnp.isfinite(value), -jnp.inf, value)
+    return Trajectory(robot, objects, actions, rewards, ret, actions[0], bad, value)
 
 
 def lookahead(
@@ -199,6 +205,7 @@ def lookahead(
     physics: PhysicsStep = physics_step,
     model_fields: dict | None = None,
     disturbance: float = 1.0,
+    terminal: Callable[[jax.Array, jax.Array], jax.Array] | None = None,
 ) -> Trajectory:
     """K imagined futures at once: the one place where rollouts are batched.
 
@@ -228,6 +235,9 @@ def lookahead(
         rollout: rollout k imagines in ``model.replace(name=value[k], ...)``
         (:mod:`rmpc_jax.variants`).
       disturbance: the reward's weight of the obstacles' motion (:func:`reward`).
+      terminal: optional ``V(qpos, qvel) -> ()`` of the last state, returned as
+        ``Trajectory.terminal`` and not part of the return (RMPC breaks ties of the
+        return with it, :mod:`rmpc_jax.planners.rmpc`).
 
     Returns:
       A :class:`Trajectory` with leading axis K.
@@ -236,7 +246,7 @@ def lookahead(
         p, fields = args
         m = model if fields is None else model.replace(**fields)
         return rollout_one(m, data, policy, controller, p, task, horizon, substeps, gamma,
-                           potential, physics, disturbance)  # fmt: skip
+                           potential, physics, disturbance, terminal)  # fmt: skip
 
     k = jax.tree_util.tree_leaves(policy_params)[0].shape[0]
     if batch_size is None or batch_size >= k:

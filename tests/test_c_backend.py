@@ -169,7 +169,9 @@ def test_unstable_rollouts_score_minus_inf(scenes, lookaheads):
 def test_planner_step_jits_once(method, scenes):
     """``backend="c"``: one trace and one executable across steps and scenes of a template."""
     c0, c1 = scenes
-    planner = make_planner(c0, method, samples=4, horizon=3, backend="c", mj_model=c0.mj_model)
+    search = {"search": "sample"} if method == "rmpc" else {}
+    planner = make_planner(c0, method, samples=4, horizon=3, backend="c", mj_model=c0.mj_model,
+                           **search)  # fmt: skip
     traces = []
 
     def step(state, obs):

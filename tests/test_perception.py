@@ -31,6 +31,7 @@ from rmpc_jax.perception import (
     segment,
     sensor,
     synth,
+    workspace_camera,
 )
 from rmpc_jax.scene import (
     Goal,
@@ -43,6 +44,7 @@ from rmpc_jax.scene import (
     random_scene,
     scene_mjcf,
 )
+from rmpc_jax.scene.random import FLOOR, TABLE
 from rmpc_jax.study.recompose import score_scene, summarise
 
 # Ray casting is float64 in MuJoCo; the cloud is float32 (6e-8 relative at ~1 m).
@@ -457,3 +459,75 @@ def test_perceive_scene_sees_the_planar_model_with_visual_geoms():
                          stale)
     err = [np.hypot(a.x - b.x, a.y - b.y) for a, b in zip(got.objects, truth.objects)]
     assert max(err) < 0.01, err
+
+
+def _floor_points(ws, n=101):
+    """An n x n grid of points on the floor of workspace ``ws`` (n^2, 3)."""
+    g = np.stack(np.meshgrid(np.linspace(*ws.x, n), np.linspace(*ws.y, n)), -1).reshape(-1, 2)
+    return np.c_[g, np.zeros(len(g))]
+
+
+def test_camera_sees_what_its_pixel_rays_reach():
+    """``Camera.sees`` against the camera's own pixel rays.
+
+    A point on the ray through a pixel is seen, one just beyond the image's edge is not.
+    """
+    cam = Camera.look_at((0.2, -0.9, 1.2), (0.1, 0.0, 0.0), width=64, height=48)
+    u = np.array([0.5, 63.5, 32.0, -0.5, 64.5, 10.0])
+    v = np.array([0.5, 47.5, 24.0, 10.0, 10.0, 48.5])
+    pts = cam.position + 1.3 * cam.pixel_rays(u, v)
+    assert cam.sees(pts).tolist() == [True, True, True, False, False, False]
+    assert not cam.sees(cam.position[None] - cam.rotation[:, 2][None])[0]  # behind it
+    assert not cam.sees(pts[:1], margin=0.5)[0]  # a corner pixel lies outside the central half
+
+
+def test_workspace_camera_keeps_the_tables_view_and_sees_the_whole_floor():
+    old = Camera.look_at((0.0, -0.9, 1.2), (0.0, 0.0, 0.0))  # the camera of every study so far
+    table = workspace_camera(TABLE.x, TABLE.y)
+    np.testing.assert_array_equal(table.position, old.position)
+    np.testing.assert_array_equal(table.rotation, old.rotation)
+    assert (table.width, table.height, table.fx, table.cx) == (old.width, old.height, old.fx, old.cx)
+    assert old.sees(_floor_points(TABLE)).all()
+    # The table's camera sees 77 % of the car's floor; the floor's camera all of it, from
+    # further back along the same line of sight, with more pixels.
+    assert old.sees(_floor_points(FLOOR)).mean() == pytest.approx(0.768, abs=0.01)
+    floor = workspace_camera(FLOOR.x, FLOOR.y)
+    assert floor.sees(_floor_points(FLOOR), margin=sensor.VIEW_MARGIN - 1e-6).all()
+    back = floor.position[1:] / np.asarray(sensor.TABLE_VIEW)[1:]  # the factor along y and z
+    assert floor.position[0] == 0.0 and back[0] == pytest.approx(back[1], rel=1e-12)
+    assert 1.0 < back[0] < 2.0 and floor.width == math.ceil(320 * back[0])
+    # The least such factor: 1 % nearer, a corner leaves the image.
+    nearer = Camera.look_at(0.99 * floor.position, (0.0, 0.0, 0.0), width=floor.width,
+                            height=floor.height)  # fmt: skip
+    assert not nearer.sees(_floor_points(FLOOR, 3), margin=sensor.VIEW_MARGIN).all()
+    with pytest.raises(ValueError, match="workspace: expected finite ranges"):
+        workspace_camera((0.5, -0.5), (0.0, 1.0))
+
+
+def test_the_floor_camera_perceives_an_object_in_a_corner_of_the_floor():
+    """A box in the floor's near corner, 0.8 m in front of its centre.
+
+    The table's camera does not see it (the belief keeps its stale pose); the floor's finds it.
+    """
+    truth = Scene.from_dict({
+        "version": 1,
+        "workspace": {"x": list(FLOOR.x), "y": list(FLOOR.y)},
+        "robot": {"kind": "rccar", "x": -0.6, "y": 0.6, "yaw": 0.0},
+        "objects": [{"category": "cracker_box", "x": 0.0, "y": 0.1, "yaw": 0.3},
+                    {"category": "sugar_box", "x": 0.7, "y": -0.8, "yaw": -0.4}],
+        "target": 0,
+        "goal": {"x": 0.4, "y": 0.1, "tolerance": 0.05},
+    })  # fmt: skip
+    m = mujoco.MjModel.from_xml_string(scene_mjcf(truth, "free"))
+    d = mujoco.MjData(m)
+    d.qpos[:] = initial_qpos(truth, "free")
+    mujoco.mj_forward(m, d)
+    stale = dataclasses.replace(
+        truth, objects=tuple(dataclasses.replace(o, x=o.x - 0.03) for o in truth.objects)
+    )
+    old = Camera.look_at((0.0, -0.9, 1.2), (0.0, 0.0, 0.0))
+    for cam, corner_seen in ((old, False), (workspace_camera(FLOOR.x, FLOOR.y), True)):
+        got = perceive_scene(m, d, cam, np.random.default_rng(0), stale)
+        err = [np.hypot(a.x - b.x, a.y - b.y) for a, b in zip(got.objects, truth.objects)]
+        assert err[0] < 0.01, err  # the target, in view of both
+        assert (err[1] < 0.01) == corner_seen, err

@@ -7,12 +7,22 @@ import pytest
 
 from rmpc_jax import rollout
 from rmpc_jax.loop import MjxWorld, run_episode, run_host_episode
-from rmpc_jax.planners import METHODS, Observation, config_keys, make_planner, observe, scene_params
+from rmpc_jax.planners import (
+    METHODS,
+    PAPER,
+    Observation,
+    config_keys,
+    make_planner,
+    observe,
+    planner_defaults,
+    scene_params,
+)
+from rmpc_jax.planners.rmpc import CemState, RmpcState
 from rmpc_jax.scene import Scene, compile_scene
 
 # Small but real settings: the behaviour tests need the look-ahead to see a push through.
 CONFIG = {
-    "rmpc": dict(samples=16, horizon=12),
+    "rmpc": dict(samples=16, horizon=12, search="sample"),
     "rmp": {},
     "mpc": dict(samples=16, horizon=12),
     "open_loop": dict(samples=16, steps=20, rounds=1),
@@ -141,15 +151,40 @@ def test_rmpc_goes_round_an_obstacle_on_the_line(blocked):
 
     The detour (side-step, relocation behind the target, push) takes ~3-4 s before it gains
     anything, while pushing the can along costs only what the progress earns under the
-    paper's reward; so the look-ahead has to see that far: H = 40 (4 s), not 15.
+    paper's reward; so the look-ahead has to see that far: H = 40 (4 s), not 15. These are
+    ``make_planner``'s defaults for the pusher (the study's: K = 32, H = 40, CEM x 3, the
+    obstacles' motion weighed twice), here with the C look-ahead.
     """
-    rmpc = run_episode(blocked, make_planner(blocked, "rmpc", samples=32, horizon=40), T=120)
+    assert planner_defaults("pusher", "rmpc")["horizon"] == 40
+    rmpc = run_episode(blocked, make_planner(blocked, "rmpc", backend="c"), T=120)
     q = np.asarray(rmpc.qpos)
     can = blocked.object_qpos[1, :2]
     assert bool(rmpc.success), f"final distance {float(rmpc.final_distance):.3f}"
     assert int(rmpc.collision_events) == 0
     assert np.linalg.norm(q[-1, can] - q[0, can]) < 0.005  # the can stays where it was
     assert np.max(np.abs(q[:, blocked.object_qpos[0, 1]])) > 0.05  # the target went round
+
+
+def test_defaults_are_the_robots_study_settings(simple):
+    """``make_planner`` fills what the caller leaves out from the robot's row of STUDY."""
+    assert planner_defaults("pusher", "rmpc") == dict(samples=32, horizon=40, search="cem",
+                                                      iterations=3, disturbance=2.0)  # fmt: skip
+    assert planner_defaults("rccar", "rmpc") == dict(samples=16, horizon=12, search="sample",
+                                                     iterations=1, disturbance=1.0)  # fmt: skip
+    # The search decides the iterations; given keys are not filled.
+    assert planner_defaults("pusher", "rmpc", {"search": "sample", "samples": 8}) == dict(
+        horizon=40, iterations=1, disturbance=2.0)  # fmt: skip
+    assert planner_defaults("rccar", "rmpc", {"search": "cem"})["iterations"] == 3
+    assert planner_defaults("pusher", "mpc") == dict(samples=32, horizon=40)
+    assert planner_defaults("pusher", "open_loop") == dict(samples=32)
+    assert planner_defaults("pusher", "rmp") == {} and planner_defaults("ghost", "rmpc") == {}
+    key = jax.random.PRNGKey(0)
+    assert isinstance(make_planner(simple, "rmpc", backend="c").init(key), CemState)
+    assert isinstance(make_planner(simple, "rmpc", backend="c", search="sample").init(key),
+                      RmpcState)  # fmt: skip
+    paper = make_planner(simple, "rmpc", backend="c", **PAPER)
+    assert isinstance(paper.init(key), RmpcState)
+    assert PAPER == dict(samples=64, horizon=20, search="sample", iterations=1, disturbance=1.0)
 
 
 def test_rmp_reaches_an_off_axis_goal():

@@ -8,8 +8,8 @@ import pytest
 from rmpc_jax import rmp, rollout
 from rmpc_jax.c_lookahead import CPhysics
 from rmpc_jax.planners import Observation, make_planner, observe, scene_params
-from rmpc_jax.planners.base import controller, rmp_policy, start_data, task
-from rmpc_jax.planners.rmpc import from_unit, sample_around, to_unit
+from rmpc_jax.planners.base import approach_potential, controller, rmp_policy, start_data, task
+from rmpc_jax.planners.rmpc import TIE_TOLERANCE, choose, from_unit, sample_around, to_unit
 from rmpc_jax.scene import Scene, compile_scene
 
 K, H = 8, 6
@@ -39,6 +39,24 @@ def scenes():
     b = compile_scene(push_scene("cracker_box", (0.35, -0.1), (-0.15, 0.05), mass=0.3))
     assert a.template == b.template
     return a, b
+
+
+def test_choice_breaks_ties_of_the_return_by_the_terminal_value():
+    """Lexicographic: the best return wins; returns within the tolerance go by the value."""
+    pick = jax.jit(choose)
+
+    def best(ret, val):
+        return int(pick(jnp.asarray(ret, jnp.float32), jnp.asarray(val, jnp.float32)))
+
+    t = TIE_TOLERANCE
+    assert best([0.0, 0.0, 0.0, 0.0], [-0.5, -0.2, -0.9, -0.2]) == 1  # all tied: best value, first
+    assert best([0.0, 2 * t, 0.0], [0.0, -9.0, 5.0]) == 1  # a clear best return ignores values
+    assert best([0.01, 0.01 - t / 2, 0.0], [-1.0, -0.5, 3.0]) == 1  # within the tolerance: value
+    # A non-finite rollout (-inf return) never wins, whatever its value.
+    assert best([-np.inf, 0.0, 0.0], [9.0, -1.0, -2.0]) == 1
+    # Tied samples without a finite value fall back to the plain argmax of the returns.
+    assert best([0.0, 0.3, 0.3], [5.0, -np.inf, -np.inf]) == 1
+    assert best([-np.inf, -np.inf], [-np.inf, -np.inf]) == 0
 
 
 def test_unit_space_round_trip_and_uniform_draws():
@@ -97,14 +115,14 @@ def test_cem_step_jits_once(scenes):
 
 
 def test_sample_search_is_plain_rmpc(scenes):
-    """``search="sample", iterations=1`` is the paper's step: one draw of K, argmax.
+    """``search="sample"`` is the paper's step: one draw of K, argmax.
 
-    Same program, same bits: the default and the explicit setting; against the step
-    written out here, the same winner and key.
+    Same program, same bits: ``iterations`` filled in and given; against the step written
+    out here, the same winner and key.
     """
     c = scenes[0]
     kw = dict(samples=K, horizon=H, backend="c")
-    plain = make_planner(c, "rmpc", **kw)
+    plain = make_planner(c, "rmpc", search="sample", **kw)
     explicit = make_planner(c, "rmpc", search="sample", iterations=1, **kw)
     params, obs, key = scene_params(c), observe(c), jax.random.PRNGKey(5)
     state_a, state_b = plain.init(key, params), explicit.init(key, params)
@@ -134,6 +152,41 @@ def test_sample_search_is_plain_rmpc(scenes):
         np.testing.assert_array_equal(np.asarray(state_a.key), np.asarray(key_ref))
         assert int(state_a.last_best) == int(best_ref)
         obs = Observation(obs.qpos + 1e-3, obs.qvel)
+
+
+def test_tie_break_ranks_flat_returns_by_the_approach_distance(scenes):
+    """``tie_break=True`` with flat returns: the sample that ends nearest the pre-push point.
+
+    The robot is far from the target, nothing is pushed within H and every return is 0; the
+    winner is the one the step written out here (``rollout.lookahead(terminal=...)`` and
+    ``choose``) finds.
+    """
+    c = scenes[0]
+    planner = make_planner(c, "rmpc", samples=K, horizon=H, backend="c", search="sample",
+                           tie_break=True)  # fmt: skip
+    params, key = scene_params(c), jax.random.PRNGKey(3)
+    obs0 = observe(c)
+    obs = Observation(obs0.qpos.at[c.robot_qpos[:2]].set(jnp.array([-0.45, 0.35])), obs0.qvel)
+    spec, cphys = planner.spec, CPhysics(c.lookahead_mj_model)
+
+    @jax.jit
+    def reference(state, obs):
+        _, sub = jax.random.split(state.key)
+        w = sample_around(sub, state.mean, K)
+        traj = rollout.lookahead(
+            params.lookahead_model()[0], start_data(params, obs), rmp_policy(spec, params.arrays),
+            controller(spec), w, task(spec, params.arrays), H, spec.substeps, physics=cphys,
+            terminal=approach_potential(spec, params.arrays, 1.0),
+        )  # fmt: skip
+        return traj.returns, traj.terminal, choose(traj.returns, traj.terminal)
+
+    state = planner.init(key, params)
+    returns, value, best = reference(state, obs)
+    returns, value = np.asarray(returns), np.asarray(value)
+    assert np.max(np.abs(returns)) < TIE_TOLERANCE  # flat: the plain argmax would take row 0
+    assert int(best) == int(np.argmax(value)) and int(best) != 0
+    _, state = jax.jit(planner.step)(state, obs)
+    assert int(state.last_best) == int(best)
 
 
 def behind_target(compiled) -> Observation:
@@ -184,8 +237,8 @@ def test_refinement_finds_better_weights(scenes):
     [
         (dict(search="mppi"), "search: unknown 'mppi'"),
         (dict(iterations=0, search="cem"), "iterations: must be a positive integer"),
-        (dict(iterations=3), "iterations: search='sample' draws once"),
-        (dict(elites=2), "elites: only for search='cem'"),
+        (dict(search="sample", iterations=3), "iterations: search='sample' draws once"),
+        (dict(search="sample", elites=2), "elites: only for search='cem'"),
         (dict(search="cem", elites=0), "elites: must be a positive integer"),
         (dict(search="cem", elites=K + 1), "elites: must be <= samples"),
         (dict(search="cem", samples=2), "samples: search='cem' needs >= 3"),
@@ -193,6 +246,8 @@ def test_refinement_finds_better_weights(scenes):
         (dict(search="cem", std_init=0.0), "std_init: must be a number in"),
         (dict(search="cem", std_min=0.5, std_init=0.2), "std_min: must be a number in"),
         (dict(search="cem", std_min=-0.1), "std_min: must be a number in"),
+        (dict(search="cem", tie_break=True), "tie_break: only for search='sample'"),
+        (dict(tie_break="yes"), "tie_break: must be True or False"),
     ],
 )
 def test_bad_settings_name_the_field(scenes, config, field):

@@ -121,7 +121,7 @@ def test_robust_planner_with_equal_variants_is_plain_rmpc(pushing):
     c, _, p, obs = pushing
     acts = []
     for kw in ({}, {"variants": G, "variation": 0.0, "quantile": 0.25}):
-        planner = make_planner(c, "rmpc", samples=K, horizon=H, backend="c", **kw)
+        planner = make_planner(c, "rmpc", samples=K, horizon=H, backend="c", search="sample", **kw)
         state = jax.jit(planner.init)(jax.random.PRNGKey(3), p)
         u, state = jax.jit(planner.step)(state, obs)
         acts.append((np.asarray(u), int(state.last_best)))

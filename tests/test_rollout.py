@@ -95,20 +95,21 @@ def pushing():
 
 @pytest.fixture(scope="module")
 def lookaheads(pushing):
-    """K = 4 RMPflow rollouts (the last with NaN weights), plain and with shaping."""
+    """K = 4 RMPflow rollouts (the last with NaN weights): plain and terminal-valued, shaped."""
     spec, params = make_spec(pushing), scene_params(pushing)
     K, H, gamma = 3, 6, 0.9
     w = rmp.sample_weights(jax.random.PRNGKey(1), K, include_default=True)
     w = jnp.concatenate([w, jnp.full((1, w.shape[1]), jnp.nan)])  # a rollout gone non-finite
     rq = spec.rq()
     phi = lambda qpos, qvel: -jnp.sum(qpos[rq][:2] ** 2)  # noqa: E731  (a qpos-only potential)
+    value = lambda qpos, qvel: 2.0 * qpos[rq][0] - qpos[rq][1]  # noqa: E731  (a terminal value)
 
     @jax.jit
     def both(w):
         args = (params.lookahead_model()[0], start_data(params, observe(pushing)),
                 rmp_policy(spec, params.arrays), controller(spec), w, task(spec, params.arrays), H,
                 spec.substeps, gamma)  # fmt: skip
-        return rollout.lookahead(*args), rollout.lookahead(*args, potential=phi)
+        return rollout.lookahead(*args, terminal=value), rollout.lookahead(*args, potential=phi)
 
     plain, shaped = both(w)
     return spec, H, gamma, plain, shaped
@@ -146,3 +147,15 @@ def test_shaping_adds_the_telescoped_potential_to_the_returns(pushing, lookahead
     np.testing.assert_allclose(np.asarray(shaped.returns[:3]), expect, rtol=1e-5, atol=1e-6)
     assert np.ptp(np.asarray(shaped.returns[:3]) - np.asarray(plain.returns[:3])) > 1e-4  # it ranks
     assert float(shaped.returns[3]) == -np.inf
+
+
+def test_terminal_value_is_of_the_last_state_and_leaves_the_returns(pushing, lookaheads):
+    """``terminal`` is V(s_H) per rollout, 0 without one, -inf where non-finite."""
+    spec, H, gamma, plain, shaped = lookaheads
+    # plain has V = 2 x - y of the robot; its returns are the paper's (checked above).
+    end = np.asarray(plain.robot[:3, -1, :2], np.float64)  # (K, 2) robot x, y after H steps
+    got = np.asarray(plain.terminal[:3])
+    np.testing.assert_allclose(got, 2.0 * end[:, 0] - end[:, 1], rtol=1e-6, atol=1e-6)
+    assert np.ptp(got) > 1e-4  # the rollouts end apart: a ranking by it means something
+    assert float(plain.terminal[3]) == -np.inf
+    np.testing.assert_array_equal(np.asarray(shaped.terminal), [0.0, 0.0, 0.0, -np.inf])

@@ -11,7 +11,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from rmpc_jax.perception import Camera, perceive_scene
+from rmpc_jax.perception import perceive_scene, workspace_camera
 from rmpc_jax.planners import Observation
 
 
@@ -21,8 +21,10 @@ def perception_hook(compiled, rng: np.random.Generator, true_yaw: bool = False):
     The robot's own state comes from proprioception (the world's joints); object poses come
     from :func:`rmpc_jax.perception.perceive_scene`, tracked from step to step (each step's
     scene is the next step's template), and object velocities are taken as zero
-    (quasi-static pushing). The camera looks at the workspace centre from 0.9 m in front of
-    it and 1.2 m up.
+    (quasi-static pushing). The camera is :func:`rmpc_jax.perception.workspace_camera`: it
+    looks at the workspace centre from 0.9 m in front of it and 1.2 m up (the table), backed
+    off along that line of sight, with more pixels, until it sees a larger workspace whole
+    (the car's floor).
 
     Args:
       compiled: the planner's compiled scene (its layout and first template).
@@ -31,8 +33,7 @@ def perception_hook(compiled, rng: np.random.Generator, true_yaw: bool = False):
         ablation of what the perceived yaw costs); the tracked belief keeps the perceived one.
     """
     ws = compiled.scene.workspace
-    cx, cy = (ws.x[0] + ws.x[1]) / 2, (ws.y[0] + ws.y[1]) / 2
-    camera = Camera.look_at((cx, cy - 0.9, 1.2), (cx, cy, 0.0))
+    camera = workspace_camera(ws.x, ws.y)
     belief = {"scene": compiled.scene}
     oq = compiled.object_qpos
 

@@ -35,6 +35,7 @@ from rmpc_jax.perception.sensor import (
     load_point_cloud,
     render_point_cloud,
     save_point_cloud,
+    workspace_camera,
 )
 from rmpc_jax.perception.synth import DropConfig, drop_stream, make_drop_scene, render_view
 
@@ -58,6 +59,7 @@ __all__ = [
     "render_view",
     "save_point_cloud",
     "segment_cloud",
+    "workspace_camera",
     "yaw_error",
     "yaw_period",
 ]

@@ -135,6 +135,64 @@ class Camera:
         """Points (P, 3) from the camera frame into the world."""
         return _rotate(np.asarray(points), self.rotation) + self.position
 
+    def sees(self, points: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        """Which world points (P, 3) project inside the image, ignoring occlusion (P,) bool.
+
+        ``margin`` (a fraction of the half-width and half-height) shrinks the image on every
+        side; a point behind the camera is never seen.
+        """
+        c = self.world_to_camera(np.asarray(points, np.float64))
+        z = c[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = self.fx * c[:, 0] / z
+            v = self.fy * c[:, 1] / z
+        half_u, half_v = (1.0 - margin) * self.width / 2, (1.0 - margin) * self.height / 2
+        return (z > 0) & (np.abs(u + self.cx - self.width / 2) <= half_u) & (
+            np.abs(v + self.cy - self.height / 2) <= half_v
+        )
+
+
+TABLE_VIEW = (0.0, -0.9, 1.2)  # m: the perception camera's offset from the workspace centre
+VIEW_MARGIN = 0.05  # fraction of the image kept clear round a workspace's corners
+
+
+def workspace_camera(x: tuple[float, float], y: tuple[float, float]) -> Camera:
+    """The closed loop's perception camera for the workspace ``x`` by ``y`` (m, on z = 0).
+
+    It looks at the workspace centre from :data:`TABLE_VIEW` (0.9 m in front of it, 1.2 m
+    up; 320 x 240 pixels, 65 deg wide), which sees the pusher's 1.2 m x 0.9 m table whole. For
+    a workspace whose corners do not all fall inside the image with :data:`VIEW_MARGIN` to
+    spare (the car's 2 m x 2 m floor), the camera backs off along the same line of sight by
+    the least factor ``s > 1`` at which they do, and its resolution grows by ``s`` so that
+    an object keeps about the pixels it has at the table's distance.
+
+    Raises:
+      ValueError: an empty or non-finite workspace.
+    """
+    x0, x1 = (float(v) for v in x)
+    y0, y1 = (float(v) for v in y)
+    if not (np.all(np.isfinite([x0, x1, y0, y1])) and x1 > x0 and y1 > y0):
+        raise ValueError(f"workspace: expected finite ranges low < high, got x={x}, y={y}")
+    centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.0])
+    corners = np.array([[a, b, 0.0] for a in (x0, x1) for b in (y0, y1)])
+
+    def camera(s: float) -> Camera:
+        size = (320, 240) if s == 1.0 else (int(np.ceil(320 * s)), int(np.ceil(240 * s)))
+        return Camera.look_at(centre + s * np.asarray(TABLE_VIEW), centre, width=size[0],
+                              height=size[1])  # fmt: skip
+
+    if camera(1.0).sees(corners, VIEW_MARGIN).all():
+        return camera(1.0)
+    lo, hi = 1.0, 2.0
+    while not camera(hi).sees(corners, VIEW_MARGIN).all():
+        lo, hi = hi, 2.0 * hi
+        if hi > 64.0:
+            raise ValueError(f"workspace: too large for one camera, x={x}, y={y}")
+    for _ in range(30):  # bisection to ~1e-9 of the factor
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if camera(mid).sees(corners, VIEW_MARGIN).all() else (mid, hi)
+    return camera(hi)
+
 
 def _rotate(points: np.ndarray, rot: np.ndarray) -> np.ndarray:
     """``points @ rot.T`` for (P, 3) points, as three column updates.

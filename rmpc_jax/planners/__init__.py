@@ -12,6 +12,7 @@ import inspect
 
 from rmpc_jax.planners import direct, fixed, mpc, rmpc
 from rmpc_jax.planners.base import Planner, SceneParams, Spec, make_spec, scene_params
+from rmpc_jax.planners.defaults import PAPER, STUDY, planner_defaults
 from rmpc_jax.planners.observation import Observation, observe
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS
 
@@ -28,6 +29,8 @@ _BUILDERS = {
 
 __all__ = [
     "METHODS",
+    "PAPER",
+    "STUDY",
     "Observation",
     "Planner",
     "SceneParams",
@@ -36,6 +39,7 @@ __all__ = [
     "make_planner",
     "make_spec",
     "observe",
+    "planner_defaults",
     "scene_params",
 ]
 
@@ -65,8 +69,13 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
         (:class:`Spec`); None (the default): on for a robot that turns, off otherwise;
         False: the point attractor.
       **config: method settings (:func:`config_keys`), e.g. ``samples`` (K) and
-        ``horizon`` (H) for ``rmpc``. With ``backend="c"`` the look-ahead's C model
-        ``mj_model`` defaults to ``compiled.lookahead_mj_model``.
+        ``horizon`` (H) for ``rmpc``. Those left out that the robot kind's study settings
+        name (:data:`STUDY`: K, H, search, iterations and reward weight of ``rmpc``; K and H
+        of ``mpc``; K of ``open_loop``) take them (:func:`planner_defaults`); for the pusher
+        ``rmpc`` is then K = 32, H = 40, a cross-entropy search of 3 look-aheads per step and
+        the obstacles' motion weighed twice; ``**PAPER`` gives the paper's plain RMPC. With
+        ``backend="c"`` the look-ahead's C model ``mj_model`` defaults to
+        ``compiled.lookahead_mj_model``.
 
     Returns:
       A :class:`Planner` ``(init, step, spec)``; jit it as :mod:`rmpc_jax.planners.base`
@@ -81,6 +90,7 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
         raise ValueError(
             f"config: unknown {', '.join(map(repr, unknown))} for {method!r}; known: {', '.join(known)}"
         )
+    config = {**planner_defaults(compiled.robot.name, method, config), **config}
     if config.get("backend") == "c" and config.get("mj_model") is None:
         config["mj_model"] = compiled.lookahead_mj_model
     spec = make_spec(compiled, substeps, pose_approach)

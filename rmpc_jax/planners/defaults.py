@@ -1,7 +1,11 @@
-"""The study's planner settings per robot kind, chosen on development scenes.
+"""The planners' default settings per robot kind: the study's, chosen on development scenes.
 
-One table, :data:`STUDY`, that ``sim_eval`` (:class:`rmpc_jax.study.config.EvalConfig`)
-and the docs read: a flag left out takes the value of the run's robot kind.
+One table, :data:`STUDY`, that :func:`rmpc_jax.planners.make_planner`, ``sim_eval``
+(:class:`rmpc_jax.study.config.EvalConfig`) and the docs read: a setting left out takes the
+value of the scene's robot kind (:func:`planner_defaults`). The paper's plain RMPC, one draw
+of K = 64 weight vectors over H = 20 with the paper's reward, is :data:`PAPER`:
+``make_planner(compiled, "rmpc", **PAPER)``; ``search="sample"`` alone keeps the robot's K,
+H and reward weight with the paper's single draw.
 
 * ``pusher``: K = 32, H = 40, RMPC with a cross-entropy search of 3 look-aheads per step,
   the obstacles' motion weighed twice in the reward (docs/results.md, "Development
@@ -40,6 +44,39 @@ STUDY = {
     "rccar": StudySettings(samples=16, horizon=12, search="sample", iterations=1, disturbance=1.0),
 }
 CEM_ITERATIONS = 3  # rmpc --search cem's look-aheads per step where the robot's table has none
+PAPER = {"samples": 64, "horizon": 20, "search": "sample", "iterations": 1, "disturbance": 1.0}
+
+
+def planner_defaults(robot: str, method: str, given=()) -> dict:
+    """The :data:`STUDY` settings that ``make_planner`` fills in for ``method`` on ``robot``.
+
+    ``rmpc`` takes K, H, the search and the reward's disturbance weight; its iterations
+    follow the search in use (the table's for the table's search, :data:`CEM_ITERATIONS`
+    for another ``"cem"``, 1 for ``"sample"``). ``mpc`` takes K and H, ``open_loop`` K.
+    Keys in ``given`` (the caller's settings) are left out, and so is everything for a
+    robot kind without a row or a method without such settings.
+
+    Returns:
+      ``{name: value}`` to add to the caller's settings.
+    """
+    if robot not in STUDY:
+        return {}
+    s = STUDY[robot]
+    if method == "rmpc":
+        search = given["search"] if "search" in given else s.search
+        if search == s.search:
+            iterations = s.iterations
+        else:
+            iterations = CEM_ITERATIONS if search == "cem" else 1
+        out = {"samples": s.samples, "horizon": s.horizon, "search": search,
+               "iterations": iterations, "disturbance": s.disturbance}  # fmt: skip
+    elif method == "mpc":
+        out = {"samples": s.samples, "horizon": s.horizon}
+    elif method == "open_loop":
+        out = {"samples": s.samples}
+    else:
+        return {}
+    return {k: v for k, v in out.items() if k not in given}
 
 
 def study_settings(robot: str) -> StudySettings:

@@ -24,6 +24,16 @@ With ``shaping > 0`` the returns get potential-based shaping with
 the target the paper's reward is 0 for all K and ``argmax`` takes row 0, the fixed weights;
 shaped, the rollout that ends nearest the pre-push pose wins. Off (0) by default.
 
+Ties (``tie_break``): while no rollout moves anything, every return is 0 and ``argmax``
+takes row 0 whatever the samples did; for the car that can leave it standing half lined up
+beside the target (docs/rccar.md, "Stalls at the hand-over"). With ``tie_break`` the
+samples whose return is within :data:`TIE_TOLERANCE` of the best are ranked by how near
+their last look-ahead state is to the pre-push pose of the straight push
+(``-rmp.approach_distance``: a Reeds–Shepp length for a robot that turns): a lexicographic
+choice, so unlike shaping it never trades the target's progress or an obstacle's motion
+for the approach. Off by default: on the car's 24 development scenes it solved 14 against
+16 without it (docs/rccar.md, "Stalls at the hand-over").
+
 ``backend="c"`` steps the look-ahead's physics in C MuJoCo on a thread pool instead of MJX
 (:mod:`rmpc_jax.c_lookahead`; for CPU hosts); the field, reward and choice stay jitted.
 
@@ -66,6 +76,7 @@ SEARCHES = ("sample", "cem")
 DEFAULT_STD = 0.25  # unit space: a draw's spread is about half of a uniform draw's (0.29)
 DEFAULT_STD_MIN = 0.02  # unit space: 2 % of each weight's range
 _VARIANT_STREAM = 0x7A41  # fold_in data of the step key's model-variant stream
+TIE_TOLERANCE = 1e-4  # m of discounted return: samples this near the best return are tied
 
 
 @jax.tree_util.register_dataclass
@@ -163,6 +174,24 @@ def from_unit(z: jax.Array, ranges=None) -> jax.Array:
     return jnp.where(log, jnp.exp(x), x)
 
 
+def choose(returns: jax.Array, value: jax.Array) -> jax.Array:
+    """The winning sample: the best return, ties within :data:`TIE_TOLERANCE` by ``value``.
+
+    Args:
+      returns: (K,) scores (``-inf`` for a non-finite rollout).
+      value: (K,) the tie-break value of each sample (higher wins; ``-inf`` never wins).
+
+    Returns:
+      () index of the sample with the highest ``value`` among those whose return is within
+      the tolerance of the best, the first such index on equal values; ``argmax(returns)``
+      where no tied sample has a finite value.
+    """
+    tied = returns >= jnp.max(returns) - TIE_TOLERANCE
+    masked = jnp.where(tied & jnp.isfinite(returns), value, -jnp.inf)
+    k = jnp.argmax(masked)
+    return jnp.where(jnp.isfinite(masked[k]), k, jnp.argmax(returns))
+
+
 def check_robust(variants: int, variation: float, quantile: float | None) -> None:
     """Check robust RMPC's settings of :func:`make`.
 
@@ -219,7 +248,8 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
          mj_model=None, search: str = "sample", iterations: int = 1, elites: int | None = None,
          std_init: float = DEFAULT_STD, std_min: float = DEFAULT_STD_MIN, variants: int = 1,
          variation: float = model_variants.DEFAULT_VARIATION,
-         quantile: float | None = None, disturbance: float = 1.0) -> Planner:  # fmt: skip
+         quantile: float | None = None, disturbance: float = 1.0,
+         tie_break: bool = False) -> Planner:  # fmt: skip
     """Build the RMPC planner (see the module docstring).
 
     ``batch_size`` runs the K look-ahead rollouts in sequential batches of that size
@@ -238,6 +268,9 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
 
     ``disturbance`` (>= 0) weighs the obstacles' motion in the look-ahead's reward
     (:func:`rmpc_jax.rollout.reward`; 1 is the paper's reward).
+
+    ``tie_break`` ranks tied returns by the approach distance of the last look-ahead state
+    (module docstring; ``search="sample"`` only).
     """
     check_positive(samples=samples, horizon=horizon, variants=variants)
     check_robust(variants, variation, quantile)
@@ -248,14 +281,19 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
     if batch_size is not None:
         check_positive(batch_size=batch_size)
     n_elites = check_search(samples, search, iterations, elites, std_init, std_min, keep_best)
+    if not isinstance(tie_break, (bool, np.bool_)):
+        raise ValueError(f"tie_break: must be True or False, got {tie_break!r}")
+    if tie_break and search != "sample":
+        raise ValueError("tie_break: only for search='sample'")
     physics = physics_backend(backend, mj_model, params0.lookahead_model()[0])
     ctrl = controller(spec)
 
     object_dofs = spec.oq()
 
     def imagine(p: SceneParams, obs, weights, key):
-        """Scores (K,), first actions (K, 4) and non-finite flags (K,) of the K samples."""
+        """Scores (K,), first actions (K, 4), non-finite flags (K,) and tie values (K,)."""
         phi = approach_potential(spec, p.arrays, shaping) if shaping > 0 else None
+        value = approach_potential(spec, p.arrays, 1.0) if tie_break else None
         model = p.lookahead_model()[0]
         fields = None
         if variants > 1:
@@ -266,13 +304,14 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
         traj = lookahead(
             model, start_data(p, obs), rmp_policy(spec, p.arrays), ctrl, weights,
             task(spec, p.arrays), horizon, spec.substeps, gamma, batch_size, phi, physics,
-            fields, float(disturbance),
+            fields, float(disturbance), value,
         )  # fmt: skip
         if variants == 1:
-            return traj.returns, traj.first_action, traj.nan
+            return traj.returns, traj.first_action, traj.nan, traj.terminal
         score = model_variants.robust_score(traj.returns.reshape(variants, samples), quantile)
         nan = jnp.any(traj.nan.reshape(variants, samples), axis=0)
-        return score, traj.first_action[:samples], nan  # the first action is the state's
+        tie = jnp.mean(traj.terminal.reshape(variants, samples), axis=0)
+        return score, traj.first_action[:samples], nan, tie  # the first action is the state's
 
     def variant_key(sub):
         return jax.random.fold_in(sub, _VARIANT_STREAM)
@@ -285,8 +324,8 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
         key, sub = jax.random.split(state.key)
         weights = sample_around(sub, state.mean, samples, ranges)  # (K, W)
         p = state.params
-        ret, first, bad = imagine(p, obs, weights, variant_key(sub))
-        best = jnp.argmax(ret)
+        ret, first, bad, value = imagine(p, obs, weights, variant_key(sub))
+        best = choose(ret, value) if tie_break else jnp.argmax(ret)
         action = spec.robot.clip_action(spec.robot_params, first[best])
         mean = weights[best] if keep_best else state.mean
         nan = state.nan_count + jnp.sum(bad).astype(jnp.int32)
@@ -314,7 +353,7 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
             eps = rmp.weight_noise(jax.random.fold_in(sub, i), samples, normal=True)  # (K, W)
             z = mean[None, :] + std[None, :] * eps  # (K, W)
             weights = from_unit(z, ranges).at[0].set(best).at[1].set(default)  # (K, W)
-            ret, first, bad = imagine(p, obs, weights, vkey)  # (K,), (K, 4), (K,)
+            ret, first, bad, _ = imagine(p, obs, weights, vkey)  # (K,), (K, 4), (K,)
             k = jnp.argmax(ret)
             better = (i == 0) | (ret[k] > best_ret)
             top = jax.lax.top_k(ret, n_elites)[1]  # (E,)

@@ -5,6 +5,7 @@
 * :mod:`~rmpc_jax.study.evaluate`: the study itself, :func:`~rmpc_jax.study.evaluate.run_study`.
 * :mod:`~rmpc_jax.study.store`: the resumable ``episodes.jsonl`` / ``config.json`` store.
 * :mod:`~rmpc_jax.study.runner`: worker processes that share a study's units.
+* :mod:`~rmpc_jax.study.cluster`: a study as Ray tasks over a cluster (``--cluster ray``).
 * :mod:`~rmpc_jax.study.report`: summary, table and figures of a study.
 * :mod:`~rmpc_jax.study.compare`: paired tests of methods over runs (``experiments.compare``).
 * :mod:`~rmpc_jax.study.bench`: throughput timers (``experiments.bench``).

@@ -218,7 +218,9 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
     # New weights every call: the same compiled function must serve every call.
     first_la, t_la = timed(lambda: run(rmp.sample_weights(next(keys), K)), repeats)
 
-    settings = dict(planner_settings or {})
+    # The paper's single draw unless the settings name a search (make_planner's default
+    # for the pusher is the study's CEM, three look-aheads per step).
+    settings = {"search": "sample", **dict(planner_settings or {})}
     planner = make_planner(compiled, "rmpc", substeps=S, samples=K, horizon=H, batch_size=B,
                            backend=backend, **settings)  # fmt: skip
     plan_traces = [0]

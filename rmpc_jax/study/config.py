@@ -19,6 +19,7 @@ from rmpc_jax.variants import DEFAULT_VARIATION
 
 DEFAULT_SCENES = 3  # the quick run: the first held-out scenes of one template
 BACKENDS = ("auto", "mjx", "c")  # "auto": "c" where JAX runs on the CPU, else "mjx"
+CLUSTERS = ("local", "ray")  # who runs a study's episodes (--cluster)
 SAMPLED = ("rmpc", "mpc", "open_loop")  # methods that roll out K samples per scene
 # How the planner key of an episode is drawn, recorded in config.json. Runs written before
 # this entry existed drew with the method's index in their own --methods list instead.
@@ -76,6 +77,13 @@ class EvalConfig:
       batch: scenes per batched episode call (0: all scenes of a template at once).
       workers: P, processes that share the units.
       part: ``(I, P)``: this process runs part I of P of the units.
+      cluster: who runs the episodes: ``"local"`` (this process, or ``workers`` local
+        processes) or ``"ray"`` (Ray tasks, :mod:`rmpc_jax.study.cluster`).
+      address: ``cluster="ray"``: the Ray cluster to join (``"auto"``, ``"host:port"`` or
+        ``"ray://host:port"``; None: start a local Ray instance).
+      gpus_per_task: ``cluster="ray"``: the GPU share each task asks Ray for (None: 1/4 of
+        a GPU where the cluster has GPUs, else 0; settled by
+        :func:`rmpc_jax.study.cluster.connect`).
       devices: shard each batch over this many local devices (None: 1; 0: all).
       single_template: keep only held-out scenes of the first scene's template.
       prune_pairs: plan without obstacle-obstacle contact pairs.
@@ -115,6 +123,9 @@ class EvalConfig:
     batch: int = 1
     workers: int = 1
     part: tuple[int, int] | None = None
+    cluster: str = "local"
+    address: str | None = None
+    gpus_per_task: float | None = None
     devices: int | None = None
     single_template: bool | None = None
     prune_pairs: bool = False
@@ -206,6 +217,15 @@ class EvalConfig:
             raise ConfigError(f"--world: unknown {self.world!r}; known: ideal, perturbed")
         if self.devices is not None and self.devices < 0:
             raise ConfigError("--devices: must be >= 0")
+        if self.cluster not in CLUSTERS:
+            raise ConfigError(f"--cluster: unknown {self.cluster!r}; known: {', '.join(CLUSTERS)}")
+        if self.cluster != "ray" and (self.address is not None or self.gpus_per_task is not None):
+            raise ConfigError("--address/--gpus-per-task: only with --cluster ray")
+        if self.cluster == "ray" and self.workers > 1:
+            raise ConfigError("--workers: local processes; with --cluster ray, Ray runs the "
+                              "study's tasks on the cluster's CPUs and GPUs")  # fmt: skip
+        if self.gpus_per_task is not None and not self.gpus_per_task >= 0:
+            raise ConfigError(f"--gpus-per-task: must be >= 0, got {self.gpus_per_task}")
 
     def to_json(self) -> dict:
         """The config as written to ``config.json``: paths as strings, and extra keys.

@@ -9,7 +9,9 @@ folder:
 * the summary and figures of :mod:`rmpc_jax.study.report`.
 
 The work comes in units, one per (method, template): a unit builds its planner, compiles
-one batched episode function and runs its scenes in batches of one fixed size.
+one batched episode function and runs its scenes in batches of one fixed size
+(:func:`unit_episodes`). ``--cluster ray`` runs chunks of a unit's scenes, whole batches of
+it, as Ray tasks (:mod:`rmpc_jax.study.cluster`).
 
 Reproducibility. An episode depends only on the config and its scene, never on how the
 run was scheduled:
@@ -22,9 +24,10 @@ run was scheduled:
   every method;
 * the batch size of a unit follows from its full scene count (and ``--batch``,
   ``--devices`` and the CPU cap), not from how many of its scenes a resumed run has left,
-  so that a resumed run, and every ``--workers`` layout (a unit is never split), compiles
-  the same shapes as an uninterrupted one. Batches are padded with copies of their last
-  scene, and scenes of one batch do not interact. In the perturbed world the padding
+  so that a resumed run, every ``--workers`` layout (a unit is never split) and every
+  ``--cluster ray`` chunk (whole batches of its unit, with the whole unit's planner)
+  compiles the same shapes as an uninterrupted one. Batches are padded with copies of
+  their last scene, and scenes of one batch do not interact. In the perturbed world the padding
   rows are planned for but not simulated or observed: they see the last world's
   observation (:func:`rmpc_jax.loop.run_host_episodes`).
 
@@ -47,7 +50,7 @@ import json
 import pathlib
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -182,6 +185,10 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
     Raises:
       ConfigError: a new run's folder already holds a run, or a resumed one's flags differ.
     """
+    if cfg.cluster == "ray":  # join or start Ray: the tasks' GPU share settles --backend auto
+        from rmpc_jax.study import cluster
+
+        cfg = cluster.connect(cfg)
     cfg = dataclasses.replace(cfg, backend=resolve_backend(cfg.backend))  # saved resolved
     out = cfg.folder()
     if cfg.resume is None:
@@ -215,7 +222,9 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
         print(f"sim_eval: {len(items)} scenes in {len(groups)} template(s) x {len(cfg.methods)} "
               f"methods, world={cfg.world}, K={cfg.samples}, H={cfg.horizon}, T={cfg.steps}{note}",
               file=sys.stderr)  # fmt: skip
-    if cfg.workers > 1:
+    if cfg.cluster == "ray":
+        cluster.run_chunks(cfg, out, groups, episodes, wanted, progress=progress)
+    elif cfg.workers > 1:
         if command is None:
             raise ValueError("command: workers > 1 needs the study's command line to start them")
         print(f"sim_eval: writing to {out}; {cfg.workers} worker processes", file=sys.stderr)
@@ -230,6 +239,7 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
     if cfg.part is not None:
         return None
     rows = [r for r in episodes.rows if r["scene"] in scenes and r["method"] in cfg.methods]
+    rows.sort(key=lambda r: r["scene"])  # the file's order is the schedule's: sum in scene order
     summary = report.write_summary(out, rows, cfg.methods)
     report.plot_recall(out, rows, cfg.methods)
     report.plot_trajectories(out, rows, scenes, cfg.methods)
@@ -271,8 +281,49 @@ def evaluate_units(cfg: EvalConfig, out: pathlib.Path, units: list[tuple], group
       initial: episodes already done (progress bar).
       progress: show a progress bar.
     """
-    import jax
     from tqdm import tqdm
+
+    devices = select_devices(cfg.devices)
+    watch = runner.ParentWatch() if cfg.part is not None else None
+    if cfg.part is None:
+        print(f"sim_eval: writing to {out}; devices: {len(devices)} x {devices[0].device_kind}",
+              file=sys.stderr)  # fmt: skip
+    bar = tqdm(total=total, initial=initial, desc="episodes", unit="ep", disable=not progress)
+    compiled: dict = {}  # scene index -> CompiledScene, shared by the units
+    for method, tkey, _ in units:
+        group = groups[tkey]
+        todo = [it for it in group if (it["scene"], method) not in episodes.done]
+        for row in unit_episodes(cfg, method, group, todo, devices, compiled,
+                                 status=bar.set_postfix_str, watch=watch):  # fmt: skip
+            if episodes.append(row):
+                bar.update(1)
+    bar.close()
+
+
+def unit_episodes(cfg: EvalConfig, method: str, group: list[dict], todo: list[dict], devices: list,
+                  compiled: dict | None = None, planners: dict | None = None,
+                  status: Callable[[str], object] | None = None,
+                  watch: runner.ParentWatch | None = None) -> Iterator[dict]:  # fmt: skip
+    """The ``episodes.jsonl`` rows of ``todo``'s episodes, yielded as each batch ends.
+
+    The unit's planner, T and batch size follow from its whole ``group``, never from
+    ``todo``, so that any subset of its scenes (what a resumed run has left, a chunk of a
+    cluster run, :mod:`rmpc_jax.study.cluster`) runs as it does in the whole unit.
+
+    Args:
+      cfg: the study.
+      method: the unit's method.
+      group: every scene item of the unit's template, in the run's order.
+      todo: the items of ``group`` to run, in that order.
+      devices: the local devices each batch is sharded over (:func:`select_devices`).
+      compiled: ``{scene index: CompiledScene}``, filled as scenes compile (None: a new one).
+      planners: ``{(method, template key): (planner, jitted function)}``, kept by a caller
+        that runs several parts of a unit in one process so that the unit compiles once
+        (None: build and compile here).
+      status: called with a short status text (the progress bar's postfix).
+      watch: checked before each batch (a ``--workers`` part whose parent is gone stops).
+    """
+    import jax
 
     from rmpc_jax.loop import (
         PerturbedWorld,
@@ -286,91 +337,88 @@ def evaluate_units(cfg: EvalConfig, out: pathlib.Path, units: list[tuple], group
     from rmpc_jax.planners import make_planner, scene_params
     from rmpc_jax.scene import compile_scene
 
-    devices = select_devices(cfg.devices)
+    if not todo:
+        return
+    compiled = {} if compiled is None else compiled
+    status = status or (lambda text: None)
     nd = len(devices)
-    watch = runner.ParentWatch() if cfg.part is not None else None
-    if cfg.part is None:
-        print(f"sim_eval: writing to {out}; devices: {nd} x {devices[0].device_kind}", file=sys.stderr)
-    bar = tqdm(total=total, initial=initial, desc="episodes", unit="ep", disable=not progress)
-    compiled_cache: dict = {}
 
     def compiled_of(it):
-        if it["scene"] not in compiled_cache:
-            compiled_cache[it["scene"]] = compile_scene(it["obj"], prune_obstacle_pairs=cfg.prune_pairs,
-                                                        table_friction=cfg.table_friction)  # fmt: skip
-        return compiled_cache[it["scene"]]
+        if it["scene"] not in compiled:
+            compiled[it["scene"]] = compile_scene(it["obj"], prune_obstacle_pairs=cfg.prune_pairs,
+                                                  table_friction=cfg.table_friction)  # fmt: skip
+        return compiled[it["scene"]]
 
-    for method, tkey, _ in units:
-        mi = method_index(method)
-        group = groups[tkey]
-        todo = [it for it in group if (it["scene"], method) not in episodes.done]
-        if not todo:
-            continue
-        # One batch size per unit, from the unit's full scene count: the last chunk is
-        # padded to it, so every chunk (and a resumed run) reuses the one compiled call.
-        size = unit_batch_size(len(group), cfg.batch, nd)
-        first = compiled_of(group[0])
-        if devices[0].platform == "cpu":
-            rollouts = cfg.samples * (cfg.variants if method == "rmpc" else 1)
-            size = cpu_cap(size, method, rollouts, first.mj_model.nv, nd, cfg.backend)
-        # One static T per unit: the longest budget of its scenes; each scene's episode is
-        # then cut at its own budget (loop.cut_episode), which the closed loop allows.
-        budgets = {it["scene"]: scene_budget(it, cfg) for it in group}
-        T = max(budgets.values())
+    mi = method_index(method)
+    tkey = group[0]["obj"].template_key()
+    # One batch size per unit, from the unit's full scene count: the last chunk is
+    # padded to it, so every chunk (and a resumed run) reuses the one compiled call.
+    size = unit_batch_size(len(group), cfg.batch, nd)
+    first = compiled_of(group[0])
+    if devices[0].platform == "cpu":
+        rollouts = cfg.samples * (cfg.variants if method == "rmpc" else 1)
+        size = cpu_cap(size, method, rollouts, first.mj_model.nv, nd, cfg.backend)
+    # One static T per unit: the longest budget of its scenes; each scene's episode is
+    # then cut at its own budget (loop.cut_episode), which the closed loop allows.
+    budgets = {it["scene"]: scene_budget(it, cfg) for it in group}
+    T = max(budgets.values())
+    if planners is not None and (method, tkey) in planners:
+        planner, fn = planners[method, tkey]
+    else:
         planner = make_planner(first, method, pose_approach=cfg.pose_approach,
                                **planner_config(method, cfg, T))  # fmt: skip
-        bar.set_postfix_str(f"{method} / {len(tkey[1])} objects: compiling")
-        if cfg.part is not None:
-            print(f"{time.strftime('%H:%M:%S')} {method} {tkey}: {len(todo)} scenes, batch {size}",
-                  file=sys.stderr, flush=True)  # fmt: skip
+        status(f"{method} / {len(tkey[1])} objects: compiling")
         if cfg.world == "ideal":
-            ep = jax.jit(jax.vmap(episode_fn(planner, T)))
+            fn = jax.jit(jax.vmap(episode_fn(planner, T)))
         else:
-            step = jax.jit(jax.vmap(planner.step))
-        for b in range(0, len(todo), size):
-            if watch is not None:
-                watch.check()
-            chunk = todo[b : b + size]
-            padded = chunk + [chunk[-1]] * (size - len(chunk))
-            comp = [compiled_of(it) for it in padded]
-            keys = jax.numpy.stack([
-                jax.random.fold_in(jax.random.PRNGKey(cfg.seed), 1000 * it["scene"] + mi)
-                for it in padded])  # fmt: skip
-            params = stack_params([scene_params(c) for c in comp])
-            t0 = time.time()
-            if cfg.world == "ideal":
-                batch_in = (params, keys)
-                if nd > 1:
-                    batch_in = shard_scenes(batch_in, devices)
-                logs = ep(*batch_in)
-                jax.block_until_ready(logs.success)
-                worlds = None
-            else:
-                # Worlds for the chunk only: the padding rows plan for copies of the last
-                # world's observation (run_host_episodes), which is what copies of that
-                # world would show, at none of their simulation and rendering.
-                real = comp[: len(chunk)]
-                rngs = [np.random.default_rng([cfg.seed, it["scene"]]) for it in chunk]
-                worlds = [PerturbedWorld(c, r, planner.spec.substeps, noise=cfg.pose_noise)
-                          for c, r in zip(real, rngs)]  # fmt: skip
-                hooks = ([perception_hook(c, r, true_yaw=cfg.true_yaw) for c, r in zip(real, rngs)]
-                         if cfg.perception else None)  # fmt: skip
-                logs = run_host_episodes(planner, worlds, T, keys, params,
-                                         step_fn=step, on_step=hooks)  # fmt: skip
-            wall = (time.time() - t0) / len(chunk)
-            for k, (it, c) in enumerate(zip(chunk, comp[: len(chunk)])):
-                log, j = logs, k
-                if budgets[it["scene"]] < T:  # this scene's own budget ends it earlier
-                    one = jax.tree_util.tree_map(lambda x: np.asarray(x)[k], logs)  # noqa: B023
-                    cut = cut_episode(one, c.arrays.goal, c.arrays.tolerance, c.object_qpos,
-                                      budgets[it["scene"]])  # fmt: skip
-                    log, j = jax.tree_util.tree_map(lambda x: np.asarray(x)[None], cut), 0
-                row = episode_row(it, method, cfg.world, log, j, c, wall)
-                if cfg.steps == "auto":
-                    row["budget"] = budgets[it["scene"]]
-                if worlds is not None:
-                    row.update(world_fields(worlds[k], log, j))
-                if episodes.append(row):
-                    bar.update(1)
-            bar.set_postfix_str(f"{method}")
-    bar.close()
+            fn = jax.jit(jax.vmap(planner.step))
+        if planners is not None:
+            planners[method, tkey] = planner, fn
+    if cfg.part is not None:
+        print(f"{time.strftime('%H:%M:%S')} {method} {tkey}: {len(todo)} scenes, batch {size}",
+              file=sys.stderr, flush=True)  # fmt: skip
+    for b in range(0, len(todo), size):
+        if watch is not None:
+            watch.check()
+        chunk = todo[b : b + size]
+        padded = chunk + [chunk[-1]] * (size - len(chunk))
+        comp = [compiled_of(it) for it in padded]
+        keys = jax.numpy.stack([
+            jax.random.fold_in(jax.random.PRNGKey(cfg.seed), 1000 * it["scene"] + mi)
+            for it in padded])  # fmt: skip
+        params = stack_params([scene_params(c) for c in comp])
+        t0 = time.time()
+        if cfg.world == "ideal":
+            batch_in = (params, keys)
+            if nd > 1:
+                batch_in = shard_scenes(batch_in, devices)
+            logs = fn(*batch_in)
+            jax.block_until_ready(logs.success)
+            worlds = None
+        else:
+            # Worlds for the chunk only: the padding rows plan for copies of the last
+            # world's observation (run_host_episodes), which is what copies of that
+            # world would show, at none of their simulation and rendering.
+            real = comp[: len(chunk)]
+            rngs = [np.random.default_rng([cfg.seed, it["scene"]]) for it in chunk]
+            worlds = [PerturbedWorld(c, r, planner.spec.substeps, noise=cfg.pose_noise)
+                      for c, r in zip(real, rngs)]  # fmt: skip
+            hooks = ([perception_hook(c, r, true_yaw=cfg.true_yaw) for c, r in zip(real, rngs)]
+                     if cfg.perception else None)  # fmt: skip
+            logs = run_host_episodes(planner, worlds, T, keys, params,
+                                     step_fn=fn, on_step=hooks)  # fmt: skip
+        wall = (time.time() - t0) / len(chunk)
+        for k, (it, c) in enumerate(zip(chunk, comp[: len(chunk)])):
+            log, j = logs, k
+            if budgets[it["scene"]] < T:  # this scene's own budget ends it earlier
+                one = jax.tree_util.tree_map(lambda x: np.asarray(x)[k], logs)  # noqa: B023
+                cut = cut_episode(one, c.arrays.goal, c.arrays.tolerance, c.object_qpos,
+                                  budgets[it["scene"]])  # fmt: skip
+                log, j = jax.tree_util.tree_map(lambda x: np.asarray(x)[None], cut), 0
+            row = episode_row(it, method, cfg.world, log, j, c, wall)
+            if cfg.steps == "auto":
+                row["budget"] = budgets[it["scene"]]
+            if worlds is not None:
+                row.update(world_fields(worlds[k], log, j))
+            yield row
+        status(f"{method}")

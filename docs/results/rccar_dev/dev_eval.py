@@ -1,7 +1,7 @@
 """Dev-set car episodes (never held-out): batched per template, T_max steps, per-step logs.
 
 usage: python dev_eval.py SCENES.json OUT.npz --method rmp --pose default|on|off --T 300 [--K 16 --H 12]
-       [--shaping BETA] [--backend mjx|c] [--sample-stage]
+       [--shaping BETA] [--backend mjx|c] [--sample-stage] [--tie-break on|off] [--tune K=V,...]
 """
 import argparse
 import json
@@ -27,6 +27,8 @@ ap.add_argument("--shaping", type=float, default=0.0, help="rmpc: reward shaping
 ap.add_argument("--backend", default="mjx", help="rmpc, mpc: look-ahead physics (mjx or c)")
 ap.add_argument("--sample-stage", action="store_true", help="rmpc: sample stage_distance over rmp.STAGE_RANGE")
 ap.add_argument("--nogear", action="store_true", help="mapping's own gear rule (car_gear -> 0)")
+ap.add_argument("--tie-break", default="default", help="rmpc: on, off or default (on for the car)")
+ap.add_argument("--tune", default="", help="field constants, e.g. RS_GEAR=0.3 (rmpc_jax.rmp.tuning)")
 ap.add_argument("--rp", default="", help="robot overrides, e.g. max_speed=0.5,approach_speed=0.5")
 a = ap.parse_args()
 if a.nogear:
@@ -34,6 +36,15 @@ if a.nogear:
     import rmpc_jax.planners.base as base
     base.car_gear = lambda *args: jnp.zeros(())
 
+for kv in filter(None, a.tune.split(",")):  # a dev experiment on the field's constants
+    import rmpc_jax.rmp.car as car_mod
+    import rmpc_jax.rmp.tuning as tuning_mod
+
+    k, v = kv.split("=")
+    assert hasattr(tuning_mod, k), k
+    for mod in (tuning_mod, car_mod):
+        if hasattr(mod, k):
+            setattr(mod, k, float(v))
 raw = json.load(open(a.scenes))
 for r in raw:
     for kv in filter(None, a.rp.split(",")):
@@ -52,6 +63,8 @@ if a.shaping:
     kw.update(shaping=a.shaping)
 if a.backend != "mjx":
     kw.update(backend=a.backend)
+if a.tie_break != "default":
+    kw.update(tie_break=a.tie_break == "on")
 if a.sample_stage:  # (commit e09f4b0 sampled it by default: the same draws)
     from rmpc_jax import rmp
 
@@ -82,7 +95,7 @@ np.savez(a.out, **{f"{k}_{i}": v for i in range(n) for k, v in res[i].items()})
 succ = np.array([res[i]["success"] for i in range(n)])
 steps = np.array([res[i]["steps"] for i in range(n)])
 print(json.dumps(dict(
-    method=a.method, pose=a.pose, T=a.T, shaping=a.shaping, backend=a.backend, sample_stage=a.sample_stage, n=n, success=int(succ.sum()),
+    method=a.method, pose=a.pose, T=a.T, shaping=a.shaping, backend=a.backend, sample_stage=a.sample_stage, tie_break=a.tie_break, tune=a.tune, n=n, success=int(succ.sum()),
     final_mean=float(np.mean([res[i]["final"] for i in range(n)])),
     coll_mean=float(np.mean([res[i]["coll"] for i in range(n)])),
     steps_success=sorted(int(s) for s in steps[succ]),
