@@ -114,6 +114,15 @@ def test_cem_step_jits_once(scenes):
     assert step._cache_size() == 1, "the step compiled a second executable"
 
 
+def sample_lookahead(spec, params, obs, weights, physics, **kw):
+    """The step's look-ahead written out: K = len(weights) RMPflow rollouts of H steps."""
+    return rollout.lookahead(
+        params.lookahead_model()[0], start_data(params, obs), rmp_policy(spec, params.arrays),
+        controller(spec), weights, task(spec, params.arrays), H, spec.substeps, physics=physics,
+        **kw,
+    )  # fmt: skip
+
+
 def test_sample_search_is_plain_rmpc(scenes):
     """``search="sample"`` is the paper's step: one draw of K, argmax.
 
@@ -133,11 +142,7 @@ def test_sample_search_is_plain_rmpc(scenes):
     @jax.jit
     def reference(state, obs):
         key, sub = jax.random.split(state.key)
-        w = sample_around(sub, state.mean, K)
-        traj = rollout.lookahead(
-            params.lookahead_model()[0], start_data(params, obs), rmp_policy(spec, params.arrays),
-            controller(spec), w, task(spec, params.arrays), H, spec.substeps, physics=cphys,
-        )  # fmt: skip
+        traj = sample_lookahead(spec, params, obs, sample_around(sub, state.mean, K), cphys)
         best = jnp.argmax(traj.returns)
         return spec.robot.clip_action(spec.robot_params, traj.first_action[best]), key, best
 
@@ -172,12 +177,8 @@ def test_tie_break_ranks_flat_returns_by_the_approach_distance(scenes):
     @jax.jit
     def reference(state, obs):
         _, sub = jax.random.split(state.key)
-        w = sample_around(sub, state.mean, K)
-        traj = rollout.lookahead(
-            params.lookahead_model()[0], start_data(params, obs), rmp_policy(spec, params.arrays),
-            controller(spec), w, task(spec, params.arrays), H, spec.substeps, physics=cphys,
-            terminal=approach_potential(spec, params.arrays, 1.0),
-        )  # fmt: skip
+        traj = sample_lookahead(spec, params, obs, sample_around(sub, state.mean, K), cphys,
+                                terminal=approach_potential(spec, params.arrays, 1.0))  # fmt: skip
         return traj.returns, traj.terminal, choose(traj.returns, traj.terminal)
 
     state = planner.init(key, params)

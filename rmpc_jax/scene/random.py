@@ -47,6 +47,32 @@ FLOOR_GAP = 0.05  # least gap between objects, and between the robot and any obj
 FLOOR_LANE = 0.2  # kept clear behind the car's footprint lined up in contact behind the target
 
 
+
+def obstacle_candidate(rng: np.random.Generator, names, on_path: bool, target_xy, dist: float,
+                       goal_dir: np.ndarray, draw_free) -> tuple[Object, np.ndarray]:  # fmt: skip
+    """One obstacle draw of a random scene: its category, position and yaw, in this order.
+
+    ``on_path``: 0.4–0.8 of the way from the target to the goal (``dist`` along
+    ``goal_dir``), N(0, 4 cm) across; otherwise the position ``draw_free()`` returns.
+
+    Returns:
+      ``(Object, p (2,))``.
+    """
+    cat = names[rng.integers(len(names))]
+    if on_path:
+        s = rng.uniform(0.4, 0.8)
+        off = rng.normal(0, 0.04)
+        p = np.asarray(target_xy) + s * dist * goal_dir + off * np.array([-goal_dir[1], goal_dir[0]])
+    else:
+        p = draw_free()
+    return Object(cat, float(p[0]), float(p[1]), float(rng.uniform(-np.pi, np.pi))), p
+
+
+def near_target(rng: np.random.Generator, tx: float, ty: float) -> np.ndarray:
+    """A point uniform over the disc of radius :data:`FLOOR_CLUTTER` round the target (2,)."""
+    r, a = FLOOR_CLUTTER * np.sqrt(rng.uniform()), rng.uniform(-np.pi, np.pi)
+    return np.array([tx + r * np.cos(a), ty + r * np.sin(a)])
+
 def random_scene(
     seed: int,
     num_objects: int = 5,
@@ -145,14 +171,10 @@ def _try_random_scene(rng, names, n, robot, rk, rp, ws, clutter_on_path):
     tries = 0
     while len(objs) < n and tries < 200:
         tries += 1
-        cat = names[rng.integers(len(names))]
-        if on_path and len(objs) == 1:
-            s = rng.uniform(0.4, 0.8)
-            off = rng.normal(0, 0.04)
-            p = np.array([tx, ty]) + s * dist * goal_dir + off * np.array([-goal_dir[1], goal_dir[0]])
-        else:
-            p = np.array([rng.uniform(*ws.x), rng.uniform(*ws.y)])
-        o = Object(cat, float(p[0]), float(p[1]), float(rng.uniform(-np.pi, np.pi)))
+        o, p = obstacle_candidate(
+            rng, names, on_path and len(objs) == 1, (tx, ty), dist, goal_dir,
+            lambda: np.array([rng.uniform(*ws.x), rng.uniform(*ws.y)]),
+        )  # fmt: skip
         fp = o.footprint
         # Keep the goal region and the initial push position clear.
         if np.hypot(p[0] - gx, p[1] - gy) < r_t + fp.radius + 0.03:
@@ -236,15 +258,10 @@ def _try_floor_scene(rng, names, n, robot, rk, rp, ws, clutter_on_path):
     tries = 0
     while len(objs) < n and tries < 200:
         tries += 1
-        cat = names[rng.integers(len(names))]
-        if on_path and len(objs) == 1:
-            s = rng.uniform(0.4, 0.8)
-            off = rng.normal(0, 0.04)
-            p = np.array([tx, ty]) + s * dist * goal_dir + off * np.array([-goal_dir[1], goal_dir[0]])
-        else:
-            r, a = FLOOR_CLUTTER * np.sqrt(rng.uniform()), rng.uniform(-np.pi, np.pi)
-            p = np.array([tx + r * np.cos(a), ty + r * np.sin(a)])
-        o = Object(cat, float(p[0]), float(p[1]), float(rng.uniform(-np.pi, np.pi)))
+        o, p = obstacle_candidate(
+            rng, names, on_path and len(objs) == 1, (tx, ty), dist, goal_dir,
+            lambda: near_target(rng, tx, ty),
+        )  # fmt: skip
         fp = o.footprint
         if np.hypot(p[0] - gx, p[1] - gy) < r_t + fp.radius + 0.03:  # the goal region
             continue
