@@ -7,6 +7,9 @@ no run yet (continue a run with ``--resume DIR``):
 
 * ``episodes.jsonl``: one line per (scene, method), appended and flushed as soon as the
   episode (or its batch) ends; ``--resume DIR`` skips finished pairs and never duplicates;
+* ``config.json``: the run's flags and the code that made its episodes (``code``: a
+  fingerprint of the package's source, MuJoCo's and JAX's versions, the git commit);
+  ``--resume`` refuses other code unless ``--allow-code-change`` (then kept in ``code_history``);
 * ``scenes.json``: the evaluated scenes, indexed by the ``scene`` field of each line;
 * ``summary.json``, ``summary.csv``: per-method success, collision ratios, recall at k%,
   diverged worlds;
@@ -175,6 +178,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=pathlib.Path, default=None,
                    help="output folder, one that holds no run yet (default results/<timestamp>)")
     p.add_argument("--resume", type=pathlib.Path, default=None, help="continue the run in this folder")
+    p.add_argument("--allow-code-change", action="store_true",
+                   help="resume a run whose config.json records other code than this "
+                        "(rmpc_jax.study.provenance): only for a change that keeps the "
+                        "episodes as they were; recorded in config.json's code_history")
     p.add_argument("--deterministic", action=argparse.BooleanOptionalAction, default=True,
                    help=f"GPU: run XLA with {DETERMINISTIC_XLA_FLAGS} (no autotuning, no atomic "
                         "scatter-adds), so that a rerun gives the same episodes (default on; "

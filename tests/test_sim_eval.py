@@ -471,3 +471,27 @@ def test_cpu_batches_are_capped_below_the_lapack_deadlock_size():
     assert cpu_cap(8, "rmpc", 32, 12, 2) % 2 == 0  # still splits over 2 devices
     # C MuJoCo look-aheads: only the world's S scenes factorize in XLA.
     assert cpu_cap(193, "rmpc", 32, 12, 1, backend="c") == min(193, cpu_safe_batch(12))
+
+
+def test_resume_refuses_other_code_unless_allowed(tiny_run, tmp_path, jax_cache):
+    from rmpc_jax.study import provenance
+
+    code = provenance.code_version()
+    saved = json.loads((tiny_run / "config.json").read_text())
+    assert saved["code"] == code and saved["code_history"] == []
+    _copy_run(tiny_run, tmp_path)
+    before = (tmp_path / "episodes.jsonl").read_text()
+    other = {**code, "source_sha256": "0" * 64, "commit": "1" * 40}
+    (tmp_path / "config.json").write_text(json.dumps({**saved, "code": other}))
+    res = _cli(["--resume", tmp_path], jax_cache, check=False)
+    assert res.returncode == 2 and "--allow-code-change" in res.stderr, res.stderr[-2000:]
+    assert "source_sha256" in res.stderr and "4 episodes" in res.stderr
+    assert (tmp_path / "episodes.jsonl").read_text() == before
+    assert json.loads((tmp_path / "config.json").read_text())["code"] == other
+    # Allowed (the library's flag is the command line's --allow-code-change): resumed, and
+    # config.json says which code made the first 4 episodes.
+    run_study(EvalConfig(resume=tmp_path, scenes=2, single_template=True, num_objects=2, steps=6,
+                         methods=("rmp", "direct"), allow_code_change=True), progress=False)  # fmt: skip
+    cfg = json.loads((tmp_path / "config.json").read_text())
+    assert cfg["code"] == code and cfg["code_history"] == [{**other, "until_episode": 4}]
+    assert (tmp_path / "episodes.jsonl").read_text() == before

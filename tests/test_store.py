@@ -5,7 +5,7 @@ import multiprocessing
 
 import pytest
 
-from rmpc_jax.study import store
+from rmpc_jax.study import provenance, store
 from rmpc_jax.study.store import EpisodeStore
 
 
@@ -99,3 +99,45 @@ def test_config_round_trip_and_resume_checks(tmp_path):
     store.check_resume(saved, {**saved, "workers": 1, "methods": ["rmp"]}, tmp_path)
     with pytest.raises(ValueError, match=r"--samples was 16, now 32; --steps was 6, now 7"):
         store.check_resume(saved, {**saved, "steps": 7, "samples": 32}, tmp_path)
+
+
+def test_code_fingerprint_follows_the_source(tmp_path):
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "a.py").write_text("x = 1\n")
+    (pkg / "sub" / "b.py").write_text("y = 2\n")
+    (pkg / "notes.txt").write_text("not code")
+    first = provenance.source_digest(pkg)
+    assert first == provenance.source_digest(pkg) and len(first) == 64
+    (pkg / "notes.txt").write_text("changed, still not code")
+    assert provenance.source_digest(pkg) == first
+    (pkg / "sub" / "b.py").write_text("y = 3\n")
+    assert provenance.source_digest(pkg) != first
+    (pkg / "sub" / "b.py").write_text("y = 2\n")
+    (pkg / "sub" / "b.py").rename(pkg / "b.py")  # same bytes, another path
+    assert provenance.source_digest(pkg) != first
+    assert provenance.git_state(tmp_path) == (None, None)  # not a git checkout
+    code = provenance.code_version()
+    assert set(code) == {"source_sha256", "mujoco", "jax", "jaxlib", "commit", "dirty"}
+    assert code == provenance.code_version()  # nothing in it changes between two calls
+
+
+def test_resume_checks_the_recorded_code(tmp_path):
+    code = {"source_sha256": "a" * 64, "mujoco": "3.17.0", "jax": "0.10.2", "jaxlib": "0.10.2",
+            "commit": "c" * 40, "dirty": False}  # fmt: skip
+    # Same fingerprint, another commit (a docs-only commit): resumed, nothing recorded.
+    assert provenance.check_code({"code": code}, {**code, "commit": "d" * 40, "dirty": True},
+                                 tmp_path, 7) == ([], None)  # fmt: skip
+    for change in ({"source_sha256": "b" * 64}, {"mujoco": "3.18.0"}, {"jaxlib": "0.10.3"}):
+        new = {**code, **change}
+        with pytest.raises(ValueError, match="--allow-code-change") as e:
+            provenance.check_code({"code": code}, new, tmp_path, 7)
+        assert next(iter(change)) in str(e.value) and "7 episodes" in str(e.value)
+        history, warning = provenance.check_code({"code": code, "code_history": [{"x": 1}]}, new,
+                                                 tmp_path, 7, allow=True)  # fmt: skip
+        assert history == [{"x": 1}, {**code, "until_episode": 7}]
+        assert "--allow-code-change" in warning
+    # A run written before the code was recorded: resumed with a warning, the gap recorded.
+    history, warning = provenance.check_code({}, code, tmp_path, 120)
+    assert history == [{"source_sha256": None, "until_episode": 120}]
+    assert "records no code version" in warning

@@ -48,7 +48,8 @@ KILL_AFTER_ENV = "RMPC_JAX_CLUSTER_KILL_AFTER"
 FORWARDED_ENV = ("XLA_FLAGS", "XLA_PYTHON_CLIENT_MEM_FRACTION", "JAX_COMPILATION_CACHE_DIR",
                  KILL_AFTER_ENV)  # fmt: skip
 # EvalConfig fields that only schedule a run; the rest (and the scenes) key a worker's cache.
-SCHEDULING = ("out", "resume", "workers", "part", "cluster", "address", "gpus_per_task", "quick")
+SCHEDULING = ("out", "resume", "workers", "part", "cluster", "address", "gpus_per_task", "quick",
+              "allow_code_change")  # fmt: skip
 
 # In a Ray worker process: the study it serves ("key", see study_key) and what it compiled
 # for it ("compiled": {scene: CompiledScene}, "planners": {(method, template): (planner, fn)}).

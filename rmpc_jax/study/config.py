@@ -95,6 +95,8 @@ class EvalConfig:
         :func:`rmpc_jax.study.evaluate.run_study` before the config is saved).
       out: the run's folder (None: ``results/<timestamp>``).
       resume: continue the run in this folder.
+      allow_code_change: resume even though the run's recorded code differs from this code
+        (:mod:`rmpc_jax.study.provenance`; the change is recorded in ``code_history``).
       quick: whether this is the quick run (derived; kept in ``config.json``).
     """
 
@@ -133,6 +135,7 @@ class EvalConfig:
     backend: str = "auto"
     out: pathlib.Path | None = None
     resume: pathlib.Path | None = None
+    allow_code_change: bool = False
     quick: bool | None = None
 
     def __post_init__(self):

@@ -54,7 +54,7 @@ from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 
-from rmpc_jax.study import budget, report, runner, store
+from rmpc_jax.study import budget, provenance, report, runner, store
 from rmpc_jax.study.config import (
     SAMPLED,
     ConfigError,
@@ -183,7 +183,9 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
       The summary (:func:`rmpc_jax.study.report.write_summary`); None in a worker (``part``).
 
     Raises:
-      ConfigError: a new run's folder already holds a run, or a resumed one's flags differ.
+      ConfigError: a new run's folder already holds a run, or a resumed one's flags differ,
+        or its recorded code differs from this code (without ``cfg.allow_code_change``;
+        :mod:`rmpc_jax.study.provenance`).
     """
     if cfg.cluster == "ray":  # join or start Ray: the tasks' GPU share settles --backend auto
         from rmpc_jax.study import cluster
@@ -191,6 +193,7 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
         cfg = cluster.connect(cfg)
     cfg = dataclasses.replace(cfg, backend=resolve_backend(cfg.backend))  # saved resolved
     out = cfg.folder()
+    code, history = (provenance.code_version(), []) if cfg.part is None else (None, [])
     if cfg.resume is None:
         try:
             store.check_new_folder(out)
@@ -200,14 +203,18 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
         try:
             saved = store.read_config(out)
             store.check_resume(saved, cfg.to_json(), out)
+            done = len(store.EpisodeStore(out / store.EPISODES).done)
+            history, warning = provenance.check_code(saved, code, out, done, cfg.allow_code_change)
         except ValueError as e:
             raise ConfigError(str(e)) from None
         check_planner_keys(saved, out)
+        if warning:
+            print(f"sim_eval: warning: {warning}", file=sys.stderr)
     items = load_scenes(cfg) if items is None else items
     out.mkdir(parents=True, exist_ok=True)
     scenes = {it["scene"]: it["obj"] for it in items}
     if cfg.part is None:
-        store.write_config(out, cfg.to_json())
+        store.write_config(out, {**cfg.to_json(), "code": code, "code_history": history})
         store.write_atomic(out / "scenes.json", json.dumps([it["obj"].to_dict() for it in items]))
     episodes = store.EpisodeStore(out / store.EPISODES)
     groups: dict = {}

@@ -1,0 +1,132 @@
+"""Which code made a study's episodes: recorded in ``config.json``, checked on ``--resume``.
+
+A study is split over many runs (``--resume``), often over several sessions, and every
+episode of one folder must be made by the same code: a resumed run on changed code would
+mix two planners in one file, and nothing in the rows would show it. :func:`code_version`
+fingerprints the code that makes episodes (the SHA-256 of every ``.py`` file of the
+installed ``rmpc_jax`` package, and the versions of MuJoCo, JAX and jaxlib), with the git
+commit and whether the working tree had uncommitted changes, for the reader.
+:func:`check_code` refuses to resume a run whose recorded fingerprint differs from this
+code's, unless the caller allows it (``sim_eval --allow-code-change``, for a change that
+keeps the episodes as they were, e.g. a new report); an allowed change is kept in
+``code_history`` with the number of episodes made before it.
+
+Only the fingerprint and the library versions decide; the commit may differ (a commit that
+changes only docs or tests leaves the package, and so the fingerprint, as it was).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import pathlib
+import subprocess
+
+# The keys of code_version() that decide whether two runs' code is the same.
+COMPARED = ("source_sha256", "mujoco", "jax", "jaxlib")
+
+
+def source_digest(root: pathlib.Path) -> str:
+    """SHA-256 over the relative path and bytes of every ``.py`` file under ``root``, sorted."""
+    h = hashlib.sha256()
+    for path in sorted(pathlib.Path(root).rglob("*.py")):
+        h.update(path.relative_to(root).as_posix().encode())
+        h.update(b"\0")
+        h.update(path.read_bytes())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def git_state(folder: pathlib.Path) -> tuple[str | None, bool | None]:
+    """``(commit, dirty)`` of the git checkout holding ``folder``; ``(None, None)`` outside one.
+
+    ``dirty``: tracked files differ from the commit (untracked files are not counted).
+    """
+    def git(*args):
+        return subprocess.run(["git", "-C", str(folder), *args], capture_output=True, text=True,
+                              timeout=30, check=True).stdout.strip()  # fmt: skip
+
+    try:
+        commit = git("rev-parse", "HEAD")
+        dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
+    except (OSError, subprocess.SubprocessError):
+        return None, None
+    return commit, dirty
+
+
+def code_version(root: pathlib.Path | None = None) -> dict:
+    """The fingerprint of the code that makes episodes, as recorded in ``config.json``.
+
+    Args:
+      root: the package folder (default: the installed ``rmpc_jax``).
+
+    Returns:
+      ``{"source_sha256", "mujoco", "jax", "jaxlib", "commit", "dirty"}``; ``commit`` and
+      ``dirty`` are None outside a git checkout.
+    """
+    import jax
+    import jaxlib
+    import mujoco
+
+    import rmpc_jax
+
+    root = pathlib.Path(rmpc_jax.__file__).parent if root is None else pathlib.Path(root)
+    commit, dirty = git_state(root)
+    return {"source_sha256": source_digest(root), "mujoco": mujoco.__version__,
+            "jax": jax.__version__, "jaxlib": jaxlib.__version__, "commit": commit,
+            "dirty": dirty}  # fmt: skip
+
+
+def describe(code: dict | None) -> str:
+    """One line naming a recorded code version."""
+    if not code:
+        return "no recorded code version"
+    where = "no git checkout" if code.get("commit") is None else (
+        f"commit {code['commit'][:10]}" + (" with uncommitted changes" if code.get("dirty") else "")
+    )  # fmt: skip
+    return (f"source {str(code.get('source_sha256'))[:12]}, {where}, MuJoCo {code.get('mujoco')}, "
+            f"JAX {code.get('jax')}")  # fmt: skip
+
+
+def check_code(saved: dict, code: dict, folder: pathlib.Path, done: int,
+               allow: bool = False) -> tuple[list[dict], str | None]:  # fmt: skip
+    """Whether a run recorded in ``saved`` may be resumed by ``code``, and its history after.
+
+    Args:
+      saved: the run's ``config.json``.
+      code: this code's :func:`code_version`.
+      folder: the run's folder (named in the messages).
+      done: episodes the run's file holds now (recorded with an allowed change).
+      allow: resume even though the code differs (``--allow-code-change``).
+
+    Returns:
+      ``(code_history, warning)``: the ``code_history`` to record (the saved one, plus the
+      saved code with ``"until_episode": done`` where it differs from ``code``), and a
+      message for the user where the run records no code version or the change was allowed
+      (None otherwise).
+
+    Raises:
+      ValueError: the code differs and ``allow`` is False; the message names
+        ``--allow-code-change`` and both versions.
+    """
+    history = list(saved.get("code_history") or [])
+    old = saved.get("code")
+    if old is not None and all(old.get(k) == code.get(k) for k in COMPARED):
+        return history, None
+    entry = {**(old or {"source_sha256": None}), "until_episode": int(done)}
+    config = pathlib.Path(folder) / "config.json"
+    if old is None:
+        return history + [entry], (
+            f"{config} records no code version (written before sim_eval recorded one), so "
+            "this run cannot check that its episodes are made by the same code as the "
+            f"{done} already there; recorded in code_history"
+        )  # fmt: skip
+    which = [k for k in COMPARED if old.get(k) != code.get(k)]
+    message = (f"{config} was written by other code ({describe(old)}) than this "
+               f"({describe(code)}; differs in {', '.join(which)})")  # fmt: skip
+    if not allow:
+        raise ValueError(
+            f"--resume: {message}, and its {done} episodes would mix with this code's: "
+            "write to a new --out, or pass --allow-code-change if the change keeps the "
+            "episodes as they were (it is recorded in code_history)"
+        )  # fmt: skip
+    return history + [entry], f"{message}; resumed with --allow-code-change, recorded in code_history"
