@@ -2,6 +2,7 @@
 
 usage: python dev_eval.py SCENES.json OUT.npz --method rmp --pose default|on|off --T 300 [--K 16 --H 12]
        [--shaping BETA] [--backend mjx|c] [--sample-stage] [--tie-break on|off] [--tune K=V,...]
+       [--search sample|cem --iterations N] [--keep-best]
 """
 import argparse
 import json
@@ -27,6 +28,9 @@ ap.add_argument("--shaping", type=float, default=0.0, help="rmpc: reward shaping
 ap.add_argument("--backend", default="mjx", help="rmpc, mpc: look-ahead physics (mjx or c)")
 ap.add_argument("--sample-stage", action="store_true", help="rmpc: sample stage_distance over rmp.STAGE_RANGE")
 ap.add_argument("--nogear", action="store_true", help="mapping's own gear rule (car_gear -> 0)")
+ap.add_argument("--search", default="", help="rmpc: sample or cem (default: the study's)")
+ap.add_argument("--iterations", type=int, default=0, help="rmpc --search cem: look-aheads per step")
+ap.add_argument("--keep-best", action="store_true", help="rmpc sample: draw around the last winner")
 ap.add_argument("--tie-break", default="default", help="rmpc: on, off or default (on for the car)")
 ap.add_argument("--tune", default="", help="field constants, e.g. RS_GEAR=0.3 (rmpc_jax.rmp.tuning)")
 ap.add_argument("--rp", default="", help="robot overrides, e.g. max_speed=0.5,approach_speed=0.5")
@@ -63,6 +67,12 @@ if a.shaping:
     kw.update(shaping=a.shaping)
 if a.backend != "mjx":
     kw.update(backend=a.backend)
+if a.search:
+    kw.update(search=a.search)
+if a.iterations:
+    kw.update(iterations=a.iterations)
+if a.keep_best:
+    kw.update(keep_best=True)
 if a.tie_break != "default":
     kw.update(tie_break=a.tie_break == "on")
 if a.sample_stage:  # (commit e09f4b0 sampled it by default: the same draws)
@@ -95,7 +105,7 @@ np.savez(a.out, **{f"{k}_{i}": v for i in range(n) for k, v in res[i].items()})
 succ = np.array([res[i]["success"] for i in range(n)])
 steps = np.array([res[i]["steps"] for i in range(n)])
 print(json.dumps(dict(
-    method=a.method, pose=a.pose, T=a.T, shaping=a.shaping, backend=a.backend, sample_stage=a.sample_stage, tie_break=a.tie_break, tune=a.tune, n=n, success=int(succ.sum()),
+    method=a.method, pose=a.pose, T=a.T, shaping=a.shaping, backend=a.backend, sample_stage=a.sample_stage, tie_break=a.tie_break, tune=a.tune, K=a.K, H=a.H, search=a.search, iterations=a.iterations, keep_best=a.keep_best, n=n, success=int(succ.sum()),
     final_mean=float(np.mean([res[i]["final"] for i in range(n)])),
     coll_mean=float(np.mean([res[i]["coll"] for i in range(n)])),
     steps_success=sorted(int(s) for s in steps[succ]),
