@@ -1,8 +1,9 @@
 """Strict test configuration shared by the whole suite.
 
 ``RMPC_JAX_COMPILE_REPORT=1`` adds a line to the summary: the seconds JAX spent tracing,
-lowering and compiling (XLA) during the run, from ``jax.monitoring``'s duration events, to
-set against the suite's wall time (docs/architecture.md, "Tests").
+lowering and compiling (XLA) during the run, from ``jax.monitoring``'s duration events,
+summed over the pytest-xdist workers (``make test`` runs two), to set against the suite's
+wall time (docs/architecture.md, "Tests"). Processes that the tests start are not counted.
 """
 
 import os
@@ -34,15 +35,28 @@ if os.environ.get("RMPC_JAX_COMPILE_REPORT"):
     jax.monitoring.register_event_duration_secs_listener(_on_duration)
 
 
+def pytest_sessionfinish(session):
+    """In a pytest-xdist worker: hand this process's compile seconds to the controller."""
+    workeroutput = getattr(session.config, "workeroutput", None)
+    if workeroutput is not None:
+        workeroutput["jax_compile_s"] = dict(_compile_s)
+
+
+def pytest_testnodedown(node, error):
+    """In the pytest-xdist controller: add a finished worker's compile seconds."""
+    for k, v in getattr(node, "workeroutput", {}).get("jax_compile_s", {}).items():
+        _compile_s[k] += v
+
+
 def pytest_terminal_summary(terminalreporter):
-    """The compile-time line of ``RMPC_JAX_COMPILE_REPORT=1``."""
+    """The compile-time line of ``RMPC_JAX_COMPILE_REPORT=1`` (summed over xdist workers)."""
     if not os.environ.get("RMPC_JAX_COMPILE_REPORT"):
         return
     wall = time.perf_counter() - _start
     parts = ", ".join(f"{k} {_compile_s[k]:.0f} s" for k in ("trace", "lower", "xla"))
     total = sum(_compile_s.values())
     terminalreporter.write_line(
-        f"JAX compilation in this process: {total:.0f} s of {wall:.0f} s wall ({parts})"
+        f"JAX compilation in the pytest processes: {total:.0f} s ({parts}); {wall:.0f} s wall"
     )
 
 
