@@ -38,6 +38,7 @@ on either side, stays on the floor: a 0.73 m x 0.73 m square for the target in t
 """
 
 FAMILIES = ("table", "floor")
+TABLE_GOAL = (0.3, 0.55)  # m: target-goal distance of the "table" family
 
 # The "floor" family (a robot that turns), in metres.
 FLOOR_GOAL = (0.3, 0.6)  # target-goal distance
@@ -139,6 +140,26 @@ def random_scene(
     raise RuntimeError(f"random_scene: no valid scene found for seed {seed}")
 
 
+def goal_around(rng, ws, margin: float, tx: float, ty: float, r_t: float, dist_range):
+    """A goal at a random distance (in ``dist_range``) and direction from the target at ``(tx, ty)``.
+
+    Draws the distance, then the direction; the goal must keep the target's bounding
+    radius ``r_t`` plus ``margin`` inside the workspace ``ws``.
+
+    Returns:
+      ``(gx, gy, distance, angle, unit direction (2,))``, or None where the goal falls
+      too near an edge.
+    """
+    dist = rng.uniform(*dist_range)
+    ang = rng.uniform(-np.pi, np.pi)
+    gx, gy = tx + dist * np.cos(ang), ty + dist * np.sin(ang)
+    lo_x, hi_x = ws.x[0] + margin + r_t, ws.x[1] - margin - r_t
+    lo_y, hi_y = ws.y[0] + margin + r_t, ws.y[1] - margin - r_t
+    if not (lo_x <= gx <= hi_x and lo_y <= gy <= hi_y):
+        return None
+    return gx, gy, dist, ang, np.array([np.cos(ang), np.sin(ang)])
+
+
 def _try_random_scene(rng, names, n, robot, rk, rp, ws, clutter_on_path):
     m = 0.08  # margin to the workspace edge
     objs: list[Object] = []
@@ -157,13 +178,11 @@ def _try_random_scene(rng, names, n, robot, rk, rp, ws, clutter_on_path):
         return None
     objs.append(target)
     polys.append(polygon(target.x, target.y, target.yaw, target.footprint))
-    dist = rng.uniform(0.3, 0.55)
-    ang = rng.uniform(-np.pi, np.pi)
-    gx, gy = tx + dist * np.cos(ang), ty + dist * np.sin(ang)
     r_t = target.footprint.radius
-    if not (ws.x[0] + m + r_t <= gx <= ws.x[1] - m - r_t and ws.y[0] + m + r_t <= gy <= ws.y[1] - m - r_t):
+    goal = goal_around(rng, ws, m, tx, ty, r_t, TABLE_GOAL)
+    if goal is None:
         return None
-    goal_dir = np.array([np.cos(ang), np.sin(ang)])
+    gx, gy, dist, ang, goal_dir = goal
     push_pos = np.array([tx, ty]) - goal_dir * (r_t + rk.radius(rp) + 0.02)
 
     # Obstacles: the first one optionally near the straight path, the rest anywhere.
@@ -241,13 +260,11 @@ def _try_floor_scene(rng, names, n, robot, rk, rp, ws, clutter_on_path):
     tpoly = polygon(target.x, target.y, target.yaw, target.footprint)
     objs.append(target)
     polys.append(tpoly)
-    dist = rng.uniform(*FLOOR_GOAL)
-    ang = rng.uniform(-np.pi, np.pi)
-    gx, gy = tx + dist * np.cos(ang), ty + dist * np.sin(ang)
     r_t = target.footprint.radius
-    if not (ws.x[0] + m + r_t <= gx <= ws.x[1] - m - r_t and ws.y[0] + m + r_t <= gy <= ws.y[1] - m - r_t):
+    goal = goal_around(rng, ws, m, tx, ty, r_t, FLOOR_GOAL)
+    if goal is None:
         return None
-    goal_dir = np.array([np.cos(ang), np.sin(ang)])
+    gx, gy, dist, ang, goal_dir = goal
     # The lane: the car lined up in contact behind the target (bounding radius), and
     # FLOOR_LANE behind it.
     lane_c = np.array([tx, ty]) - goal_dir * (r_t + hx + FLOOR_LANE / 2)
