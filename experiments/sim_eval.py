@@ -19,8 +19,9 @@ Worlds: ``ideal`` steps the planning model itself in MJX (episodes batched over 
 ``perturbed`` is C MuJoCo with free 3D objects and +-30% friction and mass, observed
 through rendered point clouds and recomposition (``--no-perception``: true poses plus noise;
 ``--no-perception --no-pose-noise``: exact poses; ``--true-yaw``: perceived positions with the
-true yaw). Each floor contact of the perturbed world takes the object's perturbed friction
-(world version 2, ``rmpc_jax.loop.host.WORLD_VERSION``; a run of version 1 cannot be resumed).
+true yaw). Each floor contact of the perturbed world takes the object's perturbed friction,
+and a world ends at its success, as the ideal world does (world version 3,
+``rmpc_jax.loop.host.WORLD_VERSION``; a run of an earlier version cannot be resumed).
 
 The same flags give the same episodes on one machine, whatever ``--workers`` or ``--cluster``
 and however often the run was interrupted and resumed; ``--batch`` and ``--devices`` change

@@ -165,6 +165,57 @@ def test_a_solved_episode_ends_the_loop_with_the_statistics_of_the_full_scan(sce
     assert not np.all(np.asarray(ref.qpos[0, n:]) == np.asarray(ref.qpos[0, n]))  # the scan's did move
 
 
+def _counted(world, calls):
+    """``world`` whose ``step`` counts its calls in ``calls["step"]``."""
+    step = world.step
+
+    def counted(ctrl):
+        calls["step"] += 1
+        return step(ctrl)
+
+    world.step = counted
+    return world
+
+
+def test_a_solved_host_world_ends_at_its_success(scenes, direct):
+    """The host loop observes and steps a solved world no further (world version 3).
+
+    Its statistics and states up to success are those of the episode whose budget ends
+    there; the other world of the batch runs its whole budget.
+    """
+    a, _ = scenes
+    near = compile_scene(pusher_scene(robot=(-0.2, 0.0), goal_x=0.08))
+    n = direct.spec.substeps
+    params = stack_params([scene_params(near), scene_params(a)])
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+
+    def run(T):
+        calls = {"step": 0, "seen": 0}
+
+        def hook(world, obs):
+            calls["seen"] += 1
+            return obs
+
+        worlds = [_counted(PerturbedWorld(c, np.random.default_rng(7), n), calls) for c in (near, a)]
+        return run_host_episodes(direct, worlds, T, keys, params, on_step=[hook, hook]), calls
+
+    T = 20
+    logs, calls = run(T)
+    assert bool(logs.success[0]) and not bool(logs.success[1]), np.asarray(logs.steps)
+    s = int(logs.steps[0])
+    assert 1 <= s < T
+    assert calls == {"step": s + T, "seen": s + T}  # world 0 s times, world 1 all T
+    qpos, actions = np.asarray(logs.qpos), np.asarray(logs.actions)
+    assert qpos.shape[1] == T + 1 and np.all(qpos[0, s:] == qpos[0, s])
+    assert np.all(actions[0, s:] == 0) and np.any(actions[0, :s] != 0)
+    cut, cut_calls = run(s)  # the budget ends where world 0 succeeds
+    assert cut_calls == {"step": 2 * s, "seen": 2 * s}
+    for name in ("success", "steps", "collision_events", "nan_count", "diverged"):
+        assert np.asarray(getattr(logs, name))[0] == np.asarray(getattr(cut, name))[0], name
+    assert float(logs.final_distance[0]) == float(cut.final_distance[0])
+    np.testing.assert_array_equal(qpos[:, : s + 1], np.asarray(cut.qpos))
+
+
 def test_batched_episodes_reject_mixed_templates(scenes):
     other = compile_scene(Scene.from_dict({**pusher_scene().to_dict(), "objects": [
         {"category": "sugar_box", "x": 0.0, "y": 0.0, "yaw": 0.0}]}))  # fmt: skip

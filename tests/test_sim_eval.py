@@ -309,13 +309,15 @@ def test_saved_configs_without_the_disturbance_resume_with_the_papers_reward(tmp
 
 
 def test_perturbed_runs_of_another_world_version_are_not_resumed(tmp_path):
-    """Version 1 of the perturbed world slid every object at the floor's friction."""
+    """Version 1 slid every object at the floor's friction; 2 stepped a world on after success."""
     new = EvalConfig(world="perturbed", backend="mjx").to_json()
-    assert new["world_version"] == WORLD_VERSION == 2
+    assert new["world_version"] == WORLD_VERSION == 3
     store.check_resume(dict(new), new, tmp_path)
     old = {k: v for k, v in new.items() if k != "world_version"}
-    with pytest.raises(ValueError, match=r"records the perturbed-world version 1; this code's is 2 "):
+    with pytest.raises(ValueError, match=r"records the perturbed-world version 1; this code's is 3 "):
         store.check_resume(old, new, tmp_path)
+    with pytest.raises(ValueError, match=r"records the perturbed-world version 2; this code's is 3 "):
+        store.check_resume({**new, "world_version": 2}, new, tmp_path)
     ideal = EvalConfig(backend="mjx").to_json()  # the ideal world is not the free world
     store.check_resume({k: v for k, v in ideal.items() if k != "world_version"}, ideal, tmp_path)
     flags = saved_flags(old)

@@ -35,9 +35,13 @@ from rmpc_jax.planners import Observation, Planner, SceneParams
 from rmpc_jax.scene import TIMESTEP, CompiledScene, initial_qpos, scene_mjcf
 
 PERTURBATION = 0.3  # relative range of friction and mass
+# 3 (2026-12-19): a world ends at its success (the host loop observes, plans for and steps
+#   it no further), so tipped, world_resets, diverged and the planner's nan_count are
+#   counted up to the success step, as in the MJX world; success, steps, collisions, the
+#   final distance and the paths are those of version 2;
 # 2: each floor contact takes the object's (perturbed) friction (scene.mjcf.FREE_PRIORITY);
 # 1 (before 2026-12-16): every object slid on the floor at the floor's friction, 1.
-WORLD_VERSION = 2
+WORLD_VERSION = 3
 POS_NOISE = 0.005  # m
 YAW_NOISE = float(np.deg2rad(2.0))  # rad
 
@@ -243,8 +247,12 @@ def run_host_episodes(planner: Planner, worlds: list, T: int, keys: jax.Array,
 def _host_loop(spec, worlds, T, state, step_fn, to_ctrl, params, hooks, batched) -> EpisodeLog:
     """The Python control loop shared by the host-world runners.
 
-    A world that diverges is stepped no further: its log repeats its last state within
-    bounds, with zero actions, and its trajectory ends at that state.
+    A world ends at its success, as the MJX world's episode does
+    (:func:`rmpc_jax.loop.scan.episode_fn`): it is observed and stepped no further, its log
+    repeats the success state with zero actions, and its planner NaNs are those counted up
+    to that step; the loop ends when every world has ended. A world that diverges is stepped
+    no further either: its log repeats its last state within bounds, with zero actions, and
+    its trajectory ends at that state.
     """
     S = len(worlds)
     goal = np.asarray(params.arrays.goal).reshape(-1, 2)
@@ -258,9 +266,13 @@ def _host_loop(spec, worlds, T, state, step_fn, to_ctrl, params, hooks, batched)
     done = np.zeros(S, bool)
     alive = np.ones(S, bool)  # within the world's bounds
     end = np.full(S, T)  # control steps within bounds
+    nan = np.zeros(S, np.int64)  # planner NaNs up to each world's last step
     for t in range(T):
+        running = alive & ~done
+        if not np.any(running):
+            break
         if hooks:
-            seen = [h(w, o) if a else s for h, w, o, a, s in zip(hooks, worlds, obs, alive, seen)]
+            seen = [h(w, o) if r else s for h, w, o, r, s in zip(hooks, worlds, obs, running, seen)]
         else:
             seen = obs
         if batched:
@@ -271,11 +283,13 @@ def _host_loop(spec, worlds, T, state, step_fn, to_ctrl, params, hooks, batched)
         else:
             u, state = step_fn(state, seen[0])
             u = u[None]
-        u = np.where((done | ~alive)[:, None], 0.0, np.asarray(u, np.float32))
+        u = np.where(running[:, None], np.asarray(u, np.float32), 0.0)
         ctrl = np.asarray(to_ctrl(jnp.asarray(u)))
+        nan_now = np.asarray(planner_nan_count(state)).reshape(-1)
+        nan = np.where(running, np.broadcast_to(nan_now[:S] if nan_now.size > 1 else nan_now, (S,)), nan)
         for i, w in enumerate(worlds):
             us[i].append(u[i])
-            if not alive[i]:
+            if not running[i]:
                 qs[i].append(qs[i][-1])
                 continue
             o = w.step(ctrl[i])
@@ -286,9 +300,10 @@ def _host_loop(spec, worlds, T, state, step_fn, to_ctrl, params, hooks, batched)
             obs[i] = o
             q = np.asarray(w.planar_qpos())
             qs[i].append(q)
-            done[i] = done[i] or bool(np.linalg.norm(q[oq[0, :2]] - goal[i]) <= tol[i])
-    nan = np.asarray(planner_nan_count(state)).reshape(-1)
-    nan = np.broadcast_to(nan[:S] if nan.size > 1 else nan, (S,))
+            done[i] = bool(np.linalg.norm(q[oq[0, :2]] - goal[i]) <= tol[i])
+    for i in range(S):  # the steps after every world ended
+        us[i].extend([np.zeros(4, np.float32)] * (T - len(us[i])))
+        qs[i].extend([qs[i][-1]] * (T + 1 - len(qs[i])))
     logs = jax.vmap(summarize, in_axes=(0, 0, 0, 0, None, 0, 0, 0))(
         jnp.asarray(np.array(qs)), jnp.asarray(np.array(us)), jnp.asarray(goal), jnp.asarray(tol),
         oq, jnp.asarray(nan, jnp.int32), jnp.asarray(end, jnp.int32), jnp.asarray(~alive),
