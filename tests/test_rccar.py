@@ -30,7 +30,11 @@ BICYCLE_POS_TOL = 0.015  # m, over a 4 s, ~1 m drive
 BICYCLE_YAW_TOL = 0.02  # rad
 SLIP_TOL = 0.01  # m/s, lateral velocity of the rear axle (the no-slip constraint)
 GOAL_TOL = 0.02  # m, point attractor
-T_PUSH = 100  # control steps of the closed-loop episodes
+# Control steps of the closed-loop episodes (15 s; the car's study gives a scene at least 300).
+# At 100, the off-line detour ended mid re-approach on some x86-64 hosts (2026-12-19, AMD EPYC
+# with AVX-512: the box pushed to 5.2 cm of the goal by step 85, then the car backed off to
+# line up again; success at step 132 with 150), so the budget, not the behaviour, decided it.
+T_PUSH = 150
 
 
 def car_scene(robot=(0.0, 0.0, 0.0), objects=None, goal=(2.0, 2.5), ws=3.0, **params) -> Scene:
