@@ -130,7 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=_steps, default="auto",
                    help="T, control steps per episode (0.1 s each), or 'auto' (default): each "
                         "scene's own budget from its path length, at least 80 steps for the "
-                        "pusher and 300 for the car (rmpc_jax.study.budget.auto_steps)")
+                        "pusher and 450 for the car (rmpc_jax.study.budget.auto_steps)")
     p.add_argument("--world", choices=("ideal", "perturbed"), default="ideal")
     p.add_argument("--perception", action=argparse.BooleanOptionalAction, default=None,
                    help="perturbed world: rebuild the planner's scene from rendered, recomposed "

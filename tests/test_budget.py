@@ -51,9 +51,9 @@ def test_auto_steps_follows_the_path_length():
         budget.auto_steps(s, factor=0.0)
     # The floor is the robot kind's: the car's manoeuvres take longer than its path.
     car = random_scene(0, num_objects=3, robot="rccar")
-    assert RcCar.BUDGET_FLOOR == 300
-    assert budget.auto_steps(car) == max(300, math.ceil(budget.BUDGET_FACTOR * budget.path_steps(car)))
-    assert budget.auto_steps(car, floor=0) < 300
+    assert RcCar.BUDGET_FLOOR == 450
+    assert budget.auto_steps(car) == max(450, math.ceil(budget.BUDGET_FACTOR * budget.path_steps(car)))
+    assert budget.auto_steps(car, floor=0) < 450
 
 
 def test_fit_factor_is_the_least_factor_that_keeps_the_successes():
@@ -86,7 +86,7 @@ def test_an_auto_run_records_its_budget_rule_and_refuses_another(tmp_path):
     from rmpc_jax.study.config import EvalConfig
 
     assert budget.budget_rule(3.5) == ("max(floor, ceil(3.5 * L / (v_max * 0.1 s))); "
-                                       "floor: pusher 80, rccar 300")  # fmt: skip
+                                       "floor: pusher 80, rccar 450")  # fmt: skip
     assert "budget_rule" not in EvalConfig(steps=80).to_json()
     new = EvalConfig(steps="auto").to_json()
     assert new["budget_rule"] == budget.budget_rule()

@@ -170,7 +170,7 @@ class RcCar:
     nq: ClassVar[int] = 3
     nu: ClassVar[int] = 3
     FIXED_FACES: ClassVar[bool] = False  # it turns: push directions are not snapped
-    BUDGET_FLOOR: ClassVar[int] = 300  # RMPC's last development success came at step 253 (docs/rccar.md)
+    BUDGET_FLOOR: ClassVar[int] = 450  # 54 of 72 development scenes within 450, 46 within 300 (docs/rccar.md)
 
     @staticmethod
     def half_extents(p: RcCarParams) -> tuple[float, float]:

@@ -11,7 +11,7 @@ T'-step plan.
 :func:`auto_steps` is the budget of ``sim_eval --steps auto``: :data:`BUDGET_FACTOR` times the
 control steps of the robot's path (robot to target, then target to goal) at its speed limit
 (:func:`path_steps`), and at least the robot kind's ``BUDGET_FLOOR`` (the pusher 80 steps,
-the RC car 300), so that a larger table or a robot that starts far away is not cut short.
+the RC car 450), so that a larger table or a robot that starts far away is not cut short.
 :func:`fit_factor` chose the factor from a development run at a long T (docs/results.md,
 "The episode budget T"); :func:`budget_rule` names the rule in a run's ``config.json``, so
 that a resumed run never mixes two rules.
