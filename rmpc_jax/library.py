@@ -106,7 +106,7 @@ class Footprint:
     half: tuple[float, float]
     height: float
 
-    @property
+    @functools.cached_property
     def radius(self) -> float:
         """Bounding radius of the footprint."""
         return float(np.hypot(*self.half)) if self.kind == "box" else float(self.half[0])
@@ -139,8 +139,14 @@ def footprint(shape: str, dims: tuple, rest: str) -> Footprint:
     """Footprint of an object of ``shape``/``dims`` lying in resting orientation ``rest``.
 
     ``"side"`` lays the object on its side: it is rotated by 90 degrees about its x axis,
-    so a can lying down has a rectangular footprint ``(diameter, height)``.
+    so a can lying down has a rectangular footprint ``(diameter, height)``. Footprints are
+    immutable and cached (perception asks for them thousands of times per control step).
     """
+    return _footprint(shape, tuple(dims), rest)
+
+
+@functools.lru_cache(maxsize=1024)
+def _footprint(shape: str, dims: tuple, rest: str) -> Footprint:
     sx, sy, sz = dims
     if shape == "sphere":
         return Footprint("disc", (sx / 2, sx / 2), sx)

@@ -255,18 +255,19 @@ def clean_detections(
         if not dup:
             kept.append(d)
     # Real objects do not interpenetrate: push apart those that do, each half the way.
+    radii = [k.footprint.radius for k in kept]  # the bounding circles of _near
     for _ in range(iterations):
         moved = False
         for i in range(len(kept)):
             for j in range(i + 1, len(kept)):
-                if not _near(kept[i], kept[j]):
+                a, b = kept[i], kept[j]
+                if not math.hypot(a.x - b.x, a.y - b.y) < radii[i] + radii[j]:
                     continue
                 pa, pb = _poly(kept[i]), _poly(kept[j])
                 t = _penetration(pa, pb)
                 if t is None:
                     continue
                 t = t + gap * t / max(np.linalg.norm(t), 1e-12)
-                a, b = kept[i], kept[j]
                 kept[i] = dataclasses.replace(a, x=a.x - t[0] / 2, y=a.y - t[1] / 2)
                 kept[j] = dataclasses.replace(b, x=b.x + t[0] / 2, y=b.y + t[1] / 2)
                 moved = True
