@@ -477,6 +477,10 @@ _TABLE_FAMILY_SHA256 = "7fa9b7382f3a124655be3608cd3366c246886152aa366f7376f4290a
 # The same for the car on the table (family="table", seeds 0..20, 3 objects): the car's
 # scenes of the first car study.
 _CAR_TABLE_SHA256 = "9cc854d3f27e917cef5083e575bee0a7e1c7074fca1eed4dfd81b521725e2e6d"
+# The car's floor family (seeds 0..20 with 3 and 5 objects, the 500 held-out seeds with 3):
+# the scenes of the car's 500-scene studies (commit 9e0cf5d, before the two families'
+# obstacle loops became random.place_obstacles).
+_CAR_FLOOR_SHA256 = "30053d8e59d65685d6f562659f8823b6f590ccaa5238f848144d3be6b3e2d318"
 
 
 def test_pusher_scene_family_is_unchanged():
@@ -497,6 +501,20 @@ def test_pusher_scene_family_is_unchanged():
         h.update(s.to_json(indent=None).encode())
     assert h.hexdigest() == _CAR_TABLE_SHA256
     assert random_scene(3, family="table") == random_scene(3)
+
+
+def test_car_floor_family_is_unchanged():
+    import hashlib
+
+    from rmpc_jax.scene import HELDOUT_SEEDS
+
+    h = hashlib.sha256()
+    for n in (3, 5):
+        for seed in range(21):
+            h.update(random_scene(seed, num_objects=n, robot="rccar").to_json(indent=None).encode())
+    for seed in HELDOUT_SEEDS:
+        h.update(random_scene(seed, num_objects=3, robot="rccar").to_json(indent=None).encode())
+    assert h.hexdigest() == _CAR_FLOOR_SHA256
 
 
 @pytest.mark.parametrize("n", [1, 3, 5])

@@ -69,6 +69,48 @@ def obstacle_candidate(rng: np.random.Generator, names, on_path: bool, target_xy
     return Object(cat, float(p[0]), float(p[1]), float(rng.uniform(-np.pi, np.pi))), p
 
 
+def place_obstacles(rng: np.random.Generator, names, n: int, objs: list, polys: list, target_xy,
+                    goal, clutter_on_path: float, draw_free, accept, tries: int = 200) -> bool:  # fmt: skip
+    """Draw obstacles into ``objs``/``polys`` until the scene has ``n`` objects or ``tries`` ran out.
+
+    First one draw of whether the first obstacle lies near the straight target-goal path
+    (probability ``clutter_on_path``), then :func:`obstacle_candidate` draws, each kept when
+    it keeps the goal region clear (its bounding circle 3 cm from the target's round the
+    goal) and ``accept(obstacle, p)`` returns its footprint polygon (None: rejected).
+
+    Args:
+      rng: the scene's generator.
+      names: the categories to draw from.
+      n: objects the scene needs, the target included.
+      objs: the scene's objects so far, the target first; appended to.
+      polys: their footprint polygons; appended to.
+      target_xy: the target's position.
+      goal: ``(gx, gy, distance, angle, unit direction)`` of :func:`goal_around`.
+      clutter_on_path: probability that the first obstacle lies near the path.
+      draw_free: the position of an obstacle off the path (2,).
+      accept: ``(obstacle, p) -> polygon or None``, the family's own checks.
+      tries: candidates drawn at most.
+
+    Returns:
+      Whether the scene has its ``n`` objects.
+    """
+    gx, gy, dist, _, goal_dir = goal
+    r_t = objs[0].footprint.radius
+    on_path = rng.uniform() < clutter_on_path
+    for _ in range(tries):
+        if len(objs) >= n:
+            break
+        o, p = obstacle_candidate(rng, names, on_path and len(objs) == 1, target_xy, dist,
+                                  goal_dir, draw_free)  # fmt: skip
+        if np.hypot(p[0] - gx, p[1] - gy) < r_t + o.footprint.radius + 0.03:  # the goal region
+            continue
+        poly = accept(o, p)
+        if poly is not None:
+            objs.append(o)
+            polys.append(poly)
+    return len(objs) >= n
+
+
 def near_target(rng: np.random.Generator, tx: float, ty: float) -> np.ndarray:
     """A point uniform over the disc of radius :data:`FLOOR_CLUTTER` round the target (2,)."""
     r, a = FLOOR_CLUTTER * np.sqrt(rng.uniform()), rng.uniform(-np.pi, np.pi)
@@ -185,26 +227,18 @@ def _try_random_scene(rng, names, n, robot, rk, rp, ws, clutter_on_path):
     gx, gy, dist, ang, goal_dir = goal
     push_pos = np.array([tx, ty]) - goal_dir * (r_t + rk.radius(rp) + 0.02)
 
-    # Obstacles: the first one optionally near the straight path, the rest anywhere.
-    on_path = rng.uniform() < clutter_on_path
-    tries = 0
-    while len(objs) < n and tries < 200:
-        tries += 1
-        o, p = obstacle_candidate(
-            rng, names, on_path and len(objs) == 1, (tx, ty), dist, goal_dir,
-            lambda: np.array([rng.uniform(*ws.x), rng.uniform(*ws.y)]),
-        )  # fmt: skip
+    # Obstacles: the first one optionally near the straight path, the rest anywhere,
+    # clear of the initial push position.
+    def accept(o: Object, p: np.ndarray) -> np.ndarray | None:
         fp = o.footprint
-        # Keep the goal region and the initial push position clear.
-        if np.hypot(p[0] - gx, p[1] - gy) < r_t + fp.radius + 0.03:
-            continue
-        if np.linalg.norm(p - push_pos) < rk.radius(rp) + fp.radius + 0.02:
-            continue
-        if not free(o, 0.01):
-            continue
-        objs.append(o)
-        polys.append(polygon(o.x, o.y, o.yaw, fp))
-    if len(objs) < n:
+        if np.linalg.norm(p - push_pos) < rk.radius(rp) + fp.radius + 0.02 or not free(o, 0.01):
+            return None
+        return polygon(o.x, o.y, o.yaw, fp)
+
+    def anywhere() -> np.ndarray:
+        return np.array([rng.uniform(*ws.x), rng.uniform(*ws.y)])
+
+    if not place_obstacles(rng, names, n, objs, polys, (tx, ty), goal, clutter_on_path, anywhere, accept):
         return None
 
     # Robot: anywhere free, at least 0.15 m from the target.
@@ -270,24 +304,16 @@ def _try_floor_scene(rng, names, n, robot, rk, rp, ws, clutter_on_path):
     lane_c = np.array([tx, ty]) - goal_dir * (r_t + hx + FLOOR_LANE / 2)
     lane = box_polygon(lane_c[0], lane_c[1], ang, (hx + FLOOR_LANE / 2, hy))
 
-    # Obstacles: the first one optionally near the straight path, the rest near the target.
-    on_path = rng.uniform() < clutter_on_path
-    tries = 0
-    while len(objs) < n and tries < 200:
-        tries += 1
-        o, p = obstacle_candidate(
-            rng, names, on_path and len(objs) == 1, (tx, ty), dist, goal_dir,
-            lambda: near_target(rng, tx, ty),
-        )  # fmt: skip
-        fp = o.footprint
-        if np.hypot(p[0] - gx, p[1] - gy) < r_t + fp.radius + 0.03:  # the goal region
-            continue
-        poly = polygon(o.x, o.y, o.yaw, fp)
-        if overlap(poly, lane, FLOOR_GAP) or not free(poly, FLOOR_GAP):
-            continue
-        objs.append(o)
-        polys.append(poly)
-    if len(objs) < n:
+    # Obstacles: the first one optionally near the straight path, the rest near the target,
+    # clear of the lane.
+    def accept(o: Object, p: np.ndarray) -> np.ndarray | None:
+        poly = polygon(o.x, o.y, o.yaw, o.footprint)
+        return None if overlap(poly, lane, FLOOR_GAP) or not free(poly, FLOOR_GAP) else poly
+
+    def near() -> np.ndarray:
+        return near_target(rng, tx, ty)
+
+    if not place_obstacles(rng, names, n, objs, polys, (tx, ty), goal, clutter_on_path, near, accept):
         return None
 
     # Robot: FLOOR_START from the target, any heading, clear of every object.
