@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from jit_check import assert_step_compiles_once
 
 from rmpc_jax import rmp, rollout
 from rmpc_jax.c_lookahead import CPhysics
@@ -172,22 +173,7 @@ def test_planner_step_jits_once(method, scenes):
     search = {"search": "sample"} if method == "rmpc" else {}
     planner = make_planner(c0, method, samples=4, horizon=3, backend="c", mj_model=c0.mj_model,
                            **search)  # fmt: skip
-    traces = []
-
-    def step(state, obs):
-        traces.append(1)
-        return planner.step(state, obs)
-
-    step, init = jax.jit(step), jax.jit(planner.init)  # init places the state as step returns it
-    for c in (c0, c1):
-        state = init(jax.random.PRNGKey(0), scene_params(c))
-        obs = observe(c)
-        for _ in range(2):
-            u, state = step(state, obs)
-            assert np.asarray(u).shape == (4,) and np.all(np.isfinite(np.asarray(u)))
-            obs = Observation(obs.qpos + 1e-3, obs.qvel)
-    assert len(traces) == 1, "the step retraced"
-    assert step._cache_size() == 1, "the step compiled a second executable"
+    assert_step_compiles_once(planner, (c0, c1))
 
 
 def test_backend_errors(scenes):

@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from jit_check import assert_step_compiles_once
 
 from rmpc_jax import rmp, rollout
 from rmpc_jax.c_lookahead import CPhysics
@@ -94,24 +95,11 @@ def test_cem_step_jits_once(scenes):
     c0, c1 = scenes
     planner = make_planner(c0, "rmpc", samples=K, horizon=3, backend="c", search="cem",
                            iterations=3, elites=3)  # fmt: skip
-    traces = []
+    def check(state):
+        assert np.all((np.asarray(state.mean) >= 0) & (np.asarray(state.mean) <= 1))
+        assert np.all(np.asarray(state.std) >= 0.02 - 1e-7)
 
-    def step(state, obs):
-        traces.append(1)
-        return planner.step(state, obs)
-
-    step, init = jax.jit(step), jax.jit(planner.init)
-    for c in (c0, c1):
-        state = init(jax.random.PRNGKey(0), scene_params(c))
-        obs = observe(c)
-        for _ in range(2):
-            u, state = step(state, obs)
-            assert np.asarray(u).shape == (4,) and np.all(np.isfinite(np.asarray(u)))
-            assert np.all((np.asarray(state.mean) >= 0) & (np.asarray(state.mean) <= 1))
-            assert np.all(np.asarray(state.std) >= 0.02 - 1e-7)
-            obs = Observation(obs.qpos + 1e-3, obs.qvel)
-    assert len(traces) == 1, "the step retraced"
-    assert step._cache_size() == 1, "the step compiled a second executable"
+    assert_step_compiles_once(planner, (c0, c1), check_state=check)
 
 
 def sample_lookahead(spec, params, obs, weights, physics, **kw):
