@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from rmpc_jax import rmp
-from rmpc_jax.scene import compile_scene, random_scene
+from rmpc_jax.scene import Scene, compile_scene, random_scene
 from rmpc_jax.study import bench, planar
 
 _KEYS = {
@@ -19,11 +19,14 @@ _KEYS = {
 
 @pytest.mark.slow
 def test_measure_smoke():
-    # One object keeps the two MJX compiles (look-ahead, planner) short.
+    # The C look-ahead (what `--backend auto` times on a CPU host) and one object keep the
+    # compiles short; the MJX look-ahead the bench times is lookahead_fn's, tested with two
+    # devices in test_sharding.py.
     c = compile_scene(random_scene(0, num_objects=1))
     r = bench.measure(c, samples=2, horizon=2, substeps=1, repeats=1, reference_samples=1,
-                      profile=False)  # fmt: skip
+                      profile=False, backend="c")  # fmt: skip
     assert _KEYS <= set(r), sorted(_KEYS - set(r))
+    assert r["backend"] == "c"
     assert r["compilations"] == 1 and r["plan_compilations"] == 1
     assert r["xla_compilations"] in (1, -1) and r["plan_xla_compilations"] in (1, -1)
     for k in ("lookahead_steps_per_s", "plan_hz", "c_rollout_steps_per_s", "reference_steps_per_s"):
@@ -31,12 +34,23 @@ def test_measure_smoke():
 
 
 def test_batched_lookahead_matches_one_vmap():
-    """Sequential rollout batches (lax.map, remainder included) give the same returns."""
-    c = compile_scene(random_scene(0, num_objects=1))
+    """Sequential rollout batches (lax.map, remainder included) give the same returns.
+
+    The batching is the look-ahead's, whatever steps the physics: the C look-ahead keeps
+    the test free of two MJX compilations (~35 s each on 2 CPU cores). The pusher starts
+    behind the box, so that the five weight vectors push it unlike each other.
+    """
+    c = compile_scene(Scene.from_dict({
+        "version": 1, "workspace": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]},
+        "robot": {"kind": "pusher", "x": -0.12, "y": 0.0, "yaw": 0.0},
+        "objects": [{"category": "cracker_box", "x": 0.0, "y": 0.0, "yaw": 0.0}],
+        "target": 0, "goal": {"x": 0.5, "y": 0.0, "tolerance": 0.05}}))  # fmt: skip
     w = rmp.sample_weights(jax.random.PRNGKey(3), 5, include_default=True)
-    whole, _ = bench.lookahead_fn(c, 5, 2, 1)
-    batched, _ = bench.lookahead_fn(c, 5, 2, 1, batch_size=2)
-    np.testing.assert_allclose(np.asarray(batched(w)), np.asarray(whole(w)), rtol=1e-5, atol=1e-6)
+    whole, _ = bench.lookahead_fn(c, 5, 6, 2, backend="c")
+    batched, _ = bench.lookahead_fn(c, 5, 6, 2, batch_size=2, backend="c")
+    ret = np.asarray(whole(w))
+    assert np.all(np.isfinite(ret)) and len(np.unique(ret)) >= 4  # the samples differ
+    np.testing.assert_allclose(np.asarray(batched(w)), ret, rtol=1e-5, atol=1e-6)
 
 
 def test_cpu_safe_batch_stays_under_jaxlib_inline_limit():

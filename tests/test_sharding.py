@@ -38,11 +38,16 @@ import jax, numpy as np
 assert len(jax.local_devices()) == 2, jax.local_devices()
 from rmpc_jax.study import bench
 from rmpc_jax import rmp
-from rmpc_jax.scene import compile_scene, random_scene
-c = compile_scene(random_scene(0, num_objects=1))
+from rmpc_jax.scene import Scene, compile_scene
+# The pusher behind the box, so that the four weight vectors push it unlike each other.
+c = compile_scene(Scene.from_dict({
+    "version": 1, "workspace": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]},
+    "robot": {"kind": "pusher", "x": -0.12, "y": 0.0, "yaw": 0.0},
+    "objects": [{"category": "cracker_box", "x": 0.0, "y": 0.0, "yaw": 0.0}],
+    "target": 0, "goal": {"x": 0.5, "y": 0.0, "tolerance": 0.05}}))
 w = rmp.sample_weights(jax.random.PRNGKey(3), 4, include_default=True)  # (K = 4, W)
-one = bench.lookahead_fn(c, 4, 2, 1)[0](w)
-two = bench.lookahead_fn(c, 4, 2, 1, devices=jax.local_devices())[0](w)
+one = bench.lookahead_fn(c, 4, 6, 2)[0](w)
+two = bench.lookahead_fn(c, 4, 6, 2, devices=jax.local_devices())[0](w)
 ws = bench.shard_samples(w, jax.local_devices())
 try:
     bench.shard_samples(w[:3], jax.local_devices())
@@ -69,6 +74,7 @@ def _run_two_devices(script):
 def test_bench_lookahead_sharded_over_samples_matches_one_device():
     out = _run_two_devices(BENCH_SCRIPT)
     assert out["weights_on"] == 2 and out["returns_on"] == 2  # K really split over both
+    assert np.all(np.isfinite(out["one"])) and len(np.unique(out["one"])) == 4  # samples differ
     np.testing.assert_allclose(out["two"], out["one"], rtol=1e-5, atol=1e-6)
     assert "--samples: K = 3 is not a multiple of the 2 devices" in out["odd"]
 
