@@ -1,6 +1,7 @@
 """A study as Ray tasks (rmpc_jax.study.cluster) on a local Ray instance of 2 CPUs.
 
-One unit (``direct`` on 4 scenes of one template) and 2 task slots: the unit is split into
+One unit (``direct`` on 4 scenes of one template, in the perturbed world without
+perception) and 2 task slots: the unit is split into
 2 chunks of 2 scenes, each run by a Ray worker process of its own. Every Ray run is
 compared with a ``--workers 1`` run of the same flags at tolerance 0. Ray binds to the
 loopback address only, and its workers share a JAX compilation cache, so that a worker
@@ -25,9 +26,13 @@ from rmpc_jax.study.evaluate import run_study
 # Ray starts its processes through subprocess (fork, then exec at once), which JAX warns of.
 pytestmark = pytest.mark.filterwarnings("ignore:os.fork\\(\\) was called:RuntimeWarning")
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-FLAGS = {"scenes": 4, "single_template": True, "num_objects": 2, "steps": 6, "methods": ("direct",)}
+# The perturbed world without perception (C MuJoCo, noisy true poses): what is tested is the
+# scheduling, whatever the world; the ideal world's MJX episode would cost each Ray worker
+# ~30 s of compilation.
+FLAGS = {"scenes": 4, "single_template": True, "num_objects": 2, "steps": 6, "methods": ("direct",),
+         "world": "perturbed", "perception": False}  # fmt: skip
 ARGS = ["--scenes", "4", "--single-template", "--num-objects", "2", "--steps", "6",
-        "--methods", "direct"]  # fmt: skip
+        "--methods", "direct", "--world", "perturbed", "--no-perception"]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
