@@ -62,9 +62,13 @@ def test_lookahead_is_only_for_rmpc(tmp_path):
         record_episode(compiled, "rmpc", lookahead=True, search={"search": "cem"})
     with pytest.raises(ValueError, match="only for rmpc"):
         record_episode(compiled, "rmp", search={"search": "cem"})
-    for args in (["--method", "mpc", "--lookahead"], ["--steps", "0"],
-                 ["--lookahead", "--search", "cem"],
-                 ["--search", "sample", "--iterations", "3"], ["--disturbance", "-1"],
-                 ["--table-friction", "square"]):
-        res = _cli(["--scene", "x.json", *args])
-        assert res.returncode == 2 and "error:" in res.stderr, res.stderr[-1000:]
+    bad = (["--method", "mpc", "--lookahead"], ["--steps", "0"], ["--lookahead", "--search", "cem"],
+           ["--search", "sample", "--iterations", "3"], ["--disturbance", "-1"],
+           ["--table-friction", "square"])  # fmt: skip
+    procs = [subprocess.Popen([sys.executable, "-m", "experiments.render_episode", "--scene", "x.json",
+                               *args], cwd=ROOT, env=dict(os.environ, JAX_PLATFORMS="cpu"),
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for args in bad]  # fmt: skip (side by side: each is mostly a Python start and imports)
+    for args, proc in zip(bad, procs):
+        _, err = proc.communicate(timeout=900)
+        assert proc.returncode == 2 and "error:" in err, (args, err[-1000:])
