@@ -345,12 +345,17 @@ def test_perception_ablation_observations():
 
 
 def test_bad_arguments_exit_with_a_usage_error(jax_cache):
-    for args, says in ((["--methods", "rmpc,teleport"], "unknown 'teleport'"),
-                       (["--samples", "0"], "--samples: must be >= 1"),
-                       (["--perception"], "--perception needs --world perturbed"),
-                       (["--shaping", "nan"], "--shaping: must be >= 0")):  # fmt: skip
-        res = _cli(args, jax_cache, check=False)
-        assert res.returncode == 2 and says in res.stderr, (args, res.stderr[-1000:])
+    cases = ((["--methods", "rmpc,teleport"], "unknown 'teleport'"),
+             (["--samples", "0"], "--samples: must be >= 1"),
+             (["--perception"], "--perception needs --world perturbed"),
+             (["--shaping", "nan"], "--shaping: must be >= 0"))  # fmt: skip
+    # Side by side: each process is mostly a Python start and imports.
+    procs = [subprocess.Popen([sys.executable, "-m", "experiments.sim_eval", *args], cwd=ROOT,
+                              env=_env(jax_cache), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True) for args, _ in cases]  # fmt: skip
+    for (args, says), proc in zip(cases, procs):
+        _, err = proc.communicate(timeout=900)
+        assert proc.returncode == 2 and says in err, (args, err[-1000:])
 
 
 def test_assign_units_is_balanced_and_deterministic():
