@@ -25,8 +25,8 @@ to ``gamma^H Phi(s_H) - Phi(s_0)`` added to the return (telescoping), which is h
 computed. It keeps the ranking of behaviours that end in equally good states, and breaks
 the ties that the paper's reward leaves while nothing has been pushed yet.
 
-An exploding contact can produce NaN. A rollout with any non-finite state gets return
-``-inf`` (it never wins) and is counted in ``Trajectory.nan``.
+An exploding contact can produce NaN. A rollout with any non-finite state or action gets
+return ``-inf`` (it never wins) and is counted in ``Trajectory.nan``.
 
 Shapes: K samples, H horizon, N objects (target first), nq/nv the model's sizes.
 """
@@ -175,7 +175,9 @@ def rollout_one(
         d = physics(model, d, controller(d.qpos, d.qvel, u), substeps)
         cur = object_poses(d.qpos, task.object_qpos)
         r = reward(prev, cur, task.goal, task.radii, disturbance)
-        ok = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
+        # A non-finite action counts too: C MuJoCo zeroes a non-finite ctrl (with a warning)
+        # and steps on, where MJX's state turns non-finite.
+        ok = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)) & jnp.all(jnp.isfinite(u))
         return (d, cur), (d.qpos[task.robot_qpos], cur, u, r, ok)
 
     init = (data, object_poses(data.qpos, task.object_qpos))

@@ -166,6 +166,26 @@ def test_unstable_rollouts_score_minus_inf(scenes, lookaheads):
     assert np.all(np.asarray(traj.returns) == -np.inf)
 
 
+def test_non_finite_actions_score_minus_inf(scenes):
+    """C MuJoCo zeroes a non-finite ctrl and steps on; the look-ahead still flags the rollout.
+
+    Without the action in the look-ahead's check, the NaN-weight rollout scored 0 here (the
+    box standing still), above any rollout that disturbs an obstacle, with a NaN first action.
+    """
+    c = scenes[0]
+    spec, params = make_spec(c), scene_params(c)
+    w = rmp.sample_weights(jax.random.PRNGKey(1), 3, include_default=True)
+    w = jnp.concatenate([w, jnp.full((1, w.shape[1]), jnp.nan)])  # the last gives NaN actions
+    physics = CPhysics(c.mj_model)
+    traj = jax.jit(lambda obs: rollout.lookahead(
+        params.lookahead_model()[0], start_data(params, obs), rmp_policy(spec, params.arrays),
+        controller(spec), w, task(spec, params.arrays), H, spec.substeps, physics=physics,
+    ))(at(c, behind_target(c)))  # fmt: skip
+    assert np.all(~np.isfinite(np.asarray(traj.first_action[3])))
+    assert np.asarray(traj.nan).tolist() == [False, False, False, True]
+    assert float(traj.returns[3]) == -np.inf and np.all(np.isfinite(np.asarray(traj.returns[:3])))
+
+
 @pytest.mark.parametrize("method", ["rmpc", "mpc"])
 def test_planner_step_jits_once(method, scenes):
     """``backend="c"``: one trace and one executable across steps and scenes of a template."""
