@@ -1,6 +1,9 @@
 """The look-ahead and the paper's reward, against NumPy and closed-form answers.
 
-One MJX look-ahead is compiled (with and without reward shaping, in one jitted call).
+One look-ahead is compiled (with and without reward shaping, in one jitted call). It steps
+C MuJoCo (``rmpc_jax.c_lookahead``): the reward, the returns, the shaping and the terminal
+value do not depend on the physics, and the MJX physics is tested against C MuJoCo in
+``tests/test_c_backend.py``; the C look-ahead compiles in a third of the MJX one's time.
 """
 
 import jax
@@ -9,6 +12,7 @@ import numpy as np
 import pytest
 
 from rmpc_jax import rmp, rollout
+from rmpc_jax.c_lookahead import CPhysics
 from rmpc_jax.planners import observe, scene_params
 from rmpc_jax.planners.base import controller, make_spec, rmp_policy, start_data, task
 from rmpc_jax.scene import Scene, compile_scene
@@ -109,7 +113,10 @@ def lookaheads(pushing):
         args = (params.lookahead_model()[0], start_data(params, observe(pushing)),
                 rmp_policy(spec, params.arrays), controller(spec), w, task(spec, params.arrays), H,
                 spec.substeps, gamma)  # fmt: skip
-        return rollout.lookahead(*args, terminal=value), rollout.lookahead(*args, potential=phi)
+        return (rollout.lookahead(*args, terminal=value, physics=physics),
+                rollout.lookahead(*args, potential=phi, physics=physics))
+
+    physics = CPhysics(pushing.lookahead_mj_model)
 
     plain, shaped = both(w)
     return spec, H, gamma, plain, shaped
