@@ -6,7 +6,8 @@ Pools the episodes of the run folders (``episodes.jsonl`` or ``episodes.jsonl.gz
 prints, for every method: success; each failure's kind, read off its recorded paths; the
 final distance of the failures; against ``rmpc`` on the scenes that both solve, each one's
 mean collision ratio and the episodes with a collision event; and RMPC's successes within
-100, 150, ..., 300 steps.
+100, 150, ... steps up to its longest episode; for each method's failures, how many end at
+the target's closest approach to the goal and what share of the distance they covered.
 
 Failure kinds (checked in this order, per failed episode):
 
@@ -19,6 +20,7 @@ Failure kinds (checked in this order, per failed episode):
 """
 
 import collections
+import json
 import pathlib
 import sys
 
@@ -44,10 +46,14 @@ def failure_kind(row: dict) -> str:
 def main(argv):
     """Print the tables of the module docstring for the run folders in ``argv``."""
     by = collections.defaultdict(dict)
+    goals = {}
     for run in map(pathlib.Path, argv):
         path = run / "episodes.jsonl"
+        scenes = json.loads((run / "scenes.json").read_text())
         for r in read_rows(path if path.exists() else run / "episodes.jsonl.gz"):
             by[r["method"]][r["scene"]] = r
+            g = scenes[r["scene"]]["goal"]
+            goals[r["scene"]] = np.array([g["x"], g["y"]])
     print("method: success; failures by kind; failures' final distance (median, < 0.15 m)")
     for m, eps in by.items():
         fails = [r for r in eps.values() if not r["success"]]
@@ -57,6 +63,16 @@ def main(argv):
         print(f"  {m:10s} {len(eps) - len(fails)}/{len(eps)}; "
               + ", ".join(f"{k} {kinds[k]}" for k in KINDS)
               + f"; {med}, {(fd < 0.15).sum()}")
+    print("failures: ending at the target's closest approach to the goal (within 1 cm); "
+          "share of the start distance covered (median, quartiles)")
+    for m, eps in by.items():
+        fails = [r for r in eps.values() if not r["success"]]
+        if not fails:
+            continue
+        d = [np.linalg.norm(np.asarray(r["target_path"]) - goals[r["scene"]], axis=1) for r in fails]
+        closest = sum(x[-1] - x.min() < 0.01 for x in d)
+        share = np.percentile([1 - x[-1] / x[0] for x in d], [50, 25, 75])
+        print(f"  {m:10s} {closest} of {len(fails)}; {share[0]:.2f} ({share[1]:.2f}-{share[2]:.2f})")
     if "rmpc" not in by:
         return
     ref = by["rmpc"]
@@ -72,7 +88,7 @@ def main(argv):
         ev = [sum(d[s]["collision_events"] > 0 for s in both) for d in (ref, eps)]
         print(f"  {m:10s} {len(both)} scenes: {cr[0]:.2f} % / {cr[1]:.2f} %, {ev[0]} / {ev[1]}")
     steps = np.array([r["steps"] for r in ref.values() if r["success"]])
-    grid = range(100, 301, 50)
+    grid = range(100, max(r["steps"] for r in ref.values()) + 1, 50)
     print("rmpc successes within T' = " + "/".join(map(str, grid)) + ": "
           + "/".join(str(int((steps <= t).sum())) for t in grid) + f" of {len(ref)}")
 
