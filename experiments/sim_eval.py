@@ -106,6 +106,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--disturbance", type=float, default=None,
                    help="rmpc: the look-ahead reward's weight of the obstacles' motion "
                         f"(rmpc_jax.rollout.reward; 1 is the paper's; default: {per_robot('disturbance')})")
+    p.add_argument("--escape-after", type=int, default=None,
+                   help="rmpc --search sample, rccar: after this many control steps with the "
+                        "target still and the car near it, back off to a pose further behind "
+                        "and come in again (rmpc_jax/planners/rmpc.py; 0: off; default: "
+                        f"{per_robot('escape_after')})")
     p.add_argument("--samples", type=int, default=None,
                    help=f"K, samples per planning step (rmpc, mpc); default: {per_robot('samples')}")
     p.add_argument("--horizon", type=int, default=None,

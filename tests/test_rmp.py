@@ -643,8 +643,12 @@ def test_weight_streams_keep_the_earlier_weights_draws():
         assert t.shape == (64, rmp.NUM_WEIGHTS)
         # The first group is the draw of the key itself, as before the later weights existed.
         np.testing.assert_array_equal(t[:, :n0], draw(key, (64, n0), jnp.float32))
-        later = np.asarray(draw(jax.random.fold_in(key, rmp.STREAM_TAG + 1), (64, rmp.STREAMS[1])))
-        np.testing.assert_array_equal(t[:, n0:], later)
+        # Stream i > 0 draws from fold_in(key, STREAM_TAG + i), whatever comes after it.
+        start = n0
+        for i, n in enumerate(rmp.STREAMS[1:], 1):
+            later = np.asarray(draw(jax.random.fold_in(key, rmp.STREAM_TAG + i), (64, n)))
+            np.testing.assert_array_equal(t[:, start:start + n], later)
+            start += n
     # sample_weights maps those draws: the first group's weights are independent of the rest.
     s = np.asarray(rmp.sample_weights(key, 64))
     lo, hi = rmp.DEFAULT_RANGES[:n0, 0], rmp.DEFAULT_RANGES[:n0, 1]

@@ -235,6 +235,10 @@ def test_perturbed_world_runs(tmp_path, jax_cache, extra):
         {"table_friction": "square"},
         {"disturbance": -1.0},
         {"disturbance": float("nan")},
+        {"robot": "rccar", "escape_after": -1},
+        {"escape_after": 50},  # the pusher has no pose approach
+        {"robot": "rccar", "search": "cem", "escape_after": 50},
+        {"robot": "rccar", "pose_approach": False, "escape_after": 50},
     ],
 )
 def test_bad_config_is_a_value_error(kw):
@@ -269,6 +273,13 @@ def test_config_defaults_and_planner_settings():
     assert planner_config("rmpc", EvalConfig(disturbance=3.0))["disturbance"] == 3.0
     assert "disturbance" not in planner_config("mpc", EvalConfig(disturbance=3.0))
     assert planner_config("rmpc", EvalConfig(elites=5))["elites"] == 5
+    # The escape: the car's study setting for the "sample" search, passed only where on.
+    assert "escape_after" not in rmpc and cfg.escape_after == 0
+    assert EvalConfig(robot="rccar", search="cem").escape_after == 0
+    assert EvalConfig(robot="rccar").escape_after == STUDY["rccar"].escape_after
+    on = planner_config("rmpc", EvalConfig(robot="rccar", escape_after=7, backend="c"))
+    assert on["escape_after"] == 7
+    assert "escape_after" not in planner_config("rmp", EvalConfig(robot="rccar", escape_after=7))
     robust = planner_config("rmpc", EvalConfig(variants=4, quantile=0.25))
     assert (robust["variants"], robust["variation"], robust["quantile"]) == (4, 0.3, 0.25)
     assert "variants" not in rmpc

@@ -30,6 +30,8 @@ class StudySettings:
       search: ``rmpc``'s search over the weights, ``"cem"`` or ``"sample"``.
       iterations: ``rmpc``'s look-aheads per step (1 for ``"sample"``).
       disturbance: ``rmpc``'s weight of the obstacles' motion in the reward (1: the paper's).
+      escape_after: ``rmpc``'s escape from a stall at the hand-over, after this many control
+        steps (:mod:`rmpc_jax.planners.rmpc`; 0: off; ``search="sample"`` only).
     """
 
     samples: int
@@ -37,6 +39,7 @@ class StudySettings:
     search: str
     iterations: int
     disturbance: float
+    escape_after: int = 0
 
 
 STUDY = {
@@ -50,7 +53,8 @@ PAPER = {"samples": 64, "horizon": 20, "search": "sample", "iterations": 1, "dis
 def planner_defaults(robot: str, method: str, given=()) -> dict:
     """The :data:`STUDY` settings that ``make_planner`` fills in for ``method`` on ``robot``.
 
-    ``rmpc`` takes K, H, the search and the reward's disturbance weight; its iterations
+    ``rmpc`` takes K, H, the search, the reward's disturbance weight and, with the
+    ``"sample"`` search, the escape (where the table has one); its iterations
     follow the search in use (the table's for the table's search, :data:`CEM_ITERATIONS`
     for another ``"cem"``, 1 for ``"sample"``). ``mpc`` takes K and H, ``open_loop`` K.
     Keys in ``given`` (the caller's settings) are left out, and so is everything for a
@@ -70,6 +74,8 @@ def planner_defaults(robot: str, method: str, given=()) -> dict:
             iterations = CEM_ITERATIONS if search == "cem" else 1
         out = {"samples": s.samples, "horizon": s.horizon, "search": search,
                "iterations": iterations, "disturbance": s.disturbance}  # fmt: skip
+        if s.escape_after and search == "sample":
+            out["escape_after"] = s.escape_after
     elif method == "mpc":
         out = {"samples": s.samples, "horizon": s.horizon}
     elif method == "open_loop":

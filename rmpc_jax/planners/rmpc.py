@@ -34,6 +34,18 @@ choice, so unlike shaping it never trades the target's progress or an obstacle's
 for the approach. Off by default: on the car's 24 development scenes it solved 14 against
 16 without it (docs/rccar.md, "Stalls at the hand-over").
 
+Escape (``escape_after = N > 0``, a robot with the pose approach, ``search="sample"``): the
+state counts the control steps in which the target has not moved more than
+:data:`ESCAPE_MOVED` from where it last did while the robot's control point is within
+:data:`ESCAPE_NEAR` of it. After N such steps come ``escape_steps = M`` escaping steps
+(default :data:`ESCAPE_STEPS`), in which every sample has ``line_gate`` 0 and
+``stage_distance`` ``escape_stage`` (default :data:`ESCAPE_STAGE`, the clear zone the floor
+scenes keep behind the target): the push is off and the car drives its Reeds–Shepp path to
+a pose that far behind the pre-push pose, from which it comes in again lined up on a
+straight run. Then the count starts again. It is meant for the stall at the hand-over
+(docs/rccar.md, "Stalls at the hand-over"), where a half lined-up car's approach and push
+leaves hold each other, every return is 0 and no sample is preferred.
+
 ``backend="c"`` steps the look-ahead's physics in C MuJoCo on a thread pool instead of MJX
 (:mod:`rmpc_jax.c_lookahead`; for CPU hosts); the field, reward and choice stay jitted.
 
@@ -77,6 +89,12 @@ DEFAULT_STD = 0.25  # unit space: a draw's spread is about half of a uniform dra
 DEFAULT_STD_MIN = 0.02  # unit space: 2 % of each weight's range
 _VARIANT_STREAM = 0x7A41  # fold_in data of the step key's model-variant stream
 TIE_TOLERANCE = 1e-4  # m of discounted return: samples this near the best return are tied
+ESCAPE_MOVED = 0.01  # m: the target has moved (escape counter reset)
+ESCAPE_NEAR = 0.6  # m: control point to target centre within which a still target counts
+ESCAPE_STAGE = 0.2  # m: stage_distance while escaping (the floor scenes' clear zone)
+ESCAPE_STEPS = 30  # control steps of one escape (3 s)
+_STAGE = rmp.WEIGHT_NAMES.index("stage_distance")
+_GATE = rmp.WEIGHT_NAMES.index("line_gate")
 
 
 @jax.tree_util.register_dataclass
@@ -90,6 +108,8 @@ class RmpcState:
       mean: (W,) weights around which samples are drawn.
       nan_count: () look-ahead rollouts that went non-finite so far.
       last_best: () index of the winning sample at the last step.
+      anchor: (2,) where the target was when it last moved (escape).
+      still: () control steps since then with the robot near the target (escape).
     """
 
     key: jax.Array
@@ -97,6 +117,8 @@ class RmpcState:
     mean: jax.Array
     nan_count: jax.Array
     last_best: jax.Array
+    anchor: jax.Array
+    still: jax.Array
 
 
 @jax.tree_util.register_dataclass
@@ -192,6 +214,49 @@ def choose(returns: jax.Array, value: jax.Array) -> jax.Array:
     return jnp.where(jnp.isfinite(masked[k]), k, jnp.argmax(returns))
 
 
+def stall_count(spec: Spec, obs, anchor: jax.Array, still: jax.Array, window=(0, 0)):
+    """The escape's counter after observing ``obs``: ``(anchor (2,), still ())``.
+
+    The target has moved when it is more than :data:`ESCAPE_MOVED` from ``anchor`` (which
+    then becomes its position, and the count 0); otherwise the count goes up by one while
+    the robot's control point is within :data:`ESCAPE_NEAR` of the target, and back to 0
+    when it is not. With ``window = (N, M)``, ``M > 0``, a count of N or more (escaping)
+    goes up wherever the robot is, and one that would reach N + M starts again at 0; the
+    step escapes while the returned count is in ``[N, N + M)``.
+    """
+    n, m = window
+    target = obs.qpos[spec.oq()[0, :2]]
+    rq = spec.rq()
+    pos, _ = spec.robot.control_point(obs.qpos[rq], obs.qvel[rq])
+    moved = ~(jnp.linalg.norm(target - anchor) <= ESCAPE_MOVED)  # an inf anchor has moved
+    near = jnp.linalg.norm(pos - target) < ESCAPE_NEAR
+    count = still + 1
+    if m > 0:
+        near = near | (still >= n)  # an escape runs its M steps wherever it drives
+        count = jnp.where(count >= n + m, 0, count)
+    still = jnp.where(moved | ~near, 0, count).astype(jnp.int32)
+    return jnp.where(moved, target, anchor).astype(jnp.float32), still
+
+
+def check_escape(spec: Spec, search: str, escape_after: int, escape_steps: int,
+                 escape_stage: float) -> None:  # fmt: skip
+    """Check the escape settings of :func:`make`.
+
+    Raises:
+      ValueError: naming the first invalid field.
+    """
+    if not isinstance(escape_after, (int, np.integer)) or isinstance(escape_after, bool) \
+            or escape_after < 0:
+        raise ValueError(f"escape_after: must be an integer >= 0 (0: off), got {escape_after!r}")
+    check_positive(escape_steps=escape_steps)
+    if not (_is_number(escape_stage) and escape_stage >= 0.0):
+        raise ValueError(f"escape_stage: must be a number >= 0 (m), got {escape_stage!r}")
+    if escape_after and not spec.pose_approach:
+        raise ValueError("escape_after: only for a robot with the pose approach (the RC car)")
+    if escape_after and search != "sample":
+        raise ValueError("escape_after: only for search='sample'")
+
+
 def check_robust(variants: int, variation: float, quantile: float | None) -> None:
     """Check robust RMPC's settings of :func:`make`.
 
@@ -249,7 +314,8 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
          std_init: float = DEFAULT_STD, std_min: float = DEFAULT_STD_MIN, variants: int = 1,
          variation: float = model_variants.DEFAULT_VARIATION,
          quantile: float | None = None, disturbance: float = 1.0,
-         tie_break: bool = False) -> Planner:  # fmt: skip
+         tie_break: bool = False, escape_after: int = 0, escape_steps: int = ESCAPE_STEPS,
+         escape_stage: float = ESCAPE_STAGE) -> Planner:  # fmt: skip
     """Build the RMPC planner (see the module docstring).
 
     ``batch_size`` runs the K look-ahead rollouts in sequential batches of that size
@@ -271,6 +337,10 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
 
     ``tie_break`` ranks tied returns by the approach distance of the last look-ahead state
     (module docstring; ``search="sample"`` only).
+
+    ``escape_after`` (N >= 0 control steps; 0: off), ``escape_steps`` (M >= 1 control steps)
+    and ``escape_stage`` (m, >= 0) are the escape from a stall at the hand-over (module docstring; a robot with the pose approach,
+    ``search="sample"`` only).
     """
     check_positive(samples=samples, horizon=horizon, variants=variants)
     check_robust(variants, variation, quantile)
@@ -285,6 +355,8 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
         raise ValueError(f"tie_break: must be True or False, got {tie_break!r}")
     if tie_break and search != "sample":
         raise ValueError("tie_break: only for search='sample'")
+    check_escape(spec, search, escape_after, escape_steps, escape_stage)
+    window = (escape_after, escape_steps) if escape_after else (0, 0)
     physics = physics_backend(backend, mj_model, params0.lookahead_model()[0])
     ctrl = controller(spec)
 
@@ -318,18 +390,26 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
 
     def init(key, params: SceneParams | None = None) -> RmpcState:
         params = params0 if params is None else params
-        return RmpcState(key, params, rmp.default_weights(), jnp.int32(0), jnp.int32(0))
+        anchor = jnp.full(2, jnp.inf, jnp.float32)  # the first observation sets it
+        return RmpcState(key, params, rmp.default_weights(), jnp.int32(0), jnp.int32(0),
+                         anchor, jnp.int32(0))  # fmt: skip
 
     def step(state: RmpcState, obs):
         key, sub = jax.random.split(state.key)
         weights = sample_around(sub, state.mean, samples, ranges)  # (K, W)
+        anchor, still = stall_count(spec, obs, state.anchor, state.still, window)
+        if escape_after > 0:
+            escaping = still >= escape_after
+            weights = weights.at[:, _STAGE].set(
+                jnp.where(escaping, jnp.float32(escape_stage), weights[:, _STAGE]))
+            weights = weights.at[:, _GATE].set(jnp.where(escaping, 0.0, weights[:, _GATE]))
         p = state.params
         ret, first, bad, value = imagine(p, obs, weights, variant_key(sub))
         best = choose(ret, value) if tie_break else jnp.argmax(ret)
         action = spec.robot.clip_action(spec.robot_params, first[best])
         mean = weights[best] if keep_best else state.mean
         nan = state.nan_count + jnp.sum(bad).astype(jnp.int32)
-        return action, RmpcState(key, p, mean, nan, best.astype(jnp.int32))
+        return action, RmpcState(key, p, mean, nan, best.astype(jnp.int32), anchor, still)
 
     if search == "sample":
         return Planner(init, step, spec)

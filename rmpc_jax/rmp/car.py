@@ -79,7 +79,8 @@ def car_plan(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Arra
     The car is *lined up* (``g_line``) when its rear axle is behind the pose's (fading out
     over ``LINE_AHEAD`` past it), within ``slack + LINE_ACROSS_IN`` of the push axis (off
     beyond ``slack + LINE_ACROSS_OUT``) and with its heading within ``LINE_COS_IN`` of ``u``
-    (off beyond ``LINE_COS_OUT``); from there a forward push with the flat bumper works. The
+    (off beyond ``LINE_COS_OUT``), times the weight ``line_gate`` (1 by default; 0 keeps the
+    car from counting as lined up); from there a forward push with the flat bumper works. The
     pushing field cannot steer a car onto the line, so the push gates of
     :func:`~rmpc_jax.rmp.rmp_accel` take ``g_line``. Until it is lined up the path aims
     ``stage_distance (1 - g_line)`` behind the pose (a weight), so that it ends in a straight
@@ -108,11 +109,11 @@ def car_plan(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Arra
     rel = start[:2] - contact
     across = jnp.abs(rel[0] * u[1] - rel[1] * u[0]) - slack
     cos_head = jnp.dot(h, u)
-    g_line = (
+    g_line = w["line_gate"] * (
         smoothstep((LINE_ACROSS_OUT - across) / (LINE_ACROSS_OUT - LINE_ACROSS_IN))
         * smoothstep((cos_head - LINE_COS_OUT) / (LINE_COS_IN - LINE_COS_OUT))
         * smoothstep((LINE_AHEAD - jnp.dot(rel, u)) / LINE_AHEAD)
-    )
+    )  # scaled by the weight line_gate (1: as measured; 0: never lined up, RMPC's escape)
     # Until then it aims stage_distance further back, so that its path ends in a straight run.
     goal = jnp.concatenate([p_pre - (b + w["stage_distance"] * (1.0 - g_line)) * u, heading])
     words = reeds_shepp.candidates(start, goal, radius)  # (C,) words

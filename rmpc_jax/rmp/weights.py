@@ -48,6 +48,9 @@ WEIGHT_TABLE: tuple[tuple[str, float, float, float, bool], ...] = (
     ("stage_distance", 0.05, 0.05, 0.05, False),  # m: until lined up, a car's pose approach
     # aims this far behind the pre-push pose (rmp.car.car_approach); unused by the pusher.
     # Pinned by default: sampling it over STAGE_RANGE did not help on development scenes.
+    ("line_gate", 1.0, 1.0, 1.0, False),  # how far a car's "lined up" (g_line) counts, 0-1:
+    # 0 keeps the push off and stages the full stage_distance back (RMPC's escape,
+    # planners.rmpc); pinned at 1; unused by the pusher.
 )
 
 WEIGHT_NAMES: tuple[str, ...] = tuple(row[0] for row in WEIGHT_TABLE)
@@ -65,13 +68,14 @@ DEFAULT_RANGES.setflags(write=False)
 STAGE_RANGE: tuple[float, float] = (0.0, 0.2)
 """A sampling range of ``stage_distance`` for RMPC's ``ranges`` (m): opt-in (docs/rccar.md)."""
 
-STREAMS: tuple[int, ...] = (30, 1)
+STREAMS: tuple[int, ...] = (30, 1, 1)
 """How many weights, in layout order, each PRNG stream of :func:`weight_noise` draws.
 
 Stream 0 draws from the key itself, stream ``i > 0`` from ``fold_in(key, STREAM_TAG + i)``.
 A weight appended to :data:`WEIGHT_TABLE` gets a stream of its own, so that the earlier
 weights' draws, and the episodes of robots that do not use the new weight, stay as they
-were for the same key (stream 1: ``stage_distance``, which only the car uses).
+were for the same key (stream 1: ``stage_distance``, stream 2: ``line_gate``, which only the
+car uses).
 """
 
 STREAM_TAG = 0x57A6

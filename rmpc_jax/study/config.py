@@ -63,6 +63,9 @@ class EvalConfig:
       quantile: robust rmpc: score a sample by this quantile of its G returns (None: mean).
       disturbance: rmpc: the look-ahead reward's weight of the obstacles' motion
         (:func:`rmpc_jax.rollout.reward`).
+      escape_after: rmpc with ``search="sample"`` and the pose approach: the escape from a
+        stall at the hand-over after this many control steps (:mod:`rmpc_jax.planners.rmpc`;
+        0: off; None: the robot's study setting for the ``"sample"`` search, else 0).
       samples: K, samples per planning step (rmpc, mpc, open_loop).
       horizon: H, look-ahead control steps (rmpc, mpc).
       steps: T, control steps per episode, or ``"auto"`` (the default): each scene's own
@@ -115,6 +118,7 @@ class EvalConfig:
     variation: float = DEFAULT_VARIATION
     quantile: float | None = None
     disturbance: float | None = None
+    escape_after: int | None = None
     samples: int | None = None
     horizon: int | None = None
     steps: int | str = "auto"
@@ -160,6 +164,9 @@ class EvalConfig:
         if self.iterations is None:
             own = study.iterations if self.search == study.search else CEM_ITERATIONS
             fill("iterations", own if self.search == "cem" else 1)
+        if self.escape_after is None:
+            own = study.escape_after if self.search == "sample" and self.pose_approach is not False else 0
+            fill("escape_after", own)
         if self.perception is None:
             fill("perception", self.world == "perturbed")
         if self.single_template is None:
@@ -204,6 +211,12 @@ class EvalConfig:
             raise ConfigError("--shaping: must be >= 0")
         if not self.disturbance >= 0.0:
             raise ConfigError("--disturbance: must be >= 0")
+        if self.escape_after < 0:
+            raise ConfigError("--escape-after: must be >= 0 (0: off)")
+        if self.escape_after and (self.search != "sample" or self.pose_approach is False
+                                  or (self.scenes_file is None and self.robot != "rccar")):
+            raise ConfigError("--escape-after: only for rmpc with --search sample and the car's "
+                              "pose approach")  # fmt: skip
         if self.pose_approach is True and self.scenes_file is None and self.robot != "rccar":
             raise ConfigError("--pose-approach: only for --robot rccar")
         if self.part is not None and not (len(self.part) == 2 and 0 <= self.part[0] < self.part[1]):
@@ -329,6 +342,7 @@ def planner_config(method: str, cfg: EvalConfig, steps: int | None = None) -> di
                   if cfg.variants > 1 else {})  # fmt: skip
         return {"samples": cfg.samples, "horizon": cfg.horizon, "shaping": cfg.shaping,
                 "disturbance": cfg.disturbance,
+                **({"escape_after": cfg.escape_after} if cfg.escape_after else {}),
                 **search_config(cfg.search, cfg.iterations, cfg.elites), **robust, **look}  # fmt: skip
     if method == "mpc":
         return {"samples": cfg.samples, "horizon": cfg.horizon, **look}
