@@ -125,6 +125,11 @@ def test_bad_escape_settings_name_the_field(car, config, field):
 
 
 def test_the_escape_needs_the_pose_approach(car):
+    """The car's study default is on; without the pose approach it is left out, not an error."""
+    from rmpc_jax.planners import STUDY
+
+    assert STUDY["rccar"].escape_after > 0
+    make_planner(car, "rmpc", samples=K, horizon=H, backend="c", pose_approach=False)
     with pytest.raises(ValueError, match="escape_after: only for a robot with the pose approach"):
         make_planner(car, "rmpc", samples=K, horizon=H, backend="c", search="sample",
                      pose_approach=False, escape_after=5)  # fmt: skip

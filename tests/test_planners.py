@@ -170,8 +170,12 @@ def test_defaults_are_the_robots_study_settings(simple):
     assert planner_defaults("pusher", "rmpc") == dict(samples=32, horizon=40, search="cem",
                                                       iterations=3, disturbance=2.0)  # fmt: skip
     assert planner_defaults("rccar", "rmpc") == dict(samples=16, horizon=12, search="sample",
-                                                     iterations=1, disturbance=1.0)  # fmt: skip
-    # The search decides the iterations; given keys are not filled.
+                                                     iterations=1, disturbance=1.0,
+                                                     escape_after=50)  # fmt: skip
+    # The search decides the iterations (and the car's escape, "sample" only); given keys
+    # are not filled.
+    assert "escape_after" not in planner_defaults("rccar", "rmpc", {"search": "cem"})
+    assert "escape_after" not in planner_defaults("rccar", "rmpc", {"escape_after": 0})
     assert planner_defaults("pusher", "rmpc", {"search": "sample", "samples": 8}) == dict(
         horizon=40, iterations=1, disturbance=2.0)  # fmt: skip
     assert planner_defaults("rccar", "rmpc", {"search": "cem"})["iterations"] == 3

@@ -273,8 +273,11 @@ def test_config_defaults_and_planner_settings():
     assert planner_config("rmpc", EvalConfig(disturbance=3.0))["disturbance"] == 3.0
     assert "disturbance" not in planner_config("mpc", EvalConfig(disturbance=3.0))
     assert planner_config("rmpc", EvalConfig(elites=5))["elites"] == 5
-    # The escape: the car's study setting for the "sample" search, passed only where on.
-    assert "escape_after" not in rmpc and cfg.escape_after == 0
+    # The escape: the car's study setting for the "sample" search; 0 (off) is passed too.
+    assert rmpc["escape_after"] == cfg.escape_after == 0
+    assert STUDY["rccar"].escape_after > 0
+    off = planner_config("rmpc", EvalConfig(robot="rccar", escape_after=0))
+    assert off["escape_after"] == 0
     assert EvalConfig(robot="rccar", search="cem").escape_after == 0
     assert EvalConfig(robot="rccar").escape_after == STUDY["rccar"].escape_after
     on = planner_config("rmpc", EvalConfig(robot="rccar", escape_after=7, backend="c"))

@@ -71,7 +71,8 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
       **config: method settings (:func:`config_keys`), e.g. ``samples`` (K) and
         ``horizon`` (H) for ``rmpc``. Those left out that the robot kind's study settings
         name (:data:`STUDY`: K, H, search, iterations and reward weight of ``rmpc``; K and H
-        of ``mpc``; K of ``open_loop``) take them (:func:`planner_defaults`); for the pusher
+        of ``mpc``; K of ``open_loop``; the car's escape, where it has the pose approach)
+        take them (:func:`planner_defaults`); for the pusher
         ``rmpc`` is then K = 32, H = 40, a cross-entropy search of 3 look-aheads per step and
         the obstacles' motion weighed twice; ``**PAPER`` gives the paper's plain RMPC. With
         ``backend="c"`` the look-ahead's C model ``mj_model`` defaults to
@@ -90,8 +91,11 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
         raise ValueError(
             f"config: unknown {', '.join(map(repr, unknown))} for {method!r}; known: {', '.join(known)}"
         )
-    config = {**planner_defaults(compiled.robot.name, method, config), **config}
+    defaults = planner_defaults(compiled.robot.name, method, config)
+    spec = make_spec(compiled, substeps, pose_approach)
+    if not spec.pose_approach:
+        defaults.pop("escape_after", None)  # the escape drives the pose approach
+    config = {**defaults, **config}
     if config.get("backend") == "c" and config.get("mj_model") is None:
         config["mj_model"] = compiled.lookahead_mj_model
-    spec = make_spec(compiled, substeps, pose_approach)
     return _BUILDERS[method][0](spec, scene_params(compiled), **config)

@@ -11,7 +11,8 @@ H and reward weight with the paper's single draw.
   the obstacles' motion weighed twice in the reward (docs/results.md, "Development
   scenes").
 * ``rccar``: K = 16, H = 12, RMPC with the paper's single draw of K weight vectors, the
-  paper's reward (docs/rccar.md, "Development scenes"). A car step at these settings rolls
+  paper's reward and the escape from a stall after 50 still control steps (docs/rccar.md,
+  "Development scenes", "Stalls at the hand-over"). A car step at these settings rolls
   out 192 look-ahead control steps, against the pusher's 3 x 32 x 40 = 3840.
 """
 
@@ -44,7 +45,8 @@ class StudySettings:
 
 STUDY = {
     "pusher": StudySettings(samples=32, horizon=40, search="cem", iterations=3, disturbance=2.0),
-    "rccar": StudySettings(samples=16, horizon=12, search="sample", iterations=1, disturbance=1.0),
+    "rccar": StudySettings(samples=16, horizon=12, search="sample", iterations=1, disturbance=1.0,
+                           escape_after=50),
 }
 CEM_ITERATIONS = 3  # rmpc --search cem's look-aheads per step where the robot's table has none
 PAPER = {"samples": 64, "horizon": 20, "search": "sample", "iterations": 1, "disturbance": 1.0}

@@ -342,7 +342,7 @@ def planner_config(method: str, cfg: EvalConfig, steps: int | None = None) -> di
                   if cfg.variants > 1 else {})  # fmt: skip
         return {"samples": cfg.samples, "horizon": cfg.horizon, "shaping": cfg.shaping,
                 "disturbance": cfg.disturbance,
-                **({"escape_after": cfg.escape_after} if cfg.escape_after else {}),
+                "escape_after": cfg.escape_after,
                 **search_config(cfg.search, cfg.iterations, cfg.elites), **robust, **look}  # fmt: skip
     if method == "mpc":
         return {"samples": cfg.samples, "horizon": cfg.horizon, **look}
