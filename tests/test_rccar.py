@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from rmpc_jax import rmp
-from rmpc_jax.loop import MjxWorld, run_episode, run_episodes, run_host_episode
+from rmpc_jax.loop import MjxWorld, run_episodes, run_host_episode
 from rmpc_jax.planners import make_planner, scene_params
 from rmpc_jax.robots import ROBOTS, RcCar, RcCarParams
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS, physics_step
@@ -231,17 +231,22 @@ def test_rmpc_gets_the_car_round_an_obstacle_in_the_way(episodes, physics):
     assert _obstacle_shift(direct, scenes[1]) > 5 * rmpc_shift
 
 
-def test_pose_approach_turns_the_car_onto_the_push_line():
+def test_pose_approach_turns_the_car_onto_the_push_line(physics):
     """Side-on to the push line, the car reaches the pre-push pose and pushes with its bumper.
 
     With ``pose_approach`` the approach drives Reeds–Shepp paths to the pose behind the box
     (heading along the push, docs/rccar.md); the point attractor leaves the car circling
-    here (measured: the box never moves in 120 steps).
+    here (measured: the box never moves in 120 steps). The episode steps the MJX world with
+    the file's compiled control step.
     """
     box = {"category": "box", "size": [0.08, 0.12, 0.08], "x": 0.0, "y": 0.0}
     ws = {"x": [-0.9, 1.2], "y": [-0.7, 0.7]}
     c = compile_scene(car_scene((-0.45, 0.0, np.pi / 2), [box], goal=(0.5, 0.0), ws=ws))
-    log = run_episode(c, make_planner(c, "rmp", pose_approach=True), T=120)
+    step, _ = physics
+    params = scene_params(c)
+    world = MjxWorld(params, DEFAULT_SUBSTEPS, physics=lambda m, d, u, _n: step(m, d, u))
+    planner = make_planner(c, "rmp", pose_approach=True)
+    log = run_host_episode(planner, world, 120, jax.random.PRNGKey(0), params)
     assert bool(log.success), f"final distance {float(log.final_distance):.3f} m"
     q = np.asarray(log.qpos)
     yaw = q[int(log.steps), c.robot_qpos[2]]

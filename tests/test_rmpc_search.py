@@ -114,8 +114,9 @@ def sample_lookahead(spec, params, obs, weights, physics, **kw):
 def test_sample_search_is_plain_rmpc(scenes):
     """``search="sample"`` is the paper's step: one draw of K, argmax.
 
-    Same program, same bits: ``iterations`` filled in and given; against the step written
-    out here, the same winner and key.
+    Same program: ``iterations`` filled in and given lower to the same StableHLO text (so
+    they compile to the same bits); against the step written out here, the same winner and
+    key.
     """
     c = scenes[0]
     kw = dict(samples=K, horizon=H, backend="c")
@@ -134,12 +135,15 @@ def test_sample_search_is_plain_rmpc(scenes):
         best = jnp.argmax(traj.returns)
         return spec.robot.clip_action(spec.robot_params, traj.first_action[best]), key, best
 
-    step_a, step_b = jax.jit(plain.step), jax.jit(explicit.step)
+    step_a = jax.jit(plain.step)
+    program = step_a.lower(state_a, obs).as_text()
+    assert jax.jit(explicit.step).lower(state_b, obs).as_text() == program
+    # The comparison sees a change: one sample more is another program.
+    other = make_planner(c, "rmpc", search="sample", **{**kw, "samples": K + 1})
+    assert jax.jit(other.step).lower(other.init(key, params), obs).as_text() != program
     for _ in range(2):
         u_ref, key_ref, best_ref = reference(state_a, obs)
         u_a, state_a = step_a(state_a, obs)
-        u_b, state_b = step_b(state_b, obs)
-        np.testing.assert_array_equal(np.asarray(u_b), np.asarray(u_a))
         # Two programs: XLA may fuse the field differently (measured 3e-8).
         np.testing.assert_allclose(np.asarray(u_a), np.asarray(u_ref), rtol=0, atol=1e-6)
         np.testing.assert_array_equal(np.asarray(state_a.key), np.asarray(key_ref))

@@ -1,7 +1,11 @@
 """The evaluation command: output schema, resume without loss or duplicates, reproducibility.
 
 The command runs as a subprocess (``python -m experiments.sim_eval``), as a user runs it;
-the subprocesses share one JAX compilation cache so that each unit compiles once.
+the subprocesses share one JAX compilation cache so that each unit compiles once. What the
+store does (resume, refusals, workers, a killed run) does not depend on the world, so those
+tests run the perturbed world without perception (C MuJoCo; each unit compiles only its
+planner step); the ideal world's batched MJX episode runs through the command in
+:func:`test_ideal_world_resumed_batches_as_the_uninterrupted_run`.
 """
 
 import json
@@ -45,8 +49,11 @@ ROW_KEYS = {
     "robot_path", "target_path", "objects_final", "order",
 }  # fmt: skip
 # Two scenes of one template, two cheap methods: two units, each compiled once.
-ARGS = ["--scenes", "2", "--single-template", "--num-objects", "2", "--steps", "6",
-        "--methods", "rmp,direct"]  # fmt: skip
+SMALL = ["--scenes", "2", "--single-template", "--num-objects", "2", "--steps", "6"]
+ARGS = [*SMALL, "--methods", "rmp,direct", "--world", "perturbed", "--no-perception"]
+# The library's EvalConfig of ARGS.
+FLAGS = dict(scenes=2, single_template=True, num_objects=2, steps=6, methods=("rmp", "direct"),
+             world="perturbed", perception=False)  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -101,7 +108,7 @@ def test_outputs_and_schema(tiny_run):
     assert len(rows) == 4
     assert {(r["scene"], r["method"]) for r in rows} == {(s, m) for s in (0, 1) for m in ("rmp", "direct")}
     for r in rows:
-        assert ROW_KEYS <= set(r)
+        assert ROW_KEYS <= set(r) and r["world"] == "perturbed"
         assert 1 <= r["steps"] <= 6
         assert r["collision_ratio"] == pytest.approx(r["collision_events"] / r["steps"])
         assert len(r["robot_path"]) == r["steps"] + 1
@@ -154,8 +161,7 @@ def test_resume_refuses_different_flags(tiny_run, tmp_path, jax_cache):
     assert not (tmp_path / "no_such_run").exists()
     # The library refuses too.
     with pytest.raises(ValueError, match=r"--steps was 6, now 7"):
-        run_study(EvalConfig(scenes=2, single_template=True, num_objects=2, steps=7,
-                             methods=("rmp", "direct"), resume=tmp_path), progress=False)  # fmt: skip
+        run_study(EvalConfig(**{**FLAGS, "steps": 7}, resume=tmp_path), progress=False)
 
 
 def test_out_refuses_a_folder_that_holds_a_run(tiny_run, tmp_path, jax_cache):
@@ -393,7 +399,8 @@ def test_sigkill_at_a_random_point_then_resume(tiny_run, tmp_path, jax_cache):
     """Kill a run (SIGKILL) once it has written a row; the resumed run equals an uninterrupted one.
 
     The killed process compiles without the shared cache, so that it is still running (its
-    second unit compiling, or its first unit's episodes) when the kill comes.
+    first unit's episodes, its second unit compiling, or the summary: it ends ~3 s after its
+    first row, measured on the 2-core CPU) when the kill comes, within 1 s of that row.
     """
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "experiments.sim_eval", *ARGS, "--out", str(out)],
@@ -406,7 +413,7 @@ def test_sigkill_at_a_random_point_then_resume(tiny_run, tmp_path, jax_cache):
             assert proc.poll() is None, f"sim_eval ended (status {proc.returncode}) before any row"
             assert time.monotonic() < deadline, "no row within 15 minutes"
             time.sleep(0.02)
-        delay = random.uniform(0.0, 2.0)
+        delay = random.uniform(0.0, 1.0)
         time.sleep(delay)
         proc.send_signal(signal.SIGKILL)
     finally:
@@ -417,19 +424,27 @@ def test_sigkill_at_a_random_point_then_resume(tiny_run, tmp_path, jax_cache):
     assert _episodes(out) == _episodes(tiny_run), f"killed {delay:.2f} s after the first row"
 
 
-def test_resumed_run_batches_as_the_uninterrupted_one(tmp_path, jax_cache):
-    """--batch 0 resumed with one scene left: same compiled batch (padded), same episodes.
+def test_ideal_world_resumed_batches_as_the_uninterrupted_run(tmp_path, jax_cache):
+    """The ideal world, --batch 0, resumed with one scene left: same compiled batch, same episodes.
 
     One scene alone would be a batch of one: a different program, whose floats differ in
-    the last bits from the batch of two (final_distance did, measured on CPU).
+    the last bits from the batch of two (``direct``'s final_distance of scene 1 did, measured
+    on CPU; the host world's episodes are the same at both sizes, so this runs the ideal one).
     """
+    args = [*SMALL, "--methods", "direct", "--batch", "0"]
     whole = tmp_path / "whole"
-    _cli(ARGS + ["--batch", "0", "--out", whole], jax_cache)
+    _cli(args + ["--out", whole], jax_cache)
+    rows = [json.loads(x) for x in _lines(whole)]
+    assert sorted((r["scene"], r["method"], r["world"]) for r in rows) == [
+        (0, "direct", "ideal"), (1, "direct", "ideal")]  # fmt: skip
+    for r in rows:
+        assert ROW_KEYS <= set(r) and "tipped" not in r
+        assert len(r["robot_path"]) == r["steps"] + 1 and 1 <= r["steps"] <= 6
     part = tmp_path / "part"
     _copy_run(whole, part, ("scenes.json", "config.json"))
     done = [x for x in _lines(whole) if json.loads(x)["scene"] == 0]
     (part / "episodes.jsonl").write_text("\n".join(done) + "\n")
-    _cli(ARGS + ["--batch", "0", "--resume", part], jax_cache)
+    _cli(args + ["--resume", part], jax_cache)
     assert _episodes(part) == _episodes(whole)
     assert unit_batch_size(2, 0, 1) == 2 and unit_batch_size(5, 2, 1) == 2
     assert unit_batch_size(3, 0, 2) == 4 and unit_batch_size(1, 4, 2) == 2
@@ -511,8 +526,7 @@ def test_resume_refuses_other_code_unless_allowed(tiny_run, tmp_path, jax_cache)
     assert json.loads((tmp_path / "config.json").read_text())["code"] == other
     # Allowed (the library's flag is the command line's --allow-code-change): resumed, and
     # config.json says which code made the first 4 episodes.
-    run_study(EvalConfig(resume=tmp_path, scenes=2, single_template=True, num_objects=2, steps=6,
-                         methods=("rmp", "direct"), allow_code_change=True), progress=False)  # fmt: skip
+    run_study(EvalConfig(**FLAGS, resume=tmp_path, allow_code_change=True), progress=False)
     cfg = json.loads((tmp_path / "config.json").read_text())
     assert cfg["code"] == code and cfg["code_history"] == [{**other, "until_episode": 4}]
     assert (tmp_path / "episodes.jsonl").read_text() == before
