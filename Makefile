@@ -22,11 +22,12 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 
 # The suite runs in TEST_WORKERS pytest-xdist processes, one test file each at a time
-# (module fixtures stay in one process); TEST_WORKERS=0 runs it in this process.
+# (module fixtures stay in one process), handed out slowest first (tests/conftest.py,
+# SLOW_FIRST); TEST_WORKERS=0 runs it in this process.
 TEST_WORKERS ?= 2
 
 test: $(STAMP) lint
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile $(ARGS)
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder $(ARGS)
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -60,6 +60,25 @@ def pytest_terminal_summary(terminalreporter):
     )
 
 
+# The order in which ``make test``'s pytest-xdist processes are handed the test files
+# (``--dist loadfile --no-loadscope-reorder``): the slowest first, so that the two processes
+# end at about the same time (longest-processing-time-first scheduling); the other files
+# follow in their collected order. The slowest files of a clean-clone run (commit
+# ``64eee43``, docs/architecture.md "Tests"), slowest first. A scheduling hint only: every
+# file runs whatever this says.
+SLOW_FIRST = (
+    "test_rccar.py", "test_planners.py", "test_sim_eval.py", "test_rmpc_search.py",
+    "test_c_backend.py", "test_sharding.py", "test_rmp.py", "test_loop.py", "test_scene.py",
+    "test_escape.py", "test_cluster.py", "test_reference.py", "test_robust.py",
+)  # fmt: skip
+
+
+def pytest_collection_modifyitems(config, items):
+    """Slowest files first (``SLOW_FIRST``); within a file, and otherwise, collected order."""
+    rank = {name: i for i, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(SLOW_FIRST)))
+
+
 @pytest.fixture(autouse=True)
 def _fixed_seeds():
     np.random.seed(0)
