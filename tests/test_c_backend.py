@@ -223,3 +223,19 @@ def test_long_horizon_cem_step(scenes):
     assert np.all(np.isfinite(np.asarray(u)))
     assert int(state.nan_count) == 0
     assert float(state.best_return) > 0.05  # pushed >= 5 cm toward the goal within 4 s
+
+
+def test_eager_and_vmapped_calls_match_the_jitted_one(scenes):
+    """Outside ``jit`` the host call runs as it stands, and under ``vmap`` too (eagerly)."""
+    c = scenes[0]
+    params = scene_params(c)
+    model = params.lookahead_model()[0]
+    data = start_data(params, at(c, behind_target(c)))
+    physics = CPhysics(c.mj_model)
+    ctrl = jnp.stack([jnp.full((c.mj_model.nu,), 0.2), jnp.full((c.mj_model.nu,), -0.2)])
+    jitted = jax.jit(lambda u: physics(model, data, u, 3).qpos)(ctrl[0])
+    eager = physics(model, data, ctrl[0], 3).qpos
+    both = jax.vmap(lambda u: physics(model, data, u, 3).qpos)(ctrl)
+    np.testing.assert_array_equal(np.asarray(eager), np.asarray(jitted))
+    np.testing.assert_array_equal(np.asarray(both[0]), np.asarray(jitted))
+    assert float(jnp.max(jnp.abs(both[1] - both[0]))) > 1e-3  # the two controls move it apart
