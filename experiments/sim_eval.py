@@ -157,7 +157,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run the (method, template) units in this many processes at once, e.g. "
                         "to overlap compilation on a many-core GPU host; they append to one "
                         "episodes.jsonl under a file lock")
-    p.add_argument("--part", default=None, help=argparse.SUPPRESS)  # "I/P": one of --workers' processes
+    p.add_argument("--part", default=None, help=argparse.SUPPRESS)  # "I/P/N": one of --workers' processes
     p.add_argument("--cluster", choices=CLUSTERS, default="local",
                    help="who runs the episodes: 'local' (this process, or --workers processes) "
                         "or 'ray': Ray tasks, each a chunk of one (method, template) unit's "
@@ -217,7 +217,7 @@ def parse_args(argv=None) -> tuple[EvalConfig, bool]:
         try:
             flags["part"] = tuple(int(x) for x in args.part.split("/"))
         except ValueError:
-            p.error(f"--part: expected I/P with 0 <= I < P, got {args.part!r}")
+            p.error(f"--part: expected I/P or I/P/N with 0 <= I < P, got {args.part!r}")
     try:
         cfg = EvalConfig(**flags)
         if cfg.resume is None and cfg.out is not None:

@@ -79,7 +79,9 @@ class EvalConfig:
         (True) or exact (False).
       batch: scenes per batched episode call (0: all scenes of a template at once).
       workers: P, processes that share the units.
-      part: ``(I, P)``: this process runs part I of P of the units.
+      part: ``(I, P)`` or ``(I, P, N)``: this process runs part I of P of the units,
+        shared by what is left after the run file's first N episodes
+        (:func:`rmpc_jax.study.runner.worker_command`; ``(I, P)``: by their sizes).
       cluster: who runs the episodes: ``"local"`` (this process, or ``workers`` local
         processes) or ``"ray"`` (Ray tasks, :mod:`rmpc_jax.study.cluster`).
       address: ``cluster="ray"``: the Ray cluster to join (``"auto"``, ``"host:port"`` or
@@ -128,7 +130,7 @@ class EvalConfig:
     pose_noise: bool = True
     batch: int = 1
     workers: int = 1
-    part: tuple[int, int] | None = None
+    part: tuple[int, ...] | None = None
     cluster: str = "local"
     address: str | None = None
     gpus_per_task: float | None = None
@@ -219,8 +221,11 @@ class EvalConfig:
                               "pose approach")  # fmt: skip
         if self.pose_approach is True and self.scenes_file is None and self.robot != "rccar":
             raise ConfigError("--pose-approach: only for --robot rccar")
-        if self.part is not None and not (len(self.part) == 2 and 0 <= self.part[0] < self.part[1]):
-            raise ConfigError(f"--part: expected I/P with 0 <= I < P, got {self.part!r}")
+        if self.part is not None and not (
+            len(self.part) in (2, 3) and 0 <= self.part[0] < self.part[1] and min(self.part) >= 0
+        ):
+            raise ConfigError(f"--part: expected I/P or I/P/N with 0 <= I < P and N >= 0, "
+                              f"got {self.part!r}")  # fmt: skip
         if self.scenes is not None and self.scenes < 1:
             raise ConfigError("--scenes: must be >= 1")
         if self.perception and self.world != "perturbed":

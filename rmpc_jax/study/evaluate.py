@@ -239,7 +239,12 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
         episodes.refresh()
     else:
         if cfg.part is not None:
-            owner = runner.assign_units(units, cfg.part[1])
+            # Shared by what was left when the workers started: the file's first N rows
+            # (runner.worker_command), the same for every worker.
+            head = episodes.rows[: cfg.part[2]] if len(cfg.part) == 3 else []
+            scene_ids = {t: [it["scene"] for it in g] for t, g in groups.items()}
+            left = runner.units_left(units, scene_ids, {store.episode_key(r) for r in head})
+            owner = runner.assign_units(left, cfg.part[1])
             units = [u for u, o in zip(units, owner) if o == cfg.part[0]]
         evaluate_units(cfg, out, units, groups, episodes, total, initial,
                        progress=progress and cfg.part is None)  # fmt: skip

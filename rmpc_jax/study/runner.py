@@ -3,7 +3,8 @@
 A study's work comes in units, one per (method, template): each unit compiles once and then
 runs all its scenes. ``--workers P`` starts P copies of the study's command, each told its
 part ``I/P`` and the folder to resume; :func:`assign_units` gives every part the same
-answer, so that the parts split the units without talking to each other. The parts append
+answer, so that the parts split the units without talking to each other. A resumed study
+shares what is left of each unit (:func:`units_left`, :func:`worker_command`). The parts append
 to one ``episodes.jsonl`` (:class:`rmpc_jax.study.store.EpisodeStore`), and a unit's
 episodes do not depend on which part runs it (:mod:`rmpc_jax.study.evaluate`).
 """
@@ -15,8 +16,9 @@ import pathlib
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from collections.abc import Set as AbstractSet
+from typing import Any
 
 from rmpc_jax.study.store import EPISODES, EpisodeStore
 
@@ -27,8 +29,8 @@ def assign_units(units: Sequence[tuple], parts: int) -> list[int]:
     """Share ``(method, template, scene count)`` units among ``parts`` processes.
 
     Longest-processing-time-first: each unit, largest first, goes to the least loaded part;
-    a unit costs one compilation plus its episodes. Deterministic, so that every worker
-    computes the same assignment.
+    a unit costs one compilation plus its episodes, and nothing when it has none left.
+    Deterministic, so that every worker computes the same assignment.
 
     Returns:
       The part of each unit, in the order of ``units``.
@@ -38,17 +40,33 @@ def assign_units(units: Sequence[tuple], parts: int) -> list[int]:
     for u in sorted(range(len(units)), key=lambda u: (-units[u][2], u)):
         k = min(range(parts), key=lambda i: (load[i], i))
         owner[u] = k
-        load[k] += COMPILE_COST + units[u][2]
+        load[k] += (COMPILE_COST + units[u][2]) if units[u][2] else 0
     return owner
 
 
-def worker_command(command: Sequence[str], part: int, parts: int, out: pathlib.Path) -> list[str]:
+def units_left(units: Sequence[tuple], scenes: Mapping[Any, Sequence[int]],
+               done: AbstractSet[tuple[int, str]]) -> list[tuple]:  # fmt: skip
+    """``(method, template, count)`` units with the count of their episodes not in ``done``.
+
+    Args:
+      units: ``(method, template key, scene count)``.
+      scenes: ``{template key: [scene index, ...]}``.
+      done: ``(scene, method)`` episodes already run.
+    """
+    return [(m, t, sum((s, m) not in done for s in scenes[t])) for m, t, _ in units]
+
+
+def worker_command(command: Sequence[str], part: int, parts: int, out: pathlib.Path,
+                   head: int = 0) -> list[str]:  # fmt: skip
     """The command line of part ``part`` of ``parts``: ``command`` plus its part flags.
 
-    Later flags win in argparse: the worker's ``--workers``, ``--part`` and ``--resume``
-    override whatever ``command`` says.
+    ``--part I/P/N``: the parts share the units by what is left of them after the first
+    ``N`` episodes of the run's file (``head``: those it held when the workers were started),
+    the same for every worker whenever it reads the file, which the others append to. Later
+    flags win in argparse: the worker's ``--workers``, ``--part`` and ``--resume`` override
+    whatever ``command`` says.
     """
-    return [*command, "--workers", "1", "--part", f"{part}/{parts}", "--resume", str(out)]
+    return [*command, "--workers", "1", "--part", f"{part}/{parts}/{head}", "--resume", str(out)]
 
 
 def run_workers(command: Sequence[str], workers: int, out: pathlib.Path,
@@ -75,7 +93,7 @@ def run_workers(command: Sequence[str], workers: int, out: pathlib.Path,
     procs = []
     for i in range(workers):
         log = open(out / f"worker{i}.log", "w")
-        cmd = worker_command(command, i, workers, out)
+        cmd = worker_command(command, i, workers, out, head=len(store.rows))
         procs.append((subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env), log))
     try:
         with tqdm(total=len(wanted), initial=initial, desc=f"episodes ({workers} workers)",
