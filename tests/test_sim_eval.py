@@ -393,6 +393,13 @@ def test_workers_give_the_same_episodes_as_one_process(tiny_run, tmp_path, jax_c
     assert _episodes(tmp_path) == _episodes(tiny_run)  # every field but wall_s, exactly
     assert (tmp_path / "worker0.log").exists() and (tmp_path / "worker1.log").exists()
     assert json.loads((tmp_path / "summary.json").read_text()).keys() == {"rmp", "direct"}
+    # Resumed with rmp's unit done: the workers share what is left (runner.units_left).
+    part = tmp_path / "resumed"
+    _copy_run(tmp_path, part, ("scenes.json", "config.json"))
+    done = [x for x in _lines(tmp_path) if json.loads(x)["method"] == "rmp"]
+    (part / "episodes.jsonl").write_text("\n".join(done) + "\n")
+    _cli(["--resume", part, "--workers", "2"], jax_cache)
+    assert _episodes(part) == _episodes(tiny_run)
 
 
 def test_sigkill_at_a_random_point_then_resume(tiny_run, tmp_path, jax_cache):
