@@ -345,7 +345,7 @@ class CPhysics:
         leaves = [functools.reduce(getattr, path, model) for path, _ in layout]
         flat = jnp.concatenate([jnp.ravel(v).astype(jnp.float32) for v in leaves])  # (P,)
         sizes = self._sizes()
-        # One packed state: each argument of a host callback costs ~65 us (2-core CPU).
+        # One packed state: one argument of the host call instead of five.
         parts = (data.qpos, data.qvel, data.act, data.qacc_warmstart, ctrl)
         state = jnp.concatenate([x.astype(data.qpos.dtype) for x in parts])  # (nq+2nv+na+nu,)
         host = functools.partial(self._host, layout, int(substeps), sizes)
