@@ -1,13 +1,16 @@
 """Throughput of the RMPC look-ahead and planner against C MuJoCo and a sequential reference.
 
 ``python -m experiments.bench [--out FILE] [--samples K ...] [--horizon H ...]
-[--num-objects N] [--substeps S] [--levers] [--devices N] [--robot KIND] [--study]``
+[--num-objects N] [--substeps S] [--lookahead-substeps S_L ...] [--levers] [--devices N]
+[--robot KIND] [--study]``
 
-For each configuration (K, H), pairing ``--samples`` and ``--horizon`` element-wise, on one
-random development scene, it prints one JSON object and writes the list to ``--out``:
+For each configuration (K, H), pairing ``--samples`` and ``--horizon`` element-wise, at each
+``--lookahead-substeps`` S_L (default: S), on one random development scene, it prints one
+JSON object and writes the list to ``--out``:
 
 * ``lookahead_steps_per_s``: physics steps per second inside one jitted RMPC look-ahead
-  (RMPflow field and reward included), ``K * H * S`` over the median call time;
+  (RMPflow field and reward included), ``K * H * S_L`` over the median call time; the
+  look-ahead steps S_L of ``S / S_L`` timesteps per control step;
 * ``plan_hz``: jitted ``make_planner(c, "rmpc", samples=K, horizon=H).step`` calls per second
   (with ``--study``, at the ``--robot``'s study settings, the ``planner`` key: the search,
   its look-aheads per step and the reward's disturbance weight, as ``sim_eval`` runs it);
@@ -17,7 +20,9 @@ random development scene, it prints one JSON object and writes the list to ``--o
   Python loops), run on ``--reference-samples`` samples and extrapolated per step;
 * ``physics_only_steps_per_s``: the same batched MJX steps with a constant control and no
   RMPflow or reward, the profile of where the look-ahead's time goes;
-* the ratios of the first to the others, compile seconds and the number of traces.
+* the ratios of the first to the others over the same simulated time (the look-ahead's
+  ``K * H * S`` over its call time, against the references' steps of the scene's timestep),
+  compile seconds and the number of traces.
 
 Every timing is the median of ``--repeats`` calls after a first (compile) call, which is
 dropped. ``--levers`` also times the look-ahead with 4 instead of 6 solver iterations and
@@ -69,6 +74,10 @@ def main(argv=None) -> None:
                    help="time the planner at the robot's study settings (sim_eval's defaults, "
                         "rmpc_jax.planners.defaults.STUDY: K, H, search, iterations, disturbance)")
     p.add_argument("--substeps", type=int, default=DEFAULT_SUBSTEPS, help="S")
+    p.add_argument("--lookahead-substeps", type=int, nargs="+", default=None, metavar="S_L",
+                   help="the look-ahead's physics steps per control step, each of S / S_L "
+                        "physics timesteps; every configuration runs at each value given, one "
+                        "row each (default: S)")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="development scene seed")
     p.add_argument("--repeats", type=int, default=3, help="timed calls after the compile call")
     p.add_argument("--reference-samples", type=int, default=4)
@@ -103,6 +112,9 @@ def main(argv=None) -> None:
     if not 0 <= args.devices <= len(local):
         p.error(f"--devices: must lie in [0, {len(local)}] (local devices), got {args.devices}")
     devices = local if args.devices == 0 else local[: args.devices]
+    lookahead = args.lookahead_substeps or [args.substeps]
+    if min(lookahead) < 1:
+        p.error(f"--lookahead-substeps: must be >= 1, got {min(lookahead)}")
     for K in args.samples:
         if K % len(devices):
             p.error(f"--samples: K = {K} is not a multiple of the {len(devices)} devices")
@@ -123,11 +135,13 @@ def main(argv=None) -> None:
         p.error(str(e))
     print(json.dumps({"seed": args.seed, "template": compiled.template}))
     results = []
-    configs = list(zip(args.samples, args.horizon, batch_sizes))
-    for K, H, B in tqdm(configs, desc="configs", unit="config"):
+    configs = [(K, H, B, SL) for K, H, B in zip(args.samples, args.horizon, batch_sizes)
+               for SL in lookahead]  # fmt: skip
+    for K, H, B, SL in tqdm(configs, desc="configs", unit="config"):
         r = measure(compiled, K, H, args.substeps, args.repeats, args.reference_samples,
                     args.levers, args.seed, batch_size=B, devices=devices,
-                    backend=args.backend, planner_settings=settings)  # fmt: skip
+                    backend=args.backend, planner_settings=settings,
+                    lookahead_substeps=SL)  # fmt: skip
         tqdm.write(json.dumps(r))
         results.append(r)
         # Written after every configuration, so a slow or interrupted run keeps what it has.

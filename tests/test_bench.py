@@ -14,6 +14,7 @@ _KEYS = {
     "compile_s", "compilations", "xla_compilations", "plan_compile_s", "plan_compilations",
     "plan_xla_compilations", "lookahead_steps_per_s", "plan_hz", "physics_only_steps_per_s",
     "c_rollout_steps_per_s", "reference_steps_per_s", "ratio_vs_c_rollout", "ratio_vs_reference",
+    "lookahead_substeps", "lookahead_timestep",
 }  # fmt: skip
 
 

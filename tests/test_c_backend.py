@@ -1,5 +1,7 @@
 """The C MuJoCo look-ahead backend against the MJX look-ahead, and its planner contract."""
 
+import copy
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -10,7 +12,14 @@ from jit_check import assert_step_compiles_once
 from rmpc_jax import rmp, rollout
 from rmpc_jax.c_lookahead import CPhysics
 from rmpc_jax.planners import Observation, make_planner, observe, scene_params
-from rmpc_jax.planners.base import controller, make_spec, rmp_policy, start_data, task
+from rmpc_jax.planners.base import (
+    controller,
+    lookahead_model,
+    make_spec,
+    rmp_policy,
+    start_data,
+    task,
+)
 from rmpc_jax.scene import Scene, compile_scene
 
 K, H = 6, 5
@@ -239,3 +248,46 @@ def test_eager_and_vmapped_calls_match_the_jitted_one(scenes):
     np.testing.assert_array_equal(np.asarray(eager), np.asarray(jitted))
     np.testing.assert_array_equal(np.asarray(both[0]), np.asarray(jitted))
     assert float(jnp.max(jnp.abs(both[1] - both[0]))) > 1e-3  # the two controls move it apart
+
+
+def test_a_longer_lookahead_timestep_reaches_both_engines(scenes):
+    """``lookahead_substeps=3``: 3 steps of 1/30 s a control step, in C and in MJX.
+
+    The C push replays as ``mj_step`` on a copy of the MjModel with that timestep, so the
+    traced timestep reached the C model; MJX's free motion is C's to 1e-6 m, which three
+    steps of 0.02 s (0.06 s of motion a control step, not 0.1 s) would miss by centimetres. In contact the two
+    engines part more than at 0.02 s: measured 3.5e-3 m of return in one of these 6 pushes,
+    against 4.4e-4 (``test_push_returns_match_mjx``), which is reported, not tested.
+    """
+    c = scenes[1]  # scene 1 runs on scene 0's C model with its own values
+    spec = make_spec(c, lookahead_substeps=3)
+    params = scene_params(c)
+    w = rmp.sample_weights(jax.random.PRNGKey(1), K, include_default=True)
+
+    def build(physics):
+        return jax.jit(lambda p, obs: rollout.lookahead(
+            lookahead_model(spec, p), start_data(p, obs), rmp_policy(spec, p.arrays),
+            controller(spec), w, task(spec, p.arrays), H, spec.lookahead_substeps,
+            physics=physics,
+        ))  # fmt: skip
+
+    obs = at(c, behind_target(c))
+    traj = build(CPhysics(scenes[0].mj_model))(params, obs)
+    m = copy.copy(c.mj_model)
+    m.opt.timestep = 0.1 / 3
+    ctrl = np.asarray(jax.vmap(jax.vmap(lambda u: controller(spec)(None, None, u)))(traj.actions))
+    d = mujoco.MjData(m)
+    for k in range(K):
+        d.qpos[:], d.qvel[:], d.qacc_warmstart[:] = obs.qpos, obs.qvel, 0.0
+        for t in range(H):
+            d.ctrl[:] = ctrl[k, t]
+            mujoco.mj_step(m, d, nstep=3)
+            np.testing.assert_allclose(np.asarray(traj.objects[k, t]), d.qpos[c.object_qpos],
+                                       atol=_C_TOLERANCE, rtol=0)  # fmt: skip
+    pushed = np.asarray(traj.objects[:, -1, 0, 0]) - float(obs.qpos[c.object_qpos[0, 0]])
+    assert pushed.max() > 0.01
+    free = at(c, (-0.3, 0.3))
+    a, b = build(rollout.physics_step)(params, free), build(CPhysics(scenes[0].mj_model))(params, free)
+    np.testing.assert_allclose(np.asarray(a.robot), np.asarray(b.robot), atol=_FREE_TOLERANCE, rtol=0)
+    moved = np.linalg.norm(np.asarray(b.robot[:, -1, :2]) - np.array([-0.3, 0.3]), axis=-1)
+    assert moved.max() > 0.02

@@ -17,6 +17,7 @@ from rmpc_jax.planners import (
     planner_defaults,
     scene_params,
 )
+from rmpc_jax.planners.base import lookahead_model
 from rmpc_jax.planners.rmpc import CemState, RmpcState
 from rmpc_jax.scene import Scene, compile_scene
 
@@ -106,6 +107,27 @@ def test_unknown_method_and_config(simple):
     # A TypeError raised inside a builder is the builder's own, not a config key's.
     with pytest.raises(TypeError):
         make_planner(simple, "rmp", weights="heavy")
+
+
+@pytest.mark.parametrize("bad", [0, -2, 2.5, True, "3"])
+def test_lookahead_substeps_is_checked(simple, bad):
+    with pytest.raises(ValueError, match="lookahead_substeps: must be an integer >= 1"):
+        make_planner(simple, "rmpc", lookahead_substeps=bad)
+
+
+def test_lookahead_substeps_sets_the_imagined_timestep(simple):
+    """S_L steps of dt / S_L in the look-ahead's model; the world's model and dt stay."""
+    params = scene_params(simple)
+    default = make_planner(simple, "rmpc", **CONFIG["rmpc"]).spec
+    assert default.lookahead_substeps == default.substeps == 5
+    assert lookahead_model(default, params) is params.lookahead_model()[0]
+    spec = make_planner(simple, "mpc", lookahead_substeps=3, **CONFIG["mpc"]).spec
+    assert (spec.substeps, spec.lookahead_substeps) == (5, 3)
+    assert spec.dt == pytest.approx(0.1) and spec.lookahead_timestep == pytest.approx(0.1 / 3)
+    model = lookahead_model(spec, params)
+    assert float(model.opt.timestep) == pytest.approx(0.1 / 3, rel=1e-6)
+    assert float(params.model.opt.timestep) == pytest.approx(0.02)  # the scene's is unchanged
+    np.testing.assert_array_equal(np.asarray(model.geom_size), np.asarray(params.model.geom_size))
 
 
 @pytest.fixture(scope="module")

@@ -245,6 +245,7 @@ def test_perturbed_world_runs(tmp_path, jax_cache, extra):
         {"escape_after": 50},  # the pusher has no pose approach
         {"robot": "rccar", "search": "cem", "escape_after": 50},
         {"robot": "rccar", "pose_approach": False, "escape_after": 50},
+        {"lookahead_substeps": 0},
     ],
 )
 def test_bad_config_is_a_value_error(kw):
@@ -300,6 +301,12 @@ def test_config_defaults_and_planner_settings():
     c = EvalConfig(backend="c")
     assert all(planner_config(m, c)["backend"] == "c" for m in ("rmpc", "mpc", "open_loop"))
     assert planner_config("direct", c) == {}
+    # The look-ahead's substeps: passed to the methods with a look-ahead, absent by default.
+    assert all("lookahead_substeps" not in planner_config(m, c) for m in ("rmpc", "mpc", "open_loop"))
+    three = EvalConfig(backend="c", lookahead_substeps=3)
+    assert all(planner_config(m, three)["lookahead_substeps"] == 3
+               for m in ("rmpc", "mpc", "open_loop"))  # fmt: skip
+    assert planner_config("rmp", three) == planner_config("direct", three) == {}
     # "auto": C MuJoCo where JAX runs on the CPU (as in this suite), MJX on accelerators.
     auto = "c" if jax.default_backend() == "cpu" else "mjx"
     assert resolve_backend("auto") == auto and resolve_backend("mjx") == "mjx"
@@ -314,6 +321,17 @@ def test_saved_configs_without_the_search_flags_resume_as_plain_rmpc(tmp_path):
     store.check_resume(old, EvalConfig(**{**flags, "methods": ("rmpc",)}).to_json(), tmp_path)
     with pytest.raises(ValueError, match="--search was 'sample', now 'cem'"):
         store.check_resume(old, EvalConfig(samples=32, horizon=15, backend="mjx").to_json(), tmp_path)
+
+
+def test_runs_resume_only_with_their_lookahead_substeps(tmp_path):
+    """A config.json written before --lookahead-substeps imagined at the world's timestep."""
+    old = {k: v for k, v in EvalConfig(backend="c").to_json().items() if k != "lookahead_substeps"}
+    flags = saved_flags(old)
+    assert flags["lookahead_substeps"] is None
+    store.check_resume(old, EvalConfig(**{**flags, "methods": tuple(old["methods"])}).to_json(),
+                       tmp_path)  # fmt: skip
+    with pytest.raises(ValueError, match="--lookahead-substeps was None, now 3"):
+        store.check_resume(old, EvalConfig(backend="c", lookahead_substeps=3).to_json(), tmp_path)
 
 
 def test_saved_configs_without_the_disturbance_resume_with_the_papers_reward(tmp_path):

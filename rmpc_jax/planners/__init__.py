@@ -57,7 +57,8 @@ def config_keys(method: str) -> tuple[str, ...]:
 
 
 def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
-                 pose_approach: bool | None = None, **config) -> Planner:
+                 pose_approach: bool | None = None, lookahead_substeps: int | None = None,
+                 **config) -> Planner:
     """Build planner ``method`` for a compiled scene's template.
 
     Args:
@@ -68,6 +69,8 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
       pose_approach: the RC car approaches along Reeds–Shepp paths in the plan's gear
         (:class:`Spec`); None (the default): on for a robot that turns, off otherwise;
         False: the point attractor.
+      lookahead_substeps: S_L, the look-ahead's physics steps per control step, each of
+        ``dt / S_L`` (:class:`Spec`; ``rmpc`` and ``mpc``); None: ``substeps``.
       **config: method settings (:func:`config_keys`), e.g. ``samples`` (K) and
         ``horizon`` (H) for ``rmpc``. Those left out that the robot kind's study settings
         name (:data:`STUDY`: K, H, search, iterations and reward weight of ``rmpc``; K and H
@@ -92,7 +95,7 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
             f"config: unknown {', '.join(map(repr, unknown))} for {method!r}; known: {', '.join(known)}"
         )
     defaults = planner_defaults(compiled.robot.name, method, config)
-    spec = make_spec(compiled, substeps, pose_approach)
+    spec = make_spec(compiled, substeps, pose_approach, lookahead_substeps)
     if not spec.pose_approach:
         defaults.pop("escape_after", None)  # the escape drives the pose approach
     config = {**defaults, **config}

@@ -82,7 +82,12 @@ class Spec:
       robot_params: its parameter dataclass.
       robot_qpos: robot qpos addresses.
       object_qpos: (N, 3) object qpos addresses as nested tuples.
-      substeps: physics steps per control step.
+      substeps: S, physics steps per control step of the world, of the scene's timestep
+        (:data:`rmpc_jax.scene.arrays.TIMESTEP`); the control period is ``dt``.
+      lookahead_substeps: S_L, physics steps per control step in the look-ahead, each of
+        ``dt / S_L`` (:func:`lookahead_model`): a longer timestep for a cheaper imagined
+        push (docs/benchmarks.md, "A longer look-ahead timestep"); None (the default) is
+        ``substeps``, the world's own timestep, and becomes it.
       pose_approach: a robot that turns (the RC car) approaches the target along
         Reeds–Shepp paths to the pre-push pose (:func:`rmpc_jax.rmp.car_approach`) instead
         of the point attractor, and its action mapping drives in the plan's gear
@@ -96,11 +101,21 @@ class Spec:
     object_qpos: tuple[tuple[int, int, int], ...]
     substeps: int = DEFAULT_SUBSTEPS
     pose_approach: bool = False
+    lookahead_substeps: int | None = None
+
+    def __post_init__(self):
+        if self.lookahead_substeps is None:
+            object.__setattr__(self, "lookahead_substeps", self.substeps)
 
     @property
     def dt(self) -> float:
         """Control period in seconds."""
         return self.substeps * TIMESTEP
+
+    @property
+    def lookahead_timestep(self) -> float:
+        """The look-ahead's physics timestep in seconds, ``dt / lookahead_substeps``."""
+        return self.dt / self.lookahead_substeps
 
     @property
     def num_objects(self) -> int:
@@ -117,17 +132,25 @@ class Spec:
 
 
 def make_spec(compiled: CompiledScene, substeps: int = DEFAULT_SUBSTEPS,
-              pose_approach: bool | None = None) -> Spec:
+              pose_approach: bool | None = None, lookahead_substeps: int | None = None) -> Spec:
     """The static spec of a compiled scene's template.
 
     ``pose_approach``: None (the default) is on for a robot that turns and off otherwise;
     False keeps a car on the point attractor and the mapping's own gear.
+    ``lookahead_substeps``: S_L of :class:`Spec` (None: ``substeps``).
     """
     turns = compiled.robot.turning(compiled.robot_params) is not None
     if pose_approach is None:
         pose_approach = turns
     if substeps < 1:
         raise ValueError(f"substeps: must be >= 1, got {substeps}")
+    if lookahead_substeps is not None and not (
+        isinstance(lookahead_substeps, (int, np.integer)) and not isinstance(lookahead_substeps, bool)
+        and lookahead_substeps >= 1
+    ):  # fmt: skip
+        raise ValueError(
+            f"lookahead_substeps: must be an integer >= 1 or None, got {lookahead_substeps!r}"
+        )
     if pose_approach and not turns:
         raise ValueError(
             f"pose_approach: only for a robot that turns (rccar), not {compiled.robot.name!r}"
@@ -139,6 +162,7 @@ def make_spec(compiled: CompiledScene, substeps: int = DEFAULT_SUBSTEPS,
         object_qpos=tuple(tuple(int(i) for i in row) for row in compiled.object_qpos),
         substeps=substeps,
         pose_approach=bool(pose_approach),
+        lookahead_substeps=None if lookahead_substeps is None else int(lookahead_substeps),
     )
 
 
@@ -242,6 +266,22 @@ def approach_potential(spec: Spec, arrays: SceneArrays, scale: float):
 def controller(spec: Spec):
     """``(qpos, qvel, action) -> ctrl``: the robot kind's actuator mapping."""
     return lambda qpos, qvel, u: spec.robot.action_to_ctrl(spec.robot_params, u)
+
+
+def lookahead_model(spec: Spec, params: SceneParams):
+    """The ``mjx.Model`` the look-ahead steps ``spec.lookahead_substeps`` times a control step.
+
+    The scene's planning model (``params.lookahead_model()``) with its timestep set to
+    ``spec.lookahead_timestep``; the model itself where that is the scene's timestep. The
+    C look-ahead (:mod:`rmpc_jax.c_lookahead`) reads the timestep from this traced model as
+    it reads every other value. MuJoCo keeps a contact's time constant at two timesteps or
+    more (``refsafe``), so a longer timestep also softens the imagined contacts.
+    """
+    model = params.lookahead_model()[0]
+    if spec.lookahead_substeps == spec.substeps:
+        return model
+    timestep = jnp.asarray(spec.lookahead_timestep, jnp.result_type(model.opt.timestep))
+    return model.replace(opt=model.opt.replace(timestep=timestep))
 
 
 def start_data(params: SceneParams, obs: Observation):

@@ -32,6 +32,7 @@ from rmpc_jax.planners.base import (
     Spec,
     check_positive,
     controller,
+    lookahead_model,
     start_data,
     task,
 )
@@ -115,8 +116,8 @@ def _optimise(spec, cfg, params: SceneParams, data, key, plan, horizon,
     noise = jnp.einsum("hk,skc->shc", interp, knots)  # (K, H, 2)
     seqs = spec.robot.clip_command(spec.robot_params, plan[None] + noise).at[0].set(plan)
     traj = lookahead(
-        params.lookahead_model()[0], data, command_policy(spec), controller(spec), seqs,
-        task(spec, params.arrays), horizon, spec.substeps, cfg.gamma, physics=physics,
+        lookahead_model(spec, params), data, command_policy(spec), controller(spec), seqs,
+        task(spec, params.arrays), horizon, spec.lookahead_substeps, cfg.gamma, physics=physics,
     )  # fmt: skip
     best = jnp.argmin(mpc_cost(traj, params.arrays, cfg))
     pick = jax.tree_util.tree_map(lambda x: x[best], traj)

@@ -78,6 +78,7 @@ from rmpc_jax.planners.base import (
     approach_potential,
     check_positive,
     controller,
+    lookahead_model,
     rmp_policy,
     start_data,
     task,
@@ -366,7 +367,7 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
         """Scores (K,), first actions (K, 4), non-finite flags (K,) and tie values (K,)."""
         phi = approach_potential(spec, p.arrays, shaping) if shaping > 0 else None
         value = approach_potential(spec, p.arrays, 1.0) if tie_break else None
-        model = p.lookahead_model()[0]
+        model = lookahead_model(spec, p)
         fields = None
         if variants > 1:
             scales = model_variants.variant_scales(key, variants, spec.num_objects, variation)
@@ -375,7 +376,7 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
             weights = jnp.tile(weights, (variants, 1))  # (G K, W)
         traj = lookahead(
             model, start_data(p, obs), rmp_policy(spec, p.arrays), ctrl, weights,
-            task(spec, p.arrays), horizon, spec.substeps, gamma, batch_size, phi, physics,
+            task(spec, p.arrays), horizon, spec.lookahead_substeps, gamma, batch_size, phi, physics,
             fields, float(disturbance), value,
         )  # fmt: skip
         if variants == 1:

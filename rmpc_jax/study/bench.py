@@ -1,11 +1,17 @@
 """Throughput timers of the RMPC look-ahead and planner, C MuJoCo and the NumPy reference.
 
-:func:`measure` gives every measurement of one configuration (K, H, S) on one compiled
-scene; the ``bench`` command (``python -m experiments.bench``) prints and writes them. Every
+:func:`measure` gives every measurement of one configuration (K, H, S, S_L) on one
+compiled scene; the ``bench`` command (``python -m experiments.bench``) prints and writes them. Every
 timing is the median of ``repeats`` calls after a first (compile) call, which is dropped
 (:func:`timed`). ``devices`` (more than one) splits the K samples of the look-ahead and
 physics-only timings over them (:func:`shard_samples`); the planner step and the C MuJoCo
 and reference timings stay on one device.
+
+A control step is S physics steps of the scene's timestep in the world and in the C MuJoCo
+and NumPy references, and S_L steps of ``S / S_L`` times that in the look-ahead
+(``lookahead_substeps``, :class:`rmpc_jax.planners.base.Spec`). The ratios compare the same
+simulated time: the look-ahead's control steps per second against the reference's, which
+is its physics steps per second in the reference's steps, ``K H S / t``.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ from rmpc_jax.c_lookahead import physics_backend
 from rmpc_jax.planners import make_planner, observe
 from rmpc_jax.planners.base import (
     controller,
+    lookahead_model,
     make_spec,
     rmp_policy,
     scene_params,
@@ -80,7 +87,7 @@ def _placement(devices):
 
 def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: int,
                  variant: tuple[Any, Any] | None = None, batch_size: int | None = None,
-                 devices=None, backend: str = "mjx"):  # fmt: skip
+                 devices=None, backend: str = "mjx", lookahead_substeps: int | None = None):  # fmt: skip
     """A jitted RMPC look-ahead ``weights (K, W) -> returns (K,)`` and its compile counts.
 
     Args:
@@ -92,12 +99,13 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
       batch_size: sequential rollout batches (:func:`rmpc_jax.rollout.lookahead`).
       devices: more than one: split the K samples over them (:func:`shard_samples`).
       backend: the look-ahead's physics, ``"mjx"`` or ``"c"`` (:mod:`rmpc_jax.c_lookahead`).
+      lookahead_substeps: S_L, the look-ahead's physics steps per control step (None: S).
 
     Returns:
       ``(run, counts)``: ``run(weights)`` calls the jitted look-ahead; ``counts()`` is
       ``(traces, XLA executables in its cache)``.
     """
-    spec = make_spec(compiled, substeps)
+    spec = make_spec(compiled, substeps, lookahead_substeps=lookahead_substeps)
     params = scene_params(compiled)
     if variant is not None:
         params = dataclasses.replace(params, model=variant[0], data=variant[1], plan_model=None,
@@ -110,8 +118,8 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
     def f(params, obs, weights):
         count[0] += 1  # Python side effect: runs once per trace
         traj = lookahead(
-            params.lookahead_model()[0], start_data(params, obs), rmp_policy(spec, params.arrays),
-            controller(spec), weights, task(spec, params.arrays), horizon, spec.substeps,
+            lookahead_model(spec, params), start_data(params, obs), rmp_policy(spec, params.arrays),
+            controller(spec), weights, task(spec, params.arrays), horizon, spec.lookahead_substeps,
             batch_size=batch_size, physics=physics,
         )  # fmt: skip
         return traj.returns
@@ -122,10 +130,17 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
 
 
 def physics_only_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: int,
-                    batch_size: int | None = None, devices=None):  # fmt: skip
-    """Jitted K x (H * S) batched ``mjx.step`` with a constant control: no RMPflow, no reward."""
+                    batch_size: int | None = None, devices=None,
+                    lookahead_substeps: int | None = None):  # fmt: skip
+    """Jitted K x (H * S_L) batched ``mjx.step`` with a constant control: no RMPflow, no reward.
+
+    The look-ahead's (maybe pruned) model at its timestep (``lookahead_substeps`` S_L; None: S).
+    """
     shard, rep = _placement(devices)
-    m, d0 = rep(scene_params(compiled).lookahead_model())  # the look-ahead's (maybe pruned) model
+    spec = make_spec(compiled, substeps, lookahead_substeps=lookahead_substeps)
+    params = scene_params(compiled)
+    m, d0 = rep((lookahead_model(spec, params), params.lookahead_model()[1]))
+    substeps = spec.lookahead_substeps
 
     @jax.jit
     def f(m, d0, ctrl):  # ctrl (K, nu)
@@ -193,8 +208,9 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
             substeps: int = DEFAULT_SUBSTEPS, repeats: int = 3, reference_samples: int = 4,
             levers: bool = False, seed: int = 0, profile: bool = True,
             batch_size: int | None = None, devices=None, backend: str = "mjx",
-            planner_settings: dict | None = None) -> dict:  # fmt: skip
-    """All measurements of one configuration (K, H, S) on one compiled scene (a JSON-ready dict).
+            planner_settings: dict | None = None,
+            lookahead_substeps: int | None = None) -> dict:  # fmt: skip
+    """All measurements of one configuration (K, H, S, S_L) on one compiled scene (a JSON-ready dict).
 
     ``profile=False`` skips the physics-only timing (one MJX compile less; its keys are NaN).
     ``batch_size`` runs the K rollouts of every MJX timing in sequential batches of that size.
@@ -205,15 +221,19 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
     another robot kind. ``planner_settings`` are
     more ``make_planner(..., "rmpc")`` settings of the planner timing (``plan_hz``), e.g. a
     robot's study settings (``search``, ``iterations``, ``disturbance``); the look-ahead
-    timings are of one look-ahead of K either way.
+    timings are of one look-ahead of K either way. ``lookahead_substeps`` is S_L (None: S;
+    module docstring): ``lookahead_steps_per_s`` and ``physics_only_steps_per_s`` count the
+    look-ahead's own steps, ``K H S_L`` a look-ahead, and the ratios the same simulated time.
     """
     K, H, S = samples, horizon, substeps
+    SL = S if lookahead_substeps is None else lookahead_substeps
     B = batch_size
-    steps = K * H * S
+    steps = K * H * SL
     devices = list(devices or jax.devices()[:1])
     weights = rmp.sample_weights(jax.random.PRNGKey(seed), K, include_default=True)
 
-    run, traces = lookahead_fn(compiled, K, H, S, batch_size=B, devices=devices, backend=backend)
+    run, traces = lookahead_fn(compiled, K, H, S, batch_size=B, devices=devices, backend=backend,
+                               lookahead_substeps=SL)  # fmt: skip
     keys = iter(jax.random.split(jax.random.PRNGKey(seed + 1), repeats + 1))
     # New weights every call: the same compiled function must serve every call.
     first_la, t_la = timed(lambda: run(rmp.sample_weights(next(keys), K)), repeats)
@@ -222,7 +242,7 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
     # for the pusher is the study's CEM, three look-aheads per step).
     settings = {"search": "sample", **dict(planner_settings or {})}
     planner = make_planner(compiled, "rmpc", substeps=S, samples=K, horizon=H, batch_size=B,
-                           backend=backend, **settings)  # fmt: skip
+                           backend=backend, lookahead_substeps=SL, **settings)  # fmt: skip
     plan_traces = [0]
 
     def counted_step(state, obs):
@@ -242,7 +262,7 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
 
     first_plan, t_plan = timed(plan_once, repeats)
 
-    t_phys = (timed(physics_only_fn(compiled, K, H, S, B, devices), repeats)[1] if profile
+    t_phys = (timed(physics_only_fn(compiled, K, H, S, B, devices, SL), repeats)[1] if profile
               else float("nan"))  # fmt: skip
     nthread = os.cpu_count() or 1
     c_steps = c_rollout_steps_per_s(compiled, K, H * S, repeats, nthread, seed)
@@ -252,6 +272,7 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
                                        seed) if compiled.scene.robot.kind == "pusher"
                  else float("nan"))  # fmt: skip
     la_steps = steps / t_la
+    la_world_steps = K * H * S / t_la  # the same simulated time in the references' steps
     dev = jax.devices()[0]
     out = {
         "device": dev.device_kind,
@@ -270,6 +291,8 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
         "K": K,
         "H": H,
         "substeps": S,
+        "lookahead_substeps": SL,
+        "lookahead_timestep": S * float(compiled.mj_model.opt.timestep) / SL,
         "batch_size": B,
         "repeats": repeats,
         "compile_s": round(first_la - t_la, 2),
@@ -289,8 +312,8 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
         "c_rollout_1thread_steps_per_s": c_steps_1,
         "reference_steps_per_s": ref_steps,
         "reference_samples": reference_samples,
-        "ratio_vs_c_rollout": la_steps / c_steps,
-        "ratio_vs_reference": la_steps / ref_steps,
+        "ratio_vs_c_rollout": la_world_steps / c_steps,
+        "ratio_vs_reference": la_world_steps / ref_steps,
     }
     if levers:
         for name, kw in {
@@ -298,7 +321,8 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
             "no_obstacle_pairs": {"prune_obstacle_pairs": True},
         }.items():
             run_v, _ = lookahead_fn(compiled, K, H, S, variant=variant_model(compiled, **kw),
-                                    batch_size=B, devices=devices)  # fmt: skip
+                                    batch_size=B, devices=devices,
+                                    lookahead_substeps=SL)  # fmt: skip
             _, t_v = timed(lambda: run_v(weights), repeats)  # noqa: B023
             _, t_base = timed(lambda: run(weights), repeats)  # side by side, same load
             out[f"lever_{name}_speedup"] = t_base / t_v

@@ -68,6 +68,9 @@ class EvalConfig:
         0: off; None: the robot's study setting for the ``"sample"`` search, else 0).
       samples: K, samples per planning step (rmpc, mpc, open_loop).
       horizon: H, look-ahead control steps (rmpc, mpc).
+      lookahead_substeps: S_L, the look-ahead's physics steps per 0.1 s control step, each
+        of ``0.1 s / S_L`` (rmpc, mpc, open_loop; :class:`rmpc_jax.planners.base.Spec`);
+        None: the world's 5 of 0.02 s. The worlds keep their own timestep.
       steps: T, control steps per episode, or ``"auto"`` (the default): each scene's own
         budget (:func:`rmpc_jax.study.budget.auto_steps`, from its path length and the
         robot kind's floor).
@@ -123,6 +126,7 @@ class EvalConfig:
     escape_after: int | None = None
     samples: int | None = None
     horizon: int | None = None
+    lookahead_substeps: int | None = None
     steps: int | str = "auto"
     world: str = "ideal"
     perception: bool | None = None
@@ -187,6 +191,8 @@ class EvalConfig:
                 continue
             if getattr(self, name) < 1:
                 raise ConfigError(f"--{name.replace('_', '-')}: must be >= 1")
+        if self.lookahead_substeps is not None and self.lookahead_substeps < 1:
+            raise ConfigError("--lookahead-substeps: must be >= 1")
         if self.backend not in BACKENDS:
             raise ConfigError(f"--backend: unknown {self.backend!r}; known: {', '.join(BACKENDS)}")
         if self.search not in ("sample", "cem"):
@@ -342,6 +348,8 @@ def planner_config(method: str, cfg: EvalConfig, steps: int | None = None) -> di
     """
     backend = resolve_backend(cfg.backend)
     look = {} if backend == "mjx" else {"backend": backend}
+    if cfg.lookahead_substeps is not None:
+        look["lookahead_substeps"] = cfg.lookahead_substeps
     if method == "rmpc":
         robust = ({"variants": cfg.variants, "variation": cfg.variation, "quantile": cfg.quantile}
                   if cfg.variants > 1 else {})  # fmt: skip

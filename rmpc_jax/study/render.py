@@ -30,7 +30,7 @@ def lookahead_fn(planner, samples: int, horizon: int, disturbance: float = 1.0):
     returns the imagined control-point paths; ``disturbance`` is the planner's reward weight
     (:func:`rmpc_jax.rollout.reward`), so that ``best`` is the planner's choice.
     """
-    from rmpc_jax.planners.base import controller, rmp_policy, start_data, task
+    from rmpc_jax.planners.base import controller, lookahead_model, rmp_policy, start_data, task
     from rmpc_jax.planners.rmpc import sample_around
     from rmpc_jax.rollout import DEFAULT_GAMMA, lookahead
 
@@ -41,8 +41,9 @@ def lookahead_fn(planner, samples: int, horizon: int, disturbance: float = 1.0):
         weights = sample_around(sub, state.mean, samples)
         p = state.params
         traj = lookahead(
-            p.model, start_data(p, obs), rmp_policy(spec, p.arrays), controller(spec), weights,
-            task(spec, p.arrays), horizon, spec.substeps, DEFAULT_GAMMA,
+            lookahead_model(spec, p), start_data(p, obs), rmp_policy(spec, p.arrays),
+            controller(spec), weights, task(spec, p.arrays), horizon, spec.lookahead_substeps,
+            DEFAULT_GAMMA,
             disturbance=disturbance,
         )  # fmt: skip
         point = lambda q: spec.robot.control_point(q, jnp.zeros_like(q))[0]
