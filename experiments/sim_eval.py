@@ -181,8 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lookahead-substeps", type=int, default=None,
                    help="physics steps per 0.1 s control step in the look-ahead of rmpc, mpc "
                         "and open_loop, each of 0.1 s / this (default: the worlds' 5 of 0.02 s); "
-                        "3 steps of 1/30 s imagine the pusher's push ~1.7x cheaper "
-                        "(docs/benchmarks.md)")
+                        "3 steps of 1/30 s make the pusher's study step ~1.3x faster, with more "
+                        "collisions on development scenes (docs/benchmarks.md)")
     p.add_argument("--prune-pairs", action="store_true",
                    help="plan without obstacle-obstacle contact pairs (compile_scene("
                         "prune_obstacle_pairs=True): ~1.5x faster look-aheads on CPU); the worlds keep them")

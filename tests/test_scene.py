@@ -19,6 +19,7 @@ from rmpc_jax.scene import (
     random_scene,
     scene_mjcf,
 )
+from rmpc_jax.scene.compile import WARP_WORLDS
 
 # MJX runs in float32; C MuJoCo in float64. Over 100 contact-rich steps the two drift by
 # float32 round-off amplified through the contact solver; 2 mm is well below anything that
@@ -468,6 +469,19 @@ def test_physics_impl_is_checked():
     except ImportError:  # without the warp extra the Warp backend names its install
         with pytest.raises(ValueError, match=r"^impl: 'warp' is not available .*rmpc_jax\[warp\]"):
             compile_scene(scene, impl="warp")
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match=r"^warp_worlds: must be an integer >= 1"):
+            compile_scene(scene, impl="warp", warp_worlds=bad)
+
+
+def test_warp_contact_buffer_holds_every_world():
+    """MJX-Warp's one contact buffer is shared by a vmapped call's worlds: sized for all."""
+    pytest.importorskip("warp", reason="the warp extra (pip install 'rmpc_jax[warp]')")
+    scene = random_scene(0, num_objects=2)
+    one = compile_scene(scene, impl="warp", warp_worlds=1).mjx_data._impl.naconmax
+    assert one > 0
+    assert compile_scene(scene, impl="warp", warp_worlds=64).mjx_data._impl.naconmax == 64 * one
+    assert compile_scene(scene, impl="warp").mjx_data._impl.naconmax == WARP_WORLDS * one
 
 
 # sha256 of the pusher family's scenes (Scene.to_json(indent=None), concatenated) for seeds

@@ -107,10 +107,17 @@ def scene_arrays(scene: Scene) -> SceneArrays:
 
 
 IMPLS = ("jax", "warp")  # MJX physics implementations compile_scene accepts
+# impl="warp": the simulations one vmapped call may step (K samples x S scenes x G variants)
+# that compile_scene sizes MJX-Warp's shared contact buffer for by default.
+WARP_WORLDS = 4096
 
 
-def _to_mjx(mj_model, qpos_init: np.ndarray, impl: str = "jax"):
-    """``(mjx.Model, mjx.Data)`` of a planar C MuJoCo model at ``qpos_init``."""
+def _to_mjx(mj_model, qpos_init: np.ndarray, impl: str = "jax", warp_worlds: int = WARP_WORLDS):
+    """``(mjx.Model, mjx.Data)`` of a planar C MuJoCo model at ``qpos_init``.
+
+    With ``impl="warp"`` the data's contact buffer holds ``warp_worlds`` times MJX-Warp's
+    own estimate for one world (:func:`compile_scene`).
+    """
     try:
         mjx_model = mjx.put_model(mj_model, impl=impl)
     except NotImplementedError as e:  # unsupported features fail here, never in a trace
@@ -129,12 +136,18 @@ def _to_mjx(mj_model, qpos_init: np.ndarray, impl: str = "jax"):
     mj_data = mujoco.MjData(mj_model)
     mj_data.qpos[:] = qpos_init
     mujoco.mj_forward(mj_model, mj_data)
-    return mjx_model, mjx.put_data(mj_model, mj_data, impl=impl)
+    if impl != "warp":
+        return mjx_model, mjx.put_data(mj_model, mj_data, impl=impl)
+    # MJX-Warp keeps one contact buffer for all the worlds a vmapped call steps, sized for
+    # one world unless told; its estimate for one world is that buffer's size (private to
+    # MJX, as the height-field radii above).
+    one = mjx.put_data(mj_model, mj_data, impl=impl)._impl.naconmax
+    return mjx_model, mjx.put_data(mj_model, mj_data, impl=impl, naconmax=one * warp_worlds)
 
 
 def compile_scene(
     scene: Scene, visual: bool = False, prune_obstacle_pairs: bool = False, impl: str = "jax",
-    table_friction: str = "axes",
+    table_friction: str = "axes", warp_worlds: int = WARP_WORLDS,
 ) -> CompiledScene:
     """Compile a validated scene to C MuJoCo and MJX (host side, done once per scene).
 
@@ -150,23 +163,33 @@ def compile_scene(
       impl: MJX physics implementation, one of :data:`IMPLS`: ``"jax"`` (MJX-JAX, the
         default, any JAX device) or ``"warp"`` (MuJoCo Warp through MJX, for NVIDIA GPUs;
         needs the ``warp`` extra). Both step with ``mjx.step`` and batch with ``jax.vmap``.
+      warp_worlds: ``impl="warp"`` only: the most simulations one vmapped call steps (the
+        look-ahead's K samples, times S scenes and G variants where those are vmapped too).
+        MJX-Warp shares one contact buffer among them and drops the contacts past its end
+        (printing "broadphase overflow"); it is sized for this many worlds of MJX-Warp's
+        estimate for one (48 contacts for the 6-object bench scene). Measured on an H100:
+        with the one-world buffer the bench at K = 1024 dropped contacts at every step, and
+        4096 worlds' buffer stepped as fast (docs/benchmarks.md).
       table_friction: ``"axes"`` (the default: ``frictionloss`` on each slide joint) or
         ``"isotropic"`` (friction tendons in four directions: an object slides sideways under
         a diagonal push as in the 3D world); :mod:`rmpc_jax.scene.mjcf`.
     """
     if impl not in IMPLS:
         raise ValueError(f"impl: unknown {impl!r}; known: {', '.join(IMPLS)}")
+    if not (isinstance(warp_worlds, (int, np.integer)) and not isinstance(warp_worlds, bool)
+            and warp_worlds >= 1):  # fmt: skip
+        raise ValueError(f"warp_worlds: must be an integer >= 1, got {warp_worlds!r}")
     qpos_init = initial_qpos(scene, "planar")
     xml = scene_mjcf(scene, "planar", visual, posed=False, keyframe=False,
                      table_friction=table_friction)  # fmt: skip
     mj_model = mujoco.MjModel.from_xml_string(xml)
-    mjx_model, mjx_data = _to_mjx(mj_model, qpos_init, impl)
+    mjx_model, mjx_data = _to_mjx(mj_model, qpos_init, impl, warp_worlds)
     plan_model = plan_data = plan_mj_model = None
     if prune_obstacle_pairs:
         xml = scene_mjcf(scene, "planar", visual, posed=False, keyframe=False, obstacle_pairs=False,
                          table_friction=table_friction)  # fmt: skip
         plan_mj_model = mujoco.MjModel.from_xml_string(xml)
-        plan_model, plan_data = _to_mjx(plan_mj_model, qpos_init, impl)
+        plan_model, plan_data = _to_mjx(plan_mj_model, qpos_init, impl, warp_worlds)
     order = scene.compiled_order()
     n = len(order)
     nr = scene.robot.kind_cls().nq
