@@ -24,9 +24,16 @@ def test_measure_smoke():
     # compiles short; the MJX look-ahead the bench times is lookahead_fn's, tested with two
     # devices in test_sharding.py.
     c = compile_scene(random_scene(0, num_objects=1))
-    r = bench.measure(c, samples=2, horizon=2, substeps=1, repeats=1, reference_samples=1,
-                      profile=False, backend="c")  # fmt: skip
+    # Two world steps a control step, one look-ahead step of twice the timestep.
+    r = bench.measure(c, samples=2, horizon=2, substeps=2, repeats=1, reference_samples=1,
+                      profile=False, backend="c", lookahead_substeps=1)  # fmt: skip
     assert _KEYS <= set(r), sorted(_KEYS - set(r))
+    assert (r["substeps"], r["lookahead_substeps"]) == (2, 1)
+    assert r["lookahead_timestep"] == pytest.approx(0.04)
+    # The look-ahead's own steps, and the ratios over the same simulated time (world steps).
+    assert r["lookahead_steps_per_s"] == pytest.approx(2 * 2 * 1 / r["lookahead_s"])
+    assert r["ratio_vs_c_rollout"] == pytest.approx(
+        2 * 2 * 2 / r["lookahead_s"] / r["c_rollout_steps_per_s"])  # fmt: skip
     assert r["backend"] == "c"
     assert r["compilations"] == 1 and r["plan_compilations"] == 1
     assert r["xla_compilations"] in (1, -1) and r["plan_xla_compilations"] in (1, -1)
