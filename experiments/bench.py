@@ -43,7 +43,7 @@ from tqdm import tqdm
 
 from rmpc_jax.planners.defaults import STUDY
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS
-from rmpc_jax.scene import IMPLS, compile_scene, random_scene
+from rmpc_jax.scene import IMPLS, WARP_WORLDS, compile_scene, random_scene
 from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
 from rmpc_jax.study.bench import (  # noqa: F401  (importable from here as before)
     DEFAULT_SEED,
@@ -126,7 +126,8 @@ def main(argv=None) -> None:
         compiled = compile_scene(random_scene(args.seed, num_objects=args.num_objects,
                                               robot=args.robot),
                                  prune_obstacle_pairs=args.prune_pairs, impl=args.impl,
-                                 table_friction=args.table_friction)  # fmt: skip
+                                 table_friction=args.table_friction,
+                                 warp_worlds=max(WARP_WORLDS, *args.samples))  # fmt: skip
     except ValueError as e:
         p.error(str(e))
     try:

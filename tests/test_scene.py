@@ -13,13 +13,13 @@ from rmpc_jax import library
 from rmpc_jax.rollout import mjx_step
 from rmpc_jax.scene import (
     HELDOUT_SEED_START,
+    WARP_WORLDS,
     Scene,
     compile_scene,
     initial_qpos,
     random_scene,
     scene_mjcf,
 )
-from rmpc_jax.scene.compile import WARP_WORLDS
 
 # MJX runs in float32; C MuJoCo in float64. Over 100 contact-rich steps the two drift by
 # float32 round-off amplified through the contact solver; 2 mm is well below anything that

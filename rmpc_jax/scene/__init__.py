@@ -25,7 +25,7 @@ from rmpc_jax.scene.arrays import (
     TIMESTEP,
     SceneArrays,
 )
-from rmpc_jax.scene.compile import IMPLS, CompiledScene, compile_scene, scene_arrays
+from rmpc_jax.scene.compile import IMPLS, WARP_WORLDS, CompiledScene, compile_scene, scene_arrays
 from rmpc_jax.scene.geometry import OVERLAP_MARGIN, box_polygon, inside, overlap, polygon
 from rmpc_jax.scene.mjcf import initial_qpos, scene_mjcf
 from rmpc_jax.scene.random import DEV_SEEDS, HELDOUT_SEED_START, HELDOUT_SEEDS, random_scene
@@ -54,6 +54,7 @@ __all__ = [
     "SCHEMA_VERSION",
     "SOLVER_ITERATIONS",
     "TIMESTEP",
+    "WARP_WORLDS",
     "CompiledScene",
     "Goal",
     "Object",
