@@ -151,3 +151,48 @@ def test_car_approach_drives_the_first_segment_of_the_chosen_path():
     # An obstacle on that straight line: the chosen word no longer goes straight through it.
     f, _, _ = rmp.car_approach(_car((-0.6, 0.0), 0.0), _scene([(-0.3, 0.0, 0.0)]), p_pre, u, 0.0, w)
     assert abs(float(f[1])) > 0.1 * abs(float(f[0]))
+
+
+def test_car_plan_over_the_shortest_words_chooses_as_over_all(monkeypatch):
+    # The approach leaf charges only the RS_WORDS shortest of the 44 words for collisions
+    # (issue 34, lever 2). On cluttered states it must choose as the leaf over every word:
+    # measured 99.98 % of 12,288 states of development floor scenes (docs/benchmarks.md).
+    from rmpc_jax import rmp
+    from rmpc_jax.rmp import car
+
+    assert car.RS_WORDS < 44
+    rng = np.random.default_rng(3)
+    n, m = 1024, 3
+    ang = rng.uniform(-np.pi, np.pi, n)
+    dist = rng.uniform(0.2, 1.0, n)
+    pos = np.c_[dist * np.cos(ang), dist * np.sin(ang)].astype(np.float32)
+    yaw = rng.uniform(-np.pi, np.pi, n).astype(np.float32)
+    vel = (rng.uniform(-0.5, 0.5, n)[:, None] * np.c_[np.cos(yaw), np.sin(yaw)]).astype(np.float32)
+    obs = np.concatenate([rng.uniform(-0.6, 0.6, (n, m, 2)), rng.uniform(-np.pi, np.pi, (n, m, 1))], -1)
+    w = rmp.unpack(rmp.default_weights())
+
+    def plan(p, y, v, o):
+        robot = rmp.RobotState(
+            p, v, jnp.float32(0.178), half=jnp.array([0.15, 0.095]), yaw=y,
+            turn_radius=jnp.float32(R), axle=jnp.float32(0.13),
+        )  # fmt: skip
+        scene = rmp.SceneState(
+            target_pose=jnp.zeros(3), target_shape=jnp.array([0.04, 0.04, 0.0]),
+            obstacle_pose=o, obstacle_shape=jnp.tile(jnp.array([0.05, 0.03, 0.0]), (m, 1)),
+            goal=jnp.array([0.5, 0.0]),
+        )  # fmt: skip
+        f, _, g_line, gear = car.car_plan(robot, scene, jnp.array([-0.2, 0.0]), jnp.array([1.0, 0.0]), 0.0, w)
+        return jnp.concatenate([f, g_line[None], gear[None]])
+
+    args = (jnp.asarray(pos), jnp.asarray(yaw), jnp.asarray(vel), jnp.asarray(obs, jnp.float32))
+    some = np.asarray(jax.jit(jax.vmap(plan))(*args))
+    monkeypatch.setattr(car, "RS_WORDS", 44)
+    every = np.asarray(jax.jit(jax.vmap(plan))(*args))
+    same = np.all(np.abs(some - every) <= 1e-5 * (1.0 + np.abs(every)), axis=1)
+    assert np.all(np.isfinite(some))
+    assert same.mean() >= 0.99, f"{same.mean():.4f} of the states chose alike"
+    # The obstacles change the choice in many of these states, so the check is not vacuous.
+    far = jnp.broadcast_to(jnp.array([9.0, 9.0, 0.0]), args[3].shape)
+    free = np.asarray(jax.jit(jax.vmap(plan))(*args[:3], far))
+    changed = ~np.all(np.abs(free - every) <= 1e-5 * (1.0 + np.abs(every)), axis=1)
+    assert changed.mean() >= 0.05, f"{changed.mean():.4f}"

@@ -31,6 +31,7 @@ from rmpc_jax.rmp.tuning import (
     RS_GEAR,
     RS_SAMPLES,
     RS_SKIP,
+    RS_WORDS,
 )
 from rmpc_jax.rmp.weights import unpack
 from rmpc_jax.vec import perp, safe_norm, smoothstep
@@ -59,10 +60,12 @@ def car_plan(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Arra
     narrow cone round the heading), so a point attractor toward ``p_pre`` either turns it
     the wrong way or leaves it crawling on full lock. What the push needs is the pre-push
     *pose*: the control point at ``p_pre`` with the heading along ``u``. Among the
-    Reeds–Shepp words from the rear axle's pose to that pose (:mod:`rmpc_jax.reeds_shepp`,
-    turning radius ``robot.turn_radius``), the leaf takes the shortest after charging each
-    the fraction of its length along which the car's footprint (three discs of its
-    half-width along the heading) overlaps an obstacle (``obstacle_margin`` added) or the
+    ``RS_WORDS`` shortest of the 44 Reeds–Shepp words from the rear axle's pose to that pose
+    (:mod:`rmpc_jax.reeds_shepp`, turning radius ``robot.turn_radius``; the collision check
+    below is nearly all of the car's field, and a longer word is almost never the cheapest:
+    the 12 shortest choose as all 44 in 99.98 % of development states, docs/benchmarks.md),
+    the leaf takes the shortest after charging each the fraction of its length along which
+    the car's footprint (three discs of its half-width along the heading) overlaps an obstacle (``obstacle_margin`` added) or the
     target (except over its last ``RS_FINAL``, which may end in contact), ``RS_COLLISION_COST``
     metres for a word that collides throughout, and a word that starts in the gear opposite
     to the car's motion twice its stopping distance ``v^2 / (2 RS_BRAKE)`` plus ``RS_GEAR``,
@@ -116,7 +119,10 @@ def car_plan(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Arra
     )  # scaled by the weight line_gate (1: as measured; 0: never lined up, RMPC's escape)
     # Until then it aims stage_distance further back, so that its path ends in a straight run.
     goal = jnp.concatenate([p_pre - (b + w["stage_distance"] * (1.0 - g_line)) * u, heading])
-    words = reeds_shepp.candidates(start, goal, radius)  # (C,) words
+    words = reeds_shepp.candidates(start, goal, radius)  # (44,) words
+    if RS_WORDS < words.length.shape[0]:  # only the RS_WORDS shortest are checked and chosen from
+        keep = jax.lax.top_k(-words.length, RS_WORDS)[1]
+        words = jax.tree.map(lambda x: x[keep], words)  # (C,) words
     finite = jnp.isfinite(words.length)
     safe = reeds_shepp.Path(words.kinds, jnp.where(finite[:, None], words.lengths, 0.0),
                             jnp.where(finite, words.length, 0.0))  # fmt: skip

@@ -53,6 +53,7 @@ DETOUR_MAX = float(np.deg2rad(25.0))
 # --------------------------------------------------------------------------- car approach
 
 RS_SAMPLES = 16  # count: poses per Reeds–Shepp word checked for collisions
+RS_WORDS = 12  # count: the shortest Reeds–Shepp words charged for collisions and chosen from (of 44)
 RS_BRAKE = 1.0  # m/s^2: deceleration planned into a cusp and into the pre-push pose
 RS_COLLISION_COST = 10.0  # m of path charged to a word that collides along its whole length
 RS_FINAL = 0.02  # m: the path's last stretch may touch the target (it may end in contact)
