@@ -191,7 +191,7 @@ def test_defaults_are_the_robots_study_settings(simple):
     """``make_planner`` fills what the caller leaves out from the robot's row of STUDY."""
     assert planner_defaults("pusher", "rmpc") == dict(samples=32, horizon=40, search="cem",
                                                       iterations=3, disturbance=2.0)  # fmt: skip
-    assert planner_defaults("rccar", "rmpc") == dict(samples=16, horizon=12, search="sample",
+    assert planner_defaults("rccar", "rmpc") == dict(samples=16, horizon=24, search="sample",
                                                      iterations=1, disturbance=1.0,
                                                      escape_after=50)  # fmt: skip
     # The search decides the iterations (and the car's escape, "sample" only); given keys

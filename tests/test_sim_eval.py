@@ -264,7 +264,7 @@ def test_config_defaults_and_planner_settings():
     # The car's own study settings (rmpc_jax.planners.defaults.STUDY); flags override them.
     car = EvalConfig(robot="rccar", scenes=10)
     assert (car.samples, car.horizon, car.search, car.iterations, car.disturbance) == (
-        16, 12, "sample", 1, 1.0)  # fmt: skip
+        16, 24, "sample", 1, 1.0)  # fmt: skip
     assert EvalConfig(robot="rccar", search="cem").iterations == 3
     assert EvalConfig(robot="rccar", samples=8, disturbance=2.0).samples == 8
     with pytest.raises(ConfigError, match="--robot: unknown 'tank'"):

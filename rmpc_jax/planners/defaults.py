@@ -10,10 +10,11 @@ H and reward weight with the paper's single draw.
 * ``pusher``: K = 32, H = 40, RMPC with a cross-entropy search of 3 look-aheads per step,
   the obstacles' motion weighed twice in the reward (docs/results.md, "Development
   scenes").
-* ``rccar``: K = 16, H = 12, RMPC with the paper's single draw of K weight vectors, the
+* ``rccar``: K = 16, H = 24, RMPC with the paper's single draw of K weight vectors, the
   paper's reward and the escape from a stall after 50 still control steps (docs/rccar.md,
-  "Development scenes", "Stalls at the hand-over"). A car step at these settings rolls
-  out 192 look-ahead control steps, against the pusher's 3 x 32 x 40 = 3840.
+  "Development scenes", "Stalls at the hand-over", "A longer look-ahead"). A car step at
+  these settings rolls out 384 look-ahead control steps, against the pusher's
+  3 x 32 x 40 = 3840.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ class StudySettings:
 
 STUDY = {
     "pusher": StudySettings(samples=32, horizon=40, search="cem", iterations=3, disturbance=2.0),
-    "rccar": StudySettings(samples=16, horizon=12, search="sample", iterations=1, disturbance=1.0,
+    "rccar": StudySettings(samples=16, horizon=24, search="sample", iterations=1, disturbance=1.0,
                            escape_after=50),
 }
 CEM_ITERATIONS = 3  # rmpc --search cem's look-aheads per step where the robot's table has none
