@@ -65,8 +65,9 @@ def car_plan(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Arra
     below is nearly all of the car's field, and a longer word is almost never the cheapest:
     the 12 shortest choose as all 44 in 99.98 % of development states, docs/benchmarks.md),
     the leaf takes the shortest after charging each the fraction of its length along which
-    the car's footprint (three discs of its half-width along the heading) overlaps an obstacle (``obstacle_margin`` added) or the
-    target (except over its last ``RS_FINAL``, which may end in contact), ``RS_COLLISION_COST``
+    the car's footprint (three discs of its half-width along the heading) overlaps an
+    obstacle (``obstacle_margin`` added) or the target (except over its last ``RS_FINAL``,
+    which may end in contact), ``RS_COLLISION_COST``
     metres for a word that collides throughout, and a word that starts in the gear opposite
     to the car's motion twice its stopping distance ``v^2 / (2 RS_BRAKE)`` plus ``RS_GEAR``,
     which also settles near-ties between words of opposite first gears. First segments
