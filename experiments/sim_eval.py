@@ -15,6 +15,10 @@ no run yet (continue a run with ``--resume DIR``):
   diverged worlds;
 * ``recall_collision.png``, ``recall_collision_success.png``, ``trajectories.png``.
 
+The summary and figures cover every method with episodes in the folder, so a study split
+over runs (``--resume DIR --methods mpc``) ends with one summary of all its methods; a
+``--resume`` with nothing left to run only writes them.
+
 Worlds: ``ideal`` steps the planning model itself in MJX (episodes batched over scenes);
 ``perturbed`` is C MuJoCo with free 3D objects and +-30% friction and mass, observed
 through rendered point clouds and recomposition (``--no-perception``: true poses plus noise;

@@ -396,6 +396,17 @@ def test_bad_arguments_exit_with_a_usage_error(jax_cache):
         assert proc.returncode == 2 and says in err, (args, err[-1000:])
 
 
+def test_a_resume_of_one_method_summarizes_every_method_of_the_folder(tiny_run, tmp_path, jax_cache):
+    """A study split over runs (--methods) ends with one summary of all its methods."""
+    _copy_run(tiny_run, tmp_path)
+    res = _cli(["--resume", tmp_path, "--methods", "direct"], jax_cache)
+    assert _episodes(tmp_path) == _episodes(tiny_run)  # nothing ran again
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert list(summary) == ["direct", "rmp"]  # this run's method, then the folder's others
+    assert summary == json.loads((tiny_run / "summary.json").read_text())
+    assert [line.split()[0] for line in res.stdout.splitlines()[-2:]] == ["direct", "rmp"]
+
+
 def test_assign_units_is_balanced_and_deterministic():
     units = [("rmpc", "a", 193), ("rmpc", "b", 151), ("rmpc", "c", 7), ("rmp", "a", 193)]
     owner = assign_units(units, 2)

@@ -6,7 +6,9 @@ folder:
 * ``episodes.jsonl``: one line per (scene, method) (:func:`episode_row`), appended as each
   episode (or its batch) ends (:class:`rmpc_jax.study.store.EpisodeStore`);
 * ``config.json`` and ``scenes.json``: the run's flags and scenes;
-* the summary and figures of :mod:`rmpc_jax.study.report`.
+* the summary and figures of :mod:`rmpc_jax.study.report`, of every method with episodes
+  in the folder: a study split over runs (``--methods``, ``--resume``) ends with one summary
+  of all its methods.
 
 The work comes in units, one per (method, template): a unit builds its planner, compiles
 one batched episode function and runs its scenes in batches of one fixed size
@@ -54,6 +56,7 @@ from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 
+from rmpc_jax.planners import METHODS
 from rmpc_jax.study import budget, provenance, report, runner, store
 from rmpc_jax.study.config import (
     SAMPLED,
@@ -250,11 +253,13 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
                        progress=progress and cfg.part is None)  # fmt: skip
     if cfg.part is not None:
         return None
-    rows = [r for r in episodes.rows if r["scene"] in scenes and r["method"] in cfg.methods]
+    rows = [r for r in episodes.rows if r["scene"] in scenes]
     rows.sort(key=lambda r: r["scene"])  # the file's order is the schedule's: sum in scene order
-    summary = report.write_summary(out, rows, cfg.methods)
-    report.plot_recall(out, rows, cfg.methods)
-    report.plot_trajectories(out, rows, scenes, cfg.methods)
+    found = {r["method"] for r in rows}  # this run's methods first, then earlier runs' ones
+    methods = (*cfg.methods, *(m for m in METHODS if m in found and m not in cfg.methods))
+    summary = report.write_summary(out, rows, methods)
+    report.plot_recall(out, rows, methods)
+    report.plot_trajectories(out, rows, scenes, methods)
     longest = (max(int(r["budget"]) for r in rows) if cfg.steps == "auto" else cfg.steps)
     write_budget_curves(out, rows, longest)
     print(report.format_table(summary))
