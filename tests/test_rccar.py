@@ -1,8 +1,8 @@
 """The RC car robot kind: schema, bicycle physics, closed loop (its mapping: test_robots).
 
 Compiles few functions: one jitted MJX control step (shared by every scene below), the
-point-attractor policy, the direct planner's step, and one batched RMPC episode that runs
-three scenes of the same template at once.
+point-attractor policy, the direct planner's step, and one batched RMPC episode (MJX world,
+C look-ahead) that runs three scenes of the same template at once.
 """
 
 import math
@@ -186,9 +186,15 @@ GOALS = {ON_LINE: (0.9, 0.0)}
 
 @pytest.fixture(scope="module")
 def episodes():
-    """RMPC episodes of the three layouts: one compiled, batched call (S = 3)."""
+    """RMPC episodes of the three layouts: one compiled, batched call (S = 3).
+
+    The MJX world with the C look-ahead (``backend="c"``), as ``sim_eval`` runs the car on
+    CPU hosts: the two engines step the car alike (``tests/test_c_backend_car.py``), and the
+    C look-ahead spares this file an MJX look-ahead's compile and run (the file took 145 s
+    against 249 s with the MJX look-ahead, back to back on the 2-core CPU, 2026-12-22).
+    """
     scenes = [compile_scene(push_scene(o, GOALS.get(o, (0.5, 0.0)))) for o in (FREE, OFF_LINE, ON_LINE)]
-    planner = make_planner(scenes[0], "rmpc", samples=16, horizon=12)
+    planner = make_planner(scenes[0], "rmpc", samples=16, horizon=12, backend="c")
     return scenes, run_episodes(scenes, planner, T=T_PUSH, key=jax.random.PRNGKey(0))
 
 
@@ -218,7 +224,7 @@ def _obstacle_shift(log, scene, s=None) -> float:
 def test_rmpc_gets_the_car_round_an_obstacle_in_the_way(episodes, physics):
     scenes, logs = episodes
     assert bool(logs.success[1]), f"final distance {float(logs.final_distance[1]):.3f} m"
-    # RMPC may graze the can (this key: two 'moved' steps, ~1 cm), but it goes round it.
+    # RMPC may graze the can (with the MJX look-ahead, this key: ~1 cm), but it goes round it.
     rmpc_shift = _obstacle_shift(logs, scenes[1], 1)
     assert rmpc_shift < 0.02, f"the can moved {rmpc_shift:.3f} m"
     # The obstacle is in the way: the direct push (obstacles ignored) shoves it.
@@ -333,10 +339,11 @@ def test_stage_distance_moves_the_approach_goal_back_until_lined_up():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known limitation (issue 8): with the can on the line (0.45 m ahead, a feasible "
-    "detour) the car pushes the box almost straight: it reaches the box with its approach "
-    "heading, and while pushing the field turns it by only a few degrees per second, where "
-    "the detour needs 17-25 deg within ~1.5 s (docs/rccar.md, 'Detours')",
+    reason="known limitation (issue 33, item 6): with the can on the line (0.45 m ahead, a "
+    "feasible detour) RMPC here pushes the can; at the study's settings and four variants "
+    "(K 16-32, H 24-36, disturbance 1-2, seeds 0-3) every run either grazes it (3-13 cm) or "
+    "stalls with the box in front of it (docs/rccar.md, 'Detours'; "
+    "docs/results/rccar_detour_variants/)",
 )
 def test_rmpc_gets_the_car_round_an_obstacle_on_the_line(episodes):
     _, logs = episodes
