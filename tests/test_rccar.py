@@ -340,9 +340,9 @@ def test_stage_distance_moves_the_approach_goal_back_until_lined_up():
 @pytest.mark.xfail(
     strict=True,
     reason="known limitation (issue 33, item 6): with the can on the line (0.45 m ahead, a "
-    "feasible detour) RMPC here pushes the can; at the study's settings and four variants "
-    "(K 16-32, H 24-36, disturbance 1-2, seeds 0-3) every run either grazes it (3-13 cm) or "
-    "stalls with the box in front of it (docs/rccar.md, 'Detours'; "
+    "feasible detour) RMPC here pushes the can; at the study's settings and six variants "
+    "(K 16-32, H 24-36, disturbance 1-2, a progress round obstacles; seeds 0-3) every run "
+    "either grazes it (1.5-14 cm) or stalls with the box in front of it (docs/rccar.md, 'Detours'; "
     "docs/results/rccar_detour_variants/)",
 )
 def test_rmpc_gets_the_car_round_an_obstacle_on_the_line(episodes):

@@ -8,3 +8,5 @@ for v in "base:" "dist2:--disturbance 2" "k32:--samples 32" "h36:--horizon 36" "
       --robot rccar --methods rmpc --seed $s $flags --out $OUT/${name}_s$s
   done
 done
+# The last two rows of README.md: with geo_progress.diff applied (git apply), the same loop
+# with RMPC_GEO=0.02 in the environment and --allow-code-change, without and with --disturbance 2.
