@@ -382,6 +382,50 @@ def test_perception_ablation_observations():
     assert np.max(np.abs(seen[False][oq[:, 2]] - truth[oq[:, 2]])) > 1e-4  # perceived yaw differs
 
 
+def test_a_planner_that_does_not_observe_is_not_perceived(tmp_path, monkeypatch):
+    """A planner that never reads its observation (open_loop) is not perceived.
+
+    Its perturbed episode is the same perceived or not, and the study renders nothing for it
+    (the rendering is most of a perturbed baseline's time).
+    """
+    import rmpc_jax.loop.perception as perception
+    from rmpc_jax.loop import run_host_episodes, stack_params
+    from rmpc_jax.planners import make_planner, scene_params
+
+    c = compile_scene(random_scene(4, num_objects=2))
+    cfg = EvalConfig(world="perturbed", methods=("open_loop",), steps=5)
+    planners = {m: make_planner(c, m, **planner_config(m, cfg, 5)) for m in METHODS}
+    assert [m for m, p in planners.items() if not p.observes] == ["open_loop"]
+    blind = planners["open_loop"]
+    step = jax.jit(jax.vmap(blind.step))
+    keys, params = jax.random.PRNGKey(0)[None], stack_params([scene_params(c)])
+    logs = []
+    for perceived in (True, False):
+        rng = np.random.default_rng([0, 4])
+        world = PerturbedWorld(c, rng, blind.spec.substeps)
+        hooks = [perception_hook(c, rng)] if perceived else None
+        logs.append(run_host_episodes(blind, [world], 5, keys, params, step_fn=step, on_step=hooks))
+    assert np.ptp(np.asarray(logs[0].qpos)[0, :, 0]) > 1e-3  # the robot moved
+    jax.tree_util.tree_map(np.testing.assert_array_equal, logs[0], logs[1])
+
+    calls = {"n": 0}
+
+    def counted(*args, **kw):
+        hook = perception_hook(*args, **kw)
+
+        def on_step(world, obs):
+            calls["n"] += 1
+            return hook(world, obs)
+
+        return on_step
+
+    monkeypatch.setattr(perception, "perception_hook", counted)
+    run_study(EvalConfig(scenes=1, num_objects=2, steps=3, methods=("open_loop", "direct"),
+                         world="perturbed", out=tmp_path), progress=False)  # fmt: skip
+    rows = {r["method"]: r for r in map(json.loads, _lines(tmp_path))}
+    assert rows.keys() == {"open_loop", "direct"} and calls["n"] == rows["direct"]["steps"] > 0
+
+
 def test_bad_arguments_exit_with_a_usage_error(jax_cache):
     cases = ((["--methods", "rmpc,teleport"], "unknown 'teleport'"),
              (["--samples", "0"], "--samples: must be >= 1"),

@@ -66,11 +66,17 @@ class SceneParams:
 
 
 class Planner(NamedTuple):
-    """A planner: ``state = init(key[, params])``; ``action, state = step(state, obs)``."""
+    """A planner: ``state = init(key[, params])``; ``action, state = step(state, obs)``.
+
+    ``observes`` is False for a planner whose ``step`` never reads its observation
+    (``open_loop`` replays the plan of its ``init``): its episodes are the same whatever it
+    is shown, so an evaluation need not perceive the world for it.
+    """
 
     init: Callable[..., Any]
     step: Callable[[Any, Observation], tuple[jax.Array, Any]]
     spec: "Spec"
+    observes: bool = True
 
 
 @dataclasses.dataclass(frozen=True)

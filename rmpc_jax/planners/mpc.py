@@ -194,4 +194,4 @@ def make_open_loop(spec: Spec, params0: SceneParams, steps: int = 60, rounds: in
         u = jnp.where(state.t < steps, state.actions[i], jnp.zeros(4, jnp.float32))
         return u, dataclasses.replace(state, t=state.t + 1)
 
-    return Planner(init, step, spec)
+    return Planner(init, step, spec, observes=False)

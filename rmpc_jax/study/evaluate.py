@@ -420,8 +420,10 @@ def unit_episodes(cfg: EvalConfig, method: str, group: list[dict], todo: list[di
             rngs = [np.random.default_rng([cfg.seed, it["scene"]]) for it in chunk]
             worlds = [PerturbedWorld(c, r, planner.spec.substeps, noise=cfg.pose_noise)
                       for c, r in zip(real, rngs)]  # fmt: skip
+            # A planner that never reads its observation (open_loop) is not perceived:
+            # its episodes are the same, at none of the rendering (Planner.observes).
             hooks = ([perception_hook(c, r, true_yaw=cfg.true_yaw) for c, r in zip(real, rngs)]
-                     if cfg.perception else None)  # fmt: skip
+                     if cfg.perception and planner.observes else None)  # fmt: skip
             logs = run_host_episodes(planner, worlds, T, keys, params,
                                      step_fn=fn, on_step=hooks)  # fmt: skip
         wall = (time.time() - t0) / len(chunk)
