@@ -141,6 +141,10 @@ def test_resume_after_interruption_loses_and_duplicates_nothing(tiny_run, tmp_pa
     # Resuming a finished run adds nothing.
     _cli(ARGS + ["--resume", tmp_path], jax_cache)
     assert len(_lines(tmp_path)) == 4
+    # Each run's machine is kept, with the episodes there before it.
+    hosts = json.loads((tmp_path / "config.json").read_text())["hosts"]
+    assert [h["from_episode"] for h in hosts] == [0, 3, 4]
+    assert all(h["cores"] >= 1 and h["numpy"] == np.__version__ for h in hosts)
 
 
 def test_resume_refuses_different_flags(tiny_run, tmp_path, jax_cache):

@@ -141,3 +141,25 @@ def test_resume_checks_the_recorded_code(tmp_path):
     history, warning = provenance.check_code({}, code, tmp_path, 120)
     assert history == [{"source_sha256": None, "until_episode": 120}]
     assert "records no code version" in warning
+
+
+CPUINFO = """processor\t: 0
+vendor_id\t: AuthenticAMD
+cpu family\t: 23
+model\t\t: 49
+model name\t: AMD EPYC 7B12
+flags\t\t: fpu sse4_2 avx avx2 fma
+processor\t: 1
+model name\t: another core
+"""
+
+
+def test_host_names_the_cpu_and_its_vector_extensions():
+    h = provenance.host(CPUINFO)
+    assert h["cpu"] == "AMD EPYC 7B12" and h["cpu_family_model"] == "23/49"  # the first core's
+    assert h["isa"] == ["sse4_2", "avx", "avx2", "fma"]  # no avx512f on this one
+    arm = provenance.host("model name\t: \nFeatures\t: fp asimd sve\n")
+    assert arm["isa"] == ["asimd", "sve"] and arm["cpu_family_model"] is None
+    hosts = provenance.hosts_after({"hosts": [{"cpu": "earlier", "from_episode": 0}]}, 7)
+    assert [x["from_episode"] for x in hosts] == [0, 7] and hosts[0]["cpu"] == "earlier"
+    assert hosts[1]["started"].endswith("Z") and provenance.hosts_after(None, 0)[0]["from_episode"] == 0

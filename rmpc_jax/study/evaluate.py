@@ -197,6 +197,7 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
     cfg = dataclasses.replace(cfg, backend=resolve_backend(cfg.backend))  # saved resolved
     out = cfg.folder()
     code, history = (provenance.code_version(), []) if cfg.part is None else (None, [])
+    saved, done = None, 0
     if cfg.resume is None:
         try:
             store.check_new_folder(out)
@@ -217,7 +218,8 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
     out.mkdir(parents=True, exist_ok=True)
     scenes = {it["scene"]: it["obj"] for it in items}
     if cfg.part is None:
-        store.write_config(out, {**cfg.to_json(), "code": code, "code_history": history})
+        store.write_config(out, {**cfg.to_json(), "code": code, "code_history": history,
+                                 "hosts": provenance.hosts_after(saved, done)})  # fmt: skip
         store.write_atomic(out / "scenes.json", json.dumps([it["obj"].to_dict() for it in items]))
     episodes = store.EpisodeStore(out / store.EPISODES)
     groups: dict = {}

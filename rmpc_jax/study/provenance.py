@@ -13,13 +13,24 @@ keeps the episodes as they were, e.g. a new report); an allowed change is kept i
 
 Only the fingerprint and the library versions decide; the commit may differ (a commit that
 changes only docs or tests leaves the package, and so the fingerprint, as it was).
+
+The machine is recorded too, not checked: :func:`host` names the CPU and the numerical
+libraries, and every run of a folder (the first and each ``--resume``) appends its host to
+``config.json``'s ``hosts`` with the number of episodes already there (``from_episode``).
+The same code and versions on another CPU can give other floats (XLA compiles for the
+host's instruction set): on two 2-core AMD machines the car's perturbed RMPC episode of one
+scene parted at its 35th step (docs/results/rccar500_perturbed_h24/README.md), so a folder
+whose episodes came from several hosts is the same study, but not the same bits.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
 import pathlib
+import platform
 import subprocess
+import time
 
 # The keys of code_version() that decide whether two runs' code is the same.
 COMPARED = ("source_sha256", "mujoco", "jax", "jaxlib")
@@ -74,6 +85,61 @@ def code_version(root: pathlib.Path | None = None) -> dict:
     return {"source_sha256": source_digest(root), "mujoco": mujoco.__version__,
             "jax": jax.__version__, "jaxlib": jaxlib.__version__, "commit": commit,
             "dirty": dirty}  # fmt: skip
+
+
+# The CPU flags recorded by host(): the vector extensions XLA and MuJoCo compile for.
+ISA_FLAGS = ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512_bf16", "amx_tile", "asimd", "sve")
+
+
+def host(cpuinfo: str | None = None) -> dict:
+    """The machine running this process, for the reader of ``config.json`` (not compared).
+
+    With ``--cluster ray`` it is the driver's; the tasks may run on other machines.
+
+    Args:
+      cpuinfo: the text of ``/proc/cpuinfo`` (default: read it; empty where there is none).
+
+    Returns:
+      ``{"cpu", "cpu_family_model", "isa", "cores", "machine", "numpy", "scipy"}``: the CPU's
+      model name and ``family/model`` (x86), the :data:`ISA_FLAGS` it has, the cores this
+      process may use, the architecture and two numerical libraries' versions.
+    """
+    import numpy
+    import scipy
+
+    if cpuinfo is None:
+        try:
+            cpuinfo = pathlib.Path("/proc/cpuinfo").read_text()
+        except OSError:
+            cpuinfo = ""
+    fields: dict[str, str] = {}
+    for line in cpuinfo.splitlines():
+        key, sep, value = line.partition(":")
+        if sep:
+            fields.setdefault(key.strip(), value.strip())
+    flags = set((fields.get("flags") or fields.get("Features") or "").split())
+    family, model = fields.get("cpu family"), fields.get("model")
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count()
+    return {"cpu": fields.get("model name") or platform.processor() or None,
+            "cpu_family_model": f"{family}/{model}" if family and model else None,
+            "isa": [f for f in ISA_FLAGS if f in flags], "cores": cores,
+            "machine": platform.machine(), "numpy": numpy.__version__,
+            "scipy": scipy.__version__}  # fmt: skip
+
+
+def hosts_after(saved: dict | None, done: int) -> list[dict]:
+    """``hosts`` to record for a run that starts with ``done`` episodes: the saved ones + this one.
+
+    Args:
+      saved: the run's ``config.json`` (None for a new run).
+      done: episodes its file holds now.
+    """
+    earlier = list((saved or {}).get("hosts") or [])
+    now = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    return earlier + [{**host(), "from_episode": int(done), "started": now}]
 
 
 def describe(code: dict | None) -> str:
