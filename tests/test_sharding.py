@@ -20,9 +20,11 @@ assert len(jax.local_devices()) == 2, jax.local_devices()
 from rmpc_jax.study.config import EvalConfig
 from rmpc_jax.study.evaluate import run_study
 out = {}
+# One object (the target): the sharded program compiles in half the time of two objects'
+# (33 against 62 s under load); the rows compared are the scenes' whole episodes.
 for n in (1, 2):
     d = pathlib.Path(tempfile.mkdtemp())
-    run_study(EvalConfig(scenes=2, num_objects=2, steps=5, methods=("direct",), batch=2,
+    run_study(EvalConfig(scenes=2, num_objects=1, steps=5, methods=("direct",), batch=2,
                          devices=n, out=d), progress=False)
     rows = [json.loads(x) for x in (d / "episodes.jsonl").read_text().splitlines()]
     for r in rows:
@@ -83,6 +85,7 @@ def test_two_devices_match_one():
     out = _run_two_devices(SCRIPT)
     one, two = out["1"], out["2"]
     assert len(one) == len(two) == 2
+    assert one[0]["robot_path"] != one[1]["robot_path"]  # two scenes, not one twice
     for a, b in zip(one, two):
         assert a.keys() == b.keys()
         for k in a:
