@@ -39,7 +39,7 @@ from typing import Any, Callable
 import jax
 import jax.numpy as jnp
 
-from rmpc_jax._mjx import mjx
+from rmpc_jax.mjx_import import mjx
 
 DEFAULT_GAMMA = 0.95
 DEFAULT_SUBSTEPS = 5

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from rmpc_jax._mjx import mjx
+from rmpc_jax.mjx_import import mjx
 from rmpc_jax.scene.arrays import SceneArrays
 from rmpc_jax.scene.mjcf import initial_qpos, scene_mjcf
 from rmpc_jax.scene.schema import Scene

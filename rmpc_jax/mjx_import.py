@@ -4,7 +4,7 @@ MuJoCo 3.17's ``mujoco.mjx`` prints "Failed to import warp" to *stdout* when the
 Warp backend is missing (only the JAX backend is used here); on stdout it would corrupt the
 JSON that the command-line tools print. :func:`load_mjx` makes that import with stdout sent
 to stderr. Importing this module does nothing; the first :func:`load_mjx` (or the first
-``from rmpc_jax._mjx import mjx``) imports MJX.
+``from rmpc_jax.mjx_import import mjx``) imports MJX.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ def load_mjx() -> ModuleType:
 
 
 def __getattr__(name: str):
-    # ``from rmpc_jax._mjx import mjx`` (rollout, scene.compile) loads MJX on first use.
+    # ``from rmpc_jax.mjx_import import mjx`` (rollout, scene.compile) loads MJX on first use.
     if name == "mjx":
         return load_mjx()
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
