@@ -40,7 +40,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from rmpc_jax.perception import detect, segment, synth
+from rmpc_jax.perception import detect, real_to_sim, segment, synth
 from rmpc_jax.scene import HELDOUT_SEED_START
 from rmpc_jax.study.recompose import (  # noqa: F401  (importable from here as before)
     ASSOCIATE_RADIUS,
@@ -80,17 +80,17 @@ def main(argv: list[str] | None = None) -> None:
 
     # Warm-up: compile every batch size the clouds need (brax-style: drop compile runs).
     for s in samples[:20]:
-        detect.recompose_objects(s.points, detector=detector)
+        real_to_sim.recompose_objects(s.points, detector=detector)
     scored, times, cpu, fails = [], [], [], []
     stage = {"segment": [], "network_and_fit": [], "clean": [], "scene": []}
     for s in tqdm(samples, desc="recompose", unit="scene"):
-        dets = detect.recompose_objects(s.points, detector=detector)
+        dets = real_to_sim.recompose_objects(s.points, detector=detector)
         scored.append(score_scene(s, dets, args.min_visibility))
         best, best_cpu = np.inf, np.inf
         for _ in range(args.fps_repeats):
             t0, c0 = time.perf_counter(), time.process_time()
             try:
-                detect.recompose(s.points, detector=detector)
+                real_to_sim.recompose(s.points, detector=detector)
             except ValueError as e:
                 fails.append(f"{s.seed}: {e}")
             best = min(best, time.perf_counter() - t0)
@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> None:
         t3 = time.perf_counter()
         if clean:
             try:
-                detect.recompose(s.points, detector=detector)
+                real_to_sim.recompose(s.points, detector=detector)
             except ValueError:
                 pass
         t4 = time.perf_counter()

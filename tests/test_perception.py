@@ -22,6 +22,7 @@ from rmpc_jax.perception import (
     detect,
     fit,
     load_point_cloud,
+    match_template,
     model,
     perceive_scene,
     recompose,
@@ -403,7 +404,7 @@ def test_match_template_updates_detected_and_keeps_the_rest():
         detect.Detection("cracker_box", "upright", 0.01, -0.01, 0.25 - np.pi, 0.9, 0.001, 900),
         detect.Detection("foam_brick", "upright", 0.8, 0.8, 0.0, 0.9, 0.001, 100),  # unknown
     ]
-    scene, matched = detect.match_template(template, dets)
+    scene, matched = match_template(template, dets)
     assert matched.tolist() == [True, True, False]
     assert [o.category for o in scene.objects] == [o.category for o in template.objects]
     assert scene.template_key() == template.template_key()

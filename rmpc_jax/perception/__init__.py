@@ -9,23 +9,20 @@ Data flows through the modules in this order:
 * ``segment`` – cloud checks, RANSAC table plane, Euclidean clustering into segments;
 * ``model``   – the PointNet segment classifier (category, resting orientation);
 * ``fit``     – planar pose by fitting the library model to a segment;
-* ``detect``  – :func:`recompose`, :func:`recompose_objects` and the closed-loop
+* ``detect``  – the detector: classify and fit the segments of one cloud, then clean up;
+* ``real_to_sim`` – :func:`recompose`, :func:`recompose_objects` and the closed-loop
   :func:`perceive_scene`.
 
 Nothing is loaded at import; the shipped weights (``assets/detector``) are read on the
 first detection.
 """
 
-from rmpc_jax.perception.detect import (
-    Detection,
-    Detector,
-    load_detector,
+from rmpc_jax.perception.detect import Detection, Detector, load_detector, yaw_error, yaw_period
+from rmpc_jax.perception.real_to_sim import (
     match_template,
     perceive_scene,
     recompose,
     recompose_objects,
-    yaw_error,
-    yaw_period,
 )
 from rmpc_jax.perception.segment import SegmentConfig, segment_cloud
 from rmpc_jax.perception.sensor import (

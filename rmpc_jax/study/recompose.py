@@ -21,7 +21,7 @@ import numpy as np
 from tqdm import tqdm
 
 from rmpc_jax import library
-from rmpc_jax.perception import detect, segment, synth
+from rmpc_jax.perception import detect, real_to_sim, segment, synth
 
 MATCH_RADIUS = 0.03
 ASSOCIATE_RADIUS = 0.05
@@ -191,7 +191,7 @@ def ablations(samples: list[synth.SynthSample], detector: detect.Detector, min_v
     scored, times = [], []
     for s in samples:
         t0 = time.perf_counter()
-        dets = detect.recompose_objects(s.points, detector=db)
+        dets = real_to_sim.recompose_objects(s.points, detector=db)
         times.append(time.perf_counter() - t0)
         scored.append(score_scene(s, dets, min_vis))
     out["dbscan"] = {**summarise(scored), "ms_per_cloud": 1000 * float(np.mean(times))}
