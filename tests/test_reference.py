@@ -1,7 +1,9 @@
 """The NumPy reference RMPflow port against the JAX field, and that it reads only public names."""
 
 import ast
+import importlib
 import inspect
+import pkgutil
 
 import jax
 import numpy as np
@@ -122,8 +124,10 @@ def test_numpy_port_matches_rmp_accel():
 
 def test_port_reads_only_public_rmp_names():
     """A port that read private names could silently drift from the library's constants."""
-    tree = ast.parse(inspect.getsource(reference))
-    used = {n.attr for n in ast.walk(tree)
-            if isinstance(n, ast.Attribute) and isinstance(n.value, ast.Name) and n.value.id == "rmp"}  # fmt: skip
+    used = set()
+    for info in pkgutil.iter_modules(reference.__path__):  # every module of the port
+        tree = ast.parse(inspect.getsource(importlib.import_module(f"{reference.__name__}.{info.name}")))
+        used |= {n.attr for n in ast.walk(tree)
+                 if isinstance(n, ast.Attribute) and isinstance(n.value, ast.Name) and n.value.id == "rmp"}  # fmt: skip
     assert used and not [a for a in used if a.startswith("_")], sorted(used)
     assert all(hasattr(rmp, a) for a in used)
