@@ -1,6 +1,6 @@
 """RMPC's escape from a stall at the hand-over (``escape_after``, the RC car).
 
-The counter (:func:`rmpc_jax.planners.rmpc.stall_count`) against hand-worked cases, and
+The counter (:func:`rmpc_jax.planners.escape.stall_count`) against hand-worked cases, and
 the planner against plain RMPC: for M steps after N still ones its step is plain RMPC with
 ``line_gate`` pinned at 0 and ``stage_distance`` at ``escape_stage`` for every sample (the
 same draws of the other weights, the same key); before and after them it is not. Two
@@ -14,7 +14,8 @@ import pytest
 
 from rmpc_jax import rmp
 from rmpc_jax.planners import Observation, make_planner, observe, scene_params
-from rmpc_jax.planners.rmpc import ESCAPE_MOVED, ESCAPE_NEAR, RmpcState, stall_count
+from rmpc_jax.planners.escape import ESCAPE_MOVED, ESCAPE_NEAR, stall_count
+from rmpc_jax.planners.rmpc import RmpcState
 from rmpc_jax.scene import Scene, compile_scene
 
 K, H, N, M = 4, 4, 2, 2

@@ -10,7 +10,7 @@ from rmpc_jax import rmp, rollout
 from rmpc_jax.c_lookahead import CPhysics
 from rmpc_jax.planners import Observation, make_planner, observe, scene_params
 from rmpc_jax.planners.base import approach_potential, controller, rmp_policy, start_data, task
-from rmpc_jax.planners.rmpc import TIE_TOLERANCE, choose, from_unit, sample_around, to_unit
+from rmpc_jax.planners.search import TIE_TOLERANCE, choose, from_unit, sample_around, to_unit
 from rmpc_jax.scene import Scene, compile_scene
 
 K, H = 8, 6

@@ -300,3 +300,8 @@ def check_positive(**kw) -> None:
     for k, v in kw.items():
         if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
             raise ValueError(f"{k}: must be a positive integer, got {v!r}")
+
+
+def is_number(v) -> bool:
+    """Whether ``v`` is a real number (int or float, NumPy's too), not a bool."""
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)

@@ -8,7 +8,7 @@ samples are drawn (log-space perturbation), otherwise every step samples around 
 defaults, as in the paper.
 
 ``search="cem"`` replaces the single draw by a warm-started cross-entropy search over the
-flat weight vector, in the unit space of :func:`to_unit` (log-uniform weights in log
+flat weight vector, in the unit space of :func:`rmpc_jax.planners.search.to_unit` (log-uniform weights in log
 space, each range mapped to [0, 1]). A step runs ``iterations`` look-aheads of K samples
 from the same state. Each samples K weight vectors from a diagonal Gaussian (mean,
 std), clipped to the unit box; row 0 is the best vector seen so far (at the first
@@ -27,24 +27,17 @@ shaped, the rollout that ends nearest the pre-push pose wins. Off (0) by default
 Ties (``tie_break``): while no rollout moves anything, every return is 0 and ``argmax``
 takes row 0 whatever the samples did; for the car that can leave it standing half lined up
 beside the target (docs/rccar.md, "Stalls at the hand-over"). With ``tie_break`` the
-samples whose return is within :data:`TIE_TOLERANCE` of the best are ranked by how near
+samples whose return is within :data:`rmpc_jax.planners.search.TIE_TOLERANCE` of the best are ranked by how near
 their last look-ahead state is to the pre-push pose of the straight push
 (``-rmp.approach_distance``: a Reeds–Shepp length for a robot that turns): a lexicographic
 choice, so unlike shaping it never trades the target's progress or an obstacle's motion
 for the approach. Off by default: on the car's 24 development scenes it solved 14 against
 16 without it (docs/rccar.md, "Stalls at the hand-over").
 
-Escape (``escape_after = N > 0``, a robot with the pose approach, ``search="sample"``): the
-state counts the control steps in which the target has not moved more than
-:data:`ESCAPE_MOVED` from where it last did while the robot's control point is within
-:data:`ESCAPE_NEAR` of it. After N such steps come ``escape_steps = M`` escaping steps
-(default :data:`ESCAPE_STEPS`), in which every sample has ``line_gate`` 0 and
-``stage_distance`` ``escape_stage`` (default :data:`ESCAPE_STAGE`, the clear zone the floor
-scenes keep behind the target): the push is off and the car drives its Reeds–Shepp path to
-a pose that far behind the pre-push pose, from which it comes in again lined up on a
-straight run. Then the count starts again. It is meant for the stall at the hand-over
-(docs/rccar.md, "Stalls at the hand-over"), where a half lined-up car's approach and push
-leaves hold each other, every return is 0 and no sample is preferred.
+Escape (``escape_after = N > 0``, a robot with the pose approach, ``search="sample"``):
+after N control steps with the target still and the robot near it, M steps in which every
+sample has the push off and the staging pinned, so that the car comes in again lined up
+(:mod:`rmpc_jax.planners.escape`).
 
 ``backend="c"`` steps the look-ahead's physics in C MuJoCo on a thread pool instead of MJX
 (:mod:`rmpc_jax.c_lookahead`; for CPU hosts); the field, reward and choice stay jitted.
@@ -78,24 +71,31 @@ from rmpc_jax.planners.base import (
     approach_potential,
     check_positive,
     controller,
+    is_number,
     lookahead_model,
     rmp_policy,
     start_data,
     task,
 )
+from rmpc_jax.planners.escape import (
+    ESCAPE_STAGE,
+    ESCAPE_STEPS,
+    check_escape,
+    escape_weights,
+    stall_count,
+)
+from rmpc_jax.planners.search import (
+    DEFAULT_STD,
+    DEFAULT_STD_MIN,
+    check_search,
+    choose,
+    from_unit,
+    sample_around,
+    to_unit,
+)
 from rmpc_jax.rollout import DEFAULT_GAMMA, lookahead
 
-SEARCHES = ("sample", "cem")
-DEFAULT_STD = 0.25  # unit space: a draw's spread is about half of a uniform draw's (0.29)
-DEFAULT_STD_MIN = 0.02  # unit space: 2 % of each weight's range
 _VARIANT_STREAM = 0x7A41  # fold_in data of the step key's model-variant stream
-TIE_TOLERANCE = 1e-4  # m of discounted return: samples this near the best return are tied
-ESCAPE_MOVED = 0.01  # m: the target has moved (escape counter reset)
-ESCAPE_NEAR = 0.6  # m: control point to target centre within which a still target counts
-ESCAPE_STAGE = 0.2  # m: stage_distance while escaping (the floor scenes' clear zone)
-ESCAPE_STEPS = 30  # control steps of one escape (3 s)
-_STAGE = rmp.WEIGHT_NAMES.index("stage_distance")
-_GATE = rmp.WEIGHT_NAMES.index("line_gate")
 
 
 @jax.tree_util.register_dataclass
@@ -148,164 +148,18 @@ class CemState:
     last_best: jax.Array
 
 
-def sample_around(key, mean, K: int, ranges=None):
-    """K weight vectors (K, W): row 0 is ``mean``, rows 1.. random draws re-centred on it.
-
-    A draw ``s`` from :func:`rmp.sample_weights` is moved to ``mean * s / default`` for
-    log-uniform entries and ``mean + s - default`` for the others, then clipped to the ranges.
-    """
-    ranges = jnp.asarray(rmp.DEFAULT_RANGES if ranges is None else ranges, jnp.float32)
-    s = rmp.sample_weights(key, K, ranges)  # (K, W)
-    d = rmp.default_weights()[None, :]
-    m = mean[None, :]
-    log = jnp.asarray(rmp.LOG_UNIFORM)[None, :]
-    w = jnp.where(log, m * s / d, m + s - d)
-    w = jnp.clip(w, ranges[None, :, 0], ranges[None, :, 1])
-    return w.at[0].set(mean)
-
-
-def _unit_bounds(ranges, ndim: int):
-    """``(log?, low, width)`` of the unit map, shaped (1, ..., W) for an ``ndim`` input."""
-    ranges = jnp.asarray(rmp.DEFAULT_RANGES if ranges is None else ranges, jnp.float32)
-    log = jnp.asarray(rmp.LOG_UNIFORM)
-    lo, hi = ranges[:, 0], ranges[:, 1]
-    lo = jnp.where(log, jnp.log(jnp.where(log, lo, 1.0)), lo)
-    hi = jnp.where(log, jnp.log(jnp.where(log, hi, 1.0)), hi)
-    width = jnp.maximum(hi - lo, 0.0)  # 0 for a fixed weight (low == high)
-    shape = (1,) * (ndim - 1) + log.shape
-    return log.reshape(shape), lo.reshape(shape), width.reshape(shape)
-
-
-def to_unit(weights: jax.Array, ranges=None) -> jax.Array:
-    """Weights (..., W) to the unit space of the search: each range onto [0, 1].
-
-    Log-uniform weights (:data:`rmpc_jax.rmp.LOG_UNIFORM`) map by their log, so that a
-    uniform draw in unit space is :func:`rmpc_jax.rmp.sample_weights`' draw.
-    """
-    log, lo, width = _unit_bounds(ranges, weights.ndim)
-    x = jnp.where(log, jnp.log(jnp.where(log, weights, 1.0)), weights)
-    return (x - lo) / jnp.where(width > 0.0, width, 1.0)  # a fixed weight maps to 0
-
-
-def from_unit(z: jax.Array, ranges=None) -> jax.Array:
-    """The inverse of :func:`to_unit` for ``z`` (..., W), clipped to the unit box first.
-
-    A fixed weight (``low == high``) comes back as its value whatever ``z``.
-    """
-    log, lo, width = _unit_bounds(ranges, z.ndim)
-    x = lo + jnp.clip(z, 0.0, 1.0) * width
-    return jnp.where(log, jnp.exp(x), x)
-
-
-def choose(returns: jax.Array, value: jax.Array) -> jax.Array:
-    """The winning sample: the best return, ties within :data:`TIE_TOLERANCE` by ``value``.
-
-    Args:
-      returns: (K,) scores (``-inf`` for a non-finite rollout).
-      value: (K,) the tie-break value of each sample (higher wins; ``-inf`` never wins).
-
-    Returns:
-      () index of the sample with the highest ``value`` among those whose return is within
-      the tolerance of the best, the first such index on equal values; ``argmax(returns)``
-      where no tied sample has a finite value.
-    """
-    tied = returns >= jnp.max(returns) - TIE_TOLERANCE
-    masked = jnp.where(tied & jnp.isfinite(returns), value, -jnp.inf)
-    k = jnp.argmax(masked)
-    return jnp.where(jnp.isfinite(masked[k]), k, jnp.argmax(returns))
-
-
-def stall_count(spec: Spec, obs, anchor: jax.Array, still: jax.Array, window=(0, 0)):
-    """The escape's counter after observing ``obs``: ``(anchor (2,), still ())``.
-
-    The target has moved when it is more than :data:`ESCAPE_MOVED` from ``anchor`` (which
-    then becomes its position, and the count 0); otherwise the count goes up by one while
-    the robot's control point is within :data:`ESCAPE_NEAR` of the target, and back to 0
-    when it is not. With ``window = (N, M)``, ``M > 0``, a count of N or more (escaping)
-    goes up wherever the robot is, and one that would reach N + M starts again at 0; the
-    step escapes while the returned count is in ``[N, N + M)``.
-    """
-    n, m = window
-    target = obs.qpos[spec.oq()[0, :2]]
-    rq = spec.rq()
-    pos, _ = spec.robot.control_point(obs.qpos[rq], obs.qvel[rq])
-    moved = ~(jnp.linalg.norm(target - anchor) <= ESCAPE_MOVED)  # an inf anchor has moved
-    near = jnp.linalg.norm(pos - target) < ESCAPE_NEAR
-    count = still + 1
-    if m > 0:
-        near = near | (still >= n)  # an escape runs its M steps wherever it drives
-        count = jnp.where(count >= n + m, 0, count)
-    still = jnp.where(moved | ~near, 0, count).astype(jnp.int32)
-    return jnp.where(moved, target, anchor).astype(jnp.float32), still
-
-
-def check_escape(spec: Spec, search: str, escape_after: int, escape_steps: int,
-                 escape_stage: float) -> None:  # fmt: skip
-    """Check the escape settings of :func:`make`.
-
-    Raises:
-      ValueError: naming the first invalid field.
-    """
-    if not isinstance(escape_after, (int, np.integer)) or isinstance(escape_after, bool) \
-            or escape_after < 0:
-        raise ValueError(f"escape_after: must be an integer >= 0 (0: off), got {escape_after!r}")
-    check_positive(escape_steps=escape_steps)
-    if not (_is_number(escape_stage) and escape_stage >= 0.0):
-        raise ValueError(f"escape_stage: must be a number >= 0 (m), got {escape_stage!r}")
-    if escape_after and not spec.pose_approach:
-        raise ValueError("escape_after: only for a robot with the pose approach (the RC car)")
-    if escape_after and search != "sample":
-        raise ValueError("escape_after: only for search='sample'")
-
-
 def check_robust(variants: int, variation: float, quantile: float | None) -> None:
     """Check robust RMPC's settings of :func:`make`.
 
     Raises:
       ValueError: naming the first invalid field.
     """
-    if not (_is_number(variation) and 0.0 <= variation < 1.0):
+    if not (is_number(variation) and 0.0 <= variation < 1.0):
         raise ValueError(f"variation: must be a number in [0, 1), got {variation!r}")
-    if quantile is not None and not (_is_number(quantile) and 0.0 < quantile < 1.0):
+    if quantile is not None and not (is_number(quantile) and 0.0 < quantile < 1.0):
         raise ValueError(f"quantile: must be None (the mean) or a number in (0, 1), got {quantile!r}")
     if variants == 1 and quantile is not None:
         raise ValueError("quantile: scores the returns of variants > 1 model variants")
-
-
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-
-
-def check_search(samples: int, search: str, iterations: int, elites: int | None,
-                 std_init: float, std_min: float, keep_best: bool) -> int:  # fmt: skip
-    """Check the search settings of :func:`make`; returns E, the number of elites.
-
-    Raises:
-      ValueError: naming the first invalid field.
-    """
-    if search not in SEARCHES:
-        raise ValueError(f"search: unknown {search!r}; known: {', '.join(SEARCHES)}")
-    check_positive(iterations=iterations)
-    if search == "sample":
-        if iterations != 1:
-            raise ValueError(f"iterations: search='sample' draws once per step, got {iterations}; "
-                             "use search='cem' for iterative refinement")  # fmt: skip
-        if elites is not None:
-            raise ValueError("elites: only for search='cem'")
-        return 1
-    if keep_best:
-        raise ValueError("keep_best: only for search='sample' (search='cem' always warm-starts)")
-    if samples < 3:
-        raise ValueError(f"samples: search='cem' needs >= 3 (2 fixed rows + draws), got {samples}")
-    n = max(2, samples // 8) if elites is None else elites
-    check_positive(elites=n)
-    if n > samples:
-        raise ValueError(f"elites: must be <= samples ({samples}), got {n}")
-    if not (_is_number(std_init) and 0.0 < std_init <= 1.0):
-        raise ValueError(f"std_init: must be a number in (0, 1], got {std_init!r}")
-    if not (_is_number(std_min) and 0.0 <= std_min <= std_init):
-        raise ValueError(f"std_min: must be a number in [0, std_init], got {std_min!r}")
-    return int(n)
 
 
 def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
@@ -347,7 +201,7 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
     check_robust(variants, variation, quantile)
     if not (isinstance(shaping, (int, float)) and not isinstance(shaping, bool) and shaping >= 0.0):
         raise ValueError(f"shaping: must be a number >= 0, got {shaping!r}")
-    if not (_is_number(disturbance) and disturbance >= 0.0):
+    if not (is_number(disturbance) and disturbance >= 0.0):
         raise ValueError(f"disturbance: must be a number >= 0, got {disturbance!r}")
     if batch_size is not None:
         check_positive(batch_size=batch_size)
@@ -400,10 +254,7 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
         weights = sample_around(sub, state.mean, samples, ranges)  # (K, W)
         anchor, still = stall_count(spec, obs, state.anchor, state.still, window)
         if escape_after > 0:
-            escaping = still >= escape_after
-            weights = weights.at[:, _STAGE].set(
-                jnp.where(escaping, jnp.float32(escape_stage), weights[:, _STAGE]))
-            weights = weights.at[:, _GATE].set(jnp.where(escaping, 0.0, weights[:, _GATE]))
+            weights = escape_weights(weights, still >= escape_after, escape_stage)
         p = state.params
         ret, first, bad, value = imagine(p, obs, weights, variant_key(sub))
         best = choose(ret, value) if tie_break else jnp.argmax(ret)

@@ -31,7 +31,7 @@ def lookahead_fn(planner, samples: int, horizon: int, disturbance: float = 1.0):
     (:func:`rmpc_jax.rollout.reward`), so that ``best`` is the planner's choice.
     """
     from rmpc_jax.planners.base import controller, lookahead_model, rmp_policy, start_data, task
-    from rmpc_jax.planners.rmpc import sample_around
+    from rmpc_jax.planners.search import sample_around
     from rmpc_jax.rollout import DEFAULT_GAMMA, lookahead
 
     spec = planner.spec
