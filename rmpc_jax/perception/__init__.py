@@ -2,8 +2,8 @@
 
 Data flows through the modules in this order:
 
-* ``sensor``  – a simulated pinhole depth camera (``mj_multiRay`` ray casting, noise) and
-  point-cloud I/O;
+* ``sensor``  – a simulated pinhole depth camera (``mj_multiRay`` ray casting, noise);
+* ``cloud_io`` – point-cloud files (``.npy``, ``.ply``);
 * ``synth``   – synthetic scenes: library objects dropped onto a table in C MuJoCo, with
   ground truth, rendered from randomised cameras;
 * ``segment`` – cloud checks, RANSAC table plane, Euclidean clustering into segments;
@@ -17,6 +17,7 @@ Nothing is loaded at import; the shipped weights (``assets/detector``) are read 
 first detection.
 """
 
+from rmpc_jax.perception.cloud_io import load_point_cloud, save_point_cloud
 from rmpc_jax.perception.detect import Detection, Detector, load_detector, yaw_error, yaw_period
 from rmpc_jax.perception.real_to_sim import (
     match_template,
@@ -29,9 +30,7 @@ from rmpc_jax.perception.sensor import (
     NOISELESS,
     Camera,
     SensorNoise,
-    load_point_cloud,
     render_point_cloud,
-    save_point_cloud,
     workspace_camera,
 )
 from rmpc_jax.perception.synth import DropConfig, drop_stream, make_drop_scene, render_view
