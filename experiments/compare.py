@@ -9,8 +9,10 @@ scenes that both ran (``rmpc_jax.study.compare``):
 * the collision ratio, with the Wilcoxon signed-rank test on the per-scene ratios;
 * successful recall at k = 0, 5, 10 % collision ratio (paper Fig. 5), each with McNemar's
   test on "succeeded with a collision ratio <= k %";
-* whether the reference is ahead of every method: on success at McNemar p < ``--alpha``, on
-  the mean collision ratio by a lower value, on each successful recall by a higher one.
+* the mean collision ratios on the scenes that both solve (the study's goal against ``rmp``);
+* whether the reference is ahead of every method: on success and on each successful recall
+  by a higher value at McNemar p < ``--alpha``, on the mean collision ratio by a lower
+  value, and on the scenes that both solve by a collision ratio at most the method's.
 
 Prints a Markdown table; with ``--out DIR`` also writes ``compare.json``, ``compare.md`` and
 the recall figures of the pooled episodes (``recall_collision*.png``). A run folder may hold

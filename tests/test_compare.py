@@ -98,13 +98,40 @@ def test_paired_counts_recall_and_p_by_hand():
     # Collision differences ref - b: 0, -0.08, 0, +0.04 -> ranks 2 (negative), 1 (positive):
     # W = 1 of 2 pairs, exact two-sided p = 1.
     assert e["p_collision"] == pytest.approx(1.0)
-    # Ahead on recall and collision, but not on success at p < 0.01 with 2 discordant scenes.
+    # recall@5: ref (1,1,1,1), b (1,0,0,0): 3 / 0, p = 2 / 8.
+    assert e["p@5"] == pytest.approx(0.25)
+    # Both solve seeds 0 and 1: ref 0 and 0, b 0 and 0.08.
+    assert (e["both_solved"], e["collided_both_ref"], e["collided_both"]) == (2, 0, 1)
+    assert e["collision_both_ref"] == 0.0 and e["collision_both"] == pytest.approx(0.04)
+    # Higher on every recall and lower on collision, but with 2-3 discordant scenes no
+    # p < 0.01: ahead on success and recall only at a looser level.
     v = ahead_of_all(res)
-    assert v == {"success": False, "collision": True, "recall@0": True, "recall@5": True,
-                 "recall@10": True}
-    assert ahead_of_all(res, alpha=0.6)["success"] is True
+    assert v == {"success": False, "recall@0": False, "recall@5": False, "recall@10": False,
+                 "collision": True, "collision_both": True}
+    assert all(ahead_of_all(res, alpha=0.6).values())
+    assert not ahead_of_all(res, alpha=0.4)["recall@0"] and ahead_of_all(res, alpha=0.4)["recall@5"]
     table = format_paired(res)
     assert "| b | 4 | 2/4 = 50.0% |" in table and "| 2 / 0 |" in table
+    assert "| 2 scenes: 0.000% (0) / 4.000% (1) |" in table
+
+
+def test_collision_on_the_scenes_both_solve():
+    """Lower overall is not lower where both succeed; no scene solved together is no verdict."""
+    # ref solves 0-9, collision-free but seed 0 (10 %); "r" solves 0-4 collision-free.
+    ref = [_row(1_000_000 + i, "rmpc", True, 0.1 if i == 0 else 0.0) for i in range(10)]
+    r = [_row(1_000_000 + i, "r", i < 5, 0.0 if i < 5 else 0.5) for i in range(10)]
+    res = paired(ref + r)
+    e = res["methods"]["r"]
+    assert e["collision_mean_ref"] < e["collision_mean"]  # 1 % against 25 % overall ...
+    assert e["collision_both_ref"] == pytest.approx(0.02) and e["collision_both"] == 0.0  # ... 2 % against 0
+    v = ahead_of_all(res)
+    assert v["collision"] is True and v["collision_both"] is False
+    # A method that solves nothing the reference solves: no scene to compare on.
+    none = [_row(1_000_000 + i, "n", False, 0.0) for i in range(10)]
+    e = paired(ref + none)["methods"]["n"]
+    assert e["both_solved"] == 0 and math.isnan(e["collision_both"])
+    assert ahead_of_all(paired(ref + none))["collision_both"] is False
+    assert "| none |" in format_paired(paired(ref + none))
 
 
 def test_ahead_of_all_is_false_without_another_method_or_when_one_ties():
@@ -193,7 +220,8 @@ def test_cli_writes_the_table_json_and_figures(tmp_path):
     assert res.returncode == 0, res.stderr[-3000:]
     printed = res.stdout
     assert "| direct | 12 | 2/12 = 16.7% |" in printed
-    assert "rmpc ahead of every other method: success yes, collision yes, recall@0 yes" in printed
+    assert ("rmpc ahead of every other method: success yes, recall@0 yes, recall@5 yes, recall@10 yes, "
+            "collision yes, collision_both yes") in printed
     doc = json.loads((out / "compare.json").read_text())
     assert doc["methods"]["direct"]["only_ref"] == 10
     assert math.isclose(doc["methods"]["direct"]["p"], 2 * 0.5**10)

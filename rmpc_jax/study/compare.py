@@ -177,9 +177,12 @@ def paired(rows: Sequence[dict], reference: str = "rmpc", ks: Sequence[float] = 
       ``{"reference": ..., "methods": {m: {...}}}``. Each entry holds ``scenes`` (the
       number of shared scenes), ``success`` and ``success_ref`` (counts), ``only_ref`` and
       ``only_method`` (discordant scenes), ``p`` (:func:`mcnemar_exact`), the mean collision
-      ratios with ``p_collision`` (:func:`wilcoxon_paired` on the per-scene ratios), and per
+      ratios with ``p_collision`` (:func:`wilcoxon_paired` on the per-scene ratios), per
       k ``recall@k`` / ``recall_ref@k`` (successful recall on the shared scenes) with
-      ``p@k``, McNemar on "succeeded with collision ratio <= k %".
+      ``p@k``, McNemar on "succeeded with collision ratio <= k %", and on the scenes that
+      both solve (``both_solved`` of them) the mean collision ratios ``collision_both`` /
+      ``collision_both_ref`` (NaN when there is none) and the episodes with a collision
+      ``collided_both`` / ``collided_both_ref``.
 
     Raises:
       ValueError: ``reference`` has no episode, or a method has two rows for one seed.
@@ -208,6 +211,12 @@ def paired(rows: Sequence[dict], reference: str = "rmpc", ks: Sequence[float] = 
         e["only_ref"], e["only_method"] = int(np.sum(ok_a & ~ok_b)), int(np.sum(ok_b & ~ok_a))
         e["p"] = mcnemar_exact(e["only_ref"], e["only_method"])
         e["p_collision"] = wilcoxon_paired(ca, cb)
+        both = ok_a & ok_b
+        e["both_solved"] = int(both.sum())
+        e["collision_both"] = float(cb[both].mean()) if both.any() else float("nan")
+        e["collision_both_ref"] = float(ca[both].mean()) if both.any() else float("nan")
+        e["collided_both"] = int(np.sum(cb[both] > 0))
+        e["collided_both_ref"] = int(np.sum(ca[both] > 0))
         ra, rb = recall_at(ca, ks, ok_a), recall_at(cb, ks, ok_b)
         for k in ks:
             tag = f"recall@{k:g}"
@@ -223,19 +232,24 @@ def ahead_of_all(result: dict, alpha: float = 0.01) -> dict[str, bool]:
     """Whether the reference is ahead of every other method.
 
     Returns:
-      ``{"success": ..., "collision": ..., "recall@k": ...}``: on success, more successes
-      than each method with McNemar ``p < alpha``; on collision, a lower mean collision
-      ratio than each method; on each successful recall, a higher recall than each method.
-      False when there is no other method.
+      ``{"success": ..., "recall@k": ..., "collision": ..., "collision_both": ...}``: on
+      success, more successes than each method with McNemar ``p < alpha``; on each
+      successful recall likewise, a higher recall with ``p@k < alpha`` (the study's goal);
+      on collision, a lower mean collision ratio than each method; on ``collision_both``, a
+      mean collision ratio at most each method's on the scenes that both solve (False where
+      they solve none together). All False when there is no other method.
     """
     others = [e for m, e in result["methods"].items() if m != result["reference"]]
     verdict = {"success": bool(others) and all(
         e["success_ref"] > e["success"] and e["p"] < alpha for e in others)}  # fmt: skip
-    verdict["collision"] = bool(others) and all(
-        e["collision_mean_ref"] < e["collision_mean"] for e in others)
     for k in result["ks"]:
         tag = f"recall@{k:g}"
-        verdict[tag] = bool(others) and all(e[f"recall_ref@{k:g}"] > e[tag] for e in others)
+        verdict[tag] = bool(others) and all(
+            e[f"recall_ref@{k:g}"] > e[tag] and e[f"p@{k:g}"] < alpha for e in others)
+    verdict["collision"] = bool(others) and all(
+        e["collision_mean_ref"] < e["collision_mean"] for e in others)
+    verdict["collision_both"] = bool(others) and all(
+        e["both_solved"] > 0 and e["collision_both_ref"] <= e["collision_both"] for e in others)
     return verdict
 
 
@@ -246,19 +260,22 @@ def format_paired(result: dict, methods: dict | None = None) -> str:
     head = ["method", "scenes", "success", "mean collision ratio",
             "successful recall@" + "/".join(f"{k:g}" for k in ks),
             f"{ref} only / method only", "McNemar p (success)", "Wilcoxon p (collision ratio)",
-            "McNemar p (recall@" + "/".join(f"{k:g}" for k in ks) + ")"]  # fmt: skip
+            "McNemar p (recall@" + "/".join(f"{k:g}" for k in ks) + ")",
+            f"on the scenes both solve: collision ratio {ref} / method (episodes with one)"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for m, e in result["methods"].items():
         n = e["scenes"]
         rate = f"{e['success']}/{n} = {e['success'] / n:.1%}" if n else "0/0"
         rec = "/".join(f"{e[f'recall@{k:g}']:.2f}" for k in ks)
         if m == ref:
-            cells = [f"**{m}**", str(n), rate, f"{e['collision_mean']:.2%}", rec, "—", "—", "—", "—"]
+            cells = [f"**{m}**", str(n), rate, f"{e['collision_mean']:.2%}", rec, "—", "—", "—", "—", "—"]
         else:
             pk = "/".join(f"{e[f'p@{k:g}']:.2g}" for k in ks)
+            both = (f"{e['both_solved']} scenes: {e['collision_both_ref']:.3%} ({e['collided_both_ref']}) / "
+                    f"{e['collision_both']:.3%} ({e['collided_both']})" if e["both_solved"] else "none")
             cells = [m, str(n), rate, f"{e['collision_mean']:.2%}", rec,
                      f"{e['only_ref']} / {e['only_method']}", f"{e['p']:.2g}",
-                     f"{e['p_collision']:.2g}", pk]  # fmt: skip
+                     f"{e['p_collision']:.2g}", pk, both]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     if methods:
         lines.append("")
@@ -322,7 +339,7 @@ def compare_runs(runs: Sequence[str], reference: str = "rmpc", alpha: float = 0.
     text = format_paired(result, methods) + "\n\n" + (
         f"{reference} ahead of every other method: "
         + ", ".join(f"{k} {'yes' if v else 'no'}" for k, v in verdict.items())
-        + f" (success: McNemar p < {alpha:g})"
+        + f" (success and recall: McNemar p < {alpha:g}; collision_both: on the scenes both solve)"
     )
     return Comparison(tuple(runs), rows, methods, result, alpha, verdict, text)
 
