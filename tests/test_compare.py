@@ -112,7 +112,17 @@ def test_paired_counts_recall_and_p_by_hand():
     assert not ahead_of_all(res, alpha=0.4)["recall@0"] and ahead_of_all(res, alpha=0.4)["recall@5"]
     table = format_paired(res)
     assert "| b | 4 | 2/4 = 50.0% |" in table and "| 2 / 0 |" in table
-    assert "| 2 scenes: 0.000% (0) / 4.000% (1) |" in table
+    assert "| 2 scenes: 0.000% (0) / 4.000% (1) | — |" in table  # rows without wall_s: no time
+    assert math.isnan(e["wall"]) and math.isnan(e["wall_ref"])
+
+
+def test_time_per_episode_is_the_mean_wall_time_on_the_shared_scenes():
+    ref = [{**_row(1_000_000 + i, "rmpc", True, 0.0), "wall_s": 10.0 * (i + 1)} for i in range(3)]
+    b = [{**_row(1_000_000 + i, "b", False, 0.0), "wall_s": 1.0} for i in range(2)]  # no seed 2
+    e = paired(ref + b)["methods"]["b"]
+    assert (e["wall"], e["wall_ref"]) == (1.0, 15.0)  # the reference on seeds 0 and 1 only
+    assert paired(ref + b)["methods"]["rmpc"]["wall"] == 20.0
+    assert "| 1.0 s |" in format_paired(paired(ref + b))
 
 
 def test_collision_on_the_scenes_both_solve():

@@ -182,7 +182,8 @@ def paired(rows: Sequence[dict], reference: str = "rmpc", ks: Sequence[float] = 
       ``p@k``, McNemar on "succeeded with collision ratio <= k %", and on the scenes that
       both solve (``both_solved`` of them) the mean collision ratios ``collision_both`` /
       ``collision_both_ref`` (NaN when there is none) and the episodes with a collision
-      ``collided_both`` / ``collided_both_ref``.
+      ``collided_both`` / ``collided_both_ref``; ``wall`` / ``wall_ref``, the mean wall time
+      per episode on the shared scenes (s; NaN where rows carry no ``wall_s``).
 
     Raises:
       ValueError: ``reference`` has no episode, or a method has two rows for one seed.
@@ -217,6 +218,7 @@ def paired(rows: Sequence[dict], reference: str = "rmpc", ks: Sequence[float] = 
         e["collision_both_ref"] = float(ca[both].mean()) if both.any() else float("nan")
         e["collided_both"] = int(np.sum(cb[both] > 0))
         e["collided_both_ref"] = int(np.sum(ca[both] > 0))
+        e["wall"], e["wall_ref"] = _mean_wall(b), _mean_wall(a)
         ra, rb = recall_at(ca, ks, ok_a), recall_at(cb, ks, ok_b)
         for k in ks:
             tag = f"recall@{k:g}"
@@ -226,6 +228,12 @@ def paired(rows: Sequence[dict], reference: str = "rmpc", ks: Sequence[float] = 
             e[f"p@{k:g}"] = mcnemar_exact(int(np.sum(hit_a & ~hit_b)), int(np.sum(hit_b & ~hit_a)))
         out["methods"][m] = e
     return out
+
+
+def _mean_wall(rows: Sequence[dict]) -> float:
+    """Mean ``wall_s`` of episode rows; NaN when there is none or a row has none."""
+    walls = [r.get("wall_s") for r in rows]
+    return float(np.mean(walls)) if walls and None not in walls else float("nan")
 
 
 def ahead_of_all(result: dict, alpha: float = 0.01) -> dict[str, bool]:
@@ -261,21 +269,23 @@ def format_paired(result: dict, methods: dict | None = None) -> str:
             "successful recall@" + "/".join(f"{k:g}" for k in ks),
             f"{ref} only / method only", "McNemar p (success)", "Wilcoxon p (collision ratio)",
             "McNemar p (recall@" + "/".join(f"{k:g}" for k in ks) + ")",
-            f"on the scenes both solve: collision ratio {ref} / method (episodes with one)"]  # fmt: skip
+            f"on the scenes both solve: collision ratio {ref} / method (episodes with one)",
+            "mean time per episode"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for m, e in result["methods"].items():
         n = e["scenes"]
         rate = f"{e['success']}/{n} = {e['success'] / n:.1%}" if n else "0/0"
         rec = "/".join(f"{e[f'recall@{k:g}']:.2f}" for k in ks)
         if m == ref:
-            cells = [f"**{m}**", str(n), rate, f"{e['collision_mean']:.2%}", rec, "—", "—", "—", "—", "—"]
+            cells = [f"**{m}**", str(n), rate, f"{e['collision_mean']:.2%}", rec, "—", "—", "—", "—", "—",
+                     _seconds(e["wall"])]  # fmt: skip
         else:
             pk = "/".join(f"{e[f'p@{k:g}']:.2g}" for k in ks)
             both = (f"{e['both_solved']} scenes: {e['collision_both_ref']:.3%} ({e['collided_both_ref']}) / "
                     f"{e['collision_both']:.3%} ({e['collided_both']})" if e["both_solved"] else "none")
             cells = [m, str(n), rate, f"{e['collision_mean']:.2%}", rec,
                      f"{e['only_ref']} / {e['only_method']}", f"{e['p']:.2g}",
-                     f"{e['p_collision']:.2g}", pk, both]  # fmt: skip
+                     f"{e['p_collision']:.2g}", pk, both, _seconds(e["wall"])]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     if methods:
         lines.append("")
@@ -284,6 +294,10 @@ def format_paired(result: dict, methods: dict | None = None) -> str:
             shown = ", ".join(f"{k} {v}" for k, v in s.items() if k != "run" and v is not None)
             lines.append(f"* {m}: {s['run']} ({shown})")
     return "\n".join(lines)
+
+
+def _seconds(t: float) -> str:
+    return "—" if np.isnan(t) else f"{t:.1f} s"
 
 
 def parse_runs(runs: Sequence[str]) -> tuple[list[pathlib.Path], list[str | None]]:
