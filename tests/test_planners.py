@@ -1,5 +1,7 @@
 """Planners: the contract (shapes, limits, no recompile), config checks and behaviour."""
 
+import pathlib
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -10,6 +12,7 @@ from rmpc_jax.loop import MjxWorld, run_episode, run_host_episode
 from rmpc_jax.planners import (
     METHODS,
     PAPER,
+    STUDY,
     Observation,
     config_keys,
     make_planner,
@@ -211,6 +214,21 @@ def test_defaults_are_the_robots_study_settings(simple):
     paper = make_planner(simple, "rmpc", backend="c", **PAPER)
     assert isinstance(paper.init(key), RmpcState)
     assert PAPER == dict(samples=64, horizon=20, search="sample", iterations=1, disturbance=1.0)
+
+
+def test_the_documented_defaults_are_the_study_table():
+    """docs/architecture.md's table of defaults is :data:`STUDY`, row by row."""
+    doc = (pathlib.Path(__file__).parents[1] / "docs" / "architecture.md").read_text()
+    for robot, s in STUDY.items():
+        rmpc = f'K = {s.samples}, H = {s.horizon}, `search="{s.search}"`'
+        if s.search == "cem":
+            rmpc += f", {s.iterations} iterations"
+        rmpc += f", disturbance {s.disturbance:g}"
+        if s.escape_after:
+            rmpc += f", escape after {s.escape_after}"
+        row = (f"| `{robot}` | {rmpc} | K = {s.samples}, H = {s.horizon} "
+               f"| K = {s.samples} |")  # fmt: skip
+        assert row in doc.splitlines(), f"docs/architecture.md has no row {row!r}"
 
 
 def test_rmp_reaches_an_off_axis_goal():
