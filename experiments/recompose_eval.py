@@ -40,7 +40,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from rmpc_jax.perception import detect, real_to_sim, segment, synth
+from rmpc_jax.perception import detect, real_to_sim, segment, synth, views
 from rmpc_jax.scene import HELDOUT_SEED_START
 from rmpc_jax.study.recompose import (  # noqa: F401  (importable from here as before)
     ASSOCIATE_RADIUS,
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> None:
     for seed in tqdm(range(args.seed_start, args.seed_start + args.scenes), desc="drop scenes",
                      unit="scene"):
         t0 = time.perf_counter()
-        samples.append(synth.render_view(synth.make_drop_scene(seed), 0))
+        samples.append(views.render_view(synth.make_drop_scene(seed), 0))
         t_gen += time.perf_counter() - t0
 
     # Warm-up: compile every batch size the clouds need (brax-style: drop compile runs).

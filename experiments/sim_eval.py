@@ -56,13 +56,14 @@ from rmpc_jax.study.config import (  # noqa: F401  (the others: importable from 
     load_scenes,
     planner_config,
 )
-from rmpc_jax.study.evaluate import episode_row, run_study  # noqa: F401
+from rmpc_jax.study.evaluate import run_study  # noqa: F401
 from rmpc_jax.study.report import (  # noqa: F401
     format_table,
     plot_recall,
     plot_trajectories,
     write_summary,
 )
+from rmpc_jax.study.rows import episode_row  # noqa: F401
 from rmpc_jax.study.runner import COMPILE_COST, assign_units  # noqa: F401
 from rmpc_jax.study.store import RESUME_KEYS, append_row, read_config, read_done, saved_flags  # noqa: F401
 from rmpc_jax.variants import DEFAULT_VARIATION

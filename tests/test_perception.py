@@ -32,6 +32,7 @@ from rmpc_jax.perception import (
     segment,
     sensor,
     synth,
+    views,
     workspace_camera,
 )
 from rmpc_jax.scene import (
@@ -78,7 +79,7 @@ def box_world():
 
 @pytest.fixture(scope="module")
 def heldout():
-    return [synth.render_view(synth.make_drop_scene(s), 0) for s in _HELDOUT_SEEDS]
+    return [views.render_view(synth.make_drop_scene(s), 0) for s in _HELDOUT_SEEDS]
 
 
 # --------------------------------------------------------------------------- sensor
@@ -191,9 +192,9 @@ def test_camera_checks():
 
 
 def test_generator_is_deterministic_per_seed():
-    a = synth.render_view(synth.make_drop_scene(11), 0)
-    b = synth.render_view(synth.make_drop_scene(11), 0)
-    c = synth.render_view(synth.make_drop_scene(12), 0)
+    a = views.render_view(synth.make_drop_scene(11), 0)
+    b = views.render_view(synth.make_drop_scene(11), 0)
+    c = views.render_view(synth.make_drop_scene(12), 0)
     np.testing.assert_array_equal(a.points, b.points)
     np.testing.assert_array_equal(a.point_object, b.point_object)
     np.testing.assert_array_equal(a.visibility, b.visibility)
@@ -202,7 +203,7 @@ def test_generator_is_deterministic_per_seed():
     assert 4 <= len(a.objects) <= 8
     assert all(o.rest in synth.REST_LABELS for o in a.objects)
     assert np.all((a.visibility >= 0) & (a.visibility <= 1))
-    first = next(synth.drop_stream(11))
+    first = next(views.drop_stream(11))
     np.testing.assert_array_equal(first.points, a.points)
 
 

@@ -30,6 +30,7 @@ from rmpc_jax.planners import METHODS
 from rmpc_jax.planners.defaults import STUDY
 from rmpc_jax.scene import compile_scene, random_scene
 from rmpc_jax.study import store
+from rmpc_jax.study.batching import cpu_cap, unit_batch_size
 from rmpc_jax.study.config import (
     PLANNER_KEYS,
     ConfigError,
@@ -38,7 +39,7 @@ from rmpc_jax.study.config import (
     planner_config,
     resolve_backend,
 )
-from rmpc_jax.study.evaluate import cpu_cap, run_study, unit_batch_size
+from rmpc_jax.study.evaluate import run_study
 from rmpc_jax.study.runner import assign_units
 from rmpc_jax.study.store import saved_flags
 

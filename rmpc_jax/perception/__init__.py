@@ -5,7 +5,8 @@ Data flows through the modules in this order:
 * ``sensor``  – a simulated pinhole depth camera (``mj_multiRay`` ray casting, noise);
 * ``cloud_io`` – point-cloud files (``.npy``, ``.ply``);
 * ``synth``   – synthetic scenes: library objects dropped onto a table in C MuJoCo, with
-  ground truth, rendered from randomised cameras;
+  ground truth;
+* ``views``   – their rendered views, from randomised cameras, with visibility;
 * ``segment`` – cloud checks, RANSAC table plane, Euclidean clustering into segments;
 * ``model``   – the PointNet segment classifier (category, resting orientation);
 * ``fit``     – planar pose by fitting the library model to a segment;
@@ -33,7 +34,8 @@ from rmpc_jax.perception.sensor import (
     render_point_cloud,
     workspace_camera,
 )
-from rmpc_jax.perception.synth import DropConfig, drop_stream, make_drop_scene, render_view
+from rmpc_jax.perception.synth import DropConfig, make_drop_scene
+from rmpc_jax.perception.views import drop_stream, render_view
 
 __all__ = [
     "NOISELESS",

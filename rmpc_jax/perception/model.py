@@ -25,7 +25,7 @@ import numpy as np
 import optax
 
 from rmpc_jax import library
-from rmpc_jax.perception import segment, synth
+from rmpc_jax.perception import segment, synth, views
 
 NUM_CATEGORIES = len(synth.CATEGORIES)
 NET_POINTS = 128  # M points the network reads (a random subset of the segment's samples)
@@ -175,7 +175,7 @@ class Examples:
 
 
 def label_segments(
-    sample: synth.SynthSample, config: segment.SegmentConfig = segment.SegmentConfig()
+    sample: views.SynthSample, config: segment.SegmentConfig = segment.SegmentConfig()
 ) -> Examples:
     """Segment a synthetic view the way the detector does and label each segment.
 
@@ -217,7 +217,7 @@ def collect_examples(
     for seed in seeds:
         scene = synth.make_drop_scene(seed, drop_config)
         for v in range(drop_config.views):
-            parts.append(label_segments(synth.render_view(scene, v, drop_config, False), seg_config))
+            parts.append(label_segments(views.render_view(scene, v, drop_config, False), seg_config))
     return Examples.concatenate(parts)
 
 

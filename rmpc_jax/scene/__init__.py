@@ -6,8 +6,10 @@ jitted code in :mod:`rmpc_jax.rollout` only ever sees arrays.
 
 Modules, in the order data flows through them:
 
-* ``schema``   – :class:`Scene` and its parts, parsing and validation (JSON version 1),
-  including :func:`check_mjx_pairs`, the contact pairs MJX can collide;
+* ``parts``    – the parts of a scene: :class:`Workspace`, :class:`Robot`, :class:`Object`,
+  :class:`Goal`;
+* ``schema``   – :class:`Scene`, parsing and validation (JSON version 1), including
+  :func:`check_mjx_pairs`, the contact pairs MJX can collide;
 * ``geometry`` – planar footprint polygons, overlap and containment tests;
 * ``random``   – :func:`random_scene` and the development / held-out seed policy;
 * ``mjcf``     – :func:`scene_mjcf`, the MJCF of the MJX planning model and of the
@@ -28,18 +30,9 @@ from rmpc_jax.scene.arrays import (
 from rmpc_jax.scene.compile import IMPLS, WARP_WORLDS, CompiledScene, compile_scene, scene_arrays
 from rmpc_jax.scene.geometry import OVERLAP_MARGIN, box_polygon, inside, overlap, polygon
 from rmpc_jax.scene.mjcf import initial_qpos, scene_mjcf
+from rmpc_jax.scene.parts import Goal, Object, Robot, Workspace, geom_kind
 from rmpc_jax.scene.random import DEV_SEEDS, HELDOUT_SEED_START, HELDOUT_SEEDS, random_scene
-from rmpc_jax.scene.schema import (
-    MAX_NESTING,
-    SCHEMA_VERSION,
-    Goal,
-    Object,
-    Robot,
-    Scene,
-    Workspace,
-    check_mjx_pairs,
-    geom_kind,
-)
+from rmpc_jax.scene.schema import MAX_NESTING, SCHEMA_VERSION, Scene, check_mjx_pairs
 
 __all__ = [
     "CONTACT_SOLREF",

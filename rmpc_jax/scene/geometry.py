@@ -14,7 +14,7 @@ import numpy as np
 from rmpc_jax import library
 
 if TYPE_CHECKING:
-    from rmpc_jax.scene.schema import Workspace
+    from rmpc_jax.scene.parts import Workspace
 
 OVERLAP_MARGIN = 0.0  # objects may touch but not interpenetrate in a valid scene
 

@@ -45,7 +45,8 @@ from rmpc_jax.scene.arrays import (
     SOLVER_ITERATIONS,
     TIMESTEP,
 )
-from rmpc_jax.scene.schema import Object, Scene, geom_kind
+from rmpc_jax.scene.parts import Object, geom_kind
+from rmpc_jax.scene.schema import Scene
 
 # Free world: MuJoCo combines the frictions of two geoms of equal priority by their maximum,
 # and the floor's is 1, so without this every object would slide on the floor at friction 1

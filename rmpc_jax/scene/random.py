@@ -19,7 +19,8 @@ import numpy as np
 from rmpc_jax import library
 from rmpc_jax.robots import get_robot
 from rmpc_jax.scene.geometry import box_polygon, inside, overlap, polygon
-from rmpc_jax.scene.schema import Goal, Object, Robot, Scene, Workspace
+from rmpc_jax.scene.parts import Goal, Object, Robot, Workspace
+from rmpc_jax.scene.schema import Scene
 
 HELDOUT_SEED_START = 1_000_000
 DEV_SEEDS = range(0, HELDOUT_SEED_START)

@@ -1,4 +1,4 @@
-"""The scene schema (JSON version 1): dataclasses, parsing and validation.
+"""The scene schema (JSON version 1): :class:`Scene`, parsing and validation.
 
 Schema (units: metres, radians, kilograms)::
 
@@ -20,7 +20,9 @@ Optional object fields: ``size`` (required for the generic ``box``/``cylinder``/
 (``"footprint"``, the default MJX-friendly collision prism, or ``"primitive"``, the
 object's exact primitive, which MJX may not be able to collide).
 
-Every check raises a ``ValueError`` that names the offending field.
+Every check raises a ``ValueError`` that names the offending field. The scene's parts
+(:class:`Workspace`, :class:`Robot`, :class:`Object`, :class:`Goal`) are in
+:mod:`rmpc_jax.scene.parts`.
 """
 
 from __future__ import annotations
@@ -33,103 +35,13 @@ from typing import Any
 from rmpc_jax import library
 from rmpc_jax.robots import get_robot
 from rmpc_jax.scene.geometry import OVERLAP_MARGIN, box_polygon, inside, overlap, polygon
+from rmpc_jax.scene.parts import Goal, Object, Robot, Workspace, geom_kind
 
 SCHEMA_VERSION = 1
 MAX_NESTING = 32  # lists and objects inside each other; a valid scene nests 4 deep
 
 _OBJECT_KEYS = {"category", "x", "y", "yaw", "size", "mass", "friction", "rest", "collision"}
 _TOP_KEYS = {"version", "workspace", "robot", "objects", "target", "goal"}
-
-
-@dataclasses.dataclass(frozen=True)
-class Workspace:
-    """Axis-aligned table area: ``x = (lo, hi)``, ``y = (lo, hi)`` in metres."""
-
-    x: tuple[float, float] = (-1.0, 1.0)
-    y: tuple[float, float] = (-1.0, 1.0)
-
-
-@dataclasses.dataclass(frozen=True)
-class Robot:
-    """The robot: its kind, initial planar pose and optional parameter overrides."""
-
-    kind: str = "pusher"
-    x: float = 0.0
-    y: float = 0.0
-    yaw: float = 0.0
-    params: tuple[tuple[str, float], ...] = ()
-
-    def kind_cls(self):
-        """The robot-kind class from :mod:`rmpc_jax.robots`."""
-        return get_robot(self.kind)
-
-    def resolved_params(self):
-        """The kind's parameter dataclass with overrides applied."""
-        return self.kind_cls().Params(**dict(self.params))
-
-
-@dataclasses.dataclass(frozen=True)
-class Object:
-    """One object on the table."""
-
-    category: str
-    x: float
-    y: float
-    yaw: float = 0.0
-    size: tuple[float, ...] | None = None
-    mass: float | None = None
-    friction: float | None = None
-    rest: str = "upright"
-    collision: str = "footprint"
-
-    @property
-    def shape_dims(self) -> tuple[str, tuple]:
-        """``(shape, dims)`` from the library or the generic ``size``."""
-        return library.resolve_dims(self.category, self.size)
-
-    @property
-    def footprint(self) -> library.Footprint:
-        """The object's planar footprint in its resting orientation."""
-        shape, dims = self.shape_dims
-        return library.footprint(shape, dims, self.rest)
-
-    @property
-    def resolved_mass(self) -> float:
-        """Mass override, library mass, or generic density times volume."""
-        if self.mass is not None:
-            return float(self.mass)
-        if self.category in library.LIBRARY:
-            return library.LIBRARY[self.category].mass
-        shape, (sx, sy, sz) = self.shape_dims
-        vol = {"box": sx * sy * sz, "can": math.pi * sx * sx / 4 * sz}.get(
-            shape, math.pi * sx**3 / 6
-        )
-        return library.GENERIC_DENSITY * vol
-
-    @property
-    def resolved_friction(self) -> float:
-        """Friction override or library friction."""
-        if self.friction is not None:
-            return float(self.friction)
-        c = library.LIBRARY.get(self.category)
-        return c.friction if c else 0.5
-
-
-def geom_kind(o: Object) -> str:
-    """The MuJoCo geom type used to collide ``o`` in the planar model."""
-    if o.collision == "primitive":
-        shape, _ = o.shape_dims
-        return {"box": "box", "can": "cylinder", "sphere": "sphere", "bottle": "mesh"}[shape]
-    return "box" if o.footprint.kind == "box" else "capsule"
-
-
-@dataclasses.dataclass(frozen=True)
-class Goal:
-    """Goal position of the target's centre and the success tolerance (m)."""
-
-    x: float
-    y: float
-    tolerance: float = 0.05
 
 
 @dataclasses.dataclass(frozen=True)

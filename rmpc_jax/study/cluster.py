@@ -34,7 +34,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from collections.abc import Set as AbstractSet
 from typing import NamedTuple
 
-from rmpc_jax.study import evaluate, store
+from rmpc_jax.study import batching, evaluate, store
 from rmpc_jax.study.config import ConfigError, EvalConfig
 
 EXTRA = 'pip install -e ".[cluster]"'
@@ -141,9 +141,10 @@ def task_options(gpus_per_task: float, env: Mapping[str, str] | None = None) -> 
 def chunk_batch_size(cfg: EvalConfig, method: str, group: list[dict]) -> int:
     """The batch size a task will run ``method`` on ``group`` at, as the driver can tell.
 
-    :func:`rmpc_jax.study.evaluate.unit_episodes` decides on the worker; this repeats its
-    rule for CPU tasks (``gpus_per_task`` 0) and ``--devices`` N (0, all devices, counts as
-    one), so that chunks are whole batches of the unit. Builds only the first scene's
+    :func:`rmpc_jax.study.evaluate.unit_episodes` decides on the worker by
+    :func:`rmpc_jax.study.batching.batch_size`; this applies it for CPU tasks
+    (``gpus_per_task`` 0) and ``--devices`` N (0, all devices, counts as one), so that
+    chunks are whole batches of the unit. Builds only the first scene's
     ``MjModel``: the driver starts no JAX device.
     """
     import mujoco
@@ -151,14 +152,12 @@ def chunk_batch_size(cfg: EvalConfig, method: str, group: list[dict]) -> int:
     from rmpc_jax.scene import scene_mjcf
 
     nd = cfg.devices or 1
-    size = evaluate.unit_batch_size(len(group), cfg.batch, nd)
+    nv = 0
     if not cfg.gpus_per_task:
         xml = scene_mjcf(group[0]["obj"], "planar", posed=False, keyframe=False,
                          table_friction=cfg.table_friction)  # fmt: skip
         nv = mujoco.MjModel.from_xml_string(xml).nv
-        rollouts = cfg.samples * (cfg.variants if method == "rmpc" else 1)
-        size = evaluate.cpu_cap(size, method, rollouts, nv, nd, cfg.backend)
-    return size
+    return batching.batch_size(cfg, method, len(group), nv, nd, cpu=not cfg.gpus_per_task)
 
 
 def make_chunks(units: Sequence[tuple[str, tuple, Sequence[int], int]], slots: int) -> list[Chunk]:
@@ -218,7 +217,7 @@ def chunk_rows(cfg: EvalConfig, method: str, group: list[dict], scenes: Sequence
         _WORKER.update(key=key, compiled={}, planners={})
     mine = set(scenes)
     todo = [it for it in group if it["scene"] in mine]
-    devices = evaluate.select_devices(cfg.devices)
+    devices = batching.select_devices(cfg.devices)
     kill = _kill_after()
     rows = evaluate.unit_episodes(cfg, method, group, todo, devices, _WORKER["compiled"],
                                   _WORKER["planners"])  # fmt: skip

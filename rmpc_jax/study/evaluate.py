@@ -3,8 +3,8 @@
 :func:`run_study` takes an :class:`~rmpc_jax.study.config.EvalConfig` and writes into its
 folder:
 
-* ``episodes.jsonl``: one line per (scene, method) (:func:`episode_row`), appended as each
-  episode (or its batch) ends (:class:`rmpc_jax.study.store.EpisodeStore`);
+* ``episodes.jsonl``: one line per (scene, method) (:func:`rmpc_jax.study.rows.episode_row`),
+  appended as each episode (or its batch) ends (:class:`rmpc_jax.study.store.EpisodeStore`);
 * ``config.json`` and ``scenes.json``: the run's flags and scenes;
 * the summary and figures of :mod:`rmpc_jax.study.report`, of every method with episodes
   in the folder: a study split over runs (``--methods``, ``--resume``) ends with one summary
@@ -24,14 +24,14 @@ run was scheduled:
   which used the index in its own ``--methods``, is resumed only where the two agree);
 * the perturbed world of a scene draws from ``default_rng([seed, scene])``, the same for
   every method;
-* the batch size of a unit follows from its full scene count (and ``--batch``,
-  ``--devices`` and the CPU cap), not from how many of its scenes a resumed run has left,
-  so that a resumed run, every ``--workers`` layout (a unit is never split) and every
-  ``--cluster ray`` chunk (whole batches of its unit, with the whole unit's planner)
-  compiles the same shapes as an uninterrupted one. Batches are padded with copies of
-  their last scene, and scenes of one batch do not interact. In the perturbed world the padding
-  rows are planned for but not simulated or observed: they see the last world's
-  observation (:func:`rmpc_jax.loop.run_host_episodes`).
+* the batch size of a unit (:func:`rmpc_jax.study.batching.batch_size`) follows from its
+  full scene count (and ``--batch``, ``--devices`` and the CPU cap), not from how many of
+  its scenes a resumed run has left, so that a resumed run, every ``--workers`` layout (a
+  unit is never split) and every ``--cluster ray`` chunk (whole batches of its unit, with
+  the whole unit's planner) compiles the same shapes as an uninterrupted one. Batches are
+  padded with copies of their last scene, and scenes of one batch do not interact. In the
+  perturbed world the padding rows are planned for but not simulated or observed: they see
+  the last world's observation (:func:`rmpc_jax.loop.run_host_episodes`).
 
 Episodes do depend on the batch size itself (``--batch``, ``--devices``): XLA compiles a
 different program per shape and floating-point results may differ in the last bits, which
@@ -57,9 +57,9 @@ from collections.abc import Callable, Iterator, Sequence
 import numpy as np
 
 from rmpc_jax.planners import METHODS
-from rmpc_jax.study import budget, provenance, report, runner, store
+from rmpc_jax.study import batching, budget, provenance, report, runner, store
+from rmpc_jax.study.batching import batch_size
 from rmpc_jax.study.config import (
-    SAMPLED,
     ConfigError,
     EvalConfig,
     check_planner_keys,
@@ -68,105 +68,12 @@ from rmpc_jax.study.config import (
     planner_config,
     resolve_backend,
 )
+from rmpc_jax.study.rows import episode_row, world_fields
 
 
 def scene_budget(item: dict, cfg: EvalConfig) -> int:
     """T of one scene: ``cfg.steps``, or its own :func:`~rmpc_jax.study.budget.auto_steps`."""
     return budget.auto_steps(item["obj"]) if cfg.steps == "auto" else cfg.steps
-
-
-def select_devices(devices: int | None) -> list:
-    """The local devices to shard batches over: ``devices`` of them (None: 1; 0: all).
-
-    Raises:
-      ConfigError: more devices requested than there are.
-    """
-    import jax
-
-    local = jax.local_devices()
-    if devices:
-        if devices > len(local):
-            raise ConfigError(f"--devices: {devices} requested, {len(local)} available")
-        return local[:devices]
-    return local if devices == 0 else local[:1]
-
-
-def cpu_cap(size: int, method: str, samples: int, nv: int, nd: int, backend: str = "mjx") -> int:
-    """Cap a CPU batch of scenes so that jaxlib 0.10's LAPACK kernels run inline.
-
-    Larger batched factorizations can deadlock XLA:CPU's thread pool (docs/benchmarks.md).
-
-    Args:
-      size: the batch size asked for (scenes).
-      method: the method (sampled methods roll out K per scene).
-      samples: look-ahead rollouts per scene of a sampled method (K; K G for robust rmpc).
-      nv: degrees of freedom of the scene's model.
-      nd: devices the batch is split over (the cap stays a multiple of it).
-      backend: the look-ahead's physics; with ``"c"`` the K samples step in C MuJoCo, and
-        only the world's S scenes factorize in XLA.
-    """
-    from rmpc_jax.rollout import cpu_safe_batch
-
-    per_scene = samples if method in SAMPLED and backend == "mjx" else 1
-    cap = max(nd, cpu_safe_batch(nv) // per_scene // nd * nd)
-    if size > cap:
-        print(f"sim_eval: {method}: batch {size} -> {cap} scenes on CPU (K = {per_scene}, "
-              f"nv = {nv}: larger batches can deadlock jaxlib 0.10's LAPACK kernels)",
-              file=sys.stderr)  # fmt: skip
-        return cap
-    return size
-
-
-def unit_batch_size(scenes: int, batch: int, nd: int) -> int:
-    """Scenes per batched call of a unit of ``scenes`` scenes (before the CPU cap).
-
-    ``batch`` scenes (0: all), at most the unit's, rounded up to a multiple of the ``nd``
-    devices. It depends on the unit's full scene count only, so that a resumed run batches
-    as an uninterrupted one did.
-    """
-    size = scenes if batch == 0 else min(batch, scenes)
-    return -(-size // nd) * nd
-
-
-# ----------------------------------------------------------------------------- rows
-
-
-def episode_row(item: dict, method: str, world: str, log, k: int, compiled, wall: float) -> dict:
-    """One ``episodes.jsonl`` line from row ``k`` of a batched :class:`EpisodeLog`."""
-    pick = lambda x: np.asarray(x)[k]  # noqa: E731
-    qpos = pick(log.qpos)
-    steps = int(pick(log.steps))
-    oq = compiled.object_qpos
-    rq = compiled.robot_qpos
-    path = qpos[: steps + 1]
-    return {
-        "scene": item["scene"],
-        "seed": item["seed"],
-        "method": method,
-        "world": world,
-        "template": "/".join([compiled.template[0], *compiled.template[1]]),
-        "num_objects": compiled.num_objects,
-        "success": bool(pick(log.success)),
-        "steps": steps,
-        "collision_events": int(pick(log.collision_events)),
-        "collision_ratio": float(pick(log.collision_ratio)),
-        "final_distance": float(pick(log.final_distance)),
-        "nan_count": int(pick(log.nan_count)),
-        "wall_s": round(wall, 3),
-        "order": list(compiled.order),
-        "robot_path": np.round(path[:, rq[:2]], 4).tolist(),
-        "target_path": np.round(path[:, oq[0, :2]], 4).tolist(),
-        "objects_final": np.round(path[-1][oq], 4).tolist(),
-    }
-
-
-def world_fields(world, log, k: int) -> dict:
-    """The host world's fields of row ``k``: tipped objects, MuJoCo's resets, divergence."""
-    return {
-        "tipped": int(world.tipped().sum()),
-        "world_resets": world.resets,
-        "diverged": bool(np.asarray(log.diverged)[k]),
-    }
 
 
 # ----------------------------------------------------------------------------- run
@@ -302,7 +209,7 @@ def evaluate_units(cfg: EvalConfig, out: pathlib.Path, units: list[tuple], group
     """
     from tqdm import tqdm
 
-    devices = select_devices(cfg.devices)
+    devices = batching.select_devices(cfg.devices)
     watch = runner.ParentWatch() if cfg.part is not None else None
     if cfg.part is None:
         print(f"sim_eval: writing to {out}; devices: {len(devices)} x {devices[0].device_kind}",
@@ -334,7 +241,7 @@ def unit_episodes(cfg: EvalConfig, method: str, group: list[dict], todo: list[di
       method: the unit's method.
       group: every scene item of the unit's template, in the run's order.
       todo: the items of ``group`` to run, in that order.
-      devices: the local devices each batch is sharded over (:func:`select_devices`).
+      devices: the local devices each batch is sharded over (:func:`rmpc_jax.study.batching.select_devices`).
       compiled: ``{scene index: CompiledScene}``, filled as scenes compile (None: a new one).
       planners: ``{(method, template key): (planner, jitted function)}``, kept by a caller
         that runs several parts of a unit in one process so that the unit compiles once
@@ -372,11 +279,8 @@ def unit_episodes(cfg: EvalConfig, method: str, group: list[dict], todo: list[di
     tkey = group[0]["obj"].template_key()
     # One batch size per unit, from the unit's full scene count: the last chunk is
     # padded to it, so every chunk (and a resumed run) reuses the one compiled call.
-    size = unit_batch_size(len(group), cfg.batch, nd)
     first = compiled_of(group[0])
-    if devices[0].platform == "cpu":
-        rollouts = cfg.samples * (cfg.variants if method == "rmpc" else 1)
-        size = cpu_cap(size, method, rollouts, first.mj_model.nv, nd, cfg.backend)
+    size = batch_size(cfg, method, len(group), first.mj_model.nv, nd, devices[0].platform == "cpu")
     # One static T per unit: the longest budget of its scenes; each scene's episode is
     # then cut at its own budget (loop.cut_episode), which the closed loop allows.
     budgets = {it["scene"]: scene_budget(it, cfg) for it in group}

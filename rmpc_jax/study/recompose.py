@@ -21,7 +21,7 @@ import numpy as np
 from tqdm import tqdm
 
 from rmpc_jax import library
-from rmpc_jax.perception import detect, real_to_sim, segment, synth
+from rmpc_jax.perception import detect, real_to_sim, segment, synth, views
 
 MATCH_RADIUS = 0.03
 ASSOCIATE_RADIUS = 0.05
@@ -44,7 +44,7 @@ def _same_rest(category: str, a: str, b: str) -> bool:
 
 
 def score_scene(
-    sample: synth.SynthSample, dets: list[detect.Detection], min_visibility: float
+    sample: views.SynthSample, dets: list[detect.Detection], min_visibility: float
 ) -> dict:
     """Per-object records of one scene: matches, errors, visibility."""
     gts = [(k, o) for k, o in enumerate(sample.objects) if o.on_table]
@@ -161,7 +161,7 @@ def icp_pose(points: np.ndarray, det: detect.Detection) -> tuple[float, float, f
     return float(pose[0, 3]), float(pose[1, 3]), float(math.atan2(r[1, 0], r[0, 0]))
 
 
-def ablations(samples: list[synth.SynthSample], detector: detect.Detector, min_vis: float) -> dict:
+def ablations(samples: list[views.SynthSample], detector: detect.Detector, min_vis: float) -> dict:
     """Pose without the fit, with trimesh ICP, and DBSCAN clustering, on the given scenes."""
     out = {}
     variants = {"pca_only": [], "trimesh_icp": [], "model_fit": []}
