@@ -46,7 +46,7 @@ def test_figures_are_written(tmp_path):
     rows = _rows(scene, "direct", 3) + _rows(scene, "rmp", 2)
     report.plot_recall(tmp_path, rows, ("rmp", "direct"))
     report.plot_trajectories(tmp_path, rows, {0: scene}, ("rmp", "direct"))
-    for name, size in (("recall_collision.png", (450, 340)), ("recall_collision_success.png", (450, 340)),
+    for name, size in (("recall_collision.png", (900, 340)), ("recall_collision_success.png", (900, 340)),
                        ("trajectories.png", (468, 216))):  # fmt: skip
         with Image.open(tmp_path / name) as im:
             assert im.size == size, name

@@ -82,28 +82,34 @@ def plot_recall(out: pathlib.Path, rows: list[dict], methods: Sequence[str]) -> 
     """The paper's Figs. 4 and 5: recall against the collision-ratio threshold.
 
     Writes ``recall_collision.png`` (all trials) and ``recall_collision_success.png``
-    (successful trials) into ``out``.
+    (successful trials) into ``out``, each with two panels: k from 0 to 10 % (where the
+    methods part, and the study's k = 0, 5, 10 % are marked) and the whole 0-100 %.
     """
-    ks = np.linspace(0, 100, 101)
+    panels = ((np.linspace(0, 10, 201), "k up to 10 %"), (np.linspace(0, 100, 401), "k up to 100 %"))
     for name, only_success, title in (
         ("recall_collision.png", False, "all trials"),
         ("recall_collision_success.png", True, "successful trials"),
     ):
-        fig = _figure(figsize=(4.5, 3.4), dpi=100)
-        ax = fig.subplots()
-        for m in methods:
-            r = [x for x in rows if x["method"] == m]
-            if not r:
-                continue
-            rec = recall_at([x["collision_ratio"] for x in r], ks,
-                            [x["success"] for x in r] if only_success else None)  # fmt: skip
-            ax.plot(ks, list(rec.values()), label=m)
-        ax.set_xlabel("collision ratio threshold k (%)")
-        ax.set_ylabel("recall")
-        ax.set_title(f"Recall at k% collision ratio ({title})", fontsize=9)
-        ax.set_ylim(-0.02, 1.02)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        fig = _figure(figsize=(9.0, 3.4), dpi=100)
+        axes = fig.subplots(1, 2, sharey=True)
+        for ax, (ks, label) in zip(axes, panels):
+            for i, m in enumerate(methods):
+                r = [x for x in rows if x["method"] == m]
+                if not r:
+                    continue
+                rec = recall_at([x["collision_ratio"] for x in r], ks,
+                                [x["success"] for x in r] if only_success else None)  # fmt: skip
+                ax.plot(ks, list(rec.values()), label=m, color=f"C{i}", drawstyle="steps-post")
+            ax.set_xlim(ks[0], ks[-1])
+            ax.set_xlabel("collision ratio threshold k (%)")
+            ax.set_title(label, fontsize=8)
+            ax.set_ylim(-0.02, 1.02)
+            ax.grid(alpha=0.3)
+        for k in (0, 5, 10):
+            axes[0].axvline(k, color="0.6", lw=0.6, ls=":")
+        axes[0].set_ylabel("recall")
+        axes[1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+        fig.suptitle(f"Recall at k% collision ratio ({title})", fontsize=9)
         fig.tight_layout()
         fig.savefig(out / name)
 
