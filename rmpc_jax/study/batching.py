@@ -1,6 +1,6 @@
 """How a study batches its scenes: the devices, and the scenes of one batched call.
 
-A unit of the study (one method on one template, :mod:`rmpc_jax.study.evaluate`) runs its
+A unit of the study (one method on one template, :mod:`rmpc_jax.study.units`) runs its
 scenes in batches of one fixed size, :func:`batch_size`: it follows from the unit's full
 scene count, ``--batch``, the devices and, on CPU hosts, a cap (:func:`cpu_cap`), never from
 how many of its scenes a resumed run has left, so that a resumed run, every ``--workers``

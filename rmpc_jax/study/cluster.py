@@ -34,8 +34,9 @@ from collections.abc import Iterator, Mapping, Sequence
 from collections.abc import Set as AbstractSet
 from typing import NamedTuple
 
-from rmpc_jax.study import batching, evaluate, store
+from rmpc_jax.study import batching, store
 from rmpc_jax.study.config import ConfigError, EvalConfig
+from rmpc_jax.study.units import unit_episodes
 
 EXTRA = 'pip install -e ".[cluster]"'
 MAX_RETRIES = 3  # Ray runs a chunk again this often when its worker process or machine dies
@@ -141,7 +142,7 @@ def task_options(gpus_per_task: float, env: Mapping[str, str] | None = None) -> 
 def chunk_batch_size(cfg: EvalConfig, method: str, group: list[dict]) -> int:
     """The batch size a task will run ``method`` on ``group`` at, as the driver can tell.
 
-    :func:`rmpc_jax.study.evaluate.unit_episodes` decides on the worker by
+    :func:`rmpc_jax.study.units.unit_episodes` decides on the worker by
     :func:`rmpc_jax.study.batching.batch_size`; this applies it for CPU tasks
     (``gpus_per_task`` 0) and ``--devices`` N (0, all devices, counts as one), so that
     chunks are whole batches of the unit. Builds only the first scene's
@@ -219,8 +220,8 @@ def chunk_rows(cfg: EvalConfig, method: str, group: list[dict], scenes: Sequence
     todo = [it for it in group if it["scene"] in mine]
     devices = batching.select_devices(cfg.devices)
     kill = _kill_after()
-    rows = evaluate.unit_episodes(cfg, method, group, todo, devices, _WORKER["compiled"],
-                                  _WORKER["planners"])  # fmt: skip
+    rows = unit_episodes(cfg, method, group, todo, devices, _WORKER["compiled"],
+                         _WORKER["planners"])  # fmt: skip
     for n, row in enumerate(rows, 1):
         yield row
         if kill is not None and n == kill[0] and _claim(kill[1]):
