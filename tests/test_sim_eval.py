@@ -12,6 +12,7 @@ import json
 import os
 import pathlib
 import random
+import re
 import shutil
 import signal
 import subprocess
@@ -47,7 +48,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 ROW_KEYS = {
     "scene", "seed", "method", "world", "template", "num_objects", "success", "steps",
     "collision_events", "collision_ratio", "final_distance", "nan_count", "wall_s",
-    "robot_path", "target_path", "objects_final", "order",
+    "robot_path", "target_path", "objects_final", "order", "T", "batch", "host", "code",
 }  # fmt: skip
 # Two scenes of one template, two cheap methods: two units, each compiled once.
 SMALL = ["--scenes", "2", "--single-template", "--num-objects", "2", "--steps", "6"]
@@ -531,6 +532,13 @@ def test_ideal_world_resumed_batches_as_the_uninterrupted_run(tmp_path, jax_cach
     (part / "episodes.jsonl").write_text("\n".join(done) + "\n")
     _cli(args + ["--resume", part], jax_cache)
     assert _episodes(part) == _episodes(whole)
+    # A third scene would make the unit's batch 3: its first two episodes were made at 2.
+    files = {p.name: p.read_bytes() for p in part.iterdir()}
+    res = _cli(args + ["--scenes", "3", "--resume", part], jax_cache, check=False)
+    assert res.returncode == 2, res.stderr[-2000:]
+    assert re.search(r"the unit direct / pusher/\S+ of .*config.json ran its rows at \(T, batch\) "
+                     r"\(6, 2\); this run would run it at \(6, 3\)", res.stderr), res.stderr[-2000:]  # fmt: skip
+    assert {p.name: p.read_bytes() for p in part.iterdir() if p.name in files} == files
     assert unit_batch_size(2, 0, 1) == 2 and unit_batch_size(5, 2, 1) == 2
     assert unit_batch_size(3, 0, 2) == 4 and unit_batch_size(1, 4, 2) == 2
 
@@ -615,3 +623,47 @@ def test_resume_refuses_other_code_unless_allowed(tiny_run, tmp_path, jax_cache)
     cfg = json.loads((tmp_path / "config.json").read_text())
     assert cfg["code"] == code and cfg["code_history"] == [{**other, "until_episode": 4}]
     assert (tmp_path / "episodes.jsonl").read_text() == before
+
+
+def test_rows_record_what_made_them(tiny_run):
+    """T, batch size, host and code fingerprint in every row (the config's code)."""
+    import socket
+
+    from rmpc_jax.study import provenance
+
+    rows = [json.loads(x) for x in _lines(tiny_run)]
+    code = provenance.fingerprint(json.loads((tiny_run / "config.json").read_text())["code"])
+    assert {(r["T"], r["batch"], r["host"], r["code"]) for r in rows} == {
+        (6, 1, socket.gethostname(), code)}  # fmt: skip
+
+
+LOCK_HOLDER = r"""
+import sys, time
+from rmpc_jax.study import store
+with store.run_lock(sys.argv[1], ["another", "driver"]):
+    print("held", flush=True)
+    time.sleep(120)
+"""
+
+
+def test_two_drivers_on_one_folder_are_refused(tiny_run, tmp_path, jax_cache):
+    """A folder held by a running driver: a second one, new or resuming, is refused, untouched."""
+    held = tmp_path / "held"
+    _copy_run(tiny_run, held)
+    fresh = tmp_path / "fresh"
+    holders = [subprocess.Popen([sys.executable, "-c", LOCK_HOLDER, str(d)], stdout=subprocess.PIPE,
+                                text=True, cwd=ROOT) for d in (held, fresh)]  # fmt: skip
+    try:
+        assert [h.stdout.readline().strip() for h in holders] == ["held", "held"]
+        files = {p.name: p.read_bytes() for p in held.iterdir()}
+        res = _cli(["--resume", held], jax_cache, check=False)
+        assert res.returncode == 2 and "in use by another sim_eval driver" in res.stderr
+        assert f'"pid": {holders[0].pid}' in res.stderr and "another driver" in res.stderr
+        assert {p.name: p.read_bytes() for p in held.iterdir()} == files
+        with pytest.raises(ConfigError, match="in use by another sim_eval driver"):
+            run_study(EvalConfig(**FLAGS, out=fresh), progress=False)  # both new, one folder
+        assert [p.name for p in fresh.iterdir()] == [".run.lock"]  # no config.json written
+    finally:
+        for h in holders:
+            h.kill()
+            h.wait()

@@ -48,6 +48,7 @@ which plans over the unit's T.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import pathlib
@@ -63,7 +64,7 @@ from rmpc_jax.study.config import (
     load_scenes,
     resolve_backend,
 )
-from rmpc_jax.study.units import unit_episodes
+from rmpc_jax.study.units import model_dofs, unit_batch, unit_episodes, unit_steps
 
 # ----------------------------------------------------------------------------- run
 
@@ -82,41 +83,135 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
       The summary (:func:`rmpc_jax.study.report.write_summary`); None in a worker (``part``).
 
     Raises:
-      ConfigError: a new run's folder already holds a run, or a resumed one's flags differ,
-        or its recorded code differs from this code (without ``cfg.allow_code_change``;
-        :mod:`rmpc_jax.study.provenance`).
+      ConfigError: another driver holds the folder (:func:`rmpc_jax.study.store.run_lock`);
+        a new run's folder already holds a run; a resumed one's flags, scenes or units'
+        (T, batch) differ from its folder's (:func:`check_units`), or its recorded code
+        differs from this code (without ``cfg.allow_code_change``;
+        :mod:`rmpc_jax.study.provenance`). Each before anything is written.
     """
     if cfg.cluster == "ray":  # join or start Ray: the tasks' GPU share settles --backend auto
         from rmpc_jax.study import cluster
 
         cfg = cluster.connect(cfg)
     cfg = dataclasses.replace(cfg, backend=resolve_backend(cfg.backend))  # saved resolved
+    items = load_scenes(cfg) if items is None else items  # bad input fails before any write
+    if cfg.part is not None:  # a --workers part: its parent holds the folder and wrote it
+        return _run(cfg, cfg.folder(), items, progress)
+    if cfg.resume is None and cfg.out is None:  # results/<timestamp>, a folder of its own
+        cfg = dataclasses.replace(cfg, out=store.new_folder(cfg.folder()))
     out = cfg.folder()
-    code, history = (provenance.code_version(), []) if cfg.part is None else (None, [])
-    saved, done = None, 0
-    if cfg.resume is None:
-        try:
+    try:  # before the lock, which leaves its file in the folder: a refused run touches nothing
+        if cfg.resume is None:
             store.check_new_folder(out)
-        except ValueError as e:
-            raise ConfigError(str(e)) from None
-    elif cfg.part is None:
+        else:
+            store.read_config(out)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    with contextlib.ExitStack() as held:
         try:
+            held.enter_context(store.run_lock(out, command))  # one driver per folder
+        except store.LockError as e:
+            raise ConfigError(str(e)) from None
+        _prepare(cfg, out, items)
+        return _run(cfg, out, items, progress, command)
+
+
+def _prepare(cfg: EvalConfig, out: pathlib.Path, items: list[dict]) -> None:
+    """Check a new or resumed run against its folder, then write ``config.json`` and ``scenes.json``.
+
+    Raises:
+      ConfigError: see :func:`run_study`.
+    """
+    code, saved_scenes = provenance.code_version(), []
+    saved, done, history, warning = None, 0, [], None
+    try:
+        if cfg.resume is None:
+            store.check_new_folder(out)
+        else:
             saved = store.read_config(out)
             store.check_resume(saved, cfg.to_json(), out)
-            done = len(store.EpisodeStore(out / store.EPISODES).done)
+            episodes = store.EpisodeStore(out / store.EPISODES)  # reads only
+            done = len(episodes.done)
             history, warning = provenance.check_code(saved, code, out, done, cfg.allow_code_change)
-        except ValueError as e:
-            raise ConfigError(str(e)) from None
+            saved_scenes = store.check_scenes(out, items)
+            check_units(cfg, saved, items, saved_scenes, episodes.rows, out)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    if saved is not None:
         check_planner_keys(saved, out)
-        if warning:
-            print(f"sim_eval: warning: {warning}", file=sys.stderr)
-    items = load_scenes(cfg) if items is None else items
-    out.mkdir(parents=True, exist_ok=True)
+    if warning:
+        print(f"sim_eval: warning: {warning}", file=sys.stderr)
+    store.write_config(out, {**cfg.to_json(), "code": code, "code_history": history,
+                             "hosts": provenance.hosts_after(saved, done)})  # fmt: skip
+    scenes = [it["obj"].to_dict() for it in items]
+    if len(saved_scenes) > len(scenes):  # a resumed run of fewer scenes keeps the list whole
+        scenes = saved_scenes
+    store.write_atomic(out / store.SCENES, json.dumps(scenes))
+
+
+def check_units(cfg: EvalConfig, saved: dict, items: list[dict], saved_scenes: list[dict],
+                rows: list[dict], out: pathlib.Path) -> None:  # fmt: skip
+    """Refuse a resumed run whose units would run another T or batch size than their rows did.
+
+    A unit's T and batch size follow from its whole group of scenes and from ``--batch``
+    and ``--devices`` (:mod:`rmpc_jax.study.units`), and ``open_loop`` plans over T, so a
+    resumed run of more or fewer scenes, or of another batch, could make a unit's later
+    episodes otherwise than its earlier ones. Rows record their unit's ``T`` and ``batch``;
+    for rows written before they did, the run's scene count, ``--batch`` and
+    ``--devices`` must be the saved ones.
+
+    Raises:
+      ValueError: naming the unit, both values and what to do.
+    """
+    from rmpc_jax.scene import Scene
+
+    template_of = {i: Scene.from_dict(d).template_key() for i, d in enumerate(saved_scenes)}
+    groups: dict = {}
+    for it in items:
+        template_of[it["scene"]] = it["obj"].template_key()
+        groups.setdefault(it["obj"].template_key(), []).append(it)
+    made: dict = {}
+    for r in rows:
+        made.setdefault((r["method"], template_of.get(r["scene"])), set()).add(
+            (r.get("T"), r.get("batch")))
+    config = pathlib.Path(out) / store.CONFIG
+    if any(None in pair for pairs in made.values() for pair in pairs):
+        changed = [k for k in ("scenes", "batch", "devices") if saved.get(k) != cfg.to_json()[k]]
+        if changed:
+            raise ValueError(
+                f"--resume: {config}'s rows record no T or batch size (written by older code), "
+                "so this run cannot show that its episodes would be made as theirs were: "
+                + "; ".join(f"--{k} was {saved.get(k)!r}, now {cfg.to_json()[k]!r}" for k in changed)
+                + " (repeat them, or write to a new --out)"
+            )  # fmt: skip
+        return
+    devices = None if cfg.cluster == "ray" else batching.select_devices(cfg.devices)
+    for method in cfg.methods:
+        for tkey, group in groups.items():
+            if (method, tkey) not in made:
+                continue
+            if devices is None:
+                from rmpc_jax.study.cluster import chunk_batch_size
+
+                size = chunk_batch_size(cfg, method, group)
+            else:
+                size = unit_batch(cfg, method, group, model_dofs(cfg, group[0]), devices)
+            now = (unit_steps(cfg, group), size)
+            was = sorted(made[method, tkey])
+            if was != [now]:
+                raise ValueError(
+                    f"--resume: the unit {method} / {'/'.join([tkey[0], *tkey[1]])} of {config} "
+                    f"ran its rows at (T, batch) {', '.join(map(str, was))}; this run would run "
+                    f"it at {now} (a unit's T and batch follow from its whole group of scenes, "
+                    "--batch and --devices): repeat the saved --scenes, --batch and --devices, "
+                    "or write to a new --out"
+                )  # fmt: skip
+
+
+def _run(cfg: EvalConfig, out: pathlib.Path, items: list[dict], progress: bool,
+         command: Sequence[str] | None = None) -> dict | None:  # fmt: skip
+    """Run the episodes of ``cfg`` not yet in ``out`` and write the summary (:func:`run_study`)."""
     scenes = {it["scene"]: it["obj"] for it in items}
-    if cfg.part is None:
-        store.write_config(out, {**cfg.to_json(), "code": code, "code_history": history,
-                                 "hosts": provenance.hosts_after(saved, done)})  # fmt: skip
-        store.write_atomic(out / "scenes.json", json.dumps([it["obj"].to_dict() for it in items]))
     episodes = store.EpisodeStore(out / store.EPISODES)
     groups: dict = {}
     for it in items:
@@ -131,6 +226,8 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
               f"methods, world={cfg.world}, K={cfg.samples}, H={cfg.horizon}, T={cfg.steps}{note}",
               file=sys.stderr)  # fmt: skip
     if cfg.cluster == "ray":
+        from rmpc_jax.study import cluster
+
         cluster.run_chunks(cfg, out, groups, episodes, wanted, progress=progress)
     elif cfg.workers > 1:
         if command is None:

@@ -4,8 +4,8 @@ A study is split over many runs (``--resume``), often over several sessions, and
 episode of one folder must be made by the same code: a resumed run on changed code would
 mix two planners in one file, and nothing in the rows would show it. :func:`code_version`
 fingerprints the code that makes episodes (the SHA-256 of every ``.py`` file of the
-installed ``rmpc_jax`` package, and the versions of MuJoCo, JAX and jaxlib), with the git
-commit and whether the working tree had uncommitted changes, for the reader.
+installed ``rmpc_jax`` package and of every file of ``assets/``, and the versions of MuJoCo,
+JAX, jaxlib and :data:`LIBRARIES`), with the git commit and whether the working tree had uncommitted changes, for the reader.
 :func:`check_code` refuses to resume a run whose recorded fingerprint differs from this
 code's, unless the caller allows it (``sim_eval --allow-code-change``, for a change that
 keeps the episodes as they were, e.g. a new report); an allowed change is kept in
@@ -26,20 +26,29 @@ whose episodes came from several hosts is the same study, but not the same bits.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import pathlib
 import platform
 import subprocess
 import time
 
+# The numerical libraries whose versions make episodes (besides MuJoCo, JAX and jaxlib):
+# array maths, the detector (scikit-learn), meshes (trimesh); by distribution name.
+LIBRARIES = ("numpy", "scipy", "scikit-learn", "trimesh")
 # The keys of code_version() that decide whether two runs' code is the same.
-COMPARED = ("source_sha256", "mujoco", "jax", "jaxlib")
+COMPARED = ("source_sha256", "assets_sha256", "mujoco", "jax", "jaxlib", *LIBRARIES)
 
 
-def source_digest(root: pathlib.Path) -> str:
-    """SHA-256 over the relative path and bytes of every ``.py`` file under ``root``, sorted."""
+# The files of assets/ that episodes read: meshes and the detector's weights (not the
+# detector's evaluation report beside them).
+ASSET_SUFFIXES = (".obj", ".npz")
+
+
+def source_digest(root: pathlib.Path, suffixes: tuple[str, ...] = (".py",)) -> str:
+    """SHA-256 over the relative path and bytes of every file under ``root`` ending in ``suffixes``."""
     h = hashlib.sha256()
-    for path in sorted(pathlib.Path(root).rglob("*.py")):
+    for path in sorted(p for p in pathlib.Path(root).rglob("*") if p.suffix in suffixes and p.is_file()):
         h.update(path.relative_to(root).as_posix().encode())
         h.update(b"\0")
         h.update(path.read_bytes())
@@ -64,27 +73,44 @@ def git_state(folder: pathlib.Path) -> tuple[str | None, bool | None]:
     return commit, dirty
 
 
-def code_version(root: pathlib.Path | None = None) -> dict:
+def code_version(root: pathlib.Path | None = None, assets: pathlib.Path | None = None) -> dict:
     """The fingerprint of the code that makes episodes, as recorded in ``config.json``.
 
     Args:
       root: the package folder (default: the installed ``rmpc_jax``).
+      assets: the data it reads (default :data:`rmpc_jax.library.ASSETS_DIR`): its files
+        ending in :data:`ASSET_SUFFIXES`, the meshes and the detector's weights (which
+        ``experiments.train_detector`` rewrites).
 
     Returns:
-      ``{"source_sha256", "mujoco", "jax", "jaxlib", "commit", "dirty"}``; ``commit`` and
-      ``dirty`` are None outside a git checkout.
+      ``{"source_sha256", "assets_sha256", "mujoco", "jax", "jaxlib", <LIBRARIES>, "commit",
+      "dirty"}``; ``commit`` and ``dirty`` are None outside a git checkout.
     """
+    from importlib import metadata
+
     import jax
     import jaxlib
     import mujoco
 
     import rmpc_jax
+    from rmpc_jax.library import ASSETS_DIR
 
     root = pathlib.Path(rmpc_jax.__file__).parent if root is None else pathlib.Path(root)
+    assets = ASSETS_DIR if assets is None else pathlib.Path(assets)
     commit, dirty = git_state(root)
-    return {"source_sha256": source_digest(root), "mujoco": mujoco.__version__,
-            "jax": jax.__version__, "jaxlib": jaxlib.__version__, "commit": commit,
+    return {"source_sha256": source_digest(root), "assets_sha256": source_digest(assets, ASSET_SUFFIXES),
+            "mujoco": mujoco.__version__, "jax": jax.__version__, "jaxlib": jaxlib.__version__,
+            **{lib: metadata.version(lib) for lib in LIBRARIES}, "commit": commit,
             "dirty": dirty}  # fmt: skip
+
+
+def fingerprint(code: dict) -> str:
+    """A short digest of the :data:`COMPARED` values of a :func:`code_version` (16 hex digits).
+
+    Rows carry it (``code``), and a Ray task compares its own with the driver's.
+    """
+    text = json.dumps({k: code.get(k) for k in COMPARED}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 # The CPU flags recorded by host(): the vector extensions XLA and MuJoCo compile for.

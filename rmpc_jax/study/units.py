@@ -9,13 +9,14 @@ whole group of scenes: :mod:`rmpc_jax.study.evaluate`, "Reproducibility" and "Bu
 
 from __future__ import annotations
 
+import socket
 import sys
 import time
 from collections.abc import Callable, Iterator
 
 import numpy as np
 
-from rmpc_jax.study import budget, runner
+from rmpc_jax.study import budget, provenance, runner
 from rmpc_jax.study.batching import batch_size
 from rmpc_jax.study.config import EvalConfig, method_index, planner_config
 from rmpc_jax.study.rows import episode_row, world_fields
@@ -24,6 +25,35 @@ from rmpc_jax.study.rows import episode_row, world_fields
 def scene_budget(item: dict, cfg: EvalConfig) -> int:
     """T of one scene: ``cfg.steps``, or its own :func:`~rmpc_jax.study.budget.auto_steps`."""
     return budget.auto_steps(item["obj"]) if cfg.steps == "auto" else cfg.steps
+
+
+def unit_steps(cfg: EvalConfig, group: list[dict]) -> int:
+    """T of a unit: the longest budget of its scenes (each episode is cut at its own)."""
+    return max(scene_budget(it, cfg) for it in group)
+
+
+def unit_batch(cfg: EvalConfig, method: str, group: list[dict], nv: int, devices: list) -> int:
+    """The batch size of a unit (:func:`rmpc_jax.study.batching.batch_size`) on ``devices``.
+
+    Args:
+      cfg: the study.
+      method: the unit's method.
+      group: every scene item of the unit's template.
+      nv: degrees of freedom of the unit's model (:func:`model_dofs`).
+      devices: the local devices each batch is sharded over.
+    """
+    return batch_size(cfg, method, len(group), nv, len(devices), devices[0].platform == "cpu")
+
+
+def model_dofs(cfg: EvalConfig, item: dict) -> int:
+    """``nv`` of a scene's planning model, from its MJCF alone (no JAX, no MJX model)."""
+    import mujoco
+
+    from rmpc_jax.scene import scene_mjcf
+
+    xml = scene_mjcf(item["obj"], "planar", posed=False, keyframe=False,
+                     table_friction=cfg.table_friction)  # fmt: skip
+    return mujoco.MjModel.from_xml_string(xml).nv
 
 
 def unit_episodes(cfg: EvalConfig, method: str, group: list[dict], todo: list[dict], devices: list,
@@ -80,11 +110,15 @@ def unit_episodes(cfg: EvalConfig, method: str, group: list[dict], todo: list[di
     # One batch size per unit, from the unit's full scene count: the last chunk is
     # padded to it, so every chunk (and a resumed run) reuses the one compiled call.
     first = compiled_of(group[0])
-    size = batch_size(cfg, method, len(group), first.mj_model.nv, nd, devices[0].platform == "cpu")
+    size = unit_batch(cfg, method, group, first.mj_model.nv, devices)
     # One static T per unit: the longest budget of its scenes; each scene's episode is
     # then cut at its own budget (loop.cut_episode), which the closed loop allows.
     budgets = {it["scene"]: scene_budget(it, cfg) for it in group}
-    T = max(budgets.values())
+    T = unit_steps(cfg, group)
+    # What made the rows, recorded in each: a resumed run refuses to mix other T or batch
+    # sizes into a unit (rmpc_jax.study.evaluate), and a reader sees the host and code.
+    made = {"T": T, "batch": size, "host": socket.gethostname(),
+            "code": provenance.fingerprint(provenance.code_version())}  # fmt: skip
     if planners is not None and (method, tkey) in planners:
         planner, fn = planners[method, tkey]
     else:
@@ -140,7 +174,7 @@ def unit_episodes(cfg: EvalConfig, method: str, group: list[dict], todo: list[di
                 cut = cut_episode(one, c.arrays.goal, c.arrays.tolerance, c.object_qpos,
                                   budgets[it["scene"]])  # fmt: skip
                 log, j = jax.tree_util.tree_map(lambda x: np.asarray(x)[None], cut), 0
-            row = episode_row(it, method, cfg.world, log, j, c, wall)
+            row = {**episode_row(it, method, cfg.world, log, j, c, wall), **made}
             if cfg.steps == "auto":
                 row["budget"] = budgets[it["scene"]]
             if worlds is not None:
