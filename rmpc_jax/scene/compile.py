@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from rmpc_jax import mjx_import
 from rmpc_jax.mjx_import import mjx
 from rmpc_jax.scene.arrays import SceneArrays
 from rmpc_jax.scene.mjcf import initial_qpos, scene_mjcf
@@ -123,8 +124,10 @@ def _to_mjx(mj_model, qpos_init: np.ndarray, impl: str = "jax", warp_worlds: int
     except NotImplementedError as e:  # unsupported features fail here, never in a trace
         raise ValueError(f"scene: MJX cannot compile this scene: {e}") from None
     except RuntimeError as e:  # impl="warp" without warp-lang
-        raise ValueError(f"impl: {impl!r} is not available ({e}); "
-                         "install it with pip install 'rmpc_jax[warp]'") from None
+        notice = mjx_import.import_notice()
+        raise ValueError(f"impl: {impl!r} is not available ({e}"
+                         + (f"; {notice}" if notice else "")
+                         + "); install it with pip install 'rmpc_jax[warp]'") from None  # fmt: skip
     if impl == "jax" and mj_model.nhfield == 0:
         # MJX keeps geom bounding radii as static metadata for height-field collision
         # grids only. With no height field they are unused, but they differ between object
