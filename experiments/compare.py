@@ -3,7 +3,10 @@
 Pools the episodes of one or more ``experiments.sim_eval`` run folders over the same world
 (for example RMPC from a GPU run and the baselines from a CPU run, each made with
 ``--methods``) and compares every method with ``--reference`` (default ``rmpc``) on the
-scenes that both ran (``rmpc_jax.study.compare``):
+scenes that both ran (``rmpc_jax.study.compare``). Runs of two worlds are refused with the
+key they differ in and the two runs (``rmpc_jax.study.compare``, "One world": the budget,
+the observation, in the ideal world the table friction, in the perturbed world the seed
+and each seed's scene index).
 
 * success, with McNemar's exact test on the discordant scenes;
 * the collision ratio, with the Wilcoxon signed-rank test on the per-scene ratios;

@@ -46,11 +46,13 @@ from rmpc_jax.planners import METHODS
 from rmpc_jax.planners.defaults import STUDY
 from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
 from rmpc_jax.study import store
+from rmpc_jax.study.budget import MAX_STEPS
 from rmpc_jax.study.config import (  # noqa: F401  (the others: importable from here as before)
     BACKENDS,
     CEM_ITERATIONS,
     CLUSTERS,
     DEFAULT_SCENES,
+    MIN_GPU_SHARE,
     ConfigError,
     EvalConfig,
     load_scenes,
@@ -98,7 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenes-file", type=pathlib.Path, default=None,
                    help="JSON list of version-1 scenes instead of random held-out scenes")
     p.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of " + ",".join(METHODS))
-    p.add_argument("--seed", type=int, default=0, help="planner PRNG seed")
+    p.add_argument("--seed", type=int, default=0,
+                   help="planner PRNG seed (and the perturbed worlds'), in [0, 2**32)")
     p.add_argument("--num-objects", type=int, default=3, help="objects per random scene, target included")
     p.add_argument("--robot", default="pusher", help="robot kind of random scenes (rmpc_jax.robots.ROBOTS)")
     p.add_argument("--pose-approach", action=argparse.BooleanOptionalAction, default=None,
@@ -140,7 +143,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=_steps, default="auto",
                    help="T, control steps per episode (0.1 s each), or 'auto' (default): each "
                         "scene's own budget from its path length, at least 80 steps for the "
-                        "pusher and 450 for the car (rmpc_jax.study.budget.auto_steps)")
+                        "pusher and 450 for the car (rmpc_jax.study.budget.auto_steps); at "
+                        f"most {MAX_STEPS} either way")
     p.add_argument("--world", choices=("ideal", "perturbed"), default="ideal")
     p.add_argument("--perception", action=argparse.BooleanOptionalAction, default=None,
                    help="perturbed world: rebuild the planner's scene from rendered, recomposed "
@@ -172,8 +176,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--cluster ray: the Ray cluster to join, 'auto' (the one this machine "
                         "belongs to), HOST:PORT or ray://HOST:PORT (default: start a local one)")
     p.add_argument("--gpus-per-task", type=float, default=None,
-                   help="--cluster ray: the GPU share each task asks for (default 0.25 where the "
-                        "cluster has GPUs, so that four chunks share a GPU; 0: CPU tasks)")
+                   help="--cluster ray: the GPU share each task asks for, at least "
+                        f"{MIN_GPU_SHARE:g} (default 0.25 where the cluster has GPUs, so that four "
+                        "chunks share a GPU; 0: CPU tasks)")
     p.add_argument("--devices", type=int, default=None,
                    help="shard each batch of scenes over this many local devices (default 1; "
                         "0 = all); the batch is rounded up to a multiple of it")

@@ -220,6 +220,49 @@ def test_load_runs_refuses_runs_that_would_mix_worlds_or_methods(tmp_path):
         load_runs([])
 
 
+def test_one_world_means_the_seed_and_index_in_the_perturbed_world(tmp_path):
+    """The perturbed world draws from default_rng([seed, scene]); the ideal world draws nothing."""
+    def pair(name, world, rmpc=None, mpc=None, **config):
+        a = _run(tmp_path / name / "a", rmpc or [_row(1_000_000, "rmpc", True, 0.0)], world=world,
+                 perception=world == "perturbed", seed=0, table_friction="axes")  # fmt: skip
+        b = _run(tmp_path / name / "b", mpc or [_row(1_000_000, "mpc", True, 0.0)], world=world,
+                 perception=world == "perturbed", **{"seed": 0, "table_friction": "axes", **config})  # fmt: skip
+        return [a, b]
+
+    # The perturbed world: another seed, or one seed at another scene index, is another world.
+    with pytest.raises(ValueError, match=r"runs: .*a and .*b ran in two worlds .*: they differ in seed 0 against 1$"):
+        load_runs(pair("p_seed", "perturbed", seed=1))
+    moved = [{**_row(1_000_000, "mpc", True, 0.0), "scene": 7}]
+    with pytest.raises(ValueError, match=r"ran seed 1000000 as scene 0 and 7: the perturbed world draws"):
+        load_runs(pair("p_index", "perturbed", mpc=moved))
+    # ... while the table friction is the look-ahead's only: a planner setting.
+    _, methods = load_runs(pair("p_friction", "perturbed", table_friction="isotropic"))
+    assert methods["mpc"]["table_friction"] == "isotropic" and methods["rmpc"]["table_friction"] == "axes"
+    # The ideal world: the table friction is the world's; the seed and the index draw only the
+    # planner keys, and a seed that differs is shown with the methods.
+    with pytest.raises(ValueError, match="differ in table_friction 'axes' against 'isotropic'"):
+        load_runs(pair("i_friction", "ideal", table_friction="isotropic"))
+    _, methods = load_runs(pair("i_seed", "ideal", mpc=moved, seed=1))
+    assert (methods["rmpc"]["seed"], methods["mpc"]["seed"]) == (0, 1)
+    _, methods = load_runs(pair("i_same", "ideal"))
+    assert "seed" not in methods["mpc"]  # one seed: as before
+
+
+def test_one_world_means_one_budget_rule_and_runs_need_scene_seeds(tmp_path):
+    rule = "max(floor, ceil(5 * L / (v_max * 0.1 s))); floor: pusher 80, rccar 450"
+    a = _run(tmp_path / "a", [_row(1_000_000, "rmpc", True, 0.0)], steps="auto", budget_rule=rule)
+    b = _run(tmp_path / "b", [_row(1_000_000, "mpc", True, 0.0)], steps="auto")  # the legacy rule
+    c = _run(tmp_path / "c", [_row(1_000_000, "mpc", True, 0.0)], steps="auto", budget_rule=rule)
+    with pytest.raises(ValueError, match=r"differ in budget_rule 'max\(floor.*' against 'max\(80, ceil\(4"):
+        load_runs([a, b])
+    assert sorted(load_runs([a, c])[1]) == ["mpc", "rmpc"]
+    # A --scenes-file run's episodes have no scene seed: all would pair as one scene.
+    f = _run(tmp_path / "f", [{**_row(1_000_000 + i, "rmpc", True, 0.0), "seed": None, "scene": i}
+                              for i in range(2)])  # fmt: skip
+    with pytest.raises(ValueError, match=r"f has episodes without a scene seed \(a --scenes-file run\)"):
+        load_runs([f])
+
+
 def test_cli_writes_the_table_json_and_figures(tmp_path):
     ref = [_row(1_000_000 + i, "rmpc", True, 0.0) for i in range(12)]
     base = [_row(1_000_000 + i, "direct", i < 2, 0.1) for i in range(12)]

@@ -39,6 +39,10 @@ from rmpc_jax.scene.parts import Goal, Object, Robot, Workspace, geom_kind
 
 SCHEMA_VERSION = 1
 MAX_NESTING = 32  # lists and objects inside each other; a valid scene nests 4 deep
+# The largest |coordinate| of a workspace bound (m). MJX runs in float32, whose spacing at
+# 1 km is 6e-5 m, well below a contact's scale; by 10 km it is 1e-3 m, and at 1e308 m the
+# table's size overflows.
+MAX_COORDINATE = 1000.0
 
 _OBJECT_KEYS = {"category", "x", "y", "yaw", "size", "mass", "friction", "rest", "collision"}
 _TOP_KEYS = {"version", "workspace", "robot", "objects", "target", "goal"}
@@ -242,11 +246,17 @@ def _parse(raw: Any) -> Scene:
     ws_raw = _obj(raw["workspace"], "scene.workspace")
     _unknown(ws_raw, {"x", "y"}, "scene.workspace")
     ws = Workspace(_range(ws_raw, "x", "scene.workspace"), _range(ws_raw, "y", "scene.workspace"))
+    for axis, (lo, hi) in (("x", ws.x), ("y", ws.y)):
+        if max(-lo, hi) > MAX_COORDINATE:
+            raise ValueError(f"scene.workspace.{axis}: must lie within +-{MAX_COORDINATE:g} m "
+                             f"(MAX_COORDINATE), got [{lo:g}, {hi:g}]")  # fmt: skip
 
     r_raw = _obj(raw["robot"], "scene.robot")
     kind = r_raw.get("kind", None)
     if kind is None:
         raise ValueError("scene.robot.kind: missing")
+    if not isinstance(kind, str):
+        raise ValueError(f"scene.robot.kind: expected a robot kind's name, got {kind!r}")
     rk = get_robot(kind)
     pnames = {f.name for f in dataclasses.fields(rk.Params)}
     _unknown(r_raw, {"kind", "x", "y", "yaw"} | pnames, "scene.robot")

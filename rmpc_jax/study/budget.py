@@ -12,6 +12,7 @@ T'-step plan.
 control steps of the robot's path (robot to target, then target to goal) at its speed limit
 (:func:`path_steps`), and at least the robot kind's ``BUDGET_FLOOR`` (the pusher 80 steps,
 the RC car 450), so that a larger table or a robot that starts far away is not cut short.
+A study's scene whose budget would pass :data:`MAX_STEPS` is refused (:func:`capped_auto_steps`).
 :func:`fit_factor` chose the factor from a development run at a long T (docs/results.md,
 "The episode budget T"); :func:`budget_rule` names the rule in a run's ``config.json``, so
 that a resumed run never mixes two rules.
@@ -30,6 +31,10 @@ from rmpc_jax.scene.arrays import TIMESTEP
 
 CONTROL_DT = DEFAULT_SUBSTEPS * TIMESTEP  # s per control step
 BUDGET_FACTOR = 5.0  # on path_steps: fit_factor on development scenes (docs/results.md)
+# The longest episode a study runs (control steps; 300 s). The committed studies' longest
+# budget is 450 (the car's floor), and no held-out scene's auto budget passes it; every
+# scene of a template runs its longest budget, so one far-flung scene would set them all.
+MAX_STEPS = 3000
 
 
 def success_by_steps(rows: Iterable[dict], grid: Sequence[int]) -> dict[str, list[float]]:
@@ -71,18 +76,22 @@ def saturation_steps(curves: dict[str, list[float]], grid: Sequence[int],
     return int(grid[-1])
 
 
-def path_steps(scene) -> float:
-    """Control steps of ``scene``'s path at the robot's speed limit.
-
-    ``L / (v_max * CONTROL_DT)`` with ``L = |robot - target| + |target - goal|`` (m) and
-    ``v_max`` the ``max_speed`` of the scene's robot.
-    """
+def path_length(scene) -> float:
+    """``L = |robot - target| + |target - goal|`` of ``scene`` (m)."""
     target = scene.objects[scene.target]
     robot = np.array([scene.robot.x, scene.robot.y])
     t = np.array([target.x, target.y])
     goal = np.array([scene.goal.x, scene.goal.y])
-    length = float(np.linalg.norm(t - robot) + np.linalg.norm(goal - t))
-    return length / (float(scene.robot.resolved_params().max_speed) * CONTROL_DT)
+    return float(np.linalg.norm(t - robot) + np.linalg.norm(goal - t))
+
+
+def path_steps(scene) -> float:
+    """Control steps of ``scene``'s path at the robot's speed limit.
+
+    ``L / (v_max * CONTROL_DT)`` with ``L`` its :func:`path_length` and ``v_max`` the
+    ``max_speed`` of the scene's robot.
+    """
+    return path_length(scene) / (float(scene.robot.resolved_params().max_speed) * CONTROL_DT)
 
 
 def auto_steps(scene, factor: float = BUDGET_FACTOR, floor: int | None = None) -> int:
@@ -99,6 +108,24 @@ def auto_steps(scene, factor: float = BUDGET_FACTOR, floor: int | None = None) -
     if floor is None:
         floor = scene.robot.kind_cls().BUDGET_FLOOR
     return max(int(floor), math.ceil(factor * path_steps(scene)))
+
+
+def capped_auto_steps(scene) -> int:
+    """:func:`auto_steps` of a study's ``scene``, at most :data:`MAX_STEPS`.
+
+    Raises:
+      ValueError: the scene's budget passes :data:`MAX_STEPS`; the message names
+        ``--steps auto`` and the path that makes the budget.
+    """
+    want = BUDGET_FACTOR * path_steps(scene)
+    if not want <= MAX_STEPS:  # also inf, from a vanishing max_speed
+        shown = math.ceil(want) if math.isfinite(want) else want
+        v = float(scene.robot.resolved_params().max_speed)
+        raise ValueError(f"--steps auto: T = {shown} control steps ({BUDGET_FACTOR:g} x the "
+                         f"{path_length(scene):.4g} m path robot -> target -> goal at {v:g} m/s), "
+                         f"above MAX_STEPS = {MAX_STEPS} ({MAX_STEPS * CONTROL_DT:g} s, "
+                         "rmpc_jax.study.budget): a study's episode is at most that long")  # fmt: skip
+    return auto_steps(scene)
 
 
 def budget_rule(factor: float = BUDGET_FACTOR) -> str:

@@ -6,11 +6,27 @@ scenes that one method solved and the other did not, and each successful-recall 
 k with the same test on the indicator "succeeded with a collision ratio <= k %".
 
 A study may be split over runs, for example RMPC on a GPU host and the baselines on a CPU
-host (``sim_eval --methods``). :func:`load_runs` pools their episodes by scene seed after
-checking that the runs share the world in which the episodes ran (:data:`WORLD_KEYS`); the
-planner settings of each method are those of its own run and are reported with it.
-:func:`compare_runs` is the whole comparison of ``python -m experiments.compare``, and
-:func:`write_comparison` writes its files.
+host (``sim_eval --methods``). :func:`load_runs` pools their episodes by scene seed, and
+only those of one world: the planner settings of each method are those of its own run and
+are reported with it. :func:`compare_runs` is the whole comparison of
+``python -m experiments.compare``, and :func:`write_comparison` writes its files.
+
+One world. The episodes of a scene seed ran in one world when the runs agree on the world
+kind, the episode budget (``steps``, and ``budget_rule`` with ``steps="auto"``), the robot
+kind and what the planner observes (``perception``, ``pose_noise``, ``true_yaw``), and
+(:func:`world_of`):
+
+* ideal world (MJX, the planning model): on ``table_friction``, which is the world's too.
+  The world is the scene itself, with nothing drawn: ``seed`` and the scene index enter
+  only the planner keys (``fold_in(PRNGKey(seed), 1000 * scene + m)``), a planner setting
+  like ``samples``, shown with the methods where the runs' seeds differ.
+* perturbed world (C MuJoCo): on ``world_version``, on ``seed`` and on each shared seed's
+  scene index, since the world's friction and mass, its observation noise and its
+  perception draw from ``default_rng([seed, scene])``. ``table_friction`` is the
+  look-ahead's only, a planner setting.
+
+In both, one scene seed must have one template. Runs of a ``--scenes-file`` (episodes
+without a scene seed) are refused: they have nothing to pair on.
 """
 
 from __future__ import annotations
@@ -27,11 +43,20 @@ from scipy.stats import binomtest, wilcoxon
 from rmpc_jax.metrics import recall_at
 from rmpc_jax.study.config import EvalConfig, planner_config
 from rmpc_jax.study.report import plot_recall
-from rmpc_jax.study.store import CONFIG, EPISODES, LEGACY_FLAGS, complete_lines, write_atomic
+from rmpc_jax.study.store import (
+    CONFIG,
+    EPISODES,
+    LEGACY_BUDGET_RULE,
+    LEGACY_FLAGS,
+    complete_lines,
+    write_atomic,
+)
 
-# Keys of config.json that define the world an episode ran in and its budget: runs that are
-# pooled must agree on them (the planner keys, such as samples or horizon, may differ).
-WORLD_KEYS = ("world", "steps", "robot", "perception", "pose_noise", "true_yaw", "world_version")
+# Keys of config.json that define the world an episode ran in and its budget (world_of):
+# runs that are pooled must agree on them (the planner keys, such as samples or horizon,
+# may differ).
+WORLD_KEYS = ("world", "steps", "budget_rule", "robot", "perception", "pose_noise", "true_yaw",
+              "world_version", "seed", "table_friction")  # fmt: skip
 PAIRED_KS = (0, 5, 10)  # the successful-recall thresholds (%) of the study's goal
 
 
@@ -112,6 +137,25 @@ def planner_settings(method: str, config: dict) -> dict:
     return {**settings, "backend": cfg.backend, "table_friction": cfg.table_friction}
 
 
+def world_of(config: dict) -> dict:
+    """The world of a run of ``config.json`` ``config``: its :data:`WORLD_KEYS`.
+
+    A key that does not make the run's world is None (module docstring, "One world"):
+    ``world_version`` and ``seed`` outside the perturbed world, ``table_friction`` outside
+    the ideal world, ``budget_rule`` without ``steps="auto"``. A config written before a
+    key existed takes that key's meaning then (:data:`rmpc_jax.study.store.LEGACY_FLAGS`,
+    :data:`~rmpc_jax.study.store.LEGACY_BUDGET_RULE`).
+    """
+    world = {k: config.get(k, LEGACY_FLAGS.get(k)) for k in WORLD_KEYS}
+    perturbed = world["world"] == "perturbed"
+    for k, applies in (("world_version", perturbed), ("seed", perturbed),
+                       ("table_friction", world["world"] == "ideal")):  # fmt: skip
+        world[k] = world[k] if applies else None
+    auto = world["steps"] == "auto"
+    world["budget_rule"] = config.get("budget_rule", LEGACY_BUDGET_RULE) if auto else None
+    return world
+
+
 def load_runs(folders: Sequence[pathlib.Path],
               labels: Sequence[str | None] | None = None) -> tuple[list[dict], dict]:  # fmt: skip
     """Pool the episodes of one or more runs over the same world.
@@ -124,36 +168,53 @@ def load_runs(folders: Sequence[pathlib.Path],
 
     Returns:
       ``(rows, methods)``: every episode row, and for each method the run it came from and
-      that run's planner settings (:func:`planner_settings`).
+      that run's planner settings (:func:`planner_settings`; and its ``seed`` where the
+      runs' seeds differ).
 
     Raises:
-      ValueError: no folder; a folder that holds no run; runs that differ in a key of
-        :data:`WORLD_KEYS` (named); a method found in two runs; or one seed with two
-        scene templates.
+      ValueError: no folder; a folder that holds no run; runs of two worlds (module
+        docstring, "One world"): a key of :func:`world_of` that differs, or in the
+        perturbed world a seed at two scene indices, named with both runs; episodes
+        without a scene seed (a ``--scenes-file`` run); a method found in two runs; or one
+        seed with two scene templates.
     """
     if not folders:
         raise ValueError("runs: give at least one run folder")
     labels = [None] * len(folders) if labels is None else list(labels)
     if len(labels) != len(folders):
         raise ValueError(f"labels: {len(labels)} for {len(folders)} runs")
-    rows, methods, first = [], {}, None
-    for folder, label in zip(folders, labels):
-        config, path = _run_files(folder)
-        world = {k: config.get(k, LEGACY_FLAGS.get(k)) for k in WORLD_KEYS}
-        world["world_version"] = world["world_version"] if world["world"] == "perturbed" else None
-        if first is None:
-            first = (folder, world)
-        else:
-            diff = [k for k in WORLD_KEYS if world[k] != first[1][k]]
-            if diff:
-                shown = ", ".join(f"{k} {first[1][k]!r} against {world[k]!r}" for k in diff)
-                raise ValueError(f"runs: {first[0]} and {folder} differ in {shown}")
+    runs = [(folder, label, *_run_files(folder)) for folder, label in zip(folders, labels)]
+    first, first_world = runs[0][0], world_of(runs[0][2])
+    for folder, _, config, _ in runs[1:]:
+        world = world_of(config)
+        diff = [k for k in WORLD_KEYS if world[k] != first_world[k]]
+        if diff:
+            shown = ", ".join(f"{k} {first_world[k]!r} against {world[k]!r}" for k in diff)
+            raise ValueError(f"runs: {first} and {folder} ran in two worlds (rmpc_jax.study.compare, "
+                             f"\"One world\"): they differ in {shown}")  # fmt: skip
+    seeds = {config.get("seed") for _, _, config, _ in runs}
+    rows, methods = [], {}
+    index: dict[int, tuple[int, pathlib.Path]] = {}  # seed -> (scene index, run)
+    for folder, label, config, path in runs:
         run_rows = read_rows(path)
+        if any(r.get("seed") is None for r in run_rows):
+            raise ValueError(f"runs: {folder} has episodes without a scene seed (a --scenes-file "
+                             "run): compare pairs episodes by scene seed")  # fmt: skip
+        if first_world["world"] == "perturbed":
+            for r in run_rows:
+                i, where = index.setdefault(r["seed"], (r["scene"], folder))
+                if i != r["scene"]:
+                    raise ValueError(
+                        f"runs: {where} and {folder} ran seed {r['seed']} as scene {i} and "
+                        f"{r['scene']}: the perturbed world draws from default_rng([seed, scene]), "
+                        "so the two episodes ran in different worlds")  # fmt: skip
         for base in sorted({r["method"] for r in run_rows}):
             m = base if label is None else f"{base}[{label}]"
             if m in methods:
                 raise ValueError(f"runs: method {m!r} is in both {methods[m]['run']} and {folder}")
             methods[m] = {"run": str(folder), **planner_settings(base, config)}
+            if len(seeds) > 1:
+                methods[m]["seed"] = config.get("seed")
         if label is not None:
             run_rows = [{**r, "method": f"{r['method']}[{label}]"} for r in run_rows]
         rows.extend(run_rows)

@@ -15,6 +15,7 @@ import pathlib
 from rmpc_jax.planners import METHODS
 from rmpc_jax.planners.defaults import CEM_ITERATIONS, STUDY
 from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
+from rmpc_jax.study.budget import CONTROL_DT, MAX_STEPS, capped_auto_steps
 from rmpc_jax.variants import DEFAULT_VARIATION
 
 DEFAULT_SCENES = 3  # the quick run: the first held-out scenes of one template
@@ -24,6 +25,16 @@ SAMPLED = ("rmpc", "mpc", "open_loop")  # methods that roll out K samples per sc
 # How the planner key of an episode is drawn, recorded in config.json. Runs written before
 # this entry existed drew with the method's index in their own --methods list instead.
 PLANNER_KEYS = "fold_in(PRNGKey(seed), 1000 * scene + METHODS.index(method))"
+# --seed lies in [0, SEED_LIMIT): the perturbed world's default_rng([seed, scene]) takes no
+# negative seed, and PRNGKey keeps a seed's low 32 bits (JAX without x64), so that seed
+# 2**32 would draw the planner keys of seed 0 and -1 those of 2**32 - 1.
+SEED_LIMIT = 2**32
+# The least --gpus-per-task but 0. A Ray task is one JAX process given GPU_MEMORY x its share
+# of its GPU's memory (rmpc_jax.study.cluster.task_options): at 1/100, 100 processes share a
+# GPU, each with 0.9 % of it for XLA (0.7 GB of 80 GB), and a smaller share leaves a process
+# no useful room; Ray itself refuses shares below its unit of 1e-4, but only once the tasks
+# are submitted, after config.json is written.
+MIN_GPU_SHARE = 0.01
 
 
 class ConfigError(ValueError):
@@ -44,7 +55,7 @@ class EvalConfig:
       scenes: number of held-out scenes (or of the first scenes of ``scenes_file``).
       scenes_file: a JSON list of version-1 scenes instead of random held-out scenes.
       methods: the methods to run, a subset of :data:`rmpc_jax.planners.METHODS`.
-      seed: the planner PRNG seed (and the perturbed worlds').
+      seed: the planner PRNG seed (and the perturbed worlds'), in ``[0, SEED_LIMIT)``.
       num_objects: objects per random scene, target included.
       robot: robot kind of random scenes.
       pose_approach: RC car: approach along Reeds-Shepp paths (rmp, rmpc); None: the robot's
@@ -73,7 +84,7 @@ class EvalConfig:
         None: the world's 5 of 0.02 s. The worlds keep their own timestep.
       steps: T, control steps per episode, or ``"auto"`` (the default): each scene's own
         budget (:func:`rmpc_jax.study.budget.auto_steps`, from its path length and the
-        robot kind's floor).
+        robot kind's floor); at most :data:`~rmpc_jax.study.budget.MAX_STEPS` either way.
       world: ``"ideal"`` (MJX, the planning model) or ``"perturbed"`` (C MuJoCo).
       perception: perturbed world: observe through rendered, recomposed point clouds.
       true_yaw: perturbed world with perception: the objects' positions from perception,
@@ -89,9 +100,9 @@ class EvalConfig:
         processes) or ``"ray"`` (Ray tasks, :mod:`rmpc_jax.study.cluster`).
       address: ``cluster="ray"``: the Ray cluster to join (``"auto"``, ``"host:port"`` or
         ``"ray://host:port"``; None: start a local Ray instance).
-      gpus_per_task: ``cluster="ray"``: the GPU share each task asks Ray for (None: 1/4 of
-        a GPU where the cluster has GPUs, else 0; settled by
-        :func:`rmpc_jax.study.cluster.connect`).
+      gpus_per_task: ``cluster="ray"``: the GPU share each task asks Ray for, 0 or at least
+        :data:`MIN_GPU_SHARE` (None: 1/4 of a GPU where the cluster has GPUs, else 0;
+        settled by :func:`rmpc_jax.study.cluster.connect`).
       devices: shard each batch over this many local devices (None: 1; 0: all).
       single_template: keep only held-out scenes of the first scene's template.
       prune_pairs: plan without obstacle-obstacle contact pairs.
@@ -253,6 +264,16 @@ class EvalConfig:
                               "study's tasks on the cluster's CPUs and GPUs")  # fmt: skip
         if self.gpus_per_task is not None and not self.gpus_per_task >= 0:
             raise ConfigError(f"--gpus-per-task: must be >= 0, got {self.gpus_per_task}")
+        if self.gpus_per_task and not MIN_GPU_SHARE <= self.gpus_per_task < float("inf"):
+            raise ConfigError(f"--gpus-per-task: 0 (CPU tasks) or a share of at least "
+                              f"{MIN_GPU_SHARE:g} of a GPU, got {self.gpus_per_task:g}")  # fmt: skip
+        if (isinstance(self.seed, bool) or not isinstance(self.seed, int)
+                or not 0 <= self.seed < SEED_LIMIT):  # fmt: skip
+            raise ConfigError(f"--seed: an integer in [0, 2**32), got {self.seed!r} (the perturbed "
+                              "world's default_rng takes no negative seed, PRNGKey 32 bits)")  # fmt: skip
+        if self.steps != "auto" and self.steps > MAX_STEPS:
+            raise ConfigError(f"--steps: at most MAX_STEPS = {MAX_STEPS} control steps "
+                              f"({MAX_STEPS * CONTROL_DT:g} s, rmpc_jax.study.budget), got {self.steps}")  # fmt: skip
 
     def to_json(self) -> dict:
         """The config as written to ``config.json``: paths as strings, and extra keys.
@@ -284,8 +305,33 @@ def load_scenes(cfg: EvalConfig) -> list[dict]:
     """The evaluation scenes as ``{"scene": i, "seed": s or None, "obj": Scene}``.
 
     Raises:
-      ConfigError: an unreadable ``scenes_file`` or too few held-out scenes.
+      ConfigError: an unreadable or invalid ``scenes_file``, too few held-out scenes, or a
+        scene whose budget would pass the cap (:func:`check_budgets`).
     """
+    items = _scenes(cfg)
+    check_budgets(cfg, items)
+    return items
+
+
+def check_budgets(cfg: EvalConfig, items: list[dict]) -> None:
+    """Refuse a scene whose ``--steps auto`` budget would pass :data:`~rmpc_jax.study.budget.MAX_STEPS`.
+
+    Raises:
+      ConfigError: naming the scene (its place in ``scenes_file``, or its held-out seed).
+    """
+    if cfg.steps != "auto":
+        return  # a fixed --steps is checked by EvalConfig
+    for it in items:
+        try:
+            capped_auto_steps(it["obj"])
+        except ValueError as e:
+            where = (f"--scenes-file: scenes[{it['scene']}]" if it["seed"] is None
+                     else f"--scenes: scene {it['scene']} (seed {it['seed']})")  # fmt: skip
+            raise ConfigError(f"{where}: {e}") from None
+
+
+def _scenes(cfg: EvalConfig) -> list[dict]:
+    """The scenes of :func:`load_scenes`, their budgets unchecked."""
     from rmpc_jax.scene import HELDOUT_SEED_START, HELDOUT_SEEDS, Scene, random_scene
 
     if cfg.scenes_file is not None:

@@ -60,6 +60,7 @@ from rmpc_jax.study import batching, budget, provenance, report, runner, store
 from rmpc_jax.study.config import (
     ConfigError,
     EvalConfig,
+    check_budgets,
     check_planner_keys,
     load_scenes,
     resolve_backend,
@@ -94,7 +95,10 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
 
         cfg = cluster.connect(cfg)
     cfg = dataclasses.replace(cfg, backend=resolve_backend(cfg.backend))  # saved resolved
-    items = load_scenes(cfg) if items is None else items  # bad input fails before any write
+    if items is None:
+        items = load_scenes(cfg)  # bad input fails before any write
+    else:
+        check_budgets(cfg, items)
     if cfg.part is not None:  # a --workers part: its parent holds the folder and wrote it
         return _run(cfg, cfg.folder(), items, progress)
     if cfg.resume is None and cfg.out is None:  # results/<timestamp>, a folder of its own

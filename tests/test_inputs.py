@@ -1,0 +1,146 @@
+"""Bad study input fails with an error that names the field, before ``--out`` is written.
+
+Each case of issue #56's item 8 once ran into a traceback after ``config.json`` was
+written. Every test here goes through ``sim_eval``'s entry point (or :func:`run_study`),
+checks the error type and the field it names, and that ``--out`` was never created. No
+episode runs and nothing compiles.
+"""
+
+import copy
+import json
+
+import jax
+import numpy as np
+import pytest
+
+from experiments import sim_eval
+from rmpc_jax.robots import ROBOTS
+from rmpc_jax.scene import Scene
+from rmpc_jax.scene.schema import MAX_COORDINATE
+from rmpc_jax.study.budget import BUDGET_FACTOR, MAX_STEPS, auto_steps, path_steps
+from rmpc_jax.study.config import MIN_GPU_SHARE, SEED_LIMIT, ConfigError, EvalConfig, load_scenes
+from rmpc_jax.study.evaluate import run_study
+
+SCENE = {
+    "version": 1,
+    "workspace": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]},
+    "robot": {"kind": "pusher", "x": -0.8, "y": 0.0, "yaw": 0.0},
+    "objects": [{"category": "wood_block", "x": 0.0, "y": 0.0, "yaw": 0.0}],
+    "target": 0,
+    "goal": {"x": 0.6, "y": 0.0, "tolerance": 0.05},
+}
+
+
+def _scenes_file(tmp_path, **changes):
+    """A scenes file of one ``SCENE`` with ``changes`` (``{"robot": {...}}`` updates the robot)."""
+    scene = copy.deepcopy(SCENE)
+    for key, value in changes.items():
+        scene[key] = {**scene[key], **value} if isinstance(value, dict) else value
+    path = tmp_path / "scenes.json"
+    path.write_text(json.dumps([scene]))
+    return path
+
+
+def _refused(argv, out, capsys, monkeypatch) -> str:
+    """``sim_eval`` on ``argv --out out --methods direct``: its usage error; nothing written."""
+    monkeypatch.delenv("XLA_FLAGS", raising=False)  # main sets it once the flags parse
+    with pytest.raises(SystemExit) as e:
+        sim_eval.main([*argv, "--methods", "direct", "--out", str(out)])
+    assert e.value.code == 2
+    assert not out.exists()
+    return capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [["--seed", "-1", "--world", "perturbed"], ["--seed", str(2**64)]])
+def test_a_seed_outside_32_bits_is_refused(tmp_path, capsys, monkeypatch, argv):
+    out = tmp_path / "out"
+    assert "--seed: an integer in [0, 2**32)" in _refused([*argv, "--scenes", "1"], out, capsys, monkeypatch)
+    with pytest.raises(ConfigError, match=r"--seed: an integer in \[0, 2\*\*32\)"):
+        EvalConfig(seed=int(argv[1]), world=argv[3] if len(argv) > 2 else "ideal")
+    # The bound is the libraries': numpy's SeedSequence refuses negative entropy, and JAX's
+    # 32-bit PRNGKey would give seed 2**32 the keys of seed 0.
+    with pytest.raises(ValueError, match="non-negative"):
+        np.random.default_rng([-1, 0])
+    assert np.array_equal(jax.random.PRNGKey(SEED_LIMIT), jax.random.PRNGKey(0))
+    assert EvalConfig(seed=SEED_LIMIT - 1).seed == SEED_LIMIT - 1
+
+
+def test_a_gpu_share_too_small_to_run_a_task_is_refused(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "out"
+    argv = ["--cluster", "ray", "--gpus-per-task", "0.00001", "--scenes", "1"]
+    assert "--gpus-per-task: 0 (CPU tasks) or a share of at least 0.01" in _refused(argv, out, capsys,
+                                                                                     monkeypatch)  # fmt: skip
+    for share in (1e-5, MIN_GPU_SHARE / 2, float("inf")):
+        with pytest.raises(ConfigError, match="--gpus-per-task"):
+            EvalConfig(cluster="ray", gpus_per_task=share)
+    for share in (0.0, MIN_GPU_SHARE, 0.25, 1.0):
+        assert EvalConfig(cluster="ray", gpus_per_task=share).gpus_per_task == share
+
+
+def test_a_robot_kind_that_is_no_name_is_refused(tmp_path, capsys, monkeypatch):
+    path = _scenes_file(tmp_path, robot={"kind": ["pusher"]})
+    out = tmp_path / "out"
+    says = "--scenes-file: scenes[0]: scene.robot.kind: expected a robot kind's name, got ['pusher']"
+    assert says in _refused(["--scenes-file", str(path)], out, capsys, monkeypatch)
+    with pytest.raises(ConfigError, match=r"scenes\[0\]: scene\.robot\.kind"):
+        run_study(EvalConfig(scenes_file=path, methods=("direct",), out=out), progress=False)
+    assert not out.exists()
+    with pytest.raises(ValueError, match="scene.robot.kind: expected"):
+        Scene.from_dict({**SCENE, "robot": {**SCENE["robot"], "kind": {"pusher": 1}}})
+
+
+def test_a_workspace_beyond_a_kilometre_is_refused(tmp_path, capsys, monkeypatch):
+    path = _scenes_file(tmp_path, workspace={"x": [-1e308, 1e308], "y": [-1e308, 1e308]})
+    out = tmp_path / "out"
+    says = "--scenes-file: scenes[0]: scene.workspace.x: must lie within +-1000 m"
+    assert says in _refused(["--scenes-file", str(path)], out, capsys, monkeypatch)
+    with pytest.raises(ConfigError, match=r"scenes\[0\]: scene\.workspace\.x"):
+        run_study(EvalConfig(scenes_file=path, methods=("direct",), out=out), progress=False)
+    assert not out.exists()
+    with pytest.raises(ValueError, match="scene.workspace.y: must lie within"):
+        Scene.from_dict({**SCENE, "workspace": {"x": [-1.0, 1.0], "y": [-1.0, 2 * MAX_COORDINATE]}})
+    edge = Scene.from_dict({**SCENE, "workspace": {"x": [-MAX_COORDINATE, 1.0], "y": [-1.0, 1.0]}})
+    assert edge.workspace.x == (-MAX_COORDINATE, 1.0)
+
+
+def _far_scene(tmp_path):
+    """A valid 900 m table: the robot at one end, the target at the other, the goal back home."""
+    return _scenes_file(tmp_path, workspace={"x": [-450.0, 450.0], "y": [-1.0, 1.0]},
+                        robot={"x": -449.0}, objects=[{"category": "wood_block", "x": 449.0, "y": 0.0}],
+                        goal={"x": -448.0, "y": 0.0})  # fmt: skip
+
+
+def test_a_scene_whose_budget_passes_the_cap_is_refused(tmp_path, capsys, monkeypatch):
+    path = _far_scene(tmp_path)
+    scene = Scene.from_dict(json.loads(path.read_text())[0])  # a valid scene ...
+    t = auto_steps(scene)  # ... whose budget every scene of its template would run:
+    assert t == 299_167 > MAX_STEPS  # ceil(5 x (898 + 897) m / (0.3 m/s x 0.1 s))
+    out = tmp_path / "out"
+    says = f"--scenes-file: scenes[0]: --steps auto: T = {t} control steps"
+    err = _refused(["--scenes-file", str(path)], out, capsys, monkeypatch)
+    assert says in err and f"above MAX_STEPS = {MAX_STEPS}" in err
+    with pytest.raises(ConfigError, match=r"scenes\[0\]: --steps auto: T = 299167"):
+        run_study(EvalConfig(scenes_file=path, methods=("direct",), out=out), progress=False)
+    assert not out.exists()
+    # A fixed T below the cap runs it (the episode just ends there).
+    assert len(load_scenes(EvalConfig(scenes_file=path, steps=80))) == 1
+
+
+def test_a_fixed_budget_passes_the_cap_no_further(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "out"
+    argv = ["--steps", str(MAX_STEPS + 1), "--scenes", "1"]
+    assert f"--steps: at most MAX_STEPS = {MAX_STEPS} control steps" in _refused(argv, out, capsys, monkeypatch)
+    assert EvalConfig(steps=MAX_STEPS).steps == MAX_STEPS
+
+
+def test_the_cap_lies_above_every_robot_floor_and_a_vanishing_speed_is_refused(tmp_path):
+    assert all(kind.BUDGET_FLOOR <= MAX_STEPS for kind in ROBOTS.values())
+    # The default table's longest path (corner to corner and back) is well within the cap.
+    corner = Scene.from_dict({**SCENE, "robot": {**SCENE["robot"], "x": -0.9, "y": -0.9},
+                              "objects": [{"category": "wood_block", "x": 0.85, "y": 0.85}],
+                              "goal": {"x": -0.85, "y": -0.85}})  # fmt: skip
+    assert BUDGET_FACTOR * path_steps(corner) < MAX_STEPS / 3
+    # max_speed 1e-308 makes an infinite budget: refused, not an OverflowError.
+    path = _scenes_file(tmp_path, robot={"max_speed": 1e-308})
+    with pytest.raises(ConfigError, match=r"scenes\[0\]: --steps auto: T = inf"):
+        load_scenes(EvalConfig(scenes_file=path))
