@@ -5,6 +5,10 @@
   (the paper's Fig. 4);
 * recall at k% over successful trials = fraction of all trials that reached the goal *and*
   have collision ratio <= k/100 (the paper's Fig. 5).
+
+Each reads an episode's ``success`` and ``collision_ratio`` as logged: a diverged episode is
+no success, and one whose state became non-finite has a collision ratio above 0
+(:mod:`rmpc_jax.loop.log`).
 """
 
 from __future__ import annotations
@@ -39,16 +43,21 @@ def recall_at(ratios: Sequence[float], ks: Iterable[float] = RECALL_KS,
 
 
 def summarize_method(rows: Sequence[dict], ks: Iterable[float] = RECALL_KS) -> dict:
-    """Summary of one method's episode rows (dicts as written to ``episodes.jsonl``)."""
+    """Summary of one method's episode rows (dicts as written to ``episodes.jsonl``).
+
+    ``final_distance_mean`` is the mean over the rows with a final distance (a row writes
+    ``null`` for one that is not finite); NaN with none.
+    """
     ks = tuple(ks)
     ratios = [r["collision_ratio"] for r in rows]
     success = [bool(r["success"]) for r in rows]
+    finals = [r["final_distance"] for r in rows if r["final_distance"] is not None]
     out = {
         "trials": len(rows),
         "success_rate": float(np.mean(success)) if rows else float("nan"),
         "collision_ratio_mean": float(np.mean(ratios)) if rows else float("nan"),
         "collision_ratio_median": float(np.median(ratios)) if rows else float("nan"),
-        "final_distance_mean": float(np.mean([r["final_distance"] for r in rows])) if rows else float("nan"),
+        "final_distance_mean": float(np.mean(finals)) if finals else float("nan"),
         "nan_count": int(sum(r["nan_count"] for r in rows)),
     }
     out.update({f"all_{k}": v for k, v in recall_at(ratios, ks).items()})

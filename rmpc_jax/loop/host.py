@@ -4,8 +4,10 @@ A host world is any object with
 
 * ``reset() -> Observation`` and ``step(ctrl) -> Observation``;
 * ``planar_qpos() -> (nq,)``, the true state in the planner's layout (what is logged);
-* optionally ``diverged``, True once its state has left its physical bounds: the episode
-  then ends at the last state within them (:attr:`EpisodeLog.diverged`).
+* optionally ``diverged``, True once its state has left its physical bounds, and
+  ``nonfinite``, True once its state (any ``qpos`` or ``qvel``) has become non-finite: the
+  episode then ends at the last state before (:mod:`rmpc_jax.loop.log`). A non-finite
+  ``planar_qpos()`` counts as ``nonfinite`` in any world.
 
 :class:`PerturbedWorld` is the real-robot proxy of the evaluation: C MuJoCo, objects on
 free joints standing on a floor with their full 3D shapes (they can tip), object friction
@@ -80,6 +82,8 @@ class PerturbedWorld:
       diverged: whether, since :meth:`reset`, a control step ended with the robot or an
         object faster than :data:`DIVERGED_SPEED` or farther than :data:`DIVERGED_MARGIN`
         outside the workspace, or with a non-finite state: the host loop ends the episode.
+      nonfinite: whether, since :meth:`reset`, a control step ended with a non-finite
+        ``qpos`` or ``qvel`` (then also ``diverged``).
     """
 
     def __init__(self, compiled: CompiledScene, rng: np.random.Generator, substeps: int,
@@ -106,12 +110,14 @@ class PerturbedWorld:
         self.data = mujoco.MjData(self.model)
         self.resets = 0
         self.diverged = False
+        self.nonfinite = False
 
     def reset(self) -> Observation:
         """Back to the scene's initial state; returns the (noisy) observation."""
         mujoco.mj_resetData(self.model, self.data)
         self.resets = 0
         self.diverged = False
+        self.nonfinite = False
         self.data.qpos[:] = initial_qpos(self.compiled.scene, "free")
         mujoco.mj_forward(self.model, self.data)
         return self.observe()
@@ -155,11 +161,13 @@ class PerturbedWorld:
                 self.resets += 1
                 for k in _BAD_STATE:
                     w[k].number = 0
-        self.diverged = self.diverged or self._out_of_bounds()
+        finite = bool(np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel)))
+        self.nonfinite = self.nonfinite or not finite
+        self.diverged = self.diverged or not finite or self._out_of_bounds()
         return self.observe()
 
     def _out_of_bounds(self) -> bool:
-        """Whether the robot or an object is beyond the physical bounds (class docstring)."""
+        """Whether the robot or an object of a finite state is beyond the physical bounds."""
         q, v = self.data.qpos, self.data.qvel
         pos = [np.array([q[0], q[1], 0.0])]  # the robot's slide joints are its world x, y
         vel = [np.array([v[0], v[1], 0.0])]
@@ -167,8 +175,6 @@ class PerturbedWorld:
             pos.append(q[j.qposadr[0] : j.qposadr[0] + 3])
             vel.append(v[j.dofadr[0] : j.dofadr[0] + 3])
         pos, vel = np.array(pos), np.array(vel)  # (N + 1, 3) each
-        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
-            return True
         outside = np.any((pos < self._lo) | (pos > self._hi))
         return bool(outside or np.any(np.linalg.norm(vel, axis=1) > DIVERGED_SPEED))
 
@@ -252,7 +258,8 @@ def _host_loop(spec, worlds, T, state, step_fn, to_ctrl, params, hooks, batched)
     repeats the success state with zero actions, and its planner NaNs are those counted up
     to that step; the loop ends when every world has ended. A world that diverges is stepped
     no further either: its log repeats its last state within bounds, with zero actions, and
-    its trajectory ends at that state.
+    its trajectory ends at that state; where its state became non-finite, the row of that
+    step is NaN, which :func:`~rmpc_jax.loop.log.summarize` turns into that divergence.
     """
     S = len(worlds)
     goal = np.asarray(params.arrays.goal).reshape(-1, 2)
@@ -293,12 +300,16 @@ def _host_loop(spec, worlds, T, state, step_fn, to_ctrl, params, hooks, batched)
                 qs[i].append(qs[i][-1])
                 continue
             o = w.step(ctrl[i])
+            q = np.asarray(w.planar_qpos())
+            if getattr(w, "nonfinite", False) or not np.all(np.isfinite(q)):
+                alive[i] = False
+                qs[i].append(np.full_like(q, np.nan))
+                continue
             if getattr(w, "diverged", False):
                 alive[i], end[i] = False, t
                 qs[i].append(qs[i][-1])
                 continue
             obs[i] = o
-            q = np.asarray(w.planar_qpos())
             qs[i].append(q)
             done[i] = bool(np.linalg.norm(q[oq[0, :2]] - goal[i]) <= tol[i])
     for i in range(S):  # the steps after every world ended

@@ -6,8 +6,20 @@
   moved more than :data:`MOVE_THRESHOLD` or turned more than :data:`TURN_THRESHOLD`;
 * ``collision_ratio = collision_events / steps``.
 
-After success the robot is commanded to stop; nothing after success is counted. A host
-world that leaves its physical bounds (``diverged``) ends its trajectory there.
+After success the robot is commanded to stop; nothing after success is counted.
+
+A world *diverges* when its state becomes non-finite (any ``qpos`` or ``qvel`` of the
+robot or an object, in every world) or, in a host world, leaves its physical bounds
+(:class:`rmpc_jax.loop.PerturbedWorld`). It is stepped no further and its log repeats its
+last state before that, so logged states are finite; the episode is no success (a world
+ends at its success, so it cannot diverge after one), its final distance is that of the
+last state, and its trajectory ends at control step t (0-based) where it diverged:
+
+* non-finite: the trajectory is the t + 1 steps up to and with step t, which counts as a
+  collision event (``moved``): the poses it left are undefined. Such an episode is never
+  collision-free, nor does it gain collision-free steps that it never ran;
+* out of bounds: the trajectory is the t steps within them (at least 1), with their
+  collision events (world version 3 as its studies ran).
 """
 
 from __future__ import annotations
@@ -28,18 +40,21 @@ class EpisodeLog:
     """One episode (or S of them, with a leading S axis on every field).
 
     Attributes:
-      qpos: (T + 1, nq) joint positions, initial state first.
-      actions: (T, 4) executed actions.
-      moved: (T,) whether a non-target object moved beyond the thresholds in that step.
-      success: () reached the goal.
-      steps: () trajectory length: first success step + 1, else the control steps the
-        world ran within its bounds (at least 1), i.e. T unless it diverged.
+      qpos: (T + 1, nq) joint positions, initial state first; finite: after a
+        divergence they repeat the last state before it.
+      actions: (T, 4) executed actions (zero after the episode ended).
+      moved: (T,) whether a non-target object moved beyond the thresholds in that step;
+        the step into a non-finite state counts as moved.
+      success: () reached the goal (not in a diverged episode).
+      steps: () trajectory length: first success step + 1; else, if the world diverged,
+        as the module docstring says; else T.
       collision_events: () moved-steps within the trajectory.
-      collision_ratio: () ``collision_events / steps``.
-      final_distance: () target-goal distance at the end of the trajectory.
-      nan_count: () non-finite world states plus planner look-ahead NaNs.
-      diverged: () the world left its physical bounds and the episode was ended there
-        (host worlds such as :class:`rmpc_jax.loop.PerturbedWorld`; always False in MJX).
+      collision_ratio: () ``collision_events / steps``, above 0 when ``nonfinite``.
+      final_distance: () target-goal distance at the end of the trajectory, at the last
+        state before a divergence.
+      nan_count: () planner look-ahead NaNs, plus 1 when ``nonfinite``.
+      diverged: () the world diverged (module docstring) and the episode ended there.
+      nonfinite: () it diverged because its state became non-finite.
     """
 
     qpos: jax.Array
@@ -52,47 +67,65 @@ class EpisodeLog:
     final_distance: jax.Array
     nan_count: jax.Array
     diverged: jax.Array
+    nonfinite: jax.Array
 
 
 def _moved(prev: jax.Array, cur: jax.Array) -> jax.Array:
-    """Whether any obstacle (rows 1..) of poses (N, 3) moved or turned beyond the thresholds."""
+    """Whether any obstacle (rows 1..) of poses (N, 3) moved or turned beyond the thresholds.
+
+    A non-finite displacement is not within them: it counts as moved.
+    """
     d = cur[1:] - prev[1:]
     trans = jnp.sqrt(jnp.sum(d[:, :2] * d[:, :2], axis=-1))
     turn = jnp.abs(jnp.arctan2(jnp.sin(d[:, 2]), jnp.cos(d[:, 2])))
-    return jnp.any((trans > MOVE_THRESHOLD) | (turn > TURN_THRESHOLD))
+    return jnp.any(~(trans <= MOVE_THRESHOLD) | ~(turn <= TURN_THRESHOLD))
 
 
 def summarize(qpos, actions, goal, tolerance, object_qpos, nan_count, end=None,
               diverged=False) -> EpisodeLog:
     """Statistics of a logged episode (works on NumPy or JAX arrays of one episode).
 
+    A non-finite row ``qpos[t + 1]`` marks the control step t in which the world's state
+    became non-finite (the runners write one for a non-finite ``qvel`` too): the log
+    returned repeats ``qpos[t]`` from there on, and the episode diverged there (module
+    docstring), unless it had succeeded or ended (``end``) before.
+
     Args:
-      qpos: (T + 1, nq) joint positions, initial state first.
+      qpos: (T + 1, nq) joint positions, initial state first (finite).
       actions: (T, 4) executed actions.
       goal: (2,) goal position.
       tolerance: () goal tolerance (m).
       object_qpos: (N, 3) object qpos addresses, target first.
-      nan_count: () planner look-ahead NaNs (non-finite world states are added here).
+      nan_count: () planner look-ahead NaNs.
       end: () control steps the world ran within its bounds (default T); the trajectory
         ends there if the goal was not reached before.
       diverged: () whether the world left its bounds.
     """
-    objs = qpos[:, object_qpos]  # (T + 1, N, 3)
-    d = jnp.linalg.norm(objs[:, 0, :2] - goal[None, :], axis=-1)  # (T + 1,)
     T = actions.shape[0]
     end = T if end is None else end
+    bad = ~jnp.all(jnp.isfinite(qpos[1:]), axis=-1)  # (T,) step t left a non-finite state
+    first = jnp.where(jnp.any(bad), jnp.argmax(bad), T)
+    # From the first non-finite state on, the last finite state (a copy of every finite row).
+    qpos = jnp.where((jnp.arange(T + 1) > first)[:, None], qpos[first], qpos)
+    nonfinite = first < end
+    end = jnp.minimum(end, first)
+    objs = qpos[:, object_qpos]  # (T + 1, N, 3)
+    d = jnp.linalg.norm(objs[:, 0, :2] - goal[None, :], axis=-1)  # (T + 1,)
     within_bounds = jnp.arange(T) < end
     reached = (d[1:] <= tolerance) & within_bounds  # (T,)
     success = jnp.any(reached)
-    steps = jnp.where(success, jnp.argmax(reached) + 1, jnp.maximum(end, 1))
-    moves = jax.vmap(_moved)(objs[:-1], objs[1:])
+    nonfinite = nonfinite & ~success
+    steps = jnp.where(success, jnp.argmax(reached) + 1,
+                      jnp.where(nonfinite, end + 1, jnp.maximum(end, 1)))  # fmt: skip
+    moves = jax.vmap(_moved)(objs[:-1], objs[1:]) | (nonfinite & (jnp.arange(T) == end))
     within = jnp.arange(T) < steps
     events = jnp.sum(moves & within)
     final = d[steps]
-    nan = nan_count + jnp.sum(~jnp.all(jnp.isfinite(qpos), axis=-1))
+    nan = nan_count + nonfinite
     return EpisodeLog(
         qpos, actions, moves, success, steps.astype(jnp.int32), events.astype(jnp.int32),
-        events / steps, final, nan.astype(jnp.int32), jnp.asarray(diverged, jnp.bool_),
+        events / steps, final, nan.astype(jnp.int32), jnp.asarray(diverged, jnp.bool_) | nonfinite,
+        nonfinite,
     )  # fmt: skip
 
 
@@ -105,8 +138,8 @@ def cut_episode(log: EpisodeLog, goal, tolerance, object_qpos, end: int) -> Epis
     """One episode's log (no leading axis) as if its budget had been ``end`` control steps.
 
     A closed-loop episode does not depend on its budget before the budget ends it, so the
-    first ``end`` steps of a longer episode are the episode of budget ``end``. A host world
-    that diverged within them still ends there.
+    first ``end`` steps of a longer episode are the episode of budget ``end``. A world that
+    diverged within them still ends there.
 
     Args:
       log: an :class:`EpisodeLog` of T >= ``end`` control steps.
@@ -118,8 +151,12 @@ def cut_episode(log: EpisodeLog, goal, tolerance, object_qpos, end: int) -> Epis
     T = log.actions.shape[0]
     if not 1 <= end <= T:
         raise ValueError(f"end: must lie in [1, {T}], got {end}")
-    qpos = np.asarray(log.qpos)
-    world_end = int(log.steps) if bool(log.diverged) else T
-    planner_nan = int(log.nan_count) - int(np.sum(~np.all(np.isfinite(qpos), axis=-1)))
+    qpos = np.array(log.qpos)
+    nonfinite = bool(log.nonfinite)
+    if nonfinite and int(log.steps) <= end:
+        qpos[int(log.steps)] = np.nan  # the state that went non-finite, within the budget
+    out_of_bounds = bool(log.diverged) and not nonfinite
+    world_end = int(log.steps) if out_of_bounds else T
+    planner_nan = int(log.nan_count) - nonfinite
     return summarize(qpos[: end + 1], np.asarray(log.actions)[:end], goal, tolerance, object_qpos,
-                     planner_nan, end=min(end, world_end), diverged=world_end <= end and bool(log.diverged))  # fmt: skip
+                     planner_nan, end=min(end, world_end), diverged=world_end <= end and out_of_bounds)  # fmt: skip

@@ -87,26 +87,33 @@ class MjxWorld:
         :func:`rmpc_jax.loop.jit_physics`).
 
     Attributes:
-      diverged: always False: MJX has no bounds check; a blown-up state shows as NaN in
-        the episode's ``nan_count``.
+      nonfinite: whether, since :meth:`reset`, a control step ended with a non-finite
+        ``qpos`` or ``qvel``: the host loop ends the episode.
     """
-
-    diverged = False
 
     def __init__(self, params: SceneParams, substeps: int, physics=None):
         self.params = params
         self.substeps = substeps
         self._physics = jit_physics() if physics is None else physics
         self.data = params.data
+        self.nonfinite = False
+
+    @property
+    def diverged(self) -> bool:
+        """``nonfinite``: MJX has no other bounds."""
+        return self.nonfinite
 
     def reset(self) -> Observation:
         """Back to the scene's initial state."""
         self.data = self.params.data
+        self.nonfinite = False
         return Observation(self.data.qpos, self.data.qvel)
 
     def step(self, ctrl) -> Observation:
         """Apply ``ctrl`` for one control step."""
         self.data = self._physics(self.params.model, self.data, jnp.asarray(ctrl), self.substeps)
+        finite = np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))
+        self.nonfinite = self.nonfinite or not bool(finite)
         return Observation(self.data.qpos, self.data.qvel)
 
     def planar_qpos(self) -> np.ndarray:

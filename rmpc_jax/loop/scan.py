@@ -20,7 +20,9 @@ def episode_fn(planner: Planner, T: int):
     Success ends the loop, so a solved episode costs its own steps, not T; under ``vmap`` a
     batch runs until its last episode ends. The log keeps the shapes of T steps: after the
     success step the actions are zero and the state repeats the final one (the statistics
-    of :func:`~rmpc_jax.loop.log.summarize` stop at the success step).
+    of :func:`~rmpc_jax.loop.log.summarize` stop at the success step). A non-finite state
+    (``qpos`` or ``qvel``) ends the loop too: the episode diverged there
+    (:mod:`rmpc_jax.loop.log`).
     """
     spec = planner.spec
     oq = spec.oq()
@@ -41,14 +43,23 @@ def episode_fn(planner: Planner, T: int):
             ctrl = spec.robot.action_to_ctrl(spec.robot_params, u)
             d = physics_step(params.model, d, ctrl, spec.substeps)
             reached = jnp.linalg.norm(d.qpos[oq[0, :2]] - goal) <= tol
-            return t + 1, d, state, reached, qs.at[t].set(d.qpos), us.at[t].set(u)
+            done = reached | ~_finite(d)
+            return t + 1, d, state, done, qs.at[t].set(d.qpos), us.at[t].set(u)
 
         qs = jnp.zeros((T,) + q0.shape, q0.dtype)
         us = jnp.zeros((T, 4), q0.dtype)
         carry = (jnp.int32(0), params.data, state, jnp.bool_(False), qs, us)
         end, d, state, _, qs, us = jax.lax.while_loop(cond, body, carry)
-        qs = jnp.where((jnp.arange(T) < end)[:, None], qs, d.qpos[None])
+        # The last state, or a NaN row where it is not finite (its qvel alone, say), which
+        # summarize turns into the episode's divergence at that step.
+        last = jnp.where(_finite(d), d.qpos, jnp.nan)
+        qs = jnp.where((jnp.arange(T) < end - 1)[:, None], qs, last[None])
         qpos = jnp.concatenate([q0[None], qs], axis=0)
         return summarize(qpos, us, goal, tol, oq, planner_nan_count(state))
 
     return run
+
+
+def _finite(d) -> jax.Array:
+    """Whether the MJX state ``d`` is finite: every ``qpos`` and ``qvel``."""
+    return jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))

@@ -21,8 +21,10 @@ from rmpc_jax.metrics import recall_at, summarize_method
 def summarize(rows: Sequence[dict], methods: Sequence[str]) -> dict:
     """Per-method summary: :func:`rmpc_jax.metrics.summarize_method` plus world counts.
 
-    ``diverged`` counts the episodes whose world diverged (a row's ``diverged`` flag; rows
-    of worlds that cannot diverge have none and count as not diverged). ``wall_s_mean`` is
+    ``diverged`` counts the episodes whose world diverged (a row's ``diverged`` flag; a row
+    without one did not: an ideal-world row has one only where it diverged). Such an episode
+    is no success and, where its state became non-finite, not collision-free
+    (:mod:`rmpc_jax.loop.log`), in every count and recall here. ``wall_s_mean`` is
     the mean time per episode (a row's ``wall_s``: its batch's wall time over the batch's
     episodes, compilation included) and ``steps_mean`` the mean control steps run (None
     without rows that say).
