@@ -119,6 +119,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "target still and the car near it, back off to a pose further behind "
                         "and come in again (rmpc_jax/planners/rmpc.py; 0: off; default: "
                         f"{per_robot('escape_after')})")
+    p.add_argument("--push-plan", action=argparse.BooleanOptionalAction, default=False,
+                   help="rmpc, rmp and mpc: push toward the sub-goals of a plan of push legs "
+                        "round the obstacles, made every step (rmpc_jax/planners/push_plan.py; "
+                        "default off)")
     p.add_argument("--samples", type=int, default=None,
                    help=f"K, samples per planning step (rmpc, mpc); default: {per_robot('samples')}")
     p.add_argument("--horizon", type=int, default=None,

@@ -14,9 +14,13 @@ from rmpc_jax.planners import direct, fixed, mpc, rmpc
 from rmpc_jax.planners.base import Planner, SceneParams, Spec, make_spec, scene_params
 from rmpc_jax.planners.defaults import PAPER, STUDY, planner_defaults
 from rmpc_jax.planners.observation import Observation, observe
+from rmpc_jax.planners.push_plan import with_push_plan
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS
 
 METHODS = ("rmpc", "rmp", "mpc", "open_loop", "direct")
+# The methods that re-read the goal every step and so follow a push plan's sub-goal
+# (open_loop plans once; direct pushes straight at the goal by definition).
+PLANNED = ("rmpc", "rmp", "mpc")
 
 # method -> (builder(spec, params0, **config), the dataclass its ``**config`` fills, if any)
 _BUILDERS = {
@@ -30,6 +34,7 @@ _BUILDERS = {
 __all__ = [
     "METHODS",
     "PAPER",
+    "PLANNED",
     "STUDY",
     "Observation",
     "Planner",
@@ -58,7 +63,7 @@ def config_keys(method: str) -> tuple[str, ...]:
 
 def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
                  pose_approach: bool | None = None, lookahead_substeps: int | None = None,
-                 **config) -> Planner:
+                 push_plan: bool = False, **config) -> Planner:
     """Build planner ``method`` for a compiled scene's template.
 
     Args:
@@ -71,6 +76,9 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
         False: the point attractor.
       lookahead_substeps: S_L, the look-ahead's physics steps per control step, each of
         ``dt / S_L`` (:class:`Spec`; ``rmpc`` and ``mpc``); None: ``substeps``.
+      push_plan: plan push legs round the obstacles every step and run the planner toward
+        the first leg's end (:mod:`rmpc_jax.planners.push_plan`; the methods of
+        :data:`PLANNED`, the others ignore it).
       **config: method settings (:func:`config_keys`), e.g. ``samples`` (K) and
         ``horizon`` (H) for ``rmpc``. Those left out that the robot kind's study settings
         name (:data:`STUDY`: K, H, search, iterations and reward weight of ``rmpc``; K and H
@@ -101,4 +109,7 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
     config = {**defaults, **config}
     if config.get("backend") == "c" and config.get("mj_model") is None:
         config["mj_model"] = compiled.lookahead_mj_model
-    return _BUILDERS[method][0](spec, scene_params(compiled), **config)
+    if not isinstance(push_plan, bool):
+        raise ValueError(f"push_plan: must be True or False, got {push_plan!r}")
+    planner = _BUILDERS[method][0](spec, scene_params(compiled), **config)
+    return with_push_plan(planner) if push_plan and method in PLANNED else planner

@@ -15,6 +15,7 @@ from rmpc_jax import library
 
 if TYPE_CHECKING:
     from rmpc_jax.scene.parts import Workspace
+    from rmpc_jax.scene.schema import Scene
 
 OVERLAP_MARGIN = 0.0  # objects may touch but not interpenetrate in a valid scene
 
@@ -65,3 +66,25 @@ def inside(poly: np.ndarray, ws: Workspace) -> bool:
         and np.all(poly[:, 1] >= ws.y[0])
         and np.all(poly[:, 1] <= ws.y[1])
     )
+
+
+def straight_push_blocked(scene: Scene) -> bool:
+    """Whether an obstacle overlaps the target's straight sweep to the goal.
+
+    The sweep is the convex hull of the target's footprint at its pose and translated to
+    the goal (the area a straight push covers). This splits scenes into the two strata of
+    the push-plan studies (docs/results.md): "clear" and "obstacle".
+    """
+    t = scene.objects[scene.target]
+    start = polygon(t.x, t.y, t.yaw, t.footprint)
+    sweep = np.concatenate([start, start + np.array([scene.goal.x - t.x, scene.goal.y - t.y])])
+    sweep = hull(sweep)
+    return any(overlap(sweep, polygon(o.x, o.y, o.yaw, o.footprint), 0.0)
+               for i, o in enumerate(scene.objects) if i != scene.target)  # fmt: skip
+
+
+def hull(points: np.ndarray) -> np.ndarray:
+    """The convex hull of (P, 2) points, counter-clockwise (SciPy's Qhull)."""
+    from scipy.spatial import ConvexHull
+
+    return points[ConvexHull(points).vertices]

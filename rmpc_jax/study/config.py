@@ -77,6 +77,8 @@ class EvalConfig:
       escape_after: rmpc with ``search="sample"`` and the pose approach: the escape from a
         stall at the hand-over after this many control steps (:mod:`rmpc_jax.planners.rmpc`;
         0: off; None: the robot's study setting for the ``"sample"`` search, else 0).
+      push_plan: rmpc, rmp and mpc push toward the sub-goals of a plan of push legs round
+        the obstacles (:mod:`rmpc_jax.planners.push_plan`).
       samples: K, samples per planning step (rmpc, mpc, open_loop).
       horizon: H, look-ahead control steps (rmpc, mpc).
       lookahead_substeps: S_L, the look-ahead's physics steps per 0.1 s control step, each
@@ -135,6 +137,7 @@ class EvalConfig:
     quantile: float | None = None
     disturbance: float | None = None
     escape_after: int | None = None
+    push_plan: bool = False
     samples: int | None = None
     horizon: int | None = None
     lookahead_substeps: int | None = None
@@ -236,6 +239,8 @@ class EvalConfig:
                                   or (self.scenes_file is None and self.robot != "rccar")):
             raise ConfigError("--escape-after: only for rmpc with --search sample and the car's "
                               "pose approach")  # fmt: skip
+        if not isinstance(self.push_plan, bool):
+            raise ConfigError(f"--push-plan: must be True or False, got {self.push_plan!r}")
         if self.pose_approach is True and self.scenes_file is None and self.robot != "rccar":
             raise ConfigError("--pose-approach: only for --robot rccar")
         if self.part is not None and not (

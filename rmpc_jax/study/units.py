@@ -123,7 +123,7 @@ def unit_episodes(cfg: EvalConfig, method: str, group: list[dict], todo: list[di
         planner, fn = planners[method, tkey]
     else:
         planner = make_planner(first, method, pose_approach=cfg.pose_approach,
-                               **planner_config(method, cfg, T))  # fmt: skip
+                               push_plan=cfg.push_plan, **planner_config(method, cfg, T))  # fmt: skip
         status(f"{method} / {len(tkey[1])} objects: compiling")
         if cfg.world == "ideal":
             fn = jax.jit(jax.vmap(episode_fn(planner, T)))

@@ -1,0 +1,254 @@
+"""A push plan of legs around the obstacles: the sub-goal that RMPflow and the look-ahead follow.
+
+Where an obstacle stands in the straight push from the target to the goal, the field alone
+grinds the target along it (docs/rccar.md). :func:`plan_legs` plans the target's path
+instead: one to three straight push legs, ``target -> w1 -> w2 -> goal``, through waypoints
+placed round each obstacle's inflated footprint, such that
+
+* the disc the target sweeps (its bounding radius plus ``margin``) clears every obstacle
+  on every leg; a target already closer to an obstacle than that may only move away from
+  it on its first leg (a push that slides it off);
+* every leg starts from a free pre-push pose: the robot's disc behind the leg's start, along
+  the leg, clears every obstacle (a leg whose pre-push pose is occupied is no leg);
+* the plan is the cheapest of all such paths, by length plus :data:`LEG_COST` for each
+  leg after the first (a reposition: the robot leaves the target and re-approaches it).
+
+A line is a leg the car can hold while pushing at any turning radius, so legs are lines and
+the turns happen between legs, at a waypoint, by repositioning. The plan's first waypoint
+is the sub-goal (:func:`with_push_plan`): the planner is run with the scene's goal replaced
+by it, so that the field pushes toward it and the look-ahead scores progress toward it;
+success is still measured on the true goal, by the world. Without a plan (no obstacle, the
+straight push clear, or no path at all) the sub-goal is the goal: the planner is today's.
+The plan is made anew every control step from the observed poses, in JAX, with fixed
+shapes (``M`` obstacles give ``P = M R C`` waypoints and ``1 + P + P^2`` paths); the first
+waypoint of the last step's plan is kept in the planner state and kept on while its path
+costs at most :data:`HOLD` more than the best, so that two near-equal ways round an
+obstacle do not alternate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from rmpc_jax.planners.base import Planner, Spec
+
+WAYPOINTS_PER_OBSTACLE = 12  # C: waypoints on each regular polygon round an inflated obstacle
+RINGS = (1.0, 1.6)  # the polygons' sizes, of the least that clears the obstacle
+MARGIN = 0.03  # m: clearance of the target's swept disc from every obstacle footprint
+LEG_COST = 0.25  # m: the price of a reposition (each leg after the first)
+HOLD = 0.10  # m: the last plan's first waypoint is kept while it costs at most this more
+STANDOFF = 0.02  # m: the pre-push pose's gap between robot and target discs
+
+
+class LegPlan(NamedTuple):
+    """A plan of push legs for one scene.
+
+    Attributes:
+      subgoal: (2,) where the first leg ends (the goal when there is no plan).
+      first: () index of the first waypoint in the ``(P,)`` waypoints; -1: straight to the goal.
+      legs: () number of legs, 1 to 3; 0: no path clears the obstacles (subgoal is the goal).
+      cost: () the plan's length plus its legs' cost (inf without a plan).
+      waypoints: (P, 2) every waypoint considered.
+    """
+
+    subgoal: jax.Array
+    first: jax.Array
+    legs: jax.Array
+    cost: jax.Array
+    waypoints: jax.Array
+
+
+def waypoints(centres: jax.Array, inflated: jax.Array, count: int = WAYPOINTS_PER_OBSTACLE) -> jax.Array:
+    """(M R C, 2) waypoints: regular ``C``-gons round each inflated obstacle disc, ``R`` of them.
+
+    The inner polygon's edges are tangent to a disc ``1 mm`` wider than the inflated one, so
+    a leg along an edge, between two neighbouring waypoints, clears the obstacle; the outer
+    ones (:data:`RINGS`) give the legs that pass a row of obstacles, or a corner, in one.
+    """
+    angles = 2.0 * jnp.pi * jnp.arange(count) / count  # (C,)
+    ring = (inflated + 1e-3) / jnp.cos(jnp.pi / count)  # (M,)
+    offsets = jnp.stack([jnp.cos(angles), jnp.sin(angles)], axis=-1)  # (C, 2)
+    scale = jnp.asarray(RINGS, jnp.float32)  # (R,)
+    radius = ring[:, None, None, None] * scale[None, :, None, None]  # (M, R, 1, 1)
+    return (centres[:, None, None, :] + radius * offsets[None, None]).reshape(-1, 2)
+
+
+def segment_distance(a: jax.Array, b: jax.Array, c: jax.Array) -> jax.Array:
+    """Distance from point ``c`` (..., 2) to the segment ``a b`` (..., 2), broadcast."""
+    ab = b - a
+    t = jnp.clip(jnp.sum((c - a) * ab, -1) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-12), 0.0, 1.0)
+    return jnp.linalg.norm(a + t[..., None] * ab - c, axis=-1)
+
+
+def leg_clear(a, b, centres, inflated, start_gap, robot_gap, standoff):
+    """Whether the leg ``a -> b`` (..., 2) may be pushed: swept disc and pre-push pose clear.
+
+    Args:
+      a: (..., 2) the leg's start.
+      b: (..., 2) the leg's end.
+      centres: (M, 2) obstacle centres.
+      inflated: (M,) the least distance of the target's centre from each obstacle centre.
+      start_gap: (M,) the distance of the leg's start from each obstacle where it is the
+        target's current position (a leg may start inside an inflated disc only there, and
+        then only move away), else ``inflated``.
+      robot_gap: (M,) the least distance of the robot's centre from each obstacle centre.
+      standoff: () distance from the target's centre to the robot's at the pre-push pose.
+    """
+    a, b = jnp.broadcast_arrays(a, b)
+    lead = (1,) * (a.ndim - 1)
+    c = centres.reshape(lead + centres.shape)  # (1..., M, 2): ranks match, no promotion
+    need = jnp.minimum(inflated, start_gap).reshape(lead + inflated.shape)  # (1..., M)
+    swept = segment_distance(a[..., None, :], b[..., None, :], c)  # (..., M)
+    u = (b - a) / jnp.maximum(jnp.linalg.norm(b - a, axis=-1, keepdims=True), 1e-9)
+    pre = a - standoff * u  # (..., 2)
+    posed = jnp.linalg.norm(pre[..., None, :] - c, axis=-1)  # (..., M)
+    gap = robot_gap.reshape(lead + robot_gap.shape)
+    return jnp.all((swept >= need - 1e-6) & (posed >= gap), axis=-1)
+
+
+def plan_legs(target: jax.Array, target_radius: jax.Array, centres: jax.Array,
+              radii: jax.Array, goal: jax.Array, robot_radius: jax.Array,
+              prev: jax.Array | int = -1, margin: float = MARGIN) -> LegPlan:  # fmt: skip
+    """The cheapest plan of one to three push legs from ``target`` to ``goal`` (module docstring).
+
+    Args:
+      target: (2,) the target's centre.
+      target_radius: () its bounding radius.
+      centres: (M, 2) obstacle centres (M >= 1).
+      radii: (M,) their bounding radii.
+      goal: (2,) the goal.
+      robot_radius: () the robot's bounding radius (its pre-push pose).
+      prev: () the last plan's ``first`` (-1: none or straight), held on within :data:`HOLD`.
+      margin: clearance of the swept target disc (m).
+    """
+    inflated = radii + target_radius + margin  # (M,)
+    robot_gap = radii + robot_radius
+    standoff = target_radius + robot_radius + STANDOFF
+    w = waypoints(centres, inflated)  # (P, 2)
+    here = jnp.linalg.norm(target[None] - centres, axis=-1)  # (M,): the start's own gaps
+    wide = inflated  # a leg from a waypoint has no exemption
+
+    def clear(a, b, gap):
+        return leg_clear(a, b, centres, inflated, gap, robot_gap, standoff)
+
+    def length(a, b):
+        return jnp.linalg.norm(b - a, axis=-1)
+
+    inf = jnp.float32(jnp.inf)
+    # Direct, one waypoint (P,), two waypoints (P, P).
+    direct = jnp.where(clear(target, goal, here), length(target, goal), inf)
+    t_w = jnp.where(clear(target[None], w, here), length(target[None], w), inf)  # (P,)
+    w_g = jnp.where(clear(w, goal[None], wide), length(w, goal[None]), inf)  # (P,)
+    w_w = jnp.where(clear(w[:, None], w[None, :], wide), length(w[:, None], w[None, :]), inf)
+    one = t_w + w_g + LEG_COST  # (P,)
+    two = t_w[:, None] + w_w + w_g[None, :] + 2 * LEG_COST  # (P, P)
+    via = jnp.minimum(one, jnp.min(two, axis=1))  # (P,): the best plan through each first waypoint
+    legs_via = jnp.where(one <= jnp.min(two, axis=1), 2, 3)  # (P,)
+    costs = jnp.concatenate([direct[None], via])  # (1 + P,): index 0 is straight
+    best = jnp.argmin(costs)
+    held = jnp.asarray(prev, jnp.int32) + 1  # the last plan's entry of costs
+    keep = (held >= 0) & (costs[jnp.clip(held, 0, costs.shape[0] - 1)] <= costs[best] + HOLD)
+    pick = jnp.where(keep, held, best)
+    feasible = jnp.isfinite(costs[pick])
+    first = jnp.where(feasible, pick - 1, -1).astype(jnp.int32)
+    subgoal = jnp.where(feasible & (first >= 0), w[jnp.maximum(first, 0)], goal)
+    legs = jnp.where(feasible, jnp.where(pick == 0, 1, legs_via[jnp.maximum(pick - 1, 0)]), 0)
+    return LegPlan(subgoal, first, legs.astype(jnp.int32), costs[pick], w)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class PlannedState:
+    """A planner's state with its push plan.
+
+    Attributes:
+      inner: the wrapped planner's state (its ``params`` hold the true goal).
+      first: () the last plan's first waypoint (:attr:`LegPlan.first`).
+      legs: () the last plan's legs (0: no path; :attr:`LegPlan.legs`).
+    """
+
+    inner: Any
+    first: jax.Array
+    legs: jax.Array
+
+    @property
+    def params(self):
+        """The wrapped planner's scene params."""
+        return self.inner.params
+
+    @property
+    def nan_count(self) -> jax.Array:
+        """The wrapped planner's look-ahead NaN count (0 if it keeps none)."""
+        return getattr(self.inner, "nan_count", jnp.int32(0))
+
+
+def scene_plan(spec: Spec, arrays, qpos: jax.Array, prev: jax.Array | int = -1) -> LegPlan:
+    """:func:`plan_legs` for an observed joint state of a scene of ``spec``'s template."""
+    objs = qpos[spec.oq()]  # (N, 3)
+    return plan_legs(objs[0, :2], arrays.radii[0], objs[1:, :2], arrays.radii[1:], arrays.goal,
+                     arrays.robot_radius, prev)  # fmt: skip
+
+
+def with_push_plan(planner: Planner) -> Planner:
+    """``planner`` run toward the sub-goal of a push plan made at every step (module docstring).
+
+    Scenes of one object (no obstacle) are planned for as they are: the wrapper returns
+    ``planner`` itself.
+    """
+    spec = planner.spec
+    if spec.num_objects < 2:
+        return planner
+
+    def init(key, params=None) -> PlannedState:
+        inner = planner.init(key) if params is None else planner.init(key, params)
+        return PlannedState(inner, jnp.int32(-1), jnp.int32(1))
+
+    def step(state: PlannedState, obs):
+        params = state.inner.params
+        plan = scene_plan(spec, params.arrays, obs.qpos, state.first)
+        toward = dataclasses.replace(params, arrays=dataclasses.replace(params.arrays, goal=plan.subgoal))
+        inner = dataclasses.replace(state.inner, params=toward)
+        action, inner = planner.step(inner, obs)
+        inner = dataclasses.replace(inner, params=params)  # the true goal stays in the state
+        return action, PlannedState(inner, plan.first, plan.legs)
+
+    return Planner(init, step, spec, planner.observes)
+
+
+def plan_numpy(target, target_radius, centres, radii, goal, robot_radius, margin=MARGIN):
+    """:func:`plan_legs` without its hold, as a NumPy reference for the tests: brute force."""
+    target, goal = np.asarray(target, float), np.asarray(goal, float)
+    centres, radii = np.asarray(centres, float), np.asarray(radii, float)
+    inflated = radii + target_radius + margin
+    robot_gap = radii + robot_radius
+    standoff = target_radius + robot_radius + STANDOFF
+    w = np.asarray(waypoints(jnp.asarray(centres, jnp.float32), jnp.asarray(inflated, jnp.float32)))
+    here = np.linalg.norm(target - centres, axis=-1)
+
+    def ok(a, b, gap):
+        for c, need, rg in zip(centres, np.minimum(inflated, gap), robot_gap):
+            ab = b - a
+            t = np.clip(np.dot(c - a, ab) / max(np.dot(ab, ab), 1e-12), 0, 1)
+            if np.linalg.norm(a + t * ab - c) < need - 1e-6:
+                return False
+            u = ab / max(np.linalg.norm(ab), 1e-9)
+            if np.linalg.norm(a - standoff * u - c) < rg:
+                return False
+        return True
+
+    best = (np.inf, None)
+    paths = [[]] + [[i] for i in range(len(w))] + [[i, k] for i in range(len(w)) for k in range(len(w))]
+    for path in paths:
+        points = [target, *(w[i] for i in path), goal]
+        gaps = [here] + [inflated] * len(path)
+        if all(ok(points[j], points[j + 1], gaps[j]) for j in range(len(points) - 1)):
+            cost = sum(np.linalg.norm(points[j + 1] - points[j]) for j in range(len(points) - 1))
+            cost += LEG_COST * len(path)
+            if cost < best[0]:
+                best = (cost, path)
+    return best

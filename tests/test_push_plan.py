@@ -1,0 +1,192 @@
+"""The push plan of legs (rmpc_jax.planners.push_plan) against analytic cases and a brute force."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from jit_check import assert_step_compiles_once
+
+from rmpc_jax.planners import make_planner, observe, scene_params
+from rmpc_jax.planners.push_plan import (
+    LEG_COST,
+    PlannedState,
+    plan_legs,
+    plan_numpy,
+    segment_distance,
+    with_push_plan,
+)
+from rmpc_jax.scene import Scene, compile_scene
+from rmpc_jax.scene.geometry import straight_push_blocked
+
+R_T, R_ROBOT = 0.05, 0.1  # target and robot bounding radii (m)
+
+
+_PLAN = jax.jit(plan_legs)  # compiled once per obstacle count
+
+
+def _plan(target, centres, radii, goal, prev=-1):
+    f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+    return _PLAN(f32(target), f32(R_T), f32(centres), f32(radii), f32(goal), f32(R_ROBOT),
+                 jnp.int32(prev))  # fmt: skip
+
+
+def test_a_clear_line_is_one_leg_to_the_goal():
+    plan = _plan([0, 0], [[0.5, 0.5]], [0.05], [1.0, 0.0])
+    assert int(plan.legs) == 1 and int(plan.first) == -1
+    np.testing.assert_allclose(plan.subgoal, [1.0, 0.0])
+    assert float(plan.cost) == pytest.approx(1.0, abs=1e-6)  # the straight line's length
+
+
+def test_an_obstacle_on_the_line_is_passed_by_a_waypoint_whose_legs_clear_it():
+    target, goal, centre, radius = np.array([0.0, 0.0]), np.array([1.0, 0.0]), np.array([0.5, 0.0]), 0.05
+    plan = _plan(target, [centre], [radius], goal)
+    assert int(plan.legs) == 2 and int(plan.first) >= 0
+    w = np.asarray(plan.subgoal)
+    need = radius + R_T  # the swept target disc clears the obstacle's footprint on both legs
+    for a, b in ((target, w), (w, goal)):
+        assert float(segment_distance(jnp.asarray(a), jnp.asarray(b), jnp.asarray(centre))) >= need
+    cost, path = plan_numpy(target, R_T, [centre], [radius], goal, R_ROBOT)
+    assert float(plan.cost) == pytest.approx(cost, abs=1e-5) and len(path) == 1
+    assert float(plan.cost) > np.linalg.norm(goal - target) + LEG_COST  # a detour, priced
+
+
+def test_a_wall_across_the_line_forces_two_or_more_legs_round_its_end():
+    """Three obstacles in a row across the straight push: the plan goes round an end of the wall."""
+    centres = [[0.5, -0.15], [0.5, 0.0], [0.5, 0.15]]
+    plan = _plan([0, 0], centres, [0.06] * 3, [1.0, 0.0])
+    assert int(plan.legs) >= 2
+    assert abs(float(plan.subgoal[1])) > 0.15 + 0.06  # beyond the wall's end
+    cost, _ = plan_numpy([0, 0], R_T, centres, [0.06] * 3, [1.0, 0.0], R_ROBOT)
+    assert float(plan.cost) == pytest.approx(cost, abs=1e-5)
+
+
+def test_an_unreachable_goal_gives_no_plan_and_the_goal_as_subgoal():
+    """The goal inside an obstacle's inflated footprint: no leg can end there."""
+    plan = _plan([0, 0], [[1.0, 0.02]], [0.05], [1.0, 0.0])
+    assert int(plan.legs) == 0 and int(plan.first) == -1 and not np.isfinite(float(plan.cost))
+    np.testing.assert_allclose(plan.subgoal, [1.0, 0.0])
+
+
+def test_a_pinned_target_may_only_slide_off_its_obstacle():
+    """The target touching an obstacle that blocks the goal: the first leg moves away from it."""
+    centre, radius = np.array([0.12, 0.0]), 0.06  # 0.01 m inside the inflated disc of the target
+    target, goal = np.array([0.0, 0.0]), np.array([1.0, 0.0])
+    plan = _plan(target, [centre], [radius], goal)
+    assert int(plan.legs) >= 2
+    w = np.asarray(plan.subgoal)
+    start_gap = np.linalg.norm(target - centre)
+    assert float(segment_distance(jnp.asarray(target), jnp.asarray(w), jnp.asarray(centre))) >= start_gap - 1e-6
+
+
+def test_an_occupied_pre_push_pose_rules_a_leg_out():
+    """Straight push clear, but the robot's place behind the target is taken: another first leg."""
+    target, goal = np.array([0.0, 0.0]), np.array([1.0, 0.0])
+    behind = [[-0.2, 0.0]]  # where the robot would stand to push toward +x
+    plan = _plan(target, behind, [0.05], goal)
+    assert int(plan.first) >= 0  # not the straight push
+    cost, path = plan_numpy(target, R_T, behind, [0.05], goal, R_ROBOT)
+    assert float(plan.cost) == pytest.approx(cost, abs=1e-5) and len(path) >= 1
+
+
+def test_the_last_plan_is_held_within_the_hold_margin():
+    """An obstacle dead on the line: both ways round cost the same; the last one is kept."""
+    args = ([0, 0], [[0.5, 0.0]], [0.05], [1.0, 0.0])
+    best = _plan(*args)
+    costs = {}
+    for prev in range(24):  # every waypoint of the obstacle's rings
+        p = _plan(*args, prev=prev)
+        costs[prev] = int(p.first)
+    mirror = [k for k, v in costs.items() if v == k and k != int(best.first)]
+    assert mirror, "a second, near-equal first waypoint is held when it was the last plan's"
+    far = _plan(*args, prev=6)  # the inner ring's point behind the target: far too dear
+    assert int(far.first) != 6
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.15, 0.85), st.floats(-0.3, 0.3), st.floats(0.03, 0.08)),
+                min_size=1, max_size=2),
+       st.floats(-0.3, 0.3))  # fmt: skip
+def test_the_plan_is_the_brute_force_optimum(obstacles, goal_y):
+    centres = [[x, y] for x, y, _ in obstacles]
+    radii = [r for _, _, r in obstacles]
+    goal = [1.0, goal_y]
+    plan = _plan([0, 0], centres, radii, goal)
+    cost, path = plan_numpy([0, 0], R_T, centres, radii, goal, R_ROBOT)
+    if path is None:
+        assert int(plan.legs) == 0
+    else:
+        assert float(plan.cost) == pytest.approx(cost, rel=1e-4, abs=1e-4)
+        assert int(plan.legs) == len(path) + 1
+
+
+# ----------------------------------------------------------------------------- in a planner
+
+SCENE = {
+    "version": 1, "workspace": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]},
+    "robot": {"kind": "pusher", "x": -0.3, "y": 0.0, "yaw": 0.0},
+    "objects": [{"category": "cracker_box", "x": 0.0, "y": 0.0, "yaw": 0.0},
+                {"category": "tomato_soup_can", "x": 0.3, "y": 0.0, "yaw": 0.0}],
+    "target": 0, "goal": {"x": 0.6, "y": 0.0, "tolerance": 0.05},
+}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    other = {**SCENE, "objects": [SCENE["objects"][0], {**SCENE["objects"][1], "y": 0.02}]}
+    return [compile_scene(Scene.from_dict(SCENE)), compile_scene(Scene.from_dict(other))]
+
+
+def test_the_planner_pushes_toward_the_subgoal_and_keeps_the_true_goal(scenes):
+    """The rmp planner with the plan: its action is rmp's toward the sub-goal; the state keeps the goal."""
+    c = scenes[0]
+    plain = make_planner(c, "rmp")
+    planned = make_planner(c, "rmp", push_plan=True)
+    state = planned.init(jax.random.PRNGKey(0), scene_params(c))
+    action, state = jax.jit(planned.step)(state, observe(c))
+    assert isinstance(state, PlannedState) and int(state.legs) == 2 and int(state.first) >= 0
+    np.testing.assert_allclose(state.params.arrays.goal, c.arrays.goal)
+    p = scene_params(c)
+    p = dataclasses.replace(p, arrays=dataclasses.replace(p.arrays, goal=state_subgoal(c)))
+    expected, _ = jax.jit(plain.step)(plain.init(jax.random.PRNGKey(0), p), observe(c))
+    np.testing.assert_allclose(action, expected, atol=1e-6)
+
+
+def state_subgoal(c):
+    from rmpc_jax.planners.push_plan import scene_plan
+
+    return scene_plan(with_push_plan(make_planner(c, "rmp")).spec, c.arrays, observe(c).qpos).subgoal
+
+
+def test_the_step_compiles_once_with_the_plan_in_the_state(scenes):
+    planner = with_push_plan(make_planner(scenes[0], "rmp"))
+    assert_step_compiles_once(planner, scenes, check_state=lambda s: int(s.legs) >= 1)
+
+
+def test_a_scene_without_obstacles_is_planned_for_as_it_is(scenes):
+    one = {**SCENE, "objects": SCENE["objects"][:1]}
+    plain = make_planner(compile_scene(Scene.from_dict(one)), "rmp")
+    assert with_push_plan(plain) is plain
+    # Methods that do not re-read the goal every step are built as they are.
+    assert not isinstance(make_planner(scenes[0], "direct", push_plan=True).init(
+        jax.random.PRNGKey(0)), PlannedState)  # fmt: skip
+    with pytest.raises(ValueError, match="push_plan: must be True or False"):
+        make_planner(scenes[0], "rmp", push_plan="yes")
+
+
+def test_the_straight_push_is_blocked_where_an_obstacle_overlaps_the_sweep():
+    """The strata of the studies: the can on the line, beside it, beyond the goal."""
+    def blocked(x, y):
+        objs = [SCENE["objects"][0], {**SCENE["objects"][1], "x": x, "y": y}]
+        return straight_push_blocked(Scene.from_dict({**SCENE, "objects": objs}))
+
+    assert blocked(0.3, 0.0)  # on the line
+    # Across the line the box's half-width is 0.030 m and the can's radius 0.033 m: they
+    # sum to 0.063 m, so 0.05 off the line overlaps and 0.08 does not, on either side.
+    assert blocked(0.3, 0.05) and blocked(0.3, -0.05)
+    assert not blocked(0.3, 0.08) and not blocked(0.3, -0.08)
+    assert not blocked(0.8, 0.0)  # beyond the goal, past the sweep
+    assert not straight_push_blocked(Scene.from_dict({**SCENE, "objects": SCENE["objects"][:1]}))
