@@ -56,6 +56,7 @@ from rmpc_jax.study.config import (  # noqa: F401  (the others: importable from 
     ConfigError,
     EvalConfig,
     load_scenes,
+    parse_scene_seeds,
     planner_config,
 )
 from rmpc_jax.study.evaluate import run_study  # noqa: F401
@@ -99,6 +100,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"number of held-out scenes (default {DEFAULT_SCENES}, quick run; 500 = full set)")
     p.add_argument("--scenes-file", type=pathlib.Path, default=None,
                    help="JSON list of version-1 scenes instead of random held-out scenes")
+    p.add_argument("--scene-seeds", default=None, metavar="A:B|FILE",
+                   help="the random scenes of these seeds instead of the held-out ones: A:B "
+                        "(seeds A..B-1) or a JSON list of seeds, e.g. development seeds by "
+                        "stratum from experiments.strata")
     p.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of " + ",".join(METHODS))
     p.add_argument("--seed", type=int, default=0,
                    help="planner PRNG seed (and the perturbed worlds'), in [0, 2**32)")
@@ -232,6 +237,11 @@ def parse_args(argv=None) -> tuple[EvalConfig, bool]:
     flags = vars(args)
     deterministic = flags.pop("deterministic")
     flags["methods"] = tuple(m for m in args.methods.split(",") if m)
+    if isinstance(args.scene_seeds, str):  # as typed; a resumed run's saved list as it is
+        try:
+            flags["scene_seeds"] = parse_scene_seeds(args.scene_seeds)
+        except ValueError as e:
+            p.error(str(e))
     if args.part is not None:
         try:
             flags["part"] = tuple(int(x) for x in args.part.split("/"))

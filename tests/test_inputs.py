@@ -17,6 +17,7 @@ from experiments import sim_eval
 from rmpc_jax.robots import ROBOTS
 from rmpc_jax.scene import Scene
 from rmpc_jax.scene.schema import MAX_COORDINATE
+from rmpc_jax.study import store
 from rmpc_jax.study.budget import BUDGET_FACTOR, MAX_STEPS, auto_steps, path_steps
 from rmpc_jax.study.config import MIN_GPU_SHARE, SEED_LIMIT, ConfigError, EvalConfig, load_scenes
 from rmpc_jax.study.evaluate import run_study
@@ -144,3 +145,56 @@ def test_the_cap_lies_above_every_robot_floor_and_a_vanishing_speed_is_refused(t
     path = _scenes_file(tmp_path, robot={"max_speed": 1e-308})
     with pytest.raises(ConfigError, match=r"scenes\[0\]: --steps auto: T = inf"):
         load_scenes(EvalConfig(scenes_file=path))
+
+
+def test_scene_seeds_draw_those_scenes_in_order_and_bad_ones_are_refused(tmp_path, capsys, monkeypatch):
+    from rmpc_jax.scene import random_scene
+
+    seeds = tmp_path / "seeds.json"
+    seeds.write_text(json.dumps([7, 3, 11]))
+    cfg, _ = sim_eval.parse_args(["--scene-seeds", str(seeds), "--scenes", "2", "--robot", "rccar"])
+    assert cfg.scene_seeds == (7, 3, 11) and not cfg.quick
+    items = load_scenes(cfg)
+    assert [(it["scene"], it["seed"]) for it in items] == [(0, 7), (1, 3)]
+    assert items[1]["obj"].to_dict() == random_scene(3, num_objects=3, robot="rccar").to_dict()
+    assert sim_eval.parse_args(["--scene-seeds", "5:8"])[0].scene_seeds == (5, 6, 7)
+    # What config.json holds (a list) reads back as the same seeds on --resume, and a
+    # resume with other seeds is refused.
+    run = tmp_path / "run"
+    run.mkdir()
+    saved = json.loads(json.dumps(EvalConfig(scene_seeds=[5, 6], scenes=2).to_json()))
+    (run / "config.json").write_text(json.dumps(saved))
+    resumed, _ = sim_eval.parse_args(["--resume", str(run)])
+    assert resumed.scene_seeds == (5, 6) and saved["scene_seeds"] == [5, 6]
+    store.check_resume(saved, resumed.to_json(), run)
+    with pytest.raises(ValueError, match="--scene-seeds was \\[5, 6\\], now \\[5, 7\\]"):
+        store.check_resume(saved, EvalConfig(scene_seeds=[5, 7], scenes=2).to_json(), run)
+    for bad, says in ((json.dumps([1, 1]), "seed 1 is given twice"), (json.dumps([]), "non-empty"),
+                      (json.dumps([-1]), "not a scene seed"), (json.dumps(["3"]), "not a scene seed"),
+                      (json.dumps({"a": 1}), "non-empty list")):  # fmt: skip
+        seeds.write_text(bad)
+        err = _refused(["--scene-seeds", str(seeds)], tmp_path / "o", capsys, monkeypatch)
+        assert "--scene-seeds: " in err and says in err, (bad, err)
+    for spec, says in (("8:5", "expected A:B"), (str(tmp_path / "none.json"), "cannot read")):
+        assert f"--scene-seeds: {says}" in _refused(["--scene-seeds", spec], tmp_path / "o", capsys, monkeypatch)
+    assert "--scenes: 4 asked for, --scene-seeds gives 3" in _refused(
+        ["--scene-seeds", "0:3", "--scenes", "4"], tmp_path / "o", capsys, monkeypatch)  # fmt: skip
+    assert "--scene-seeds: give either it or --scenes-file" in _refused(
+        ["--scene-seeds", "0:3", "--scenes-file", str(_scenes_file(tmp_path))], tmp_path / "o", capsys,
+        monkeypatch)  # fmt: skip
+
+
+def test_strata_draws_the_first_seeds_of_each_stratum(tmp_path):
+    from experiments import strata
+    from rmpc_jax.scene import random_scene
+    from rmpc_jax.scene.geometry import straight_push_blocked
+
+    got = strata.draw("rccar", 3, range(0, 200), {"obstacle": 3, "clear": 2})
+    blocked = {s: straight_push_blocked(random_scene(s, num_objects=3, robot="rccar")) for s in range(200)}
+    assert [s for s in got if got[s] == "obstacle"] == [s for s in range(200) if blocked[s]][:3]
+    assert [s for s in got if got[s] == "clear"] == [s for s in range(200) if not blocked[s]][:2]
+    out = tmp_path / "seeds.json"
+    strata.main(["--robot", "rccar", "--seeds", "0:200", "--obstacle", "3", "--clear", "2", "--out", str(out)])
+    assert json.loads(out.read_text()) == sorted(got, key=lambda s: (got[s] != "obstacle", s))
+    with pytest.raises(ValueError, match="holds only"):
+        strata.draw("rccar", 3, range(0, 3), {"obstacle": 3})

@@ -54,6 +54,9 @@ class EvalConfig:
     Attributes:
       scenes: number of held-out scenes (or of the first scenes of ``scenes_file``).
       scenes_file: a JSON list of version-1 scenes instead of random held-out scenes.
+      scene_seeds: the seeds of the random scenes instead of the held-out seeds, in their
+        order (development studies draw these from :data:`rmpc_jax.scene.DEV_SEEDS`, e.g.
+        by stratum with ``experiments.strata``); ``scenes`` takes the first of them.
       methods: the methods to run, a subset of :data:`rmpc_jax.planners.METHODS`.
       seed: the planner PRNG seed (and the perturbed worlds'), in ``[0, SEED_LIMIT)``.
       num_objects: objects per random scene, target included.
@@ -123,6 +126,7 @@ class EvalConfig:
 
     scenes: int | None = None
     scenes_file: pathlib.Path | None = None
+    scene_seeds: tuple[int, ...] | None = None
     methods: tuple[str, ...] = METHODS
     seed: int = 0
     num_objects: int = 3
@@ -166,12 +170,19 @@ class EvalConfig:
         from rmpc_jax.robots import ROBOTS
 
         fill = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
-        quick = self.scenes is None and self.scenes_file is None
+        quick = self.scenes is None and self.scenes_file is None and self.scene_seeds is None
         fill("quick", quick)
         fill("methods", tuple(self.methods))
         for name, path in (("scenes_file", self.scenes_file), ("out", self.out), ("resume", self.resume)):
             if path is not None:
                 fill(name, pathlib.Path(path))
+        if self.scene_seeds is not None:
+            fill("scene_seeds", check_scene_seeds(self.scene_seeds))
+            if self.scenes_file is not None:
+                raise ConfigError("--scene-seeds: give either it or --scenes-file, not both")
+            if isinstance(self.scenes, int) and self.scenes > len(self.scene_seeds):
+                raise ConfigError(f"--scenes: {self.scenes} asked for, --scene-seeds gives "
+                                  f"{len(self.scene_seeds)}")  # fmt: skip
         if self.robot not in ROBOTS:
             raise ConfigError(f"--robot: unknown {self.robot!r}; known: {', '.join(ROBOTS)}")
         if self.robot not in STUDY:
@@ -292,6 +303,8 @@ class EvalConfig:
 
         out = {k: (str(v) if isinstance(v, pathlib.Path) else v)
                for k, v in dataclasses.asdict(self).items()}  # fmt: skip
+        if self.scene_seeds is not None:
+            out["scene_seeds"] = list(self.scene_seeds)  # as config.json holds it
         out = {**out, "planner_keys": PLANNER_KEYS, "world_version": WORLD_VERSION}
         if self.steps == "auto":
             out["budget_rule"] = budget_rule()
@@ -304,6 +317,42 @@ class EvalConfig:
 
 
 # ----------------------------------------------------------------------------- inputs
+
+
+def check_scene_seeds(seeds) -> tuple[int, ...]:
+    """``--scene-seeds`` as a tuple of distinct scene seeds in ``[0, SEED_LIMIT)``.
+
+    Raises:
+      ConfigError: not a non-empty sequence of such integers, or one seed twice.
+    """
+    if not isinstance(seeds, (list, tuple)) or not seeds:
+        raise ConfigError(f"--scene-seeds: expected a non-empty list of scene seeds, got {seeds!r}")
+    for s in seeds:
+        if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < SEED_LIMIT:
+            raise ConfigError(f"--scene-seeds: {s!r} is not a scene seed in [0, {SEED_LIMIT})")
+    if len(set(seeds)) != len(seeds):
+        twice = next(s for s in seeds if list(seeds).count(s) > 1)
+        raise ConfigError(f"--scene-seeds: seed {twice} is given twice")
+    return tuple(int(s) for s in seeds)
+
+
+def parse_scene_seeds(spec: str) -> tuple[int, ...]:
+    """``--scene-seeds`` from the command line: ``A:B`` (seeds A..B-1) or a JSON file of a list.
+
+    Raises:
+      ConfigError: neither form, or seeds :func:`check_scene_seeds` refuses.
+    """
+    if ":" in spec and not pathlib.Path(spec).exists():
+        a, _, b = spec.partition(":")
+        try:
+            return check_scene_seeds(list(range(int(a), int(b))))
+        except ValueError:
+            raise ConfigError(f"--scene-seeds: expected A:B with A < B or a JSON file, got {spec!r}") from None
+    try:
+        raw = json.loads(pathlib.Path(spec).read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ConfigError(f"--scene-seeds: cannot read {spec}: {e}") from None
+    return check_scene_seeds(raw)
 
 
 def load_scenes(cfg: EvalConfig) -> list[dict]:
@@ -353,6 +402,10 @@ def _scenes(cfg: EvalConfig) -> list[dict]:
             except ValueError as e:
                 raise ConfigError(f"--scenes-file: scenes[{i}]: {e}") from None
         return items[: cfg.scenes] if cfg.scenes else items
+    if cfg.scene_seeds is not None:
+        seeds = cfg.scene_seeds[: cfg.scenes] if cfg.scenes else cfg.scene_seeds
+        return [{"scene": i, "seed": s, "obj": random_scene(s, num_objects=cfg.num_objects, robot=cfg.robot)}
+                for i, s in enumerate(seeds)]  # fmt: skip
     n = cfg.scenes or DEFAULT_SCENES
     items, seed = [], HELDOUT_SEED_START
     first_template = None
