@@ -17,6 +17,11 @@ and each seed's scene index).
   by a higher value at McNemar p < ``--alpha``, on the mean collision ratio by a lower
   value, and on the scenes that both solve by a collision ratio at most the method's.
 
+With ``--strata`` the comparison is made within each stratum of the scenes too: "obstacle"
+where an obstacle overlaps the target's straight sweep to the goal at the start
+(``rmpc_jax.scene.geometry.straight_push_blocked``), else "clear"; ``compare.json`` holds
+the mean steps to success on the scenes both solve (``steps_both``, ``steps_both_ref``).
+
 Prints a Markdown table; with ``--out DIR`` also writes ``compare.json``, ``compare.md`` and
 the recall figures of the pooled episodes (``recall_collision*.png``). A run folder may hold
 ``episodes.jsonl`` or its gzipped copy ``episodes.jsonl.gz`` (as under docs/results/).
@@ -40,6 +45,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reference", default="rmpc", help="the method compared with every other")
     p.add_argument("--alpha", type=float, default=0.01,
                    help="McNemar level for 'ahead on success' (the study's goal: 0.01)")
+    p.add_argument("--strata", action="store_true",
+                   help="compare within each stratum of the scenes too: 'obstacle' (an obstacle "
+                        "overlaps the target's straight sweep to the goal) and 'clear'")
     p.add_argument("--out", type=pathlib.Path, default=None,
                    help="write compare.json, compare.md and the recall figures here")
     return p
@@ -52,7 +60,7 @@ def main(argv=None) -> None:
     if not 0 < args.alpha < 1:
         p.error(f"--alpha: must be in (0, 1), got {args.alpha}")
     try:
-        comparison = compare_runs(args.runs, args.reference, args.alpha)
+        comparison = compare_runs(args.runs, args.reference, args.alpha, by_stratum=args.strata)
     except ValueError as e:
         p.error(str(e))
     print(comparison.text)

@@ -292,3 +292,38 @@ def test_cli_usage_errors_name_the_flag(tmp_path, argv, message):
     res = _cli([str(a), *argv])
     assert res.returncode == 2
     assert message in res.stderr
+
+
+def test_strata_split_the_comparison_by_the_scenes_straight_push(tmp_path):
+    """Within each stratum of scenes.json (obstacle / clear) a paired table of its own."""
+    from rmpc_jax.scene import Scene
+    from rmpc_jax.scene.geometry import straight_push_blocked
+    from rmpc_jax.study.compare import compare_runs, strata_of
+
+    def scene(can_y):  # a box pushed 0.6 m along x; the can on the line (0) or beside it
+        return {"version": 1, "workspace": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]},
+                "robot": {"kind": "pusher", "x": -0.3, "y": 0.0, "yaw": 0.0},
+                "objects": [{"category": "cracker_box", "x": 0.0, "y": 0.0, "yaw": 0.0},
+                            {"category": "tomato_soup_can", "x": 0.3, "y": can_y, "yaw": 0.0}],
+                "target": 0, "goal": {"x": 0.6, "y": 0.0, "tolerance": 0.05}}  # fmt: skip
+
+    scenes = [scene(0.0), scene(0.5), scene(0.02), scene(-0.5)]  # obstacle, clear, obstacle, clear
+    assert [straight_push_blocked(Scene.from_dict(s)) for s in scenes] == [True, False, True, False]
+    a = [{**_row(1_000_000 + i, "rmpc", ok, 0.0), "steps": 10 + i} for i, ok in enumerate([True, True, False, True])]
+    b = [{**_row(1_000_000 + i, "rmp", ok, 0.0), "steps": 20 + i} for i, ok in enumerate([False, True, False, True])]
+    runs = [_run(tmp_path / "a", a), _run(tmp_path / "b", b)]
+    for run in runs:
+        (run / "scenes.json").write_text(json.dumps(scenes))
+    assert strata_of(runs) == {1_000_000: "obstacle", 1_000_001: "clear", 1_000_002: "obstacle",
+                               1_000_003: "clear"}  # fmt: skip
+    c = compare_runs([str(r) for r in runs], by_stratum=True)
+    obstacle, clear = c.strata["obstacle"]["methods"]["rmp"], c.strata["clear"]["methods"]["rmp"]
+    assert (obstacle["scenes"], obstacle["success_ref"], obstacle["success"]) == (2, 1, 0)
+    assert (clear["scenes"], clear["success_ref"], clear["success"]) == (2, 2, 2)
+    assert (clear["steps_both_ref"], clear["steps_both"]) == (12.0, 22.0)  # seeds 1 and 3
+    assert math.isnan(obstacle["steps_both"])  # none solved together
+    assert "Stratum 'obstacle'" in c.text and "Stratum 'clear'" in c.text
+    assert compare_runs([str(r) for r in runs]).strata == {}
+    (runs[1] / "scenes.json").unlink()
+    with pytest.raises(ValueError, match="--strata: .* has no scenes.json"):
+        compare_runs([str(r) for r in runs], by_stratum=True)

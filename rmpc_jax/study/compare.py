@@ -48,6 +48,7 @@ from rmpc_jax.study.store import (
     EPISODES,
     LEGACY_BUDGET_RULE,
     LEGACY_FLAGS,
+    SCENES,
     complete_lines,
     write_atomic,
 )
@@ -243,7 +244,8 @@ def paired(rows: Sequence[dict], reference: str = "rmpc", ks: Sequence[float] = 
       ``p@k``, McNemar on "succeeded with collision ratio <= k %", and on the scenes that
       both solve (``both_solved`` of them) the mean collision ratios ``collision_both`` /
       ``collision_both_ref`` (NaN when there is none) and the episodes with a collision
-      ``collided_both`` / ``collided_both_ref``; ``wall`` / ``wall_ref``, the mean wall time
+      ``collided_both`` / ``collided_both_ref`` and the mean control steps to success
+      ``steps_both`` / ``steps_both_ref``; ``wall`` / ``wall_ref``, the mean wall time
       per episode on the shared scenes (s; NaN where rows carry no ``wall_s``).
 
     Raises:
@@ -280,6 +282,8 @@ def paired(rows: Sequence[dict], reference: str = "rmpc", ks: Sequence[float] = 
         e["collided_both"] = int(np.sum(cb[both] > 0))
         e["collided_both_ref"] = int(np.sum(ca[both] > 0))
         e["wall"], e["wall_ref"] = _mean_wall(b), _mean_wall(a)
+        e["steps_both"] = _mean_steps([r for r, ok in zip(b, both) if ok])
+        e["steps_both_ref"] = _mean_steps([r for r, ok in zip(a, both) if ok])
         ra, rb = recall_at(ca, ks, ok_a), recall_at(cb, ks, ok_b)
         for k in ks:
             tag = f"recall@{k:g}"
@@ -289,6 +293,12 @@ def paired(rows: Sequence[dict], reference: str = "rmpc", ks: Sequence[float] = 
             e[f"p@{k:g}"] = mcnemar_exact(int(np.sum(hit_a & ~hit_b)), int(np.sum(hit_b & ~hit_a)))
         out["methods"][m] = e
     return out
+
+
+def _mean_steps(rows: Sequence[dict]) -> float:
+    """Mean ``steps`` (control steps to success, for solved rows); NaN with none or a row without."""
+    steps = [r.get("steps") for r in rows]
+    return float(np.mean(steps)) if steps and None not in steps else float("nan")
 
 
 def _mean_wall(rows: Sequence[dict]) -> float:
@@ -390,6 +400,8 @@ class Comparison:
       alpha: the McNemar level of ``verdict``.
       verdict: :func:`ahead_of_all`.
       text: the Markdown table and the verdict line, as the command prints them.
+      strata: with ``by_stratum``, :func:`paired`'s result within each stratum of
+        :func:`strata_of` that holds episodes (``{"obstacle": ..., "clear": ...}``), else {}.
     """
 
     runs: tuple[str, ...]
@@ -399,13 +411,18 @@ class Comparison:
     alpha: float
     verdict: dict[str, bool]
     text: str
+    strata: dict = dataclasses.field(default_factory=dict)
 
 
-def compare_runs(runs: Sequence[str], reference: str = "rmpc", alpha: float = 0.01) -> Comparison:
+def compare_runs(runs: Sequence[str], reference: str = "rmpc", alpha: float = 0.01,
+                 by_stratum: bool = False) -> Comparison:  # fmt: skip
     """Pool runs (:func:`parse_runs`, :func:`load_runs`) and compare each method with ``reference``.
 
+    With ``by_stratum`` the comparison is made within each stratum of the scenes too
+    (:func:`strata_of`), each its own table.
+
     Raises:
-      ValueError: as :func:`load_runs` and :func:`paired`.
+      ValueError: as :func:`load_runs`, :func:`paired` and :func:`strata_of`.
     """
     folders, labels = parse_runs(runs)
     rows, methods = load_runs(folders, labels)
@@ -416,7 +433,50 @@ def compare_runs(runs: Sequence[str], reference: str = "rmpc", alpha: float = 0.
         + ", ".join(f"{k} {'yes' if v else 'no'}" for k, v in verdict.items())
         + f" (success and recall: McNemar p < {alpha:g}; collision_both: on the scenes both solve)"
     )
-    return Comparison(tuple(runs), rows, methods, result, alpha, verdict, text)
+    strata = {}
+    if by_stratum:
+        of = strata_of(folders)
+        for name in STRATA:
+            part = [r for r in rows if of[r["seed"]] == name]
+            if any(r["method"] == reference for r in part):
+                strata[name] = paired(part, reference)
+                text += f"\n\nStratum {name!r} ({STRATA_NOTE[name]}):\n\n" + format_paired(strata[name])
+    return Comparison(tuple(runs), rows, methods, result, alpha, verdict, text, strata)
+
+
+# The strata of strata_of, and what each holds.
+STRATA = ("obstacle", "clear")
+STRATA_NOTE = {"obstacle": "an obstacle overlaps the target's straight sweep to the goal",
+               "clear": "the straight push is clear"}  # fmt: skip
+
+
+def strata_of(folders: Sequence[pathlib.Path]) -> dict[int, str]:
+    """Each scene seed's stratum, ``"obstacle"`` or ``"clear"``, from the runs' ``scenes.json``.
+
+    A scene is of the obstacle stratum where an obstacle overlaps the target's straight
+    sweep to the goal (:func:`rmpc_jax.scene.geometry.straight_push_blocked`), at its start.
+
+    Raises:
+      ValueError: a run without ``scenes.json`` (written by every run since 2026-12-13), or
+        one whose episodes name a scene it does not hold.
+    """
+    from rmpc_jax.scene import Scene
+    from rmpc_jax.scene.geometry import straight_push_blocked
+
+    out: dict[int, str] = {}
+    for folder in folders:
+        path = pathlib.Path(folder) / SCENES
+        if not path.exists():
+            raise ValueError(f"--strata: {folder} has no {SCENES} to tell the scenes' strata from")
+        scenes = json.loads(path.read_text())
+        for r in read_rows(_run_files(folder)[1]):
+            if r["seed"] in out:
+                continue
+            if not 0 <= r["scene"] < len(scenes):
+                raise ValueError(f"--strata: {path} holds no scene {r['scene']}")
+            blocked = straight_push_blocked(Scene.from_dict(scenes[r["scene"]]))
+            out[r["seed"]] = STRATA[0] if blocked else STRATA[1]
+    return out
 
 
 def write_comparison(out: pathlib.Path, comparison: Comparison) -> None:
@@ -425,6 +485,8 @@ def write_comparison(out: pathlib.Path, comparison: Comparison) -> None:
     out.mkdir(parents=True, exist_ok=True)
     doc = {**c.result, "ahead": c.verdict, "alpha": c.alpha, "planners": c.methods,
            "runs": list(c.runs)}  # fmt: skip
+    if c.strata:
+        doc["strata"] = c.strata
     write_atomic(out / "compare.json", json.dumps(doc, indent=2))
     write_atomic(out / "compare.md", c.text + "\n")
     plot_recall(out, c.rows, list(c.result["methods"]))
