@@ -27,7 +27,10 @@ JSON object and writes the list to ``--out``:
 Every timing is the median of ``--repeats`` calls after a first (compile) call, which is
 dropped. ``--levers`` also times the look-ahead with 4 instead of 6 solver iterations and
 with the obstacle-obstacle contact pairs removed (measurements only: the library's model is
-unchanged). The timers live in :mod:`rmpc_jax.study.bench`. ``--devices N`` (0: all local devices) splits the K samples of the look-ahead and
+unchanged), in the same ``--impl`` and ``--backend`` (``lever_impl``, ``lever_backend``).
+``--backend warp`` steps MuJoCo Warp with its data resident on the GPU
+(:mod:`rmpc_jax.warp_lookahead`; its buffers in ``warp_buffers``); ``--backend auto`` picks
+the fastest installed and prints which. The timers live in :mod:`rmpc_jax.study.bench`. ``--devices N`` (0: all local devices) splits the K samples of the look-ahead and
 physics-only timings over N devices (:func:`rmpc_jax.study.bench.shard_samples`); the planner step and the C
 MuJoCo and reference timings stay on one device.
 """
@@ -41,6 +44,7 @@ import pathlib
 import jax
 from tqdm import tqdm
 
+from rmpc_jax.c_lookahead import BACKENDS, fastest_backend
 from rmpc_jax.planners.defaults import STUDY
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS
 from rmpc_jax.scene import IMPLS, WARP_WORLDS, compile_scene, random_scene
@@ -84,8 +88,11 @@ def main(argv=None) -> None:
     p.add_argument("--levers", action="store_true", help="also time solver/pair levers")
     p.add_argument("--impl", choices=IMPLS, default="jax",
                    help="MJX physics implementation (compile_scene(impl=...)); 'warp' needs the warp extra")
-    p.add_argument("--backend", choices=("mjx", "c"), default="mjx",
-                   help="look-ahead physics: MJX, or C MuJoCo on a thread pool (rmpc_jax.c_lookahead)")
+    p.add_argument("--backend", choices=(*BACKENDS, "auto"), default="mjx",
+                   help="look-ahead physics: MJX, C MuJoCo on a thread pool (rmpc_jax.c_lookahead), "
+                        "MuJoCo Warp with resident data (rmpc_jax.warp_lookahead), or 'auto': "
+                        "the fastest installed (Warp on a GPU with warp-lang, else MJX on a GPU, "
+                        "C on a CPU host), printed")
     p.add_argument("--prune-pairs", action="store_true",
                    help="plan with compile_scene(prune_obstacle_pairs=True): no obstacle-obstacle "
                         "contact pairs in the look-ahead (the C MuJoCo references keep them)")
@@ -134,6 +141,9 @@ def main(argv=None) -> None:
         batch_sizes = [parse_batch_size(args.batch_size, K, compiled) for K in args.samples]
     except ValueError as e:
         p.error(str(e))
+    if args.backend == "auto":
+        args.backend, why = fastest_backend()
+        print(json.dumps({"backend": args.backend, "picked_by": "auto", "why": why}))
     print(json.dumps({"seed": args.seed, "template": compiled.template}))
     results = []
     configs = [(K, H, B, SL) for K, H, B in zip(args.samples, args.horizon, batch_sizes)

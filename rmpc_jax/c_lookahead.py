@@ -59,7 +59,7 @@ from mujoco import batch as mj_batch
 from rmpc_jax.c_step import c_step_primitive
 from rmpc_jax.rollout import PhysicsStep, physics_step
 
-BACKENDS = ("mjx", "c")
+BACKENDS = ("mjx", "c", "warp")
 
 # MuJoCo warnings that mean a simulation went unstable (mjtWarning).
 _UNSTABLE = [
@@ -84,8 +84,9 @@ def physics_backend(backend: str, mj_model: Any = None, model: Any = None,
     """The look-ahead's :data:`~rmpc_jax.rollout.PhysicsStep` for a planner's ``backend``.
 
     Args:
-      backend: ``"mjx"`` (:func:`rmpc_jax.rollout.physics_step`) or ``"c"`` (:class:`CPhysics`).
-      mj_model: for ``"c"``, the ``mujoco.MjModel`` the look-ahead's ``mjx.Model`` was put
+      backend: ``"mjx"`` (:func:`rmpc_jax.rollout.physics_step`), ``"c"`` (:class:`CPhysics`)
+        or ``"warp"`` (:class:`rmpc_jax.warp_lookahead.WarpPhysics`, which needs ``model``).
+      mj_model: for ``"c"`` and ``"warp"``, the ``mujoco.MjModel`` the look-ahead's ``mjx.Model`` was put
         from (``compiled.mj_model``; with ``compile_scene(prune_obstacle_pairs=True)``, the
         pruned one).
       model: the look-ahead's ``mjx.Model``, checked against ``mj_model`` now (optional).
@@ -108,7 +109,31 @@ def physics_backend(backend: str, mj_model: Any = None, model: Any = None,
         if model is not None:
             physics.layout(model)
         return physics
+    if backend == "warp":  # MuJoCo Warp with resident data (rmpc_jax.warp_lookahead)
+        if mj_model is None or model is None:
+            raise ValueError("backend: 'warp' needs the look-ahead's MjModel and mjx.Model: pass "
+                             "mj_model=compiled.mj_model and model")  # fmt: skip
+        from rmpc_jax.warp_lookahead import WarpPhysics
+
+        return WarpPhysics(mj_model, model)
     raise ValueError(f"backend: unknown {backend!r}; known: {', '.join(BACKENDS)}")
+
+
+def fastest_backend() -> tuple[str, str]:
+    """``(backend, why)``: the fastest look-ahead physics installed on this host.
+
+    ``"warp"`` where JAX and Warp see an NVIDIA GPU and ``warp-lang`` is installed, else
+    ``"mjx"`` on an accelerator and ``"c"`` on a CPU host (docs/benchmarks.md).
+    """
+    from rmpc_jax import warp_lookahead
+
+    platform = jax.default_backend()
+    if warp_lookahead.gpu_available():
+        return "warp", "a GPU with warp-lang installed"
+    if platform != "cpu":
+        why = "warp-lang is not installed" if not warp_lookahead.available() else "Warp sees no GPU"
+        return "mjx", f"a {platform} device, but {why}"
+    return "c", "JAX runs on the CPU"
 
 
 def drops_coupling(mj_model: Any) -> bool:

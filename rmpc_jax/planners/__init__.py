@@ -86,7 +86,7 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
         take them (:func:`planner_defaults`); for the pusher
         ``rmpc`` is then K = 32, H = 40, a cross-entropy search of 3 look-aheads per step and
         the obstacles' motion weighed twice; ``**PAPER`` gives the paper's plain RMPC. With
-        ``backend="c"`` the look-ahead's C model ``mj_model`` defaults to
+        ``backend="c"`` or ``"warp"`` the look-ahead's C model ``mj_model`` defaults to
         ``compiled.lookahead_mj_model``.
 
     Returns:
@@ -107,7 +107,7 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
     if not spec.pose_approach:
         defaults.pop("escape_after", None)  # the escape drives the pose approach
     config = {**defaults, **config}
-    if config.get("backend") == "c" and config.get("mj_model") is None:
+    if config.get("backend") in ("c", "warp") and config.get("mj_model") is None:
         config["mj_model"] = compiled.lookahead_mj_model
     if not isinstance(push_plan, bool):
         raise ValueError(f"push_plan: must be True or False, got {push_plan!r}")

@@ -95,10 +95,12 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
       samples: K (the weights passed in fix it; kept for symmetry with the other timers).
       horizon: H.
       substeps: S.
-      variant: ``(mjx.Model, mjx.Data)`` to use instead of the compiled scene's (levers).
+      variant: ``(mjx.Model, mjx.Data, MjModel)`` to use instead of the compiled scene's
+        (levers, :func:`variant_model`).
       batch_size: sequential rollout batches (:func:`rmpc_jax.rollout.lookahead`).
       devices: more than one: split the K samples over them (:func:`shard_samples`).
-      backend: the look-ahead's physics, ``"mjx"`` or ``"c"`` (:mod:`rmpc_jax.c_lookahead`).
+      backend: the look-ahead's physics, ``"mjx"``, ``"c"`` or ``"warp"``
+        (:func:`rmpc_jax.c_lookahead.physics_backend`).
       lookahead_substeps: S_L, the look-ahead's physics steps per control step (None: S).
 
     Returns:
@@ -111,7 +113,12 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
         params = dataclasses.replace(params, model=variant[0], data=variant[1], plan_model=None,
                                      plan_data=None)  # fmt: skip
     count = [0]
-    mj_model = compiled.lookahead_mj_model if backend == "c" else None
+    if backend == "mjx":
+        mj_model = None
+    elif variant is not None:  # the variant's own C model (variant_model)
+        mj_model = variant[2]
+    else:
+        mj_model = compiled.lookahead_mj_model
     physics = physics_backend(backend, mj_model, params.lookahead_model()[0])
 
     @jax.jit
@@ -126,26 +133,40 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
 
     shard, rep = _placement(devices)
     params, obs = rep((params, observe(compiled)))
-    return (lambda w: f(params, obs, shard(w))), (lambda: (count[0], cache_size(f)))
+
+    def run(w):
+        return f(params, obs, shard(w))
+
+    run.physics = physics  # the PhysicsStep, for the record (measure)
+    return run, (lambda: (count[0], cache_size(f)))
+
+
+def _warp_keys(physics) -> dict:
+    """What the Warp look-ahead was built with: its buffers and the model fields it drives."""
+    return {"warp_buffers": dataclasses.asdict(physics.buffers),
+            "warp_model_fields": len(physics.fields), "warp_skipped_fields": list(physics.skipped)}  # fmt: skip
 
 
 def physics_only_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: int,
                     batch_size: int | None = None, devices=None,
-                    lookahead_substeps: int | None = None):  # fmt: skip
-    """Jitted K x (H * S_L) batched ``mjx.step`` with a constant control: no RMPflow, no reward.
+                    lookahead_substeps: int | None = None, backend: str = "mjx"):  # fmt: skip
+    """Jitted K x (H * S_L) batched physics steps with a constant control: no RMPflow, no reward.
 
-    The look-ahead's (maybe pruned) model at its timestep (``lookahead_substeps`` S_L; None: S).
+    The look-ahead's (maybe pruned) model at its timestep (``lookahead_substeps`` S_L; None: S),
+    stepped by ``mjx.step``, or by MuJoCo Warp's resident data for ``backend="warp"``.
     """
     shard, rep = _placement(devices)
     spec = make_spec(compiled, substeps, lookahead_substeps=lookahead_substeps)
     params = scene_params(compiled)
     m, d0 = rep((lookahead_model(spec, params), params.lookahead_model()[1]))
     substeps = spec.lookahead_substeps
+    physics = (physics_step if backend != "warp" else
+               physics_backend("warp", compiled.lookahead_mj_model, params.lookahead_model()[0]))  # fmt: skip
 
     @jax.jit
     def f(m, d0, ctrl):  # ctrl (K, nu)
         def one(c):
-            body = lambda _, d: physics_step(m, d, c, substeps)  # noqa: E731
+            body = lambda _, d: physics(m, d, c, substeps)  # noqa: E731
             return jax.lax.fori_loop(0, horizon, body, d0).qpos
 
         if batch_size is None or batch_size >= samples:
@@ -186,7 +207,11 @@ def reference_steps_per_s(compiled: CompiledScene, samples: int, horizon: int, s
 
 def variant_model(compiled: CompiledScene, iterations: int | None = None,
                   prune_obstacle_pairs: bool = False):  # fmt: skip
-    """``(mjx.Model, mjx.Data)`` of the compiled scene with fewer solver iterations or pairs."""
+    """``(mjx.Model, mjx.Data, MjModel)`` of the scene with fewer solver iterations or pairs.
+
+    In the compiled scene's MJX implementation (``compiled.impl``; for ``"warp"`` with the
+    compiled data's contact buffer).
+    """
     if prune_obstacle_pairs:
         spec = mujoco.MjSpec.from_string(scene_mjcf(compiled.scene, visual=False, posed=False))
         # Slot 0 is the target (obj0); keep robot-object and target-obstacle pairs.
@@ -201,7 +226,10 @@ def variant_model(compiled: CompiledScene, iterations: int | None = None,
     d = mujoco.MjData(m)
     d.qpos[:] = compiled.qpos0()
     mujoco.mj_forward(m, d)
-    return mjx.put_model(m), mjx.put_data(m, d)
+    if compiled.impl != "warp":
+        return mjx.put_model(m, impl=compiled.impl), mjx.put_data(m, d, impl=compiled.impl), m
+    naconmax = compiled.mjx_data._impl.naconmax  # the compiled scene's buffer (compile_scene)
+    return (mjx.put_model(m, impl="warp"), mjx.put_data(m, d, impl="warp", naconmax=naconmax), m)
 
 
 def measure(compiled: CompiledScene, samples: int, horizon: int,
@@ -215,8 +243,9 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
     ``profile=False`` skips the physics-only timing (one MJX compile less; its keys are NaN).
     ``batch_size`` runs the K rollouts of every MJX timing in sequential batches of that size.
     ``devices`` (a list of more than one) shards K of the look-ahead and physics-only timings.
-    ``backend`` is the look-ahead's physics (``"mjx"`` or ``"c"``), in the look-ahead and the
-    planner timings; the physics-only profile is MJX's either way. The NumPy reference
+    ``backend`` is the look-ahead's physics (``"mjx"``, ``"c"`` or ``"warp"``), in the
+    look-ahead and the planner timings (and in the levers'); the physics-only profile is
+    MJX's for ``"mjx"`` and ``"c"``, MuJoCo Warp's resident data for ``"warp"``. The NumPy reference
     (``reference_steps_per_s``, ``ratio_vs_reference``) is the pusher's only: NaN for
     another robot kind. ``planner_settings`` are
     more ``make_planner(..., "rmpc")`` settings of the planner timing (``plan_hz``), e.g. a
@@ -262,8 +291,8 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
 
     first_plan, t_plan = timed(plan_once, repeats)
 
-    t_phys = (timed(physics_only_fn(compiled, K, H, S, B, devices, SL), repeats)[1] if profile
-              else float("nan"))  # fmt: skip
+    t_phys = (timed(physics_only_fn(compiled, K, H, S, B, devices, SL, backend), repeats)[1]
+              if profile else float("nan"))  # fmt: skip
     nthread = os.cpu_count() or 1
     c_steps = c_rollout_steps_per_s(compiled, K, H * S, repeats, nthread, seed)
     c_steps_1 = c_rollout_steps_per_s(compiled, K, H * S, repeats, 1, seed)
@@ -321,12 +350,13 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
             "no_obstacle_pairs": {"prune_obstacle_pairs": True},
         }.items():
             run_v, _ = lookahead_fn(compiled, K, H, S, variant=variant_model(compiled, **kw),
-                                    batch_size=B, devices=devices,
+                                    batch_size=B, devices=devices, backend=backend,
                                     lookahead_substeps=SL)  # fmt: skip
             _, t_v = timed(lambda: run_v(weights), repeats)  # noqa: B023
             _, t_base = timed(lambda: run(weights), repeats)  # side by side, same load
             out[f"lever_{name}_speedup"] = t_base / t_v
             out[f"lever_{name}_steps_per_s"] = steps / t_v
+        out["lever_backend"], out["lever_impl"] = backend, compiled.impl
     return out
 
 

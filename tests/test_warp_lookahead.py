@@ -1,0 +1,141 @@
+"""The Warp look-ahead backend (resident MuJoCo Warp data) against the MJX-JAX look-ahead.
+
+Skipped without ``warp-lang`` or without a GPU that JAX and Warp see. ``RMPC_WARP_ON_CPU=1``
+runs them on Warp's CPU back end instead (slow: MuJoCo Warp's kernels compile for minutes).
+"""
+
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jit_check import assert_step_compiles_once
+from test_c_backend import K, at, behind_target, small_scene
+
+from rmpc_jax import rmp, rollout
+from rmpc_jax.c_lookahead import fastest_backend, physics_backend
+from rmpc_jax.planners import make_planner, observe, scene_params
+from rmpc_jax.planners.base import (
+    controller,
+    lookahead_model,
+    make_spec,
+    rmp_policy,
+    start_data,
+    task,
+)
+from rmpc_jax.scene import compile_scene
+
+warp_lookahead = pytest.importorskip("rmpc_jax.warp_lookahead")
+if not warp_lookahead.available():
+    pytest.skip("the warp extra (pip install 'rmpc_jax[warp]')", allow_module_level=True)
+if not (warp_lookahead.gpu_available() or os.environ.get("RMPC_WARP_ON_CPU") == "1"):
+    pytest.skip("no GPU for Warp (RMPC_WARP_ON_CPU=1 runs these on Warp's CPU back end)",
+                allow_module_level=True)  # fmt: skip
+
+H = 5
+# m of return: MuJoCo Warp and MJX-JAX are two float32 engines solving the same contacts,
+# with the tolerance of the C backend's comparison with MJX (tests/test_c_backend.py).
+_MJX_TOLERANCE = 2e-3
+# m, rad: without contact both integrate the same free motion in float32.
+_FREE_TOLERANCE = 1e-5
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    """Two scenes of one template: other masses, sizes, frictions and poses."""
+    a = compile_scene(small_scene())
+    b = compile_scene(small_scene("cracker_box", ((0.3, -0.08),), mass=0.3, friction=0.8))
+    assert a.template == b.template
+    return a, b
+
+
+@pytest.fixture(scope="module")
+def lookaheads(scenes):
+    """Jitted look-aheads ``(params, obs) -> Trajectory``: MJX-JAX, and Warp built on scene a."""
+    spec = make_spec(scenes[0])
+    w = rmp.sample_weights(jax.random.PRNGKey(1), K, include_default=True)
+    warp = physics_backend("warp", scenes[0].mj_model, scene_params(scenes[0]).lookahead_model()[0])
+
+    def build(physics):
+        def f(params, obs):
+            return rollout.lookahead(
+                lookahead_model(spec, params), start_data(params, obs),
+                rmp_policy(spec, params.arrays), controller(spec), w, task(spec, params.arrays),
+                H, spec.substeps, physics=physics,
+            )  # fmt: skip
+
+        return jax.jit(f)
+
+    return {"mjx": build(rollout.physics_step), "warp": build(warp), "physics": warp}
+
+
+def test_every_traced_field_drives_the_warp_model(lookaheads):
+    physics = lookaheads["physics"]
+    assert physics.skipped == ()
+    names = {".".join(p) for p in physics.fields}
+    assert {"body_mass", "geom_size", "geom_friction", "opt.timestep"} <= names
+
+
+def test_buffers_cover_what_c_mujoco_measured(scenes):
+    b = warp_lookahead.scene_buffers(scenes[0].mj_model, scenes[0].qpos0())
+    assert b.measured_contacts >= 1  # the aimed pushes reach the objects
+    assert b.contacts >= 2 * b.measured_contacts and b.rows >= b.measured_rows
+
+
+@pytest.mark.parametrize("scene", [0, 1])
+def test_free_motion_matches_mjx(scene, scenes, lookaheads):
+    c = scenes[scene]
+    obs = observe(c)  # the robot far from every object
+    a = lookaheads["mjx"](scene_params(c), obs)
+    b = lookaheads["warp"](scene_params(c), obs)
+    np.testing.assert_allclose(np.asarray(b.robot), np.asarray(a.robot), atol=_FREE_TOLERANCE, rtol=0)
+    np.testing.assert_allclose(np.asarray(b.objects), np.asarray(a.objects), atol=_FREE_TOLERANCE,
+                               rtol=0)  # fmt: skip
+
+
+@pytest.mark.parametrize("scene", [0, 1])
+def test_push_returns_match_mjx(scene, scenes, lookaheads):
+    """Scene 1 runs on the Warp model put from scene 0: its values come from the traced model."""
+    c = scenes[scene]
+    obs = at(c, behind_target(c))
+    a = lookaheads["mjx"](scene_params(c), obs)
+    b = lookaheads["warp"](scene_params(c), obs)
+    np.testing.assert_allclose(np.asarray(b.returns), np.asarray(a.returns), atol=_MJX_TOLERANCE,
+                               rtol=0)  # fmt: skip
+    assert np.ptp(np.asarray(b.returns)) > 10 * _MJX_TOLERANCE  # the returns rank the samples
+    assert not np.any(np.asarray(b.nan))
+
+
+def test_repeated_calls_are_the_same(scenes, lookaheads):
+    """The resident data carries nothing from one look-ahead to the next."""
+    c = scenes[0]
+    obs = at(c, behind_target(c))
+    first = lookaheads["warp"](scene_params(c), obs)
+    lookaheads["warp"](scene_params(scenes[1]), at(scenes[1], behind_target(scenes[1])))
+    again = lookaheads["warp"](scene_params(c), obs)
+    np.testing.assert_array_equal(np.asarray(again.returns), np.asarray(first.returns))
+
+
+def test_per_rollout_model_fields_are_refused(scenes, lookaheads):
+    c = scenes[0]
+    spec = make_spec(c)
+    params = scene_params(c)
+    w = rmp.sample_weights(jax.random.PRNGKey(1), K, include_default=True)
+    mass = jnp.tile(params.model.body_mass[None], (K, 1))
+    with pytest.raises(Exception, match="one model per call"):
+        jax.block_until_ready(rollout.lookahead(
+            lookahead_model(spec, params), start_data(params, observe(c)),
+            rmp_policy(spec, params.arrays), controller(spec), w, task(spec, params.arrays), 2,
+            spec.substeps, physics=lookaheads["physics"], model_fields={"body_mass": mass},
+        ).returns)  # fmt: skip
+
+
+def test_planner_step_jits_once(scenes):
+    planner = make_planner(scenes[0], "rmpc", samples=K, horizon=3, search="sample", backend="warp")
+    assert_step_compiles_once(planner, scenes)
+
+
+def test_auto_picks_warp_where_a_gpu_runs_it():
+    backend, why = fastest_backend()
+    assert backend == ("warp" if warp_lookahead.gpu_available() else "c"), why
