@@ -279,10 +279,11 @@ class WarpPhysics:
                 raise ValueError(f"backend: 'warp': {name} has {a.shape[0]} worlds, ctrl {nworld}")
         w = self._world(nworld)
         d = w.data
+        # The graph first: its capture steps the resident data once, before this call's state.
+        graph = w.graph(self, substeps) if self.use_graph else None
         wp.copy(self._flat, flat)
         wp.launch(self._load, dim=nworld, inputs=[qpos, qvel, qacc, ctrl],
                   outputs=[d.qpos, d.qvel, d.qacc_warmstart, d.ctrl])  # fmt: skip
-        graph = w.graph(self, substeps) if self.use_graph else None
         if graph is not None:
             wp.capture_launch(graph)
         else:
