@@ -53,6 +53,7 @@ from rmpc_jax.study.config import (  # noqa: F401  (the others: importable from 
     CLUSTERS,
     DEFAULT_SCENES,
     MIN_GPU_SHARE,
+    TASK_TIMEOUT,
     ConfigError,
     EvalConfig,
     load_scenes,
@@ -188,6 +189,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--cluster ray: the GPU share each task asks for, at least "
                         f"{MIN_GPU_SHARE:g} (default 0.25 where the cluster has GPUs, so that four "
                         "chunks share a GPU; 0: CPU tasks)")
+    p.add_argument("--ship-code", action="store_true",
+                   help="--cluster ray: ship this checkout's rmpc_jax/ and assets/ to the "
+                        "workers (a Ray runtime_env working_dir) instead of relying on the same "
+                        "code installed on every machine; a task of other code fails its chunk")
+    p.add_argument("--task-timeout", type=float, default=TASK_TIMEOUT, metavar="S",
+                   help="--cluster ray: cancel a chunk, and list it as failed, when S seconds "
+                        f"pass with no row from it (default {TASK_TIMEOUT:g}: 4 h; a row comes "
+                        "as each batch ends, the first after its compilation)")
+    p.add_argument("--fail-fast", action="store_true",
+                   help="--cluster ray: stop at the first chunk that fails for good and cancel "
+                        "the others (default: run every chunk, then list the failed ones)")
     p.add_argument("--devices", type=int, default=None,
                    help="shard each batch of scenes over this many local devices (default 1; "
                         "0 = all); the batch is rounded up to a multiple of it")

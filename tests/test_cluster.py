@@ -5,22 +5,28 @@ perception) and 2 task slots: the unit is split into
 2 chunks of 2 scenes, each run by a Ray worker process of its own. Every Ray run is
 compared with a ``--workers 1`` run of the same flags at tolerance 0. Ray binds to the
 loopback address only, and its workers share a JAX compilation cache, so that a worker
-started for a retry loads the unit instead of compiling it.
+started for a retry loads the unit instead of compiling it. Faults are injected through
+the tasks' ``runtime_env`` (cluster.FAULTS_ENV), which only these tests pass to
+``run_chunks``. tests/test_cluster_chaos.py runs a cluster of three nodes.
 """
 
+import functools
 import json
 import os
 import pathlib
 import re
 import shutil
+import socket
 import subprocess
 import sys
+import time
 
 import pytest
 
-from rmpc_jax.study import cluster, store
+from experiments import sim_eval
+from rmpc_jax.study import cluster, provenance, store
 from rmpc_jax.study.cluster import Chunk, gpu_share, make_chunks, task_options, task_slots
-from rmpc_jax.study.config import ConfigError, EvalConfig
+from rmpc_jax.study.config import ConfigError, EvalConfig, load_scenes
 from rmpc_jax.study.evaluate import run_study
 
 # Ray starts its processes through subprocess (fork, then exec at once), which JAX warns of.
@@ -73,13 +79,29 @@ def _lines(folder):
     return (folder / store.EPISODES).read_text().splitlines()
 
 
+# Row fields that say when and where an episode ran, not what it was.
+NOT_COMPARED = ("wall_s", "host", "code")
+
+
 def _episodes(folder, method="direct"):
-    """``{(scene, method): row without wall_s}`` of ``method``, checking no pair appears twice."""
-    rows = [json.loads(x) for x in _lines(folder)]
+    """``{(scene, method): row less NOT_COMPARED}`` of ``method``, checking no pair appears twice."""
+    rows = [json.loads(x) for x in _lines(folder)] if (folder / store.EPISODES).exists() else []
     keys = [store.episode_key(r) for r in rows]
     assert len(set(keys)) == len(keys), "a (scene, method) pair appears twice"
-    return {store.episode_key(r): {k: v for k, v in r.items() if k != "wall_s"}
+    return {store.episode_key(r): {k: v for k, v in r.items() if k not in NOT_COMPARED}
             for r in rows if r["method"] == method}  # fmt: skip
+
+
+def _chunk(scenes):
+    """The driver's name for the chunk of ``scenes`` of FLAGS' unit (Chunk.name)."""
+    return Chunk("direct", load_scenes(EvalConfig(**FLAGS))[0]["obj"].template_key(), scenes).name()
+
+
+def _driver(monkeypatch, faults=None, **kwargs):
+    """Make run_study's Ray driver run_chunks(**kwargs), its tasks with ``faults``."""
+    if faults is not None:
+        kwargs["runtime_env"] = {"env_vars": {cluster.FAULTS_ENV: json.dumps(faults)}}
+    monkeypatch.setattr(cluster, "run_chunks", functools.partial(cluster.run_chunks, **kwargs))
 
 
 def test_chunks_split_units_along_their_batches():
@@ -107,28 +129,51 @@ def test_tasks_ask_for_their_gpu_share():
     assert task_slots({"CPU": 2.0}, 0.0) == 2
     assert task_slots({"CPU": 32.0, "GPU": 2.0}, 0.25) == 8  # 4 tasks a GPU
     assert task_slots({"CPU": 4.0, "GPU": 2.0}, 0.25) == 4  # one CPU a task
-    gpu = task_options(0.25, env={"XLA_FLAGS": "--xla_gpu_deterministic_ops=true", "HOME": "/x"})
+    # The share's memory, whatever the driver's; test hooks and other variables stay home.
+    driver = {"XLA_FLAGS": "--xla_gpu_deterministic_ops=true", "HOME": "/x",
+              "XLA_PYTHON_CLIENT_MEM_FRACTION": "0.9", cluster.FAULTS_ENV: '{"exit_on": [0]}'}  # fmt: skip
+    gpu = task_options(0.25, env=driver)
     assert (gpu["num_gpus"], gpu["num_cpus"], gpu["max_calls"]) == (0.25, 1, 1)
-    assert gpu["max_retries"] == cluster.MAX_RETRIES and gpu["retry_exceptions"] is False
+    assert gpu["max_retries"] == 0 and gpu["retry_exceptions"] is False  # the driver retries
     assert gpu["runtime_env"]["env_vars"] == {"XLA_FLAGS": "--xla_gpu_deterministic_ops=true",
-                                              "XLA_PYTHON_CLIENT_MEM_FRACTION": "0.225"}  # fmt: skip
+                                              "XLA_PYTHON_CLIENT_MEM_FRACTION": "0.225",
+                                              "OMP_NUM_THREADS": "1"}  # fmt: skip
+    whole = task_options(1.0, env=driver)["runtime_env"]["env_vars"]  # a GPU of its own
+    assert whole["XLA_PYTHON_CLIENT_MEM_FRACTION"] == "0.9"
     cpu = task_options(0.0, env={})  # a worker process keeps its compiled planners
     assert (cpu["num_gpus"], cpu["max_calls"]) == (0.0, 0)
-    assert cpu["runtime_env"]["env_vars"] == {"JAX_PLATFORMS": "cpu"}  # no GPU memory taken
+    assert cpu["runtime_env"]["env_vars"] == {"JAX_PLATFORMS": "cpu",  # no GPU memory taken
+                                              "OMP_NUM_THREADS": "1"}  # fmt: skip
 
 
 def test_cluster_flags_are_checked_and_only_schedule():
     for flags, says in (({"cluster": "slurm"}, "--cluster: unknown 'slurm'"),
                         ({"address": "auto"}, "only with --cluster ray"),
                         ({"cluster": "ray", "workers": 2}, "--workers: local processes"),
-                        ({"cluster": "ray", "gpus_per_task": -1.0}, "--gpus-per-task: must be >= 0")):  # fmt: skip
+                        ({"cluster": "ray", "gpus_per_task": -1.0}, "--gpus-per-task: must be >= 0"),
+                        ({"ship_code": True}, "--ship-code: only with --cluster ray"),
+                        ({"fail_fast": True}, "--fail-fast: only with --cluster ray"),
+                        ({"task_timeout": 60.0}, "--task-timeout: only with --cluster ray"),
+                        ({"cluster": "ray", "task_timeout": 0}, "--task-timeout: a finite number of seconds > 0, got 0"),
+                        ({"cluster": "ray", "task_timeout": float("inf")}, "--task-timeout: .*, got inf"),
+                        ({"cluster": "ray", "task_timeout": float("nan")}, "--task-timeout: .*, got nan"),
+                        ({"cluster": "ray", "task_timeout": "1h"}, "--task-timeout: .*, got '1h'")):  # fmt: skip
         with pytest.raises(ConfigError, match=says):
             EvalConfig(**flags)
-    for key in ("cluster", "address", "gpus_per_task"):
+    assert EvalConfig(cluster="ray", task_timeout=2).task_timeout == 2
+    for key in ("cluster", "address", "gpus_per_task", "ship_code", "task_timeout", "fail_fast"):
         assert key not in store.RESUME_KEYS and key not in store.RESTORED_KEYS
         assert key in cluster.SCHEDULING
     local = EvalConfig(backend="c").to_json()
-    store.check_resume(local, EvalConfig(backend="c", cluster="ray", address="auto").to_json(), ".")
+    ray = EvalConfig(backend="c", cluster="ray", address="auto", ship_code=True, task_timeout=60.0,
+                     fail_fast=True)  # fmt: skip
+    store.check_resume(local, ray.to_json(), ".")
+    assert cluster.study_key(ray, {}) == cluster.study_key(EvalConfig(backend="c"), {})
+    cfg, _ = sim_eval.parse_args(ARGS + ["--cluster", "ray", "--ship-code", "--task-timeout", "30",
+                                         "--fail-fast"])  # fmt: skip
+    assert (cfg.ship_code, cfg.task_timeout, cfg.fail_fast) == (True, 30.0, True)
+    cfg, _ = sim_eval.parse_args(ARGS + ["--cluster", "ray"])
+    assert (cfg.ship_code, cfg.task_timeout, cfg.fail_fast) == (False, 4 * 3600.0, False)
 
 
 def test_without_ray_the_cluster_flag_names_the_extra(monkeypatch, tmp_path):
@@ -136,6 +181,13 @@ def test_without_ray_the_cluster_flag_names_the_extra(monkeypatch, tmp_path):
     with pytest.raises(ConfigError, match=re.escape('pip install -e ".[cluster]"')):
         run_study(EvalConfig(**FLAGS, cluster="ray", out=tmp_path), progress=False)
     assert not any(tmp_path.iterdir())
+
+
+def test_code_is_shipped_only_where_this_process_joins_ray(ray_address, tmp_path):
+    """The fixture joined Ray without a runtime_env: there is no job to ship the code with."""
+    with pytest.raises(ConfigError, match="--ship-code: this process joined Ray already"):
+        run_study(EvalConfig(**FLAGS, cluster="ray", ship_code=True, out=tmp_path), progress=False)
+    assert not any(tmp_path.iterdir())  # refused before anything is written
 
 
 def test_ray_gives_the_episodes_of_one_process(reference, ray_run):
@@ -179,16 +231,58 @@ def test_without_streaming_each_chunk_comes_whole(reference, ray_address, tmp_pa
 
 
 def test_a_killed_worker_is_retried_and_no_row_is_lost_or_doubled(reference, ray_address,
-                                                                   tmp_path, monkeypatch):  # fmt: skip
-    """The first chunk to yield a row kills its worker process; Ray runs the chunk again."""
+                                                                   tmp_path, monkeypatch, capsys):  # fmt: skip
+    """The first chunk to yield a row kills its worker process; the driver runs the chunk's rest."""
     marker = tmp_path / "killed"
-    monkeypatch.setenv(cluster.KILL_AFTER_ENV, f"1:{marker}")
+    _driver(monkeypatch, {"kill_after": [1, str(marker)]})
     out = tmp_path / "run"
     run_study(EvalConfig(**FLAGS, cluster="ray", out=out), progress=False)
     assert marker.exists()  # a worker died with one of its chunk's two rows sent
-    # The driver never submits a chunk twice: the dead chunk's other row is Ray's retry's.
+    # The second attempt ran the dead chunk's one scene left: no row came twice.
+    assert re.search(r"scenes \[\d, \d\]: WorkerCrashedError: .*running its 1 scenes left "
+                     r"again \(attempt 2 of 4\)", capsys.readouterr().err)  # fmt: skip
     assert len(_lines(out)) == 4
     assert _episodes(out) == _episodes(reference)
+
+
+def test_a_task_of_other_code_fails_its_chunk(ray_address, tmp_path, monkeypatch):
+    """The driver's code fingerprint differs from the workers': no chunk yields a row."""
+    real = provenance.code_version()
+    other = {**real, "source_sha256": "0" * 64}
+    monkeypatch.setattr(provenance, "code_version", lambda *a, **k: dict(other))
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as e:
+        run_study(EvalConfig(**FLAGS, cluster="ray", out=out), progress=False)
+    message = str(e.value)
+    assert "2 of 2 Ray chunks failed" in message, message
+    for scenes in ((0, 1), (2, 3)):
+        assert f"{_chunk(scenes)}: CodeMismatch: the Ray worker {socket.gethostname()}" in message
+    assert f"runs code {provenance.fingerprint(real)}, the driver code {provenance.fingerprint(other)}" in message
+    assert _episodes(out) == {}  # nothing appended
+
+
+def test_failed_chunks_are_listed_and_a_hung_one_times_out(reference, ray_address, tmp_path,
+                                                           monkeypatch):  # fmt: skip
+    """Scenes 0 and 1 raise; scenes 2 and 3 hang (no go file) until their timeout cancels them."""
+    faults = {"raise_on": [["direct", 0]], "wait_after": [0, str(tmp_path), None]}
+    _driver(monkeypatch, faults)
+    with pytest.raises(SystemExit) as e:
+        run_study(EvalConfig(**FLAGS, cluster="ray", task_timeout=3, out=tmp_path / "run"),
+                  progress=False)  # fmt: skip
+    assert str(e.value).splitlines()[1:3] == [
+        f"  {_chunk((0, 1))}: RuntimeError: fault injected ({cluster.FAULTS_ENV}): raise_on "
+        "[['direct', 0]]",
+        f"  {_chunk((2, 3))}: timed out: no row for 3 s; cancelled"]  # fmt: skip
+    assert len(list(tmp_path.glob("[0-9]*"))) == 1  # the hung task reached its wait
+    # Fail fast: the first failure cancels the other chunk, which would hang.
+    t0 = time.monotonic()
+    with pytest.raises(SystemExit, match=r"1 of 2 Ray chunks failed; stopped at the first "
+                       r"\(fail-fast\), 1 chunks cancelled:\n  direct / pusher/.*, "
+                       r"scenes \[0, 1\]: RuntimeError"):  # fmt: skip
+        run_study(EvalConfig(**FLAGS, cluster="ray", fail_fast=True, out=tmp_path / "fast"),
+                  progress=False)  # fmt: skip
+    assert time.monotonic() - t0 < 60
+    assert _episodes(tmp_path / "run") == _episodes(tmp_path / "fast") == {}
 
 
 def test_ray_runs_refuse_a_folder_of_other_flags(ray_run, ray_address, tmp_path):

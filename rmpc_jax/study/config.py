@@ -35,6 +35,9 @@ SEED_LIMIT = 2**32
 # no useful room; Ray itself refuses shares below its unit of 1e-4, but only once the tasks
 # are submitted, after config.json is written.
 MIN_GPU_SHARE = 0.01
+# The default --task-timeout: seconds a Ray chunk may go without a row (one batch, its
+# compilation included) before the driver cancels it; a batch of the full study takes minutes.
+TASK_TIMEOUT = 4 * 3600.0
 
 
 class ConfigError(ValueError):
@@ -108,6 +111,13 @@ class EvalConfig:
       gpus_per_task: ``cluster="ray"``: the GPU share each task asks Ray for, 0 or at least
         :data:`MIN_GPU_SHARE` (None: 1/4 of a GPU where the cluster has GPUs, else 0;
         settled by :func:`rmpc_jax.study.cluster.connect`).
+      ship_code: ``cluster="ray"``: ship this checkout's ``rmpc_jax/`` and ``assets/`` to
+        the workers (:func:`rmpc_jax.study.cluster.code_runtime_env`); else each machine
+        needs the same code installed. Either way a task of other code fails its chunk.
+      task_timeout: ``cluster="ray"``: seconds a chunk may go without a row before it is
+        cancelled and listed as failed (:data:`TASK_TIMEOUT`, 4 h, unless given).
+      fail_fast: ``cluster="ray"``: stop at the first chunk that fails for good, cancelling
+        the others (else every chunk runs, and the failed ones are listed at the end).
       devices: shard each batch over this many local devices (None: 1; 0: all).
       single_template: keep only held-out scenes of the first scene's template.
       prune_pairs: plan without obstacle-obstacle contact pairs.
@@ -156,6 +166,9 @@ class EvalConfig:
     cluster: str = "local"
     address: str | None = None
     gpus_per_task: float | None = None
+    ship_code: bool = False
+    task_timeout: float = TASK_TIMEOUT
+    fail_fast: bool = False
     devices: int | None = None
     single_template: bool | None = None
     prune_pairs: bool = False
@@ -275,6 +288,14 @@ class EvalConfig:
             raise ConfigError(f"--cluster: unknown {self.cluster!r}; known: {', '.join(CLUSTERS)}")
         if self.cluster != "ray" and (self.address is not None or self.gpus_per_task is not None):
             raise ConfigError("--address/--gpus-per-task: only with --cluster ray")
+        ray_only = (("--ship-code", self.ship_code), ("--fail-fast", self.fail_fast),
+                    ("--task-timeout", self.task_timeout != TASK_TIMEOUT))  # fmt: skip
+        given = [flag for flag, on in ray_only if on]
+        if self.cluster != "ray" and given:
+            raise ConfigError(f"{given[0]}: only with --cluster ray")
+        if (isinstance(self.task_timeout, bool) or not isinstance(self.task_timeout, (int, float))
+                or not 0 < self.task_timeout < float("inf")):  # fmt: skip
+            raise ConfigError(f"--task-timeout: a finite number of seconds > 0, got {self.task_timeout!r}")
         if self.cluster == "ray" and self.workers > 1:
             raise ConfigError("--workers: local processes; with --cluster ray, Ray runs the "
                               "study's tasks on the cluster's CPUs and GPUs")  # fmt: skip
