@@ -47,6 +47,7 @@ import collections
 import copy
 import functools
 import math
+import os
 import threading
 from typing import Any
 
@@ -90,7 +91,7 @@ def physics_backend(backend: str, mj_model: Any = None, model: Any = None,
         from (``compiled.mj_model``; with ``compile_scene(prune_obstacle_pairs=True)``, the
         pruned one).
       model: the look-ahead's ``mjx.Model``, checked against ``mj_model`` now (optional).
-      nthread: C MuJoCo threads (0: one per core).
+      nthread: C MuJoCo threads (0: :class:`CPhysics`'s default, OMP_NUM_THREADS or one per core).
 
     Raises:
       ValueError: an unknown backend, a missing or mismatched ``mj_model``.
@@ -213,6 +214,15 @@ def _mj_set(mj_model: Any, path: tuple[str, ...], value: np.ndarray) -> None:
         setattr(obj, path[-1], float(value.reshape(())))
 
 
+def env_threads() -> int:
+    """``OMP_NUM_THREADS`` as a thread count, 0 where it is unset or not a positive integer."""
+    try:
+        n = int(os.environ.get("OMP_NUM_THREADS", ""))
+    except ValueError:
+        return 0
+    return max(n, 0)
+
+
 class CPhysics:
     """C MuJoCo control steps for jitted look-aheads (a :data:`~rmpc_jax.rollout.PhysicsStep`).
 
@@ -223,7 +233,8 @@ class CPhysics:
 
     Args:
       mj_model: the template's ``mujoco.MjModel`` (copied; later edits do not reach it).
-      nthread: threads of the C batch (0: one per core).
+      nthread: threads of the C batch; 0: ``OMP_NUM_THREADS`` where it is set (a Ray task
+        sets it to its CPUs, :mod:`rmpc_jax.study.cluster`), else one per core.
     """
 
     def __init__(self, mj_model: Any, nthread: int = 0):
@@ -236,11 +247,16 @@ class CPhysics:
             mujoco.mjtIntegrator.mjINT_IMPLICIT if drops_coupling(mj_model)
             else mj_model.opt.integrator
         )  # fmt: skip
-        self._nthread = nthread
+        self._nthread = nthread or env_threads()
         self._lock = threading.Lock()
         self._models: collections.OrderedDict[bytes, Any] = collections.OrderedDict()
         self._batches: dict[int, tuple[Any, Any, np.ndarray]] = {}  # n -> (Batch, models, cols)
         self._base: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
+
+    @property
+    def nthread(self) -> int:
+        """The C batch's threads (0: one per core)."""
+        return self._nthread
 
     # ------------------------------------------------------------------ trace time
 

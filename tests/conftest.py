@@ -69,7 +69,7 @@ def pytest_terminal_summary(terminalreporter):
 SLOW_FIRST = (
     "test_rccar.py", "test_planners.py", "test_sim_eval.py", "test_rmpc_search.py",
     "test_c_backend.py", "test_sharding.py", "test_rmp.py", "test_loop.py", "test_scene.py",
-    "test_escape.py", "test_cluster.py", "test_reference.py", "test_robust.py",
+    "test_escape.py", "test_cluster_chaos.py", "test_cluster.py", "test_reference.py", "test_robust.py",
 )  # fmt: skip
 
 

@@ -291,3 +291,15 @@ def test_a_longer_lookahead_timestep_reaches_both_engines(scenes):
     np.testing.assert_allclose(np.asarray(a.robot), np.asarray(b.robot), atol=_FREE_TOLERANCE, rtol=0)
     moved = np.linalg.norm(np.asarray(b.robot[:, -1, :2]) - np.array([-0.3, 0.3]), axis=-1)
     assert moved.max() > 0.02
+
+
+def test_the_c_batch_takes_its_threads_from_omp_num_threads(scenes, monkeypatch):
+    """0 threads: OMP_NUM_THREADS where set (a Ray task sets its CPUs there), else one per core."""
+    m = scenes[0].mj_model
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    assert CPhysics(m).nthread == 1 and CPhysics(m, 3).nthread == 3
+    for unset in ("", "many", "-2"):
+        monkeypatch.setenv("OMP_NUM_THREADS", unset)
+        assert CPhysics(m).nthread == 0, unset  # mujoco's own: one per core
+    monkeypatch.delenv("OMP_NUM_THREADS")
+    assert CPhysics(m).nthread == 0
