@@ -12,13 +12,11 @@ from jit_check import assert_step_compiles_once
 
 from rmpc_jax.planners import make_planner, observe, scene_params
 from rmpc_jax.planners.push_plan import (
-    FREE_TURN,
     LEG_COST,
     PlannedState,
     plan_legs,
     plan_numpy,
     segment_distance,
-    turn_cost,
     with_push_plan,
 )
 from rmpc_jax.scene import Scene, compile_scene
@@ -28,16 +26,12 @@ R_T, R_ROBOT = 0.05, 0.1  # target and robot bounding radii (m)
 
 
 _PLAN = jax.jit(plan_legs)  # compiled once per obstacle count
-_PLAN_FROM = jax.jit(lambda *a: plan_legs(*a[:7], robot=a[7]))  # with the robot's approach
 
 
-def _plan(target, centres, radii, goal, prev=-2, robot=None):
+def _plan(target, centres, radii, goal, prev=-1):
     f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
-    if robot is None:
-        return _PLAN(f32(target), f32(R_T), f32(centres), f32(radii), f32(goal), f32(R_ROBOT),
-                     jnp.int32(prev))  # fmt: skip
-    return _PLAN_FROM(f32(target), f32(R_T), f32(centres), f32(radii), f32(goal), f32(R_ROBOT),
-                      jnp.int32(prev), f32(robot))  # fmt: skip
+    return _PLAN(f32(target), f32(R_T), f32(centres), f32(radii), f32(goal), f32(R_ROBOT),
+                 jnp.int32(prev))  # fmt: skip
 
 
 def test_a_clear_line_is_one_leg_to_the_goal():
@@ -47,19 +41,17 @@ def test_a_clear_line_is_one_leg_to_the_goal():
     assert float(plan.cost) == pytest.approx(1.0, abs=1e-6)  # the straight line's length
 
 
-def test_an_obstacle_on_the_line_is_passed_by_waypoints_whose_legs_clear_it():
+def test_an_obstacle_on_the_line_is_passed_by_a_waypoint_whose_legs_clear_it():
     target, goal, centre, radius = np.array([0.0, 0.0]), np.array([1.0, 0.0]), np.array([0.5, 0.0]), 0.05
     plan = _plan(target, [centre], [radius], goal)
-    assert int(plan.legs) in (2, 3) and int(plan.first) >= 0
-    cost, path = plan_numpy(target, R_T, [centre], [radius], goal, R_ROBOT)
-    assert float(plan.cost) == pytest.approx(cost, abs=1e-5) and len(path) == int(plan.legs) - 1
-    # The brute force's path (or its mirror image, as dear) and the plan's first leg clear it.
-    points = [target, *(np.asarray(plan.waypoints)[i] for i in path), goal]
-    need = radius + R_T  # the swept target disc clears the obstacle's footprint on every leg
-    assert float(segment_distance(jnp.asarray(target), plan.subgoal, jnp.asarray(centre))) >= need
-    for a, b in zip(points[:-1], points[1:]):
+    assert int(plan.legs) == 2 and int(plan.first) >= 0
+    w = np.asarray(plan.subgoal)
+    need = radius + R_T  # the swept target disc clears the obstacle's footprint on both legs
+    for a, b in ((target, w), (w, goal)):
         assert float(segment_distance(jnp.asarray(a), jnp.asarray(b), jnp.asarray(centre))) >= need
-    assert float(plan.cost) > np.linalg.norm(goal - target)  # a detour, longer
+    cost, path = plan_numpy(target, R_T, [centre], [radius], goal, R_ROBOT)
+    assert float(plan.cost) == pytest.approx(cost, abs=1e-5) and len(path) == 1
+    assert float(plan.cost) > np.linalg.norm(goal - target) + LEG_COST  # a detour, priced
 
 
 def test_a_wall_across_the_line_forces_two_or_more_legs_round_its_end():
@@ -114,36 +106,16 @@ def test_the_last_plan_is_held_within_the_hold_margin():
     assert int(far.first) != 6
 
 
-def test_turns_are_priced_by_their_angle_and_the_approach_counts():
-    """Free up to FREE_TURN, LEG_COST from 90 degrees; the robot's side picks the first leg."""
-    deg = np.deg2rad
-    d = lambda a: jnp.asarray([np.cos(a), np.sin(a)], jnp.float32)  # noqa: E731
-    half = 0.5 * (FREE_TURN + np.pi / 2)
-    for angle, want in ((0.0, 0.0), (FREE_TURN - 1e-3, 0.0), (half, LEG_COST / 2), (deg(90), LEG_COST),
-                        (deg(180), LEG_COST), (deg(-120), LEG_COST)):  # fmt: skip
-        assert float(turn_cost(d(0.0), d(angle))) == pytest.approx(want, abs=1e-4), angle
-    assert float(turn_cost(jnp.zeros(2), d(1.0))) == 0.0  # no approach, no price
-    # Clear straight push: from behind it costs its length, from in front a reposition more.
-    assert float(_plan([0, 0], [[0.5, 0.5]], [0.05], [1.0, 0.0], robot=[-0.3, 0.0]).cost) == pytest.approx(1.0, abs=1e-5)
-    front = _plan([0, 0], [[0.5, 0.5]], [0.05], [1.0, 0.0], robot=[0.3, 0.0])
-    assert float(front.cost) == pytest.approx(1.0 + LEG_COST, abs=1e-5) and int(front.first) == -1
-    # An obstacle dead on the line: the way round on the robot's side.
-    for side in (1.0, -1.0):
-        plan = _plan([0, 0], [[0.5, 0.0]], [0.05], [1.0, 0.0], robot=[-0.2, -0.25 * side])
-        assert float(plan.subgoal[1]) * side > 0, side
-
-
 @settings(max_examples=10, deadline=None)
 @given(st.lists(st.tuples(st.floats(0.15, 0.85), st.floats(-0.3, 0.3), st.floats(0.03, 0.08)),
                 min_size=1, max_size=2),
-       st.floats(-0.3, 0.3), st.floats(-np.pi, np.pi))  # fmt: skip
-def test_the_plan_is_the_brute_force_optimum(obstacles, goal_y, robot_bearing):
+       st.floats(-0.3, 0.3))  # fmt: skip
+def test_the_plan_is_the_brute_force_optimum(obstacles, goal_y):
     centres = [[x, y] for x, y, _ in obstacles]
     radii = [r for _, _, r in obstacles]
     goal = [1.0, goal_y]
-    robot = [0.3 * np.cos(robot_bearing), 0.3 * np.sin(robot_bearing)]
-    plan = _plan([0, 0], centres, radii, goal, robot=robot)
-    cost, path = plan_numpy([0, 0], R_T, centres, radii, goal, R_ROBOT, robot=robot)
+    plan = _plan([0, 0], centres, radii, goal)
+    cost, path = plan_numpy([0, 0], R_T, centres, radii, goal, R_ROBOT)
     if path is None:
         assert int(plan.legs) == 0
     else:
@@ -175,7 +147,7 @@ def test_the_planner_pushes_toward_the_subgoal_and_keeps_the_true_goal(scenes):
     planned = make_planner(c, "rmp", push_plan=True)
     state = planned.init(jax.random.PRNGKey(0), scene_params(c))
     action, state = jax.jit(planned.step)(state, observe(c))
-    assert isinstance(state, PlannedState) and int(state.legs) >= 2 and int(state.first) >= 0
+    assert isinstance(state, PlannedState) and int(state.legs) == 2 and int(state.first) >= 0
     np.testing.assert_allclose(state.params.arrays.goal, c.arrays.goal)
     p = scene_params(c)
     p = dataclasses.replace(p, arrays=dataclasses.replace(p.arrays, goal=state_subgoal(c)))

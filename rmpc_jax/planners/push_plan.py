@@ -10,12 +10,8 @@ placed round each obstacle's inflated footprint, such that
   it on its first leg (a push that slides it off);
 * every leg starts from a free pre-push pose: the robot's disc behind the leg's start, along
   the leg, clears every obstacle (a leg whose pre-push pose is occupied is no leg);
-* the plan is the cheapest of all such paths, by length plus the price of its turns: a
-  turn of more than :data:`FREE_TURN` between two legs, or between the robot's approach
-  (from the robot to the target) and the first leg, needs a reposition (the robot leaves
-  the target and comes in again from another side), priced :data:`LEG_COST` at 90 degrees
-  and beyond and linearly less down to ``FREE_TURN`` (:func:`turn_cost`); a smaller turn the
-  push makes by itself (the field's detour bends the push by up to 25 degrees).
+* the plan is the cheapest of all such paths, by length plus :data:`LEG_COST` for each
+  leg after the first (a reposition: the robot leaves the target and re-approaches it).
 
 A line is a leg the car can hold while pushing at any turning radius, so legs are lines and
 the turns happen between legs, at a waypoint, by repositioning. The plan's first waypoint
@@ -44,8 +40,7 @@ from rmpc_jax.planners.base import Planner, Spec
 WAYPOINTS_PER_OBSTACLE = 12  # C: waypoints on each regular polygon round an inflated obstacle
 RINGS = (1.0, 1.6)  # the polygons' sizes, of the least that clears the obstacle
 MARGIN = 0.03  # m: clearance of the target's swept disc from every obstacle footprint
-LEG_COST = 0.25  # m: the price of a reposition (a turn of 90 degrees or more, turn_cost)
-FREE_TURN = float(np.deg2rad(25.0))  # rad: a turn the push makes by itself (rmp/push.py's detour)
+LEG_COST = 0.25  # m: the price of a reposition (each leg after the first)
 HOLD = 0.10  # m: the last plan's first waypoint is kept while it costs at most this more
 STANDOFF = 0.02  # m: the pre-push pose's gap between robot and target discs
 
@@ -90,19 +85,6 @@ def segment_distance(a: jax.Array, b: jax.Array, c: jax.Array) -> jax.Array:
     return jnp.linalg.norm(a + t[..., None] * ab - c, axis=-1)
 
 
-def turn_cost(d1: jax.Array, d2: jax.Array) -> jax.Array:
-    """The price (m) of turning from direction ``d1`` to ``d2`` (..., 2) at a joint (module docstring).
-
-    0 up to :data:`FREE_TURN`, rising linearly to :data:`LEG_COST` at 90 degrees, and that
-    beyond; 0 where either direction is zero (no leg).
-    """
-    n1, n2 = jnp.linalg.norm(d1, axis=-1), jnp.linalg.norm(d2, axis=-1)
-    cos = jnp.sum(d1 * d2, -1) / jnp.maximum(n1 * n2, 1e-12)
-    theta = jnp.arccos(jnp.clip(cos, -1.0, 1.0))
-    frac = jnp.clip((theta - FREE_TURN) / (0.5 * jnp.pi - FREE_TURN), 0.0, 1.0)
-    return jnp.where((n1 > 1e-9) & (n2 > 1e-9), LEG_COST * frac, 0.0)
-
-
 def leg_clear(a, b, centres, inflated, start_gap, robot_gap, standoff):
     """Whether the leg ``a -> b`` (..., 2) may be pushed: swept disc and pre-push pose clear.
 
@@ -131,8 +113,7 @@ def leg_clear(a, b, centres, inflated, start_gap, robot_gap, standoff):
 
 def plan_legs(target: jax.Array, target_radius: jax.Array, centres: jax.Array,
               radii: jax.Array, goal: jax.Array, robot_radius: jax.Array,
-              prev: jax.Array | int = -2, margin: float = MARGIN,
-              robot: jax.Array | None = None) -> LegPlan:  # fmt: skip
+              prev: jax.Array | int = -1, margin: float = MARGIN) -> LegPlan:  # fmt: skip
     """The cheapest plan of one to three push legs from ``target`` to ``goal`` (module docstring).
 
     Args:
@@ -142,11 +123,8 @@ def plan_legs(target: jax.Array, target_radius: jax.Array, centres: jax.Array,
       radii: (M,) their bounding radii.
       goal: (2,) the goal.
       robot_radius: () the robot's bounding radius (its pre-push pose).
-      prev: () the last plan's ``first`` (-1: straight), held on within :data:`HOLD`; -2:
-        there is no last plan.
+      prev: () the last plan's ``first`` (-1: none or straight), held on within :data:`HOLD`.
       margin: clearance of the swept target disc (m).
-      robot: (2,) the robot's position, whose approach (robot to target) the first leg
-        turns from (:func:`turn_cost`); None: no approach cost.
     """
     inflated = radii + target_radius + margin  # (M,)
     robot_gap = radii + robot_radius
@@ -162,18 +140,13 @@ def plan_legs(target: jax.Array, target_radius: jax.Array, centres: jax.Array,
         return jnp.linalg.norm(b - a, axis=-1)
 
     inf = jnp.float32(jnp.inf)
-    approach = jnp.zeros(2, target.dtype) if robot is None else target - robot  # (2,)
-    d_tg, d_tw = goal - target, w - target[None]  # (2,), (P, 2)
-    d_wg, d_ww = goal[None] - w, w[None, :] - w[:, None]  # (P, 2), (P, P, 2): w_i -> w_k
-    # Direct, one waypoint (P,), two waypoints (P, P); each with its turns' price.
-    direct = jnp.where(clear(target, goal, here), length(target, goal), inf) + turn_cost(approach, d_tg)
+    # Direct, one waypoint (P,), two waypoints (P, P).
+    direct = jnp.where(clear(target, goal, here), length(target, goal), inf)
     t_w = jnp.where(clear(target[None], w, here), length(target[None], w), inf)  # (P,)
-    t_w = t_w + turn_cost(approach[None], d_tw)
     w_g = jnp.where(clear(w, goal[None], wide), length(w, goal[None]), inf)  # (P,)
     w_w = jnp.where(clear(w[:, None], w[None, :], wide), length(w[:, None], w[None, :]), inf)
-    one = t_w + w_g + turn_cost(d_tw, d_wg)  # (P,)
-    two = (t_w[:, None] + w_w + w_g[None, :] + turn_cost(d_tw[:, None], d_ww)
-           + turn_cost(d_ww, d_wg[None, :]))  # (P, P)  # fmt: skip
+    one = t_w + w_g + LEG_COST  # (P,)
+    two = t_w[:, None] + w_w + w_g[None, :] + 2 * LEG_COST  # (P, P)
     via = jnp.minimum(one, jnp.min(two, axis=1))  # (P,): the best plan through each first waypoint
     legs_via = jnp.where(one <= jnp.min(two, axis=1), 2, 3)  # (P,)
     costs = jnp.concatenate([direct[None], via])  # (1 + P,): index 0 is straight
@@ -195,7 +168,7 @@ class PlannedState:
 
     Attributes:
       inner: the wrapped planner's state (its ``params`` hold the true goal).
-      first: () the last plan's first waypoint (:attr:`LegPlan.first`; -2 before the first plan).
+      first: () the last plan's first waypoint (:attr:`LegPlan.first`).
       legs: () the last plan's legs (0: no path; :attr:`LegPlan.legs`).
     """
 
@@ -214,12 +187,11 @@ class PlannedState:
         return getattr(self.inner, "nan_count", jnp.int32(0))
 
 
-def scene_plan(spec: Spec, arrays, qpos: jax.Array, prev: jax.Array | int = -2) -> LegPlan:
+def scene_plan(spec: Spec, arrays, qpos: jax.Array, prev: jax.Array | int = -1) -> LegPlan:
     """:func:`plan_legs` for an observed joint state of a scene of ``spec``'s template."""
     objs = qpos[spec.oq()]  # (N, 3)
-    robot, _ = spec.robot.control_point(qpos[spec.rq()], jnp.zeros_like(qpos[spec.rq()]))
     return plan_legs(objs[0, :2], arrays.radii[0], objs[1:, :2], arrays.radii[1:], arrays.goal,
-                     arrays.robot_radius, prev, robot=robot)  # fmt: skip
+                     arrays.robot_radius, prev)  # fmt: skip
 
 
 def with_push_plan(planner: Planner) -> Planner:
@@ -234,7 +206,7 @@ def with_push_plan(planner: Planner) -> Planner:
 
     def init(key, params=None) -> PlannedState:
         inner = planner.init(key) if params is None else planner.init(key, params)
-        return PlannedState(inner, jnp.int32(-2), jnp.int32(1))
+        return PlannedState(inner, jnp.int32(-1), jnp.int32(1))
 
     def step(state: PlannedState, obs):
         params = state.inner.params
@@ -248,7 +220,7 @@ def with_push_plan(planner: Planner) -> Planner:
     return Planner(init, step, spec, planner.observes)
 
 
-def plan_numpy(target, target_radius, centres, radii, goal, robot_radius, margin=MARGIN, robot=None):
+def plan_numpy(target, target_radius, centres, radii, goal, robot_radius, margin=MARGIN):
     """:func:`plan_legs` without its hold, as a NumPy reference for the tests: brute force."""
     target, goal = np.asarray(target, float), np.asarray(goal, float)
     centres, radii = np.asarray(centres, float), np.asarray(radii, float)
@@ -269,23 +241,14 @@ def plan_numpy(target, target_radius, centres, radii, goal, robot_radius, margin
                 return False
         return True
 
-    def turn(d1, d2):
-        n1, n2 = np.linalg.norm(d1), np.linalg.norm(d2)
-        if n1 < 1e-9 or n2 < 1e-9:
-            return 0.0
-        theta = np.arccos(np.clip(np.dot(d1, d2) / (n1 * n2), -1.0, 1.0))
-        return LEG_COST * np.clip((theta - FREE_TURN) / (np.pi / 2 - FREE_TURN), 0.0, 1.0)
-
-    approach = np.zeros(2) if robot is None else target - np.asarray(robot, float)
     best = (np.inf, None)
     paths = [[]] + [[i] for i in range(len(w))] + [[i, k] for i in range(len(w)) for k in range(len(w))]
     for path in paths:
         points = [target, *(w[i] for i in path), goal]
         gaps = [here] + [inflated] * len(path)
         if all(ok(points[j], points[j + 1], gaps[j]) for j in range(len(points) - 1)):
-            dirs = [approach] + [points[j + 1] - points[j] for j in range(len(points) - 1)]
-            cost = sum(np.linalg.norm(d) for d in dirs[1:])
-            cost += sum(turn(dirs[j], dirs[j + 1]) for j in range(len(dirs) - 1))
+            cost = sum(np.linalg.norm(points[j + 1] - points[j]) for j in range(len(points) - 1))
+            cost += LEG_COST * len(path)
             if cost < best[0]:
                 best = (cost, path)
     return best
