@@ -327,9 +327,10 @@ def test_crash_consistency_fuzz(tmp_path_factory, plan, damage):
         for a in _fuzz_round(path, plan, tmp_path):
             if a["written"]:
                 acked[a["ack"]] = a["line"]
-        if round_ == 0 and damage == "blank_mid_file":
-            with open(path, "a") as f:
-                f.write("\n")
+        if round_ == 0 and damage == "blank_mid_file":  # a blank line before any torn tail
+            text = path.read_bytes() if path.exists() else b""
+            end = text.rfind(b"\n") + 1  # a newline after a torn tail would complete it
+            path.write_bytes(text[:end] + b"\n" + text[end:])
         if round_ == 0 and damage == "torn_tail":
             with open(path, "a") as f:
                 f.write('{"scene": 99, "meth')
@@ -370,9 +371,11 @@ def test_a_second_driver_is_refused_naming_the_holder(tmp_path):
         holder.kill()
         holder.wait()
     with store.run_lock(folder):  # a killed holder frees the folder
+        assert json.loads((folder / store.RUN_LOCK).read_text())["pid"] == os.getpid()
         with pytest.raises(store.LockError, match="in use"):  # and this process holds it now
             with store.run_lock(folder):
                 pass
+    assert (folder / store.RUN_LOCK).read_bytes() == b""  # let go: no holder named
 
 
 def test_new_folders_started_in_one_second_are_two(tmp_path):

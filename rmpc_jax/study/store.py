@@ -311,7 +311,8 @@ def run_lock(folder: pathlib.Path, command: Sequence[str] | None = None) -> Iter
 
     One driver per folder: a second driver, new or resuming, is refused at once, whatever
     the first is doing, and the lock goes with the process that holds it (a kill frees it).
-    The lock file names its holder (process, machine, start, command) for the message.
+    The lock file names its holder (process, machine, start, command) for the message, and
+    is emptied when the holder lets go.
 
     Raises:
       LockError: another process holds the lock; the message names it.
@@ -336,6 +337,7 @@ def run_lock(folder: pathlib.Path, command: Sequence[str] | None = None) -> Iter
         try:
             yield
         finally:
+            os.ftruncate(fd, 0)  # no holder now: a later refused run leaves the file as it was
             fcntl.flock(fd, fcntl.LOCK_UN)
     finally:
         os.close(fd)
