@@ -18,8 +18,14 @@ JSON object and writes the list to ``--out``:
   shape (K rollouts of ``H * S`` steps) on ``compiled.mj_model``, one thread per core;
 * ``reference_steps_per_s``: :mod:`rmpc_jax.reference` (NumPy RMPflow + ``mj_step`` in
   Python loops), run on ``--reference-samples`` samples and extrapolated per step;
-* ``physics_only_steps_per_s``: the same batched MJX steps with a constant control and no
-  RMPflow or reward, the profile of where the look-ahead's time goes;
+* ``physics_only_steps_per_s``: the controls the look-ahead of the bench's weights applied,
+  replayed in the look-ahead's own physics (``--backend``) without RMPflow or reward;
+  ``rmp_and_reward_fraction`` is one minus its time over that look-ahead's
+  (``lookahead_replayed_s``); ``c_replay_steps_per_s``: a bare ``mujoco.rollout`` of the same
+  steps on the planning model (the physics' own cost at its solver settings),
+  ``ratio_vs_c_replay`` the look-ahead against it; ``physics_constant_steps_per_s``: one
+  constant control for all K and H (the profile before 2026-12-24, which barely touches
+  anything);
 * the ratios of the first to the others over the same simulated time (the look-ahead's
   ``K * H * S`` over its call time, against the references' steps of the scene's timestep),
   compile seconds and the number of traces.

@@ -14,7 +14,9 @@ _KEYS = {
     "compile_s", "compilations", "xla_compilations", "plan_compile_s", "plan_compilations",
     "plan_xla_compilations", "lookahead_steps_per_s", "plan_hz", "physics_only_steps_per_s",
     "c_rollout_steps_per_s", "reference_steps_per_s", "ratio_vs_c_rollout", "ratio_vs_reference",
-    "lookahead_substeps", "lookahead_timestep",
+    "lookahead_substeps", "lookahead_timestep", "lookahead_replayed_s", "physics_only_backend",
+    "physics_constant_steps_per_s", "rmp_and_reward_fraction", "c_replay_steps_per_s",
+    "ratio_vs_c_replay",
 }  # fmt: skip
 
 
@@ -26,7 +28,7 @@ def test_measure_smoke():
     c = compile_scene(random_scene(0, num_objects=1))
     # Two world steps a control step, one look-ahead step of twice the timestep.
     r = bench.measure(c, samples=2, horizon=2, substeps=2, repeats=1, reference_samples=1,
-                      profile=False, backend="c", lookahead_substeps=1)  # fmt: skip
+                      backend="c", lookahead_substeps=1)  # fmt: skip
     assert _KEYS <= set(r), sorted(_KEYS - set(r))
     assert (r["substeps"], r["lookahead_substeps"]) == (2, 1)
     assert r["lookahead_timestep"] == pytest.approx(0.04)
@@ -37,8 +39,55 @@ def test_measure_smoke():
     assert r["backend"] == "c"
     assert r["compilations"] == 1 and r["plan_compilations"] == 1
     assert r["xla_compilations"] in (1, -1) and r["plan_xla_compilations"] in (1, -1)
-    for k in ("lookahead_steps_per_s", "plan_hz", "c_rollout_steps_per_s", "reference_steps_per_s"):
+    for k in ("lookahead_steps_per_s", "plan_hz", "c_rollout_steps_per_s", "reference_steps_per_s",
+              "physics_only_steps_per_s", "physics_constant_steps_per_s", "c_replay_steps_per_s"):
         assert np.isfinite(r[k]) and r[k] > 0, k
+    assert r["physics_only_backend"] == "c" and 0.0 <= r["rmp_and_reward_fraction"] < 1.0
+    assert r["ratio_vs_c_replay"] == pytest.approx(
+        2 * 2 * 1 / r["lookahead_replayed_s"] / r["c_replay_steps_per_s"])  # fmt: skip
+
+
+def _pushing_scene():
+    """The pusher behind a box: the field pushes it from the first step."""
+    return compile_scene(Scene.from_dict({
+        "version": 1, "workspace": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]},
+        "robot": {"kind": "pusher", "x": -0.12, "y": 0.0, "yaw": 0.0},
+        "objects": [{"category": "cracker_box", "x": 0.0, "y": 0.0, "yaw": 0.0}],
+        "target": 0, "goal": {"x": 0.5, "y": 0.0, "tolerance": 0.05}}))  # fmt: skip
+
+
+def test_physics_only_replays_the_lookaheads_own_pushes():
+    """The profile's physics is the look-ahead's: its recorded controls, stepped again.
+
+    ``physics_only_fn`` on the controls a C look-ahead applied ends where ``mj_step`` on the
+    planning model ends with them (float64 C MuJoCo, the state rounded to float32 between
+    control steps as in the C look-ahead: 1e-6 m), and those controls push the box (the
+    K samples of the old profile's constant control all step alike), so contacts and solver
+    work are the look-ahead's.
+    """
+    import mujoco
+
+    c = _pushing_scene()
+    K, H, S = 4, 6, 5
+    w = rmp.sample_weights(jax.random.PRNGKey(3), K, include_default=True)
+    run, _ = bench.lookahead_fn(c, K, H, S, backend="c")
+    ctrl = run.controls(w)
+    assert ctrl.shape == (K, H, c.mj_model.nu)
+    got = np.asarray(bench.physics_only_fn(c, K, H, S, backend="c", ctrl=ctrl)())  # (K, nq)
+    m, d = c.lookahead_mj_model, mujoco.MjData(c.lookahead_mj_model)
+    box = c.object_qpos[0, 0]
+    for k in range(K):
+        d.qpos[:], d.qvel[:], d.qacc_warmstart[:] = c.qpos0(), 0.0, 0.0
+        for t in range(H):
+            d.ctrl[:] = ctrl[k, t]
+            mujoco.mj_step(m, d, nstep=S)
+        np.testing.assert_allclose(got[k], d.qpos, atol=1e-6, rtol=0)
+    assert (got[:, box] - c.qpos0()[box]).max() > 0.01  # pushed
+    const = np.asarray(bench.physics_only_fn(c, K, H, S, backend="c")())  # one constant control
+    assert np.ptp(const, axis=0).max() == 0 and np.abs(const - got).max() > 0.01
+    with pytest.raises(ValueError, match="ctrl"):
+        bench.physics_only_fn(c, K, H, S, backend="c", ctrl=ctrl[:, :2])
+    assert bench.c_replay_steps_per_s(c, ctrl, S, S, 1, 1) > 0
 
 
 def test_batched_lookahead_matches_one_vmap():
@@ -48,11 +97,7 @@ def test_batched_lookahead_matches_one_vmap():
     the test free of two MJX compilations (~35 s each on 2 CPU cores). The pusher starts
     behind the box, so that the five weight vectors push it unlike each other.
     """
-    c = compile_scene(Scene.from_dict({
-        "version": 1, "workspace": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]},
-        "robot": {"kind": "pusher", "x": -0.12, "y": 0.0, "yaw": 0.0},
-        "objects": [{"category": "cracker_box", "x": 0.0, "y": 0.0, "yaw": 0.0}],
-        "target": 0, "goal": {"x": 0.5, "y": 0.0, "tolerance": 0.05}}))  # fmt: skip
+    c = _pushing_scene()
     w = rmp.sample_weights(jax.random.PRNGKey(3), 5, include_default=True)
     whole, _ = bench.lookahead_fn(c, 5, 6, 2, backend="c")
     batched, _ = bench.lookahead_fn(c, 5, 6, 2, batch_size=2, backend="c")

@@ -16,6 +16,7 @@ is its physics steps per second in the reference's steps, ``K H S / t``.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import os
 import statistics
@@ -121,6 +122,8 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
         mj_model = compiled.lookahead_mj_model
     physics = physics_backend(backend, mj_model, params.lookahead_model()[0])
 
+    to_ctrl = jax.vmap(jax.vmap(lambda u: controller(spec)(None, None, u)))  # state-free mapping
+
     @jax.jit
     def f(params, obs, weights):
         count[0] += 1  # Python side effect: runs once per trace
@@ -129,15 +132,17 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
             controller(spec), weights, task(spec, params.arrays), horizon, spec.lookahead_substeps,
             batch_size=batch_size, physics=physics,
         )  # fmt: skip
-        return traj.returns
+        return traj.returns, to_ctrl(traj.actions)  # (K,), (K, H, nu)
 
     shard, rep = _placement(devices)
     params, obs = rep((params, observe(compiled)))
 
     def run(w):
-        return f(params, obs, shard(w))
+        return f(params, obs, shard(w))[0]
 
     run.physics = physics  # the PhysicsStep, for the record (measure)
+    # The controls (K, H, nu) the look-ahead of these weights applied (physics_only_fn replays them).
+    run.controls = lambda w: np.asarray(f(params, obs, shard(w))[1])
     return run, (lambda: (count[0], cache_size(f)))
 
 
@@ -149,32 +154,88 @@ def _warp_keys(physics) -> dict:
 
 def physics_only_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: int,
                     batch_size: int | None = None, devices=None,
-                    lookahead_substeps: int | None = None, backend: str = "mjx"):  # fmt: skip
-    """Jitted K x (H * S_L) batched physics steps with a constant control: no RMPflow, no reward.
+                    lookahead_substeps: int | None = None, backend: str = "mjx",
+                    ctrl: np.ndarray | None = None):  # fmt: skip
+    """Jitted K x (H * S_L) batched physics steps of given controls: no RMPflow, no reward.
 
     The look-ahead's (maybe pruned) model at its timestep (``lookahead_substeps`` S_L; None: S),
-    stepped by ``mjx.step``, or by MuJoCo Warp's resident data for ``backend="warp"``.
+    stepped by the look-ahead's own physics ``backend`` (``"mjx"``: ``mjx.step``; ``"c"``:
+    :class:`rmpc_jax.c_lookahead.CPhysics`, the same host call; ``"warp"``: MuJoCo Warp's
+    resident data), from the scene's initial state.
+
+    Args:
+      compiled: the scene.
+      samples: K.
+      horizon: H.
+      substeps: S.
+      batch_size: sequential batches of the K rollouts (None: all at once).
+      devices: more than one: split the K samples over them (:func:`shard_samples`).
+      lookahead_substeps: S_L (None: S).
+      backend: ``"mjx"``, ``"c"`` or ``"warp"``.
+      ctrl: ``(K, H, nu)`` controls, e.g. those a look-ahead applied (``run.controls`` of
+        :func:`lookahead_fn`): replaying them steps exactly the look-ahead's physics, contacts
+        and solver iterations included. None: one constant control (0.1 on every actuator)
+        for all K and H, which barely touches anything (the bench's profile before
+        2026-12-24, ``physics_constant_steps_per_s``).
     """
     shard, rep = _placement(devices)
     spec = make_spec(compiled, substeps, lookahead_substeps=lookahead_substeps)
     params = scene_params(compiled)
     m, d0 = rep((lookahead_model(spec, params), params.lookahead_model()[1]))
     substeps = spec.lookahead_substeps
-    physics = (physics_step if backend != "warp" else
-               physics_backend("warp", compiled.lookahead_mj_model, params.lookahead_model()[0]))  # fmt: skip
+    physics = (physics_step if backend == "mjx" else
+               physics_backend(backend, compiled.lookahead_mj_model, params.lookahead_model()[0]))  # fmt: skip
 
     @jax.jit
-    def f(m, d0, ctrl):  # ctrl (K, nu)
-        def one(c):
-            body = lambda _, d: physics(m, d, c, substeps)  # noqa: E731
-            return jax.lax.fori_loop(0, horizon, body, d0).qpos
+    def f(m, d0, ctrl):  # ctrl (K, H, nu)
+        def one(c):  # c (H, nu)
+            body = lambda d, u: (physics(m, d, u, substeps), None)  # noqa: E731
+            return jax.lax.scan(body, d0, c)[0].qpos
 
         if batch_size is None or batch_size >= samples:
             return jax.vmap(one)(ctrl)
         return jax.lax.map(one, ctrl, batch_size=batch_size)
 
-    ctrl = shard(jnp.full((samples, compiled.mj_model.nu), 0.1, jnp.float32))
+    if ctrl is None:
+        ctrl = np.full((samples, horizon, compiled.mj_model.nu), 0.1, np.float32)
+    if np.shape(ctrl) != (samples, horizon, compiled.mj_model.nu):
+        raise ValueError(f"ctrl: expected (K, H, nu) = {(samples, horizon, compiled.mj_model.nu)}, "
+                         f"got {np.shape(ctrl)}")  # fmt: skip
+    ctrl = shard(jnp.asarray(ctrl, jnp.float32))
     return lambda: f(m, d0, ctrl)
+
+
+def c_replay_steps_per_s(compiled: CompiledScene, ctrl: np.ndarray, substeps: int,
+                         lookahead_substeps: int, repeats: int, nthread: int) -> float:  # fmt: skip
+    """Steps/s of ``mujoco.rollout.rollout`` replaying a look-ahead's controls on its own model.
+
+    The bare C MuJoCo cost of the look-ahead's physics: the planning model
+    (``compiled.lookahead_mj_model``, its solver settings and pairs) at the look-ahead's
+    timestep, with the integrator and auto-reset the C look-ahead uses, K rollouts of
+    ``H * S_L`` steps, each control ``ctrl (K, H, nu)`` held for S_L steps, from the scene's
+    initial state.
+    """
+    from rmpc_jax.c_lookahead import drops_coupling
+
+    m = copy.copy(compiled.lookahead_mj_model)
+    m.opt.timestep = substeps * float(compiled.mj_model.opt.timestep) / lookahead_substeps
+    if drops_coupling(m):  # as CPhysics steps it (rmpc_jax.c_lookahead, "Integrator")
+        m.opt.integrator = int(mujoco.mjtIntegrator.mjINT_IMPLICIT)
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+    d = mujoco.MjData(m)
+    d.qpos[:] = compiled.qpos0()
+    mujoco.mj_forward(m, d)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state0 = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state0, spec)
+    K = len(ctrl)
+    steps = np.repeat(np.asarray(ctrl, np.float64), lookahead_substeps, axis=1)  # (K, H S_L, nu)
+    datas = [mujoco.MjData(m) for _ in range(max(nthread, 1))]
+    initial = np.tile(state0, (K, 1))
+    with mj_rollout.Rollout(nthread=nthread if nthread > 1 else 0) as r:
+        run = lambda: r.rollout(m, datas, initial, steps)  # noqa: E731
+        _, t = timed(run, repeats)
+    return K * steps.shape[1] / t
 
 
 def c_rollout_steps_per_s(compiled: CompiledScene, samples: int, steps: int, repeats: int,
@@ -240,12 +301,22 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
             lookahead_substeps: int | None = None) -> dict:  # fmt: skip
     """All measurements of one configuration (K, H, S, S_L) on one compiled scene (a JSON-ready dict).
 
-    ``profile=False`` skips the physics-only timing (one MJX compile less; its keys are NaN).
+    ``profile=False`` skips the physics-only timings (its keys are NaN). The profile replays
+    the controls ``(K, H, nu)`` that the look-ahead of the bench's weights applied
+    (``run.controls``, :func:`lookahead_fn`): ``physics_only_steps_per_s`` steps them in the
+    look-ahead's own physics ``backend`` (:func:`physics_only_fn`; the same contacts and
+    solver work as the look-ahead), ``lookahead_replayed_s`` times that look-ahead beside
+    it, and ``rmp_and_reward_fraction`` is one minus their ratio: the field's, controller's,
+    reward's and search's true share. ``c_replay_steps_per_s`` is a bare C MuJoCo rollout of
+    the same steps on the planning model (:func:`c_replay_steps_per_s`: the physics' own
+    cost at the planning model's solver settings), ``ratio_vs_c_replay`` the look-ahead's
+    steps/s over it. ``physics_constant_steps_per_s`` steps one constant control for all K
+    and H in the same backend (the profile's meaning before 2026-12-24, when it was MJX's
+    for ``backend="c"`` too: it barely touches anything, so it overstated the field's share).
     ``batch_size`` runs the K rollouts of every MJX timing in sequential batches of that size.
     ``devices`` (a list of more than one) shards K of the look-ahead and physics-only timings.
     ``backend`` is the look-ahead's physics (``"mjx"``, ``"c"`` or ``"warp"``), in the
-    look-ahead and the planner timings (and in the levers'); the physics-only profile is
-    MJX's for ``"mjx"`` and ``"c"``, MuJoCo Warp's resident data for ``"warp"``. The NumPy reference
+    look-ahead, physics-only and planner timings (and in the levers'). The NumPy reference
     (``reference_steps_per_s``, ``ratio_vs_reference``) is the pusher's only: NaN for
     another robot kind. ``planner_settings`` are
     more ``make_planner(..., "rmpc")`` settings of the planner timing (``plan_hz``), e.g. a
@@ -291,9 +362,16 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
 
     first_plan, t_plan = timed(plan_once, repeats)
 
-    t_phys = (timed(physics_only_fn(compiled, K, H, S, B, devices, SL, backend), repeats)[1]
-              if profile else float("nan"))  # fmt: skip
     nthread = os.cpu_count() or 1
+    t_la_w = t_phys = t_const = c_replay = float("nan")
+    if profile:
+        # The physics of the look-ahead of `weights`, replayed without field and reward, and
+        # that look-ahead itself, side by side (same load); then one constant control.
+        ctrl = run.controls(weights)  # (K, H, nu)
+        t_phys = timed(physics_only_fn(compiled, K, H, S, B, devices, SL, backend, ctrl), repeats)[1]
+        t_la_w = timed(lambda: run(weights), repeats)[1]
+        t_const = timed(physics_only_fn(compiled, K, H, S, B, devices, SL, backend), repeats)[1]
+        c_replay = c_replay_steps_per_s(compiled, ctrl, S, SL, repeats, nthread)
     c_steps = c_rollout_steps_per_s(compiled, K, H * S, repeats, nthread, seed)
     c_steps_1 = c_rollout_steps_per_s(compiled, K, H * S, repeats, 1, seed)
     # The NumPy reference ports the pusher's field only (rmpc_jax.reference).
@@ -335,8 +413,13 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
         "lookahead_steps_per_s": la_steps,
         "plan_s": t_plan,
         "plan_hz": 1.0 / t_plan,
+        "lookahead_replayed_s": t_la_w,
         "physics_only_steps_per_s": steps / t_phys,
-        "rmp_and_reward_fraction": max(0.0, 1.0 - t_phys / t_la),
+        "physics_only_backend": backend,
+        "physics_constant_steps_per_s": steps / t_const,
+        "rmp_and_reward_fraction": max(0.0, 1.0 - t_phys / t_la_w),
+        "c_replay_steps_per_s": c_replay,
+        "ratio_vs_c_replay": steps / t_la_w / c_replay,
         "c_rollout_steps_per_s": c_steps,
         "c_rollout_nthread": nthread,
         "c_rollout_1thread_steps_per_s": c_steps_1,
