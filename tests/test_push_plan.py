@@ -54,6 +54,39 @@ def test_an_obstacle_on_the_line_is_passed_by_a_waypoint_whose_legs_clear_it():
     assert float(plan.cost) > np.linalg.norm(goal - target) + LEG_COST  # a detour, priced
 
 
+def _clear_push(a, b, centres, radii):
+    """Whether the target's disc swept from ``a`` to ``b`` keeps the plan's margin from every obstacle."""
+    from rmpc_jax.planners.push_plan import MARGIN
+
+    return all(float(segment_distance(jnp.asarray(a, jnp.float32), jnp.asarray(b, jnp.float32),
+                                      jnp.asarray(c, jnp.float32))) >= r + R_T + MARGIN - 1e-5
+               for c, r in zip(centres, radii))  # fmt: skip
+
+
+def test_the_aim_slides_past_the_waypoint_as_the_next_leg_comes_into_view():
+    """The aim is a clear push from the target, on the second leg; here past the waypoint."""
+    goal, radius = np.array([1.0, 0.0]), 0.05
+    slid = False
+    for start, centre in (([-0.29, -0.03], [0.645, 0.012]), ([-0.13, -0.076], [0.354, 0.066]),
+                          ([0.3, 0.0], [0.5, 0.0]), ([-1.0, 0.0], [0.5, 0.0])):  # fmt: skip
+        plan = _plan(start, [centre], [radius], goal)
+        assert int(plan.legs) == 2
+        aim, w1 = np.asarray(plan.aim), np.asarray(plan.subgoal)
+        assert _clear_push(start, aim, [centre], [radius])
+        t = np.dot(aim - w1, goal - w1) / np.dot(goal - w1, goal - w1)
+        np.testing.assert_allclose(aim, w1 + t * (goal - w1), atol=1e-5)  # on the leg w1 -> goal
+        assert -1e-6 <= t < 1.0
+        slid |= t > 0.05
+    assert slid, "an obstacle off the line lets the push aim past the waypoint"
+
+
+def test_the_aim_is_the_goal_on_a_clear_line_and_without_a_plan():
+    clear = _plan([0, 0], [[0.5, 0.5]], [0.05], [1.0, 0.0])
+    np.testing.assert_allclose(clear.aim, [1.0, 0.0])
+    none = _plan([0, 0], [[1.0, 0.02]], [0.05], [1.0, 0.0])
+    np.testing.assert_allclose(none.aim, [1.0, 0.0])
+
+
 def test_a_wall_across_the_line_forces_two_or_more_legs_round_its_end():
     """Three obstacles in a row across the straight push: the plan goes round an end of the wall."""
     centres = [[0.5, -0.15], [0.5, 0.0], [0.5, 0.15]]
@@ -140,8 +173,8 @@ def scenes():
     return [compile_scene(Scene.from_dict(SCENE)), compile_scene(Scene.from_dict(other))]
 
 
-def test_the_planner_pushes_toward_the_subgoal_and_keeps_the_true_goal(scenes):
-    """The rmp planner with the plan: its action is rmp's toward the sub-goal; the state keeps the goal."""
+def test_the_planner_pushes_toward_the_aim_and_keeps_the_true_goal(scenes):
+    """The rmp planner with the plan: its action is rmp's toward the plan's aim; the state keeps the goal."""
     c = scenes[0]
     plain = make_planner(c, "rmp")
     planned = make_planner(c, "rmp", push_plan=True)
@@ -150,15 +183,15 @@ def test_the_planner_pushes_toward_the_subgoal_and_keeps_the_true_goal(scenes):
     assert isinstance(state, PlannedState) and int(state.legs) == 2 and int(state.first) >= 0
     np.testing.assert_allclose(state.params.arrays.goal, c.arrays.goal)
     p = scene_params(c)
-    p = dataclasses.replace(p, arrays=dataclasses.replace(p.arrays, goal=state_subgoal(c)))
+    p = dataclasses.replace(p, arrays=dataclasses.replace(p.arrays, goal=state_aim(c)))
     expected, _ = jax.jit(plain.step)(plain.init(jax.random.PRNGKey(0), p), observe(c))
     np.testing.assert_allclose(action, expected, atol=1e-6)
 
 
-def state_subgoal(c):
+def state_aim(c):
     from rmpc_jax.planners.push_plan import scene_plan
 
-    return scene_plan(with_push_plan(make_planner(c, "rmp")).spec, c.arrays, observe(c).qpos).subgoal
+    return scene_plan(with_push_plan(make_planner(c, "rmp")).spec, c.arrays, observe(c).qpos).aim
 
 
 def test_the_step_compiles_once_with_the_plan_in_the_state(scenes):

@@ -14,9 +14,12 @@ placed round each obstacle's inflated footprint, such that
   leg after the first (a reposition: the robot leaves the target and re-approaches it).
 
 A line is a leg the car can hold while pushing at any turning radius, so legs are lines and
-the turns happen between legs, at a waypoint, by repositioning. The plan's first waypoint
-is the sub-goal (:func:`with_push_plan`): the planner is run with the scene's goal replaced
-by it, so that the field pushes toward it and the look-ahead scores progress toward it;
+the turns happen between legs, at a waypoint, by repositioning. The planner aims at the
+farthest point along the plan that the target can be pushed to straight from where it is
+(:attr:`LegPlan.aim`: the first waypoint at first, then sliding along the next leg as it
+comes into view), so the push bends round a waypoint instead of stopping at it
+(:func:`with_push_plan`): the planner is run with the scene's goal replaced by the aim, so
+that the field pushes toward it and the look-ahead scores progress toward it;
 success is still measured on the true goal, by the world. Without a plan (no obstacle, the
 straight push clear, or no path at all) the sub-goal is the goal: the planner is today's.
 The plan is made anew every control step from the observed poses, in JAX, with fixed
@@ -42,6 +45,7 @@ RINGS = (1.0, 1.6)  # the polygons' sizes, of the least that clears the obstacle
 MARGIN = 0.03  # m: clearance of the target's swept disc from every obstacle footprint
 LEG_COST = 0.25  # m: the price of a reposition (each leg after the first)
 HOLD = 0.10  # m: the last plan's first waypoint is kept while it costs at most this more
+AIM_POINTS = 16  # points on each later leg tested for a clear push from the target (the aim)
 STANDOFF = 0.02  # m: the pre-push pose's gap between robot and target discs
 
 
@@ -50,6 +54,11 @@ class LegPlan(NamedTuple):
 
     Attributes:
       subgoal: (2,) where the first leg ends (the goal when there is no plan).
+      aim: (2,) the farthest point along the plan's later legs that the target can be pushed
+        to straight from where it is (its sweep and pre-push pose clear, as a leg's): the
+        sub-goal the planner pushes toward, which slides from the first waypoint along the
+        next leg as it comes into view, so the push turns round the waypoint instead of
+        stopping at it. The subgoal where nothing past it is clear; the goal without a plan.
       first: () index of the first waypoint in the ``(P,)`` waypoints; -1: straight to the goal.
       legs: () number of legs, 1 to 3; 0: no path clears the obstacles (subgoal is the goal).
       cost: () the plan's length plus its legs' cost (inf without a plan).
@@ -57,6 +66,7 @@ class LegPlan(NamedTuple):
     """
 
     subgoal: jax.Array
+    aim: jax.Array
     first: jax.Array
     legs: jax.Array
     cost: jax.Array
@@ -158,7 +168,18 @@ def plan_legs(target: jax.Array, target_radius: jax.Array, centres: jax.Array,
     first = jnp.where(feasible, pick - 1, -1).astype(jnp.int32)
     subgoal = jnp.where(feasible & (first >= 0), w[jnp.maximum(first, 0)], goal)
     legs = jnp.where(feasible, jnp.where(pick == 0, 1, legs_via[jnp.maximum(pick - 1, 0)]), 0)
-    return LegPlan(subgoal, first, legs.astype(jnp.int32), costs[pick], w)
+    # The later legs: w1 -> goal (two legs), or w1 -> w2 -> goal (three), sampled at
+    # AIM_POINTS points each; the aim is the last of the leading points the target sees.
+    i = jnp.maximum(first, 0)
+    w1 = w[i]
+    w2 = jnp.where(legs == 3, w[jnp.argmin(two[i])], goal)
+    frac = jnp.arange(1, AIM_POINTS + 1, dtype=jnp.float32)[:, None] / AIM_POINTS  # (A, 1)
+    later = jnp.concatenate([w1[None] + frac * (w2 - w1)[None], w2[None] + frac * (goal - w2)[None]])  # (2A, 2)
+    seen = jnp.cumprod(clear(target[None], later, here).astype(jnp.int32))  # (2A,)
+    count = jnp.sum(seen)
+    aim = jnp.where(count > 0, later[jnp.maximum(count - 1, 0)], w1)
+    aim = jnp.where(feasible & (first >= 0), aim, goal)
+    return LegPlan(subgoal, aim, first, legs.astype(jnp.int32), costs[pick], w)
 
 
 @jax.tree_util.register_dataclass
@@ -211,7 +232,7 @@ def with_push_plan(planner: Planner) -> Planner:
     def step(state: PlannedState, obs):
         params = state.inner.params
         plan = scene_plan(spec, params.arrays, obs.qpos, state.first)
-        toward = dataclasses.replace(params, arrays=dataclasses.replace(params.arrays, goal=plan.subgoal))
+        toward = dataclasses.replace(params, arrays=dataclasses.replace(params.arrays, goal=plan.aim))
         inner = dataclasses.replace(state.inner, params=toward)
         action, inner = planner.step(inner, obs)
         inner = dataclasses.replace(inner, params=params)  # the true goal stays in the state
