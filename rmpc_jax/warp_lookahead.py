@@ -56,6 +56,11 @@ _PROBE_STEPS = 150
 # press objects together more often than the probe's.
 _CONTACT_MARGIN = 4
 _ROW_MARGIN = 2
+# Whether MuJoCo Warp prints a line for every world whose Newton solve or line search stops
+# at its iteration cap (its default), when WarpPhysics is not told. The planning model's
+# float32 solve never reaches MuJoCo's default tolerance, so with it on a look-ahead prints
+# thousands; buffer overflows (dropped contacts, rows) are printed either way.
+SOLVER_WARNINGS = True
 
 
 def available() -> bool:
@@ -181,13 +186,15 @@ class WarpPhysics:
         Warp model (module docstring).
       buffers: per-world buffer sizes (default: :func:`scene_buffers` of ``mj_model``).
       graph: capture the substeps in a CUDA graph (GPU only).
+      solver_warnings: keep MuJoCo Warp's prints of solver and line-search iteration caps
+        (None: :data:`SOLVER_WARNINGS`); the prints of buffer overflows stay on.
 
     Raises:
       ValueError: without ``warp-lang``, or for a model with actuator activations.
     """
 
     def __init__(self, mj_model: Any, model: Any, buffers: Buffers | None = None,
-                 graph: bool = True):  # fmt: skip
+                 graph: bool = True, solver_warnings: bool | None = None):  # fmt: skip
         if not available():
             raise ValueError("backend: 'warp' needs warp-lang; install it with "
                              "pip install 'rmpc_jax[warp]'")  # fmt: skip
@@ -204,6 +211,10 @@ class WarpPhysics:
         self.use_graph = graph
         with wp.ScopedDevice(self.device):
             self.model = mjw.put_model(mj_model)
+        self.solver_warnings = SOLVER_WARNINGS if solver_warnings is None else bool(solver_warnings)
+        if not self.solver_warnings:  # a compile-time switch of MuJoCo Warp's kernels
+            limits = int(mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS)
+            self.model.opt.warn_overflow = int(self.model.opt.warn_overflow) & ~limits
         self.fields, self.skipped, self._flat = self._bind_fields(model)
         self.size = int(self._flat.shape[0])
         self._worlds: dict[int, _World] = {}

@@ -83,6 +83,21 @@ def test_buffers_cover_what_c_mujoco_measured(scenes):
     assert b.contacts >= 2 * b.measured_contacts and b.rows >= b.measured_rows
 
 
+def test_solver_warnings_switch_only_the_iteration_caps(scenes):
+    """Off: MuJoCo Warp's prints of solver and line-search caps go, its overflow prints stay."""
+    from mujoco.mjx.third_party import mujoco_warp as mjw
+
+    c = scenes[0]
+    model = scene_params(c).lookahead_model()[0]
+    buffers = warp_lookahead.Buffers(8, 4, 1, 1)
+    loud = warp_lookahead.WarpPhysics(c.mj_model, model, buffers, solver_warnings=True)
+    quiet = warp_lookahead.WarpPhysics(c.mj_model, model, buffers, solver_warnings=False)
+    every = int(mjw.OverflowType.ALL)  # MuJoCo Warp's default (put_model)
+    caps = int(mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS)
+    assert loud.model.opt.warn_overflow == every
+    assert quiet.model.opt.warn_overflow == every & ~caps
+
+
 @pytest.mark.parametrize("scene", [0, 1])
 def test_free_motion_matches_mjx(scene, scenes, lookaheads):
     c = scenes[scene]

@@ -6,8 +6,8 @@
 
 On the bench's development scene (``random_scene(0, num_objects=6)``, as
 ``python -m experiments.bench``), each variant is the look-ahead's C model
-(``compiled.lookahead_mj_model``) copied with other ``opt.tolerance``, ``opt.iterations`` or
-``opt.ls_iterations``, put to MJX from that copy and set as the compiled scene's planning
+(``compiled.lookahead_mj_model``) copied with other ``opt.tolerance``, ``opt.ls_tolerance``,
+``opt.iterations`` or ``opt.ls_iterations``, put to MJX from that copy and set as the compiled scene's planning
 model (``plan_model``, ``plan_data``, ``plan_mj_model``), so that the look-ahead's physics
 back end (``--backend``: ``mjx``, ``c`` or ``warp``) and ``make_planner`` both plan with it;
 the world's model is unchanged. ``quiet`` (and every variant but ``full``) builds the Warp
@@ -64,19 +64,20 @@ from rmpc_jax.scene import WARP_WORLDS, compile_scene, random_scene
 from rmpc_jax.study.bench import DEFAULT_SEED, timed
 
 # name: (opt settings of the planning model, MuJoCo Warp's iteration-cap prints)
-VARIANTS = {
+VARIANTS = {  # in the order run (``--budget-s`` skips the last)
     "full": ({}, True),  # the library's: tolerance 1e-8, iterations 6, ls_iterations 10
     "quiet": ({}, False),
-    "tol_1e-6": ({"tolerance": 1e-6}, False),
     "tol_1e-4": ({"tolerance": 1e-4}, False),
+    "tol_1e-4_it_3_ls_6": ({"tolerance": 1e-4, "iterations": 3, "ls_iterations": 6}, False),
+    "tol_1e-4_it_2_ls_4": ({"tolerance": 1e-4, "iterations": 2, "ls_iterations": 4}, False),
+    "tol_1e-6": ({"tolerance": 1e-6}, False),
     "tol_1e-3": ({"tolerance": 1e-3}, False),
-    "it_4": ({"iterations": 4}, False),
+    "tol_1e-4_lstol_0.1": ({"tolerance": 1e-4, "ls_tolerance": 0.1}, False),
     "it_3": ({"iterations": 3}, False),
     "it_2": ({"iterations": 2}, False),
     "ls_6": ({"ls_iterations": 6}, False),
     "ls_4": ({"ls_iterations": 4}, False),
-    "tol_1e-4_it_3_ls_6": ({"tolerance": 1e-4, "iterations": 3, "ls_iterations": 6}, False),
-    "tol_1e-4_it_2_ls_4": ({"tolerance": 1e-4, "iterations": 2, "ls_iterations": 4}, False),
+    "it_4": ({"iterations": 4}, False),
 }
 
 
@@ -218,7 +219,8 @@ def main(argv=None) -> None:
             first, t_la = timed(call, args.repeats)
             m = cv.lookahead_mj_model
             row = {**head, "variant": name, "K": K,
-                   "tolerance": float(m.opt.tolerance), "iterations": int(m.opt.iterations),
+                   "tolerance": float(m.opt.tolerance), "ls_tolerance": float(m.opt.ls_tolerance),
+                   "iterations": int(m.opt.iterations),
                    "ls_iterations": int(m.opt.ls_iterations), "solver_warnings": warnings,
                    "compile_s": round(first - t_la, 2), "lookahead_s": t_la,
                    "lookahead_min_s": min(times[1:]), "lookahead_max_s": max(times[1:]),
