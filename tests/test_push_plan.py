@@ -25,13 +25,15 @@ from rmpc_jax.scene.geometry import straight_push_blocked
 R_T, R_ROBOT = 0.05, 0.1  # target and robot bounding radii (m)
 
 
-_PLAN = jax.jit(plan_legs)  # compiled once per obstacle count
+CAR_HALF = (0.15, 0.095)  # the RC car's half extents (along, across), bounding radius 0.178 m
+_PLAN = jax.jit(plan_legs)  # compiled once per obstacle count and footprint
 
 
-def _plan(target, centres, radii, goal, prev=-1):
+def _plan(target, centres, radii, goal, prev=-1, robot_half=None, robot_radius=R_ROBOT):
     f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
-    return _PLAN(f32(target), f32(R_T), f32(centres), f32(radii), f32(goal), f32(R_ROBOT),
-                 jnp.int32(prev))  # fmt: skip
+    half = None if robot_half is None else f32(robot_half)
+    return _PLAN(f32(target), f32(R_T), f32(centres), f32(radii), f32(goal), f32(robot_radius),
+                 jnp.int32(prev), robot_half=half)  # fmt: skip
 
 
 def test_a_clear_line_is_one_leg_to_the_goal():
@@ -125,6 +127,23 @@ def test_an_occupied_pre_push_pose_rules_a_leg_out():
     assert float(plan.cost) == pytest.approx(cost, abs=1e-5) and len(path) >= 1
 
 
+def test_a_car_lined_up_with_the_leg_fits_beside_an_obstacle_its_disc_would_hit():
+    """The car's box fits beside an obstacle where its bounding disc would not.
+
+    The obstacle stands 0.16 m to the side of the car's place behind the target: the car's box
+    (half width 0.095 m) clears its 0.05 m disc, the car's bounding disc (0.178 m) does not.
+    """
+    target, goal = np.array([0.0, 0.0]), np.array([1.0, 0.0])
+    radius = float(np.hypot(*CAR_HALF))
+    beside = [[-(R_T + CAR_HALF[0] + 0.02), 0.16]]  # level with the car's centre at the pose
+    boxed = _plan(target, beside, [0.05], goal, robot_half=CAR_HALF, robot_radius=radius)
+    disc = _plan(target, beside, [0.05], goal, robot_radius=radius)
+    assert int(boxed.legs) == 1 and int(disc.legs) != 1
+    for half, plan in ((CAR_HALF, boxed), (None, disc)):
+        cost, path = plan_numpy(target, R_T, beside, [0.05], goal, radius, robot_half=half)
+        assert float(plan.cost) == pytest.approx(cost, abs=1e-5)
+
+
 def test_the_last_plan_is_held_within_the_hold_margin():
     """An obstacle dead on the line: both ways round cost the same; the last one is kept."""
     args = ([0, 0], [[0.5, 0.0]], [0.05], [1.0, 0.0])
@@ -147,13 +166,15 @@ def test_the_plan_is_the_brute_force_optimum(obstacles, goal_y):
     centres = [[x, y] for x, y, _ in obstacles]
     radii = [r for _, _, r in obstacles]
     goal = [1.0, goal_y]
-    plan = _plan([0, 0], centres, radii, goal)
-    cost, path = plan_numpy([0, 0], R_T, centres, radii, goal, R_ROBOT)
-    if path is None:
-        assert int(plan.legs) == 0
-    else:
-        assert float(plan.cost) == pytest.approx(cost, rel=1e-4, abs=1e-4)
-        assert int(plan.legs) == len(path) + 1
+    radius = float(np.hypot(*CAR_HALF))
+    for half, r_robot in ((None, R_ROBOT), (CAR_HALF, radius)):  # a disc; a car lined up with the leg
+        plan = _plan([0, 0], centres, radii, goal, robot_half=half, robot_radius=r_robot)
+        cost, path = plan_numpy([0, 0], R_T, centres, radii, goal, r_robot, robot_half=half)
+        if path is None:
+            assert int(plan.legs) == 0
+        else:
+            assert float(plan.cost) == pytest.approx(cost, rel=1e-4, abs=1e-4)
+            assert int(plan.legs) == len(path) + 1
 
 
 # ----------------------------------------------------------------------------- in a planner

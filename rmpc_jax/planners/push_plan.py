@@ -95,7 +95,7 @@ def segment_distance(a: jax.Array, b: jax.Array, c: jax.Array) -> jax.Array:
     return jnp.linalg.norm(a + t[..., None] * ab - c, axis=-1)
 
 
-def leg_clear(a, b, centres, inflated, start_gap, robot_gap, standoff):
+def leg_clear(a, b, centres, inflated, start_gap, radii, standoff, robot_radius, robot_half=None):
     """Whether the leg ``a -> b`` (..., 2) may be pushed: swept disc and pre-push pose clear.
 
     Args:
@@ -106,8 +106,12 @@ def leg_clear(a, b, centres, inflated, start_gap, robot_gap, standoff):
       start_gap: (M,) the distance of the leg's start from each obstacle where it is the
         target's current position (a leg may start inside an inflated disc only there, and
         then only move away), else ``inflated``.
-      robot_gap: (M,) the least distance of the robot's centre from each obstacle centre.
+      radii: (M,) the obstacles' bounding radii.
       standoff: () distance from the target's centre to the robot's at the pre-push pose.
+      robot_radius: () the robot's bounding radius: its disc at the pre-push pose clears
+        every obstacle disc (a robot whose footprint keeps its yaw).
+      robot_half: (2,) or None: the half extents of a robot that turns, which stands at the
+        pre-push pose lined up with the leg: that box clears every obstacle disc instead.
     """
     a, b = jnp.broadcast_arrays(a, b)
     lead = (1,) * (a.ndim - 1)
@@ -116,14 +120,23 @@ def leg_clear(a, b, centres, inflated, start_gap, robot_gap, standoff):
     swept = segment_distance(a[..., None, :], b[..., None, :], c)  # (..., M)
     u = (b - a) / jnp.maximum(jnp.linalg.norm(b - a, axis=-1, keepdims=True), 1e-9)
     pre = a - standoff * u  # (..., 2)
-    posed = jnp.linalg.norm(pre[..., None, :] - c, axis=-1)  # (..., M)
-    gap = robot_gap.reshape(lead + robot_gap.shape)
-    return jnp.all((swept >= need - 1e-6) & (posed >= gap), axis=-1)
+    d = c - pre[..., None, :]  # (..., M, 2)
+    r = radii.reshape(lead + radii.shape)
+    if robot_half is None:
+        posed = jnp.linalg.norm(d, axis=-1) - robot_radius  # (..., M)
+    else:
+        ux, uy = u[..., None, 0], u[..., None, 1]  # (..., 1)
+        along = d[..., 0] * ux + d[..., 1] * uy
+        side = d[..., 1] * ux - d[..., 0] * uy
+        out = jnp.stack([jnp.abs(along) - robot_half[0], jnp.abs(side) - robot_half[1]], axis=-1)
+        posed = jnp.linalg.norm(jnp.maximum(out, 0.0), axis=-1)  # (..., M): box to centre
+    return jnp.all((swept >= need - 1e-6) & (posed >= r), axis=-1)
 
 
 def plan_legs(target: jax.Array, target_radius: jax.Array, centres: jax.Array,
               radii: jax.Array, goal: jax.Array, robot_radius: jax.Array,
-              prev: jax.Array | int = -1, margin: float = MARGIN) -> LegPlan:  # fmt: skip
+              prev: jax.Array | int = -1, margin: float = MARGIN,
+              robot_half: jax.Array | None = None) -> LegPlan:  # fmt: skip
     """The cheapest plan of one to three push legs from ``target`` to ``goal`` (module docstring).
 
     Args:
@@ -135,16 +148,18 @@ def plan_legs(target: jax.Array, target_radius: jax.Array, centres: jax.Array,
       robot_radius: () the robot's bounding radius (its pre-push pose).
       prev: () the last plan's ``first`` (-1: none or straight), held on within :data:`HOLD`.
       margin: clearance of the swept target disc (m).
+      robot_half: (2,) half extents (along, across) of a robot that turns, lined up with the
+        leg at its pre-push pose; None: the robot's disc (:func:`leg_clear`).
     """
     inflated = radii + target_radius + margin  # (M,)
-    robot_gap = radii + robot_radius
-    standoff = target_radius + robot_radius + STANDOFF
+    reach = robot_radius if robot_half is None else robot_half[0]
+    standoff = target_radius + reach + STANDOFF
     w = waypoints(centres, inflated)  # (P, 2)
     here = jnp.linalg.norm(target[None] - centres, axis=-1)  # (M,): the start's own gaps
     wide = inflated  # a leg from a waypoint has no exemption
 
     def clear(a, b, gap):
-        return leg_clear(a, b, centres, inflated, gap, robot_gap, standoff)
+        return leg_clear(a, b, centres, inflated, gap, radii, standoff, robot_radius, robot_half)
 
     def length(a, b):
         return jnp.linalg.norm(b - a, axis=-1)
@@ -211,8 +226,9 @@ class PlannedState:
 def scene_plan(spec: Spec, arrays, qpos: jax.Array, prev: jax.Array | int = -1) -> LegPlan:
     """:func:`plan_legs` for an observed joint state of a scene of ``spec``'s template."""
     objs = qpos[spec.oq()]  # (N, 3)
+    half = None if spec.robot.FIXED_FACES else arrays.robot_half  # a car lines up with the leg
     return plan_legs(objs[0, :2], arrays.radii[0], objs[1:, :2], arrays.radii[1:], arrays.goal,
-                     arrays.robot_radius, prev)  # fmt: skip
+                     arrays.robot_radius, prev, robot_half=half)  # fmt: skip
 
 
 def with_push_plan(planner: Planner) -> Planner:
@@ -241,24 +257,32 @@ def with_push_plan(planner: Planner) -> Planner:
     return Planner(init, step, spec, planner.observes)
 
 
-def plan_numpy(target, target_radius, centres, radii, goal, robot_radius, margin=MARGIN):
+def plan_numpy(target, target_radius, centres, radii, goal, robot_radius, margin=MARGIN,
+               robot_half=None):  # fmt: skip
     """:func:`plan_legs` without its hold, as a NumPy reference for the tests: brute force."""
     target, goal = np.asarray(target, float), np.asarray(goal, float)
     centres, radii = np.asarray(centres, float), np.asarray(radii, float)
     inflated = radii + target_radius + margin
-    robot_gap = radii + robot_radius
-    standoff = target_radius + robot_radius + STANDOFF
+    reach = robot_radius if robot_half is None else robot_half[0]
+    standoff = target_radius + reach + STANDOFF
     w = np.asarray(waypoints(jnp.asarray(centres, jnp.float32), jnp.asarray(inflated, jnp.float32)))
     here = np.linalg.norm(target - centres, axis=-1)
 
+    def posed_clear(pre, u, c, r):
+        if robot_half is None:
+            return np.linalg.norm(pre - c) - robot_radius >= r
+        rot = np.array([[u[0], u[1]], [-u[1], u[0]]])  # world -> the robot's (along, across)
+        local = np.abs(rot @ (c - pre)) - np.asarray(robot_half, float)
+        return np.linalg.norm(np.maximum(local, 0.0)) >= r
+
     def ok(a, b, gap):
-        for c, need, rg in zip(centres, np.minimum(inflated, gap), robot_gap):
+        for c, need, r in zip(centres, np.minimum(inflated, gap), radii):
             ab = b - a
             t = np.clip(np.dot(c - a, ab) / max(np.dot(ab, ab), 1e-12), 0, 1)
             if np.linalg.norm(a + t * ab - c) < need - 1e-6:
                 return False
             u = ab / max(np.linalg.norm(ab), 1e-9)
-            if np.linalg.norm(a - standoff * u - c) < rg:
+            if not posed_clear(a - standoff * u, u, c, r):
                 return False
         return True
 
