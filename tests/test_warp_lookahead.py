@@ -132,6 +132,20 @@ def test_repeated_calls_are_the_same(scenes, lookaheads):
     np.testing.assert_array_equal(np.asarray(again.returns), np.asarray(first.returns))
 
 
+def test_a_vmap_over_one_scene_matches_and_over_two_is_refused(scenes, lookaheads):
+    """sim_eval's episodes vmap the planner over a batch of scenes (``--batch``, default 1)."""
+    c = scenes[0]
+    params, obs = scene_params(c), at(c, behind_target(c))
+    plain = lookaheads["warp"](params, obs).returns
+    one = jax.vmap(lookaheads["warp"])(*jax.tree.map(lambda x: x[None], (params, obs))).returns
+    # The same physics; XLA compiles the vmapped field and reward apart (float32 round-off).
+    np.testing.assert_allclose(np.asarray(one[0]), np.asarray(plain), atol=1e-6, rtol=0)
+    two = jax.tree.map(lambda x, y: jnp.stack([x, y]), scene_params(c), scene_params(scenes[1]))
+    with pytest.raises(Exception, match="one model per call"):
+        jax.block_until_ready(jax.vmap(lookaheads["warp"])(two, jax.tree.map(
+            lambda x: jnp.stack([x, x]), obs)).returns)  # fmt: skip
+
+
 def test_per_rollout_model_fields_are_refused(scenes, lookaheads):
     c = scenes[0]
     spec = make_spec(c)
