@@ -1,12 +1,13 @@
 """Throughput of the RMPC look-ahead and planner against C MuJoCo and a sequential reference.
 
 ``python -m experiments.bench [--out FILE] [--samples K ...] [--horizon H ...]
-[--num-objects N] [--substeps S] [--lookahead-substeps S_L ...] [--levers] [--devices N]
-[--robot KIND] [--study]``
+[--num-objects N] [--substeps S] [--lookahead-substeps S_L ...] [--plan-solver I,LS,TOL ...]
+[--levers] [--devices N] [--robot KIND] [--study]``
 
 For each configuration (K, H), pairing ``--samples`` and ``--horizon`` element-wise, at each
-``--lookahead-substeps`` S_L (default: S), on one random development scene, it prints one
-JSON object and writes the list to ``--out``:
+``--lookahead-substeps`` S_L (default: S) and each ``--plan-solver`` setting of the planning
+model (default: as built; the ``plan_solver`` key), on one random development scene, it
+prints one JSON object and writes the list to ``--out``:
 
 * ``lookahead_steps_per_s``: physics steps per second inside one jitted RMPC look-ahead
   (RMPflow field and reward included), ``K * H * S_L`` over the median call time; the
@@ -54,6 +55,7 @@ from rmpc_jax.c_lookahead import BACKENDS, fastest_backend
 from rmpc_jax.planners.defaults import STUDY
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS
 from rmpc_jax.scene import IMPLS, WARP_WORLDS, compile_scene, random_scene
+from rmpc_jax.scene.compile import PlanSolver
 from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
 from rmpc_jax.study.bench import (  # noqa: F401  (importable from here as before)
     DEFAULT_SEED,
@@ -102,6 +104,11 @@ def main(argv=None) -> None:
     p.add_argument("--prune-pairs", action="store_true",
                    help="plan with compile_scene(prune_obstacle_pairs=True): no obstacle-obstacle "
                         "contact pairs in the look-ahead (the C MuJoCo references keep them)")
+    p.add_argument("--plan-solver", nargs="+", default=None, metavar="I,LS,TOL[,norefsafe]",
+                   help="the planning model's solver settings (compile_scene(plan_solver=...), "
+                        "rmpc_jax.scene.compile.PlanSolver): Newton iterations, line-search "
+                        "iterations, tolerance, and ',norefsafe' to disable refsafe; one scene and "
+                        "set of rows per value (default: as built, 6,10,1e-8)")
     p.add_argument("--table-friction", choices=TABLE_FRICTIONS, default="axes",
                    help="the planar model's table friction (compile_scene(table_friction=...))")
     p.add_argument("--batch-size", default="auto",
@@ -134,15 +141,21 @@ def main(argv=None) -> None:
     if len(args.samples) != len(args.horizon):
         p.error(f"--samples ({len(args.samples)} values) and --horizon ({len(args.horizon)}) "
                 "pair element-wise: give as many of each")  # fmt: skip
+    try:
+        solvers = [PlanSolver.parse(t) for t in args.plan_solver or ["6,10,1e-8"]]
+    except ValueError as e:
+        p.error(f"--plan-solver: {e}")
     # No XLA flags are set: the defaults already use every core for XLA:CPU.
     try:
-        compiled = compile_scene(random_scene(args.seed, num_objects=args.num_objects,
-                                              robot=args.robot),
-                                 prune_obstacle_pairs=args.prune_pairs, impl=args.impl,
-                                 table_friction=args.table_friction,
-                                 warp_worlds=max(WARP_WORLDS, *args.samples))  # fmt: skip
+        scenes = [compile_scene(random_scene(args.seed, num_objects=args.num_objects,
+                                             robot=args.robot),
+                                prune_obstacle_pairs=args.prune_pairs, impl=args.impl,
+                                table_friction=args.table_friction,
+                                warp_worlds=max(WARP_WORLDS, *args.samples), plan_solver=ps)
+                  for ps in solvers]  # fmt: skip
     except ValueError as e:
         p.error(str(e))
+    compiled = scenes[0]
     try:
         batch_sizes = [parse_batch_size(args.batch_size, K, compiled) for K in args.samples]
     except ValueError as e:
@@ -152,9 +165,9 @@ def main(argv=None) -> None:
         print(json.dumps({"backend": args.backend, "picked_by": "auto", "why": why}))
     print(json.dumps({"seed": args.seed, "template": compiled.template}))
     results = []
-    configs = [(K, H, B, SL) for K, H, B in zip(args.samples, args.horizon, batch_sizes)
-               for SL in lookahead]  # fmt: skip
-    for K, H, B, SL in tqdm(configs, desc="configs", unit="config"):
+    configs = [(K, H, B, SL, c) for K, H, B in zip(args.samples, args.horizon, batch_sizes)
+               for SL in lookahead for c in scenes]  # fmt: skip
+    for K, H, B, SL, compiled in tqdm(configs, desc="configs", unit="config"):
         r = measure(compiled, K, H, args.substeps, args.repeats, args.reference_samples,
                     args.levers, args.seed, batch_size=B, devices=devices,
                     backend=args.backend, planner_settings=settings,

@@ -23,6 +23,9 @@ from rmpc_jax.planners.base import (
 from rmpc_jax.scene import Scene, compile_scene
 
 K, H = 6, 5
+# Planning-solver settings whose look-ahead returns stay within _MJX_TOLERANCE of the full
+# settings' on both test pushes (test_plan_solver_returns_against_full_settings).
+SETTINGS_WITHIN = ("6,10,1e-4",)
 # m, rad: the backend against mj_step on the scene's own MjModel; the backend rounds the
 # state to float32 between control steps (measured 1.2e-8 over H = 5 with contact).
 _C_TOLERANCE = 1e-6
@@ -303,3 +306,92 @@ def test_the_c_batch_takes_its_threads_from_omp_num_threads(scenes, monkeypatch)
         assert CPhysics(m).nthread == 0, unset  # mujoco's own: one per core
     monkeypatch.delenv("OMP_NUM_THREADS")
     assert CPhysics(m).nthread == 0
+
+
+def _replay_objects(m, compiled, obs, ctrl, substeps):
+    """``mj_step`` on ``m`` replaying ``ctrl (K, H, nu)`` from ``obs``: objects (K, H, N, 3)."""
+    d, out = mujoco.MjData(m), []
+    for k in range(len(ctrl)):
+        d.qpos[:], d.qvel[:], d.qacc_warmstart[:] = obs.qpos, obs.qvel, 0.0
+        for t in range(ctrl.shape[1]):
+            d.ctrl[:] = ctrl[k, t]
+            mujoco.mj_step(m, d, nstep=substeps)
+            out.append(d.qpos[compiled.object_qpos].copy())
+    return np.reshape(out, (len(ctrl), ctrl.shape[1], compiled.num_objects, 3))
+
+
+def test_plan_solver_reaches_both_engines():
+    """``compile_scene(plan_solver=...)``: the same settings in the MJX model and the C model.
+
+    MJX reads ``iterations`` and ``ls_iterations`` as static fields of the look-ahead model
+    and ``tolerance`` as a traced one; the C look-ahead steps ``lookahead_mj_model``'s copy
+    with the traced values. The C push (S_L = 3, refsafe off) replays as ``mj_step`` on a
+    copy of the world's MjModel given those options by hand, to 1e-6 m; with refsafe on (as
+    built) the same controls end more than 1e-4 m elsewhere, so the flag reached the C step.
+    A C model of other settings is refused by name.
+    """
+    from rmpc_jax.c_lookahead import physics_backend
+    from rmpc_jax.scene.compile import PlanSolver
+
+    ps = PlanSolver(3, 5, 1e-6, refsafe=False)
+    c = compile_scene(small_scene(), plan_solver=ps)
+    spec, params = make_spec(c, lookahead_substeps=3), scene_params(c)
+    model = lookahead_model(spec, params)
+    refsafe = int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)
+    assert (model.opt.iterations, model.opt.ls_iterations) == (3, 5) and model.opt.disableflags & refsafe
+    assert float(model.opt.tolerance) == pytest.approx(1e-6)
+    physics = physics_backend("c", c.lookahead_mj_model, model)
+    w = rmp.sample_weights(jax.random.PRNGKey(1), K, include_default=True)
+    f = jax.jit(lambda p, obs: rollout.lookahead(
+        lookahead_model(spec, p), start_data(p, obs), rmp_policy(spec, p.arrays), controller(spec),
+        w, task(spec, p.arrays), H, spec.lookahead_substeps, physics=physics))  # fmt: skip
+    obs = at(c, behind_target(c))
+    traj = f(params, obs)
+    stepped = list(physics._models.values())  # the C models the host call stepped
+    assert stepped and all((m.opt.iterations, m.opt.ls_iterations, m.opt.tolerance) == (3, 5, 1e-6)
+                           and m.opt.disableflags & refsafe for m in stepped)  # fmt: skip
+    ctrl = np.asarray(jax.vmap(jax.vmap(lambda u: controller(spec)(None, None, u)))(traj.actions))
+    by_hand = copy.copy(c.mj_model)
+    by_hand.opt.timestep, by_hand.opt.iterations, by_hand.opt.ls_iterations = 0.1 / 3, 3, 5
+    by_hand.opt.tolerance = 1e-6
+    by_hand.opt.disableflags |= refsafe
+    got = np.asarray(traj.objects)
+    np.testing.assert_allclose(got, _replay_objects(by_hand, c, obs, ctrl, 3), atol=_C_TOLERANCE, rtol=0)
+    assert got[:, -1, 0, 0].max() - float(obs.qpos[c.object_qpos[0, 0]]) > 0.01  # pushed
+    by_hand.opt.disableflags &= ~refsafe
+    assert np.abs(got - _replay_objects(by_hand, c, obs, ctrl, 3)).max() > 1e-4
+    with pytest.raises(ValueError, match=r"opt\.iterations"):
+        physics_backend("c", c.mj_model, model)
+
+
+# Of the look-ahead's returns at a planning solver setting against the full settings (6, 10,
+# 1e-8) on these pushes: as far as MJX and C MuJoCo part at full settings (_MJX_TOLERANCE).
+@pytest.mark.parametrize("setting", SETTINGS_WITHIN)
+@pytest.mark.parametrize("scene", [0, 1])
+def test_plan_solver_returns_against_full_settings(setting, scene, scenes):
+    """The C look-ahead's returns with a looser solver, pushing, against the full settings.
+
+    Within the MJX-against-C tolerance of the full settings' returns, with the same best
+    sample. Measured on these two pushes (2026-12-24), the largest difference of return:
+    tolerance 1e-4 within; tolerance 1e-3 6.9e-3 (scene 1); 4 iterations 5.0e-3 and 3
+    iterations 3.0e-3 (scene 0); 2 iterations with 4 line-search iterations 3.3e-2; on the
+    pusher's study scene one iteration parts by up to 3 (the returns' range there: 2.4e-2).
+    Only the settings this gate admits are listed in :data:`SETTINGS_WITHIN`.
+    """
+    from rmpc_jax.scene.compile import PlanSolver
+
+    full = scenes[scene]
+    obs = at(full, behind_target(full))
+    w = rmp.sample_weights(jax.random.PRNGKey(1), K, include_default=True)
+
+    def returns(c):
+        spec = make_spec(c)
+        f = jax.jit(lambda p, obs: rollout.lookahead(
+            p.lookahead_model()[0], start_data(p, obs), rmp_policy(spec, p.arrays), controller(spec),
+            w, task(spec, p.arrays), H, spec.substeps, physics=CPhysics(c.lookahead_mj_model)))  # fmt: skip
+        return np.asarray(f(scene_params(c), obs).returns)
+
+    ref = returns(full)
+    got = returns(compile_scene(full.scene, plan_solver=PlanSolver.parse(setting)))
+    np.testing.assert_allclose(got, ref, atol=_MJX_TOLERANCE, rtol=0)
+    assert np.ptp(ref) > 10 * _MJX_TOLERANCE and np.argmax(got) == np.argmax(ref)

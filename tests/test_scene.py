@@ -13,6 +13,8 @@ from rmpc_jax import library
 from rmpc_jax.rollout import mjx_step
 from rmpc_jax.scene import (
     HELDOUT_SEED_START,
+    LS_ITERATIONS,
+    SOLVER_ITERATIONS,
     WARP_WORLDS,
     Scene,
     compile_scene,
@@ -579,3 +581,37 @@ def test_car_floor_family_valid_sized_and_deterministic(n):
 
     with pytest.raises(ValueError, match="workspace: a floor for 'rccar' needs more than 1.27 m"):
         random_scene(0, robot="rccar", workspace=Workspace((-0.6, 0.6), (-0.45, 0.45)))
+
+
+def test_plan_solver_builds_the_planning_model_only():
+    """``compile_scene(plan_solver=...)``: the look-ahead's model gets the settings, the world not."""
+    from rmpc_jax.scene.compile import PlanSolver
+
+    scene = random_scene(0, num_objects=3)
+    ps = PlanSolver.parse("2,4,1e-6,norefsafe")
+    assert (ps.iterations, ps.ls_iterations, ps.tolerance, ps.refsafe) == (2, 4, 1e-6, False)
+    assert PlanSolver.parse(ps.label()) == ps and PlanSolver.parse("6,10,1e-8").as_built
+    c = compile_scene(scene, plan_solver=ps)
+    o, w = c.plan_mj_model.opt, c.mj_model.opt
+    refsafe = int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)
+    assert (o.iterations, o.ls_iterations, o.tolerance) == (2, 4, 1e-6) and o.disableflags & refsafe
+    assert (w.iterations, w.ls_iterations, w.tolerance) == (SOLVER_ITERATIONS, LS_ITERATIONS, 1e-8)
+    assert not w.disableflags & refsafe
+    assert (c.plan_model.opt.iterations, c.plan_model.opt.ls_iterations) == (2, 4)
+    assert float(c.plan_model.opt.tolerance) == pytest.approx(1e-6)
+    assert c.plan_model.opt.disableflags & refsafe and not c.mjx_model.opt.disableflags & refsafe
+    assert c.plan_mj_model.npair == c.mj_model.npair and c.plan_solver == ps
+    both = compile_scene(scene, plan_solver=ps, prune_obstacle_pairs=True)
+    assert both.plan_mj_model.npair < c.mj_model.npair and both.plan_mj_model.opt.iterations == 2
+    built = compile_scene(scene, plan_solver=PlanSolver())  # as built: no model of its own
+    assert built.plan_model is None and built.plan_solver is None
+    for text, match in (("1,4", "plan_solver: expected"), ("0,4,1e-8", "plan_solver.iterations"),
+                        ("1,four,1e-8", "plan_solver.ls_iterations"),
+                        ("1,4,-1", "plan_solver.tolerance"), ("1,4,nan", "plan_solver.tolerance"),
+                        ("1,4,1e-8,off", "plan_solver: expected")):  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            PlanSolver.parse(text)
+    with pytest.raises(ValueError, match="plan_solver.refsafe"):
+        PlanSolver(refsafe="no")
+    with pytest.raises(ValueError, match="plan_solver: expected a PlanSolver"):
+        compile_scene(scene, plan_solver="1,4,1e-8")

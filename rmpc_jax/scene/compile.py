@@ -16,7 +16,7 @@ import numpy as np
 
 from rmpc_jax import mjx_import
 from rmpc_jax.mjx_import import mjx
-from rmpc_jax.scene.arrays import SceneArrays
+from rmpc_jax.scene.arrays import LS_ITERATIONS, SOLVER_ITERATIONS, SceneArrays
 from rmpc_jax.scene.mjcf import initial_qpos, scene_mjcf
 from rmpc_jax.scene.schema import Scene
 
@@ -31,12 +31,14 @@ class CompiledScene:
       mjx_model: the same model on device.
       mjx_data: initial MJX data (qpos = the scene's poses).
       plan_model: the look-ahead's MJX model when it differs from ``mjx_model`` (with
-        ``compile_scene(prune_obstacle_pairs=True)``: no obstacle-obstacle contact pairs),
-        else None.
+        ``compile_scene(prune_obstacle_pairs=True)``: no obstacle-obstacle contact pairs;
+        with ``plan_solver``: its solver settings), else None.
       plan_data: its initial MJX data, or None.
       plan_mj_model: the C MuJoCo model of ``plan_model``, or None.
       impl: the MJX physics implementation of the MJX models (:data:`IMPLS`).
       table_friction: the planar models' table friction (:data:`rmpc_jax.scene.mjcf.TABLE_FRICTIONS`).
+      plan_solver: the planning model's solver settings where they are not the model's own
+        (:class:`PlanSolver`), else None.
       arrays: per-scene arrays (:class:`SceneArrays`).
       order: scene object index of each compiled object slot (slot 0 is the target).
       robot_qpos: (nr,) qpos addresses of the robot's joints.
@@ -58,6 +60,7 @@ class CompiledScene:
     plan_mj_model: Any = None
     impl: str = "jax"
     table_friction: str = "axes"
+    plan_solver: Any = None
 
     @property
     def lookahead_mj_model(self):
@@ -108,6 +111,90 @@ def scene_arrays(scene: Scene) -> SceneArrays:
 
 
 IMPLS = ("jax", "warp")  # MJX physics implementations compile_scene accepts
+SOLVER_TOLERANCE = 1e-8  # the planar model's solver tolerance: MuJoCo's default, as built
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanSolver:
+    """Constraint-solver settings of the planning model (the look-ahead's, never the world's).
+
+    ``compile_scene(plan_solver=...)`` builds the look-ahead's model with them
+    (``CompiledScene.plan_model``, ``plan_mj_model``); both look-ahead back ends read them
+    from there: MJX keeps ``iterations`` and ``ls_iterations`` as static model fields and
+    ``tolerance`` as a traced one, and the C look-ahead steps a copy of ``plan_mj_model``
+    (its static options checked against the traced model's, :mod:`rmpc_jax.c_lookahead`)
+    with the traced tolerance. The default is the planar model as built
+    (:mod:`rmpc_jax.scene.arrays`).
+
+    Attributes:
+      iterations: Newton iterations at most (``opt.iterations``, >= 1).
+      ls_iterations: line-search iterations at most (``opt.ls_iterations``, >= 1).
+      tolerance: the solver's early-termination tolerance (``opt.tolerance``, >= 0).
+      refsafe: MuJoCo's ``refsafe`` (True, as built): a contact's time constant is kept at
+        two timesteps or more. False (``<flag refsafe="disable"/>``) keeps the contacts'
+        solref time constant (0.04 s, two of the world's 0.02 s steps) when the look-ahead
+        steps a longer timestep (``lookahead_substeps`` < 5) instead of softening them; at
+        the world's timestep it changes nothing.
+    """
+
+    iterations: int = SOLVER_ITERATIONS
+    ls_iterations: int = LS_ITERATIONS
+    tolerance: float = SOLVER_TOLERANCE
+    refsafe: bool = True
+
+    def __post_init__(self):
+        for name in ("iterations", "ls_iterations"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"plan_solver.{name}: must be an integer >= 1, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        t = self.tolerance
+        if (isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating))
+                or not 0.0 <= float(t) < float("inf")):  # fmt: skip
+            raise ValueError(f"plan_solver.tolerance: must be a finite number >= 0, got {t!r}")
+        object.__setattr__(self, "tolerance", float(t))
+        if not isinstance(self.refsafe, (bool, np.bool_)):
+            raise ValueError(f"plan_solver.refsafe: must be True or False, got {self.refsafe!r}")
+        object.__setattr__(self, "refsafe", bool(self.refsafe))
+
+    @property
+    def as_built(self) -> bool:
+        """Whether these are the planar model's own settings (then no planning model of its own)."""
+        return self == PlanSolver()
+
+    @classmethod
+    def parse(cls, text: str) -> PlanSolver:
+        """``"ITERATIONS,LS_ITERATIONS,TOLERANCE[,norefsafe]"``, e.g. ``"1,4,1e-8,norefsafe"``.
+
+        Raises:
+          ValueError: naming ``plan_solver`` and the field that is wrong.
+        """
+        parts = [p.strip() for p in str(text).split(",")]
+        if len(parts) not in (3, 4) or (len(parts) == 4 and parts[3] not in ("refsafe", "norefsafe")):
+            raise ValueError("plan_solver: expected ITERATIONS,LS_ITERATIONS,TOLERANCE[,norefsafe], "
+                             f"got {text!r}")  # fmt: skip
+        values = []
+        for name, raw, kind in zip(("iterations", "ls_iterations", "tolerance"), parts, (int, int, float)):
+            try:
+                values.append(kind(raw))
+            except ValueError:
+                raise ValueError(f"plan_solver.{name}: expected {kind.__name__}, got {raw!r}") from None
+        return cls(*values, refsafe=len(parts) == 3 or parts[3] == "refsafe")
+
+    def label(self) -> str:
+        """The :meth:`parse` form of these settings (``"6,10,1e-08"``)."""
+        return f"{self.iterations},{self.ls_iterations},{self.tolerance:g}" + (
+            "" if self.refsafe else ",norefsafe")  # fmt: skip
+
+    def apply(self, mj_model) -> None:
+        """Set these options on a planning ``mujoco.MjModel`` (host side, in place)."""
+        mj_model.opt.iterations = self.iterations
+        mj_model.opt.ls_iterations = self.ls_iterations
+        mj_model.opt.tolerance = self.tolerance
+        if not self.refsafe:
+            mj_model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)
+
+
 # impl="warp": the simulations one vmapped call may step (K samples x S scenes x G variants)
 # that compile_scene sizes MJX-Warp's shared contact buffer for by default.
 WARP_WORLDS = 4096
@@ -151,6 +238,7 @@ def _to_mjx(mj_model, qpos_init: np.ndarray, impl: str = "jax", warp_worlds: int
 def compile_scene(
     scene: Scene, visual: bool = False, prune_obstacle_pairs: bool = False, impl: str = "jax",
     table_friction: str = "axes", warp_worlds: int = WARP_WORLDS,
+    plan_solver: PlanSolver | None = None,
 ) -> CompiledScene:
     """Compile a validated scene to C MuJoCo and MJX (host side, done once per scene).
 
@@ -176,6 +264,10 @@ def compile_scene(
       table_friction: ``"axes"`` (the default: ``frictionloss`` on each slide joint) or
         ``"isotropic"`` (friction tendons in four directions: an object slides sideways under
         a diagonal push as in the 3D world); :mod:`rmpc_jax.scene.mjcf`.
+      plan_solver: the planning model's solver settings (:class:`PlanSolver`); other than
+        the model's own (``PlanSolver().as_built``), a look-ahead model with them is built
+        (``plan_model``; with ``prune_obstacle_pairs``, pruned too). None: as built. The
+        world keeps its own settings.
     """
     if impl not in IMPLS:
         raise ValueError(f"impl: unknown {impl!r}; known: {', '.join(IMPLS)}")
@@ -187,11 +279,16 @@ def compile_scene(
                      table_friction=table_friction)  # fmt: skip
     mj_model = mujoco.MjModel.from_xml_string(xml)
     mjx_model, mjx_data = _to_mjx(mj_model, qpos_init, impl, warp_worlds)
+    if plan_solver is not None and not isinstance(plan_solver, PlanSolver):
+        raise ValueError(f"plan_solver: expected a PlanSolver or None, got {type(plan_solver).__name__}")
+    solver = plan_solver is not None and not plan_solver.as_built
     plan_model = plan_data = plan_mj_model = None
-    if prune_obstacle_pairs:
-        xml = scene_mjcf(scene, "planar", visual, posed=False, keyframe=False, obstacle_pairs=False,
-                         table_friction=table_friction)  # fmt: skip
+    if prune_obstacle_pairs or solver:
+        xml = scene_mjcf(scene, "planar", visual, posed=False, keyframe=False,
+                         obstacle_pairs=not prune_obstacle_pairs, table_friction=table_friction)  # fmt: skip
         plan_mj_model = mujoco.MjModel.from_xml_string(xml)
+        if solver:
+            plan_solver.apply(plan_mj_model)
         plan_model, plan_data = _to_mjx(plan_mj_model, qpos_init, impl, warp_worlds)
     order = scene.compiled_order()
     n = len(order)
@@ -213,4 +310,5 @@ def compile_scene(
         plan_mj_model=plan_mj_model,
         impl=impl,
         table_friction=table_friction,
+        plan_solver=plan_solver if solver else None,
     )

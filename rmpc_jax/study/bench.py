@@ -292,6 +292,15 @@ def variant_model(compiled: CompiledScene, iterations: int | None = None,
     naconmax = compiled.mjx_data._impl.naconmax  # the compiled scene's buffer (compile_scene)
     return (mjx.put_model(m, impl="warp"), mjx.put_data(m, d, impl="warp", naconmax=naconmax), m)
 
+def solver_label(mj_model) -> str:
+    """The solver settings of a planning model in :meth:`rmpc_jax.scene.compile.PlanSolver.parse`'s form."""
+    from rmpc_jax.scene.compile import PlanSolver
+
+    o = mj_model.opt
+    refsafe = not o.disableflags & int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)
+    return PlanSolver(int(o.iterations), int(o.ls_iterations), float(o.tolerance), refsafe).label()
+
+
 
 def measure(compiled: CompiledScene, samples: int, horizon: int,
             substeps: int = DEFAULT_SUBSTEPS, repeats: int = 3, reference_samples: int = 4,
@@ -391,7 +400,9 @@ def measure(compiled: CompiledScene, samples: int, horizon: int,
         "template": [compiled.template[0], list(compiled.template[1])],
         "robot": compiled.scene.robot.kind,
         "planner": {"search": "sample", **settings},
-        "pruned_obstacle_pairs": compiled.plan_model is not None,
+        "pruned_obstacle_pairs": compiled.plan_mj_model is not None
+        and compiled.plan_mj_model.npair < compiled.mj_model.npair,
+        "plan_solver": solver_label(compiled.lookahead_mj_model),
         "backend": backend,
         "impl": compiled.impl,
         **(_warp_keys(run.physics) if backend == "warp" else {}),
