@@ -214,6 +214,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "and open_loop, each of 0.1 s / this (default: the worlds' 5 of 0.02 s); "
                         "3 steps of 1/30 s make the pusher's study step ~1.3x faster, with more "
                         "collisions on development scenes (docs/benchmarks.md)")
+    p.add_argument("--plan-solver", default=None, metavar="I,LS,TOL[,norefsafe]",
+                   help="the planning model's solver settings in the look-ahead of rmpc, mpc and "
+                        "open_loop (compile_scene(plan_solver=...)): Newton iterations, line-search "
+                        "iterations, tolerance, ',norefsafe' to keep the contacts' time constant at "
+                        "a longer --lookahead-substeps timestep (default: as built, 6,10,1e-8); "
+                        "the worlds keep theirs")
     p.add_argument("--prune-pairs", action="store_true",
                    help="plan without obstacle-obstacle contact pairs (compile_scene("
                         "prune_obstacle_pairs=True): ~1.5x faster look-aheads on CPU); the worlds keep them")

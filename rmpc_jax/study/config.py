@@ -121,6 +121,9 @@ class EvalConfig:
       devices: shard each batch over this many local devices (None: 1; 0: all).
       single_template: keep only held-out scenes of the first scene's template.
       prune_pairs: plan without obstacle-obstacle contact pairs.
+      plan_solver: the planning model's solver settings, ``"I,LS,TOL[,norefsafe]"``
+        (:meth:`rmpc_jax.scene.compile.PlanSolver.parse`, kept in its canonical form); None
+        (and the as-built ``"6,10,1e-8"``, which becomes None): as built. The worlds keep theirs.
       table_friction: the planar model's table friction, ``"axes"`` or ``"isotropic"``
         (:func:`rmpc_jax.scene.compile_scene`); in the ideal world it is the world's too.
       backend: the look-ahead's physics of the sampling planners, ``"mjx"``, ``"c"`` (C
@@ -172,6 +175,7 @@ class EvalConfig:
     devices: int | None = None
     single_template: bool | None = None
     prune_pairs: bool = False
+    plan_solver: str | None = None
     table_friction: str = "axes"
     backend: str = "auto"
     out: pathlib.Path | None = None
@@ -231,6 +235,14 @@ class EvalConfig:
                 raise ConfigError(f"--{name.replace('_', '-')}: must be >= 1")
         if self.lookahead_substeps is not None and self.lookahead_substeps < 1:
             raise ConfigError("--lookahead-substeps: must be >= 1")
+        if self.plan_solver is not None:
+            from rmpc_jax.scene.compile import PlanSolver  # here only: --help stays light
+
+            try:
+                ps = PlanSolver.parse(self.plan_solver)
+            except ValueError as e:
+                raise ConfigError(f"--plan-solver: {e}") from None
+            fill("plan_solver", None if ps.as_built else ps.label())
         if self.backend not in BACKENDS:
             raise ConfigError(f"--backend: unknown {self.backend!r}; known: {', '.join(BACKENDS)}")
         if self.search not in ("sample", "cem"):

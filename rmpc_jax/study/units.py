@@ -92,6 +92,7 @@ def unit_episodes(cfg: EvalConfig, method: str, group: list[dict], todo: list[di
     from rmpc_jax.loop.perception import perception_hook
     from rmpc_jax.planners import make_planner, scene_params
     from rmpc_jax.scene import compile_scene
+    from rmpc_jax.scene.compile import PlanSolver
 
     if not todo:
         return
@@ -99,10 +100,13 @@ def unit_episodes(cfg: EvalConfig, method: str, group: list[dict], todo: list[di
     status = status or (lambda text: None)
     nd = len(devices)
 
+    solver = None if cfg.plan_solver is None else PlanSolver.parse(cfg.plan_solver)
+
     def compiled_of(it):
         if it["scene"] not in compiled:
             compiled[it["scene"]] = compile_scene(it["obj"], prune_obstacle_pairs=cfg.prune_pairs,
-                                                  table_friction=cfg.table_friction)  # fmt: skip
+                                                  table_friction=cfg.table_friction,
+                                                  plan_solver=solver)  # fmt: skip
         return compiled[it["scene"]]
 
     mi = method_index(method)
