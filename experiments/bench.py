@@ -48,26 +48,9 @@ import argparse
 import json
 import pathlib
 
-import jax
-from tqdm import tqdm
-
-from rmpc_jax.c_lookahead import BACKENDS, fastest_backend
-from rmpc_jax.planners.defaults import STUDY
-from rmpc_jax.rollout import DEFAULT_SUBSTEPS
-from rmpc_jax.scene import IMPLS, WARP_WORLDS, compile_scene, random_scene
-from rmpc_jax.scene.compile import PlanSolver
-from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
-from rmpc_jax.study.bench import (  # noqa: F401  (importable from here as before)
-    DEFAULT_SEED,
-    c_rollout_steps_per_s,
-    lookahead_fn,
-    measure,
-    parse_batch_size,
-    physics_only_fn,
-    reference_steps_per_s,
-    shard_samples,
-    variant_model,
-)
+# The parser reads light constants only, so that --help answers without importing JAX.
+from rmpc_jax.constants import DEFAULT_SEED, DEFAULT_SUBSTEPS, IMPLS, STUDY, TABLE_FRICTIONS
+from rmpc_jax.constants import PHYSICS_BACKENDS as BACKENDS
 
 
 def main(argv=None) -> None:
@@ -118,6 +101,14 @@ def main(argv=None) -> None:
     p.add_argument("--devices", type=int, default=1,
                    help="shard the K look-ahead samples over this many local devices (0 = all)")
     args = p.parse_args(argv)
+    import jax
+    from tqdm import tqdm
+
+    from rmpc_jax.c_lookahead import fastest_backend
+    from rmpc_jax.scene import WARP_WORLDS, compile_scene, random_scene
+    from rmpc_jax.scene.compile import PlanSolver
+    from rmpc_jax.study.bench import measure, parse_batch_size
+
     study = STUDY[args.robot]
     if args.samples is None:
         args.samples = [study.samples] if args.study else [64, 256]

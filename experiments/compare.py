@@ -34,8 +34,6 @@ from __future__ import annotations
 import argparse
 import pathlib
 
-from rmpc_jax.study.compare import compare_runs, write_comparison
-
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line."""
@@ -59,6 +57,8 @@ def main(argv=None) -> None:
     args = p.parse_args(argv)
     if not 0 < args.alpha < 1:
         p.error(f"--alpha: must be in (0, 1), got {args.alpha}")
+    from rmpc_jax.study.compare import compare_runs, write_comparison  # imports JAX
+
     try:
         comparison = compare_runs(args.runs, args.reference, args.alpha, by_stratum=args.strata)
     except ValueError as e:

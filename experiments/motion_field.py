@@ -13,14 +13,15 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
+from typing import TYPE_CHECKING
 
-import jax
-import jax.numpy as jnp
 import numpy as np
-from tqdm import tqdm
 
-from rmpc_jax import rmp
-from rmpc_jax.vec import clip_norm
+# JAX and the field are imported where they are used, so that --help answers without them.
+if TYPE_CHECKING:
+    import jax
+
+    from rmpc_jax import rmp
 
 ROBOT_RADIUS = 0.104  # the 0.06 x 0.20 m bumper's bounding radius
 DT = 0.02  # s
@@ -28,6 +29,10 @@ DT = 0.02  # s
 
 def sample_scene() -> rmp.SceneState:
     """A box target, a goal 0.7 m away and three obstacles (two cans and a box)."""
+    import jax.numpy as jnp
+
+    from rmpc_jax import rmp
+
     return rmp.SceneState(
         target_pose=jnp.array([0.0, 0.0, 0.2]),
         target_shape=jnp.array([0.05, 0.04, 0.0]),
@@ -39,6 +44,11 @@ def sample_scene() -> rmp.SceneState:
 
 def _project_out(p, v, pose, shape, radius):
     """Non-penetration: push ``p`` out of one footprint and drop the inward velocity."""
+    import jax
+    import jax.numpy as jnp
+
+    from rmpc_jax import rmp
+
     d, g = jax.value_and_grad(rmp.footprint_sdf)(p, pose, shape)
     n = g / jnp.maximum(jnp.linalg.norm(g), 1e-6)
     pen = radius - d
@@ -53,6 +63,11 @@ def rollout(p0: jax.Array, scene: rmp.SceneState, weights: jax.Array, steps: int
     Returns:
       positions (steps, 2), clearance to the target (steps,), to the obstacles (steps,).
     """
+    import jax
+    import jax.numpy as jnp
+
+    from rmpc_jax import rmp
+    from rmpc_jax.vec import clip_norm
 
     def step(carry, _):
         p, v = carry
@@ -69,6 +84,11 @@ def rollout(p0: jax.Array, scene: rmp.SceneState, weights: jax.Array, steps: int
 
 
 def _footprint_contours(ax, X, Y, pose, shape, color, label=None):
+    import jax
+    import jax.numpy as jnp
+
+    from rmpc_jax import rmp
+
     sdf = jax.vmap(rmp.footprint_sdf, (0, None, None))
     pts = jnp.stack([X.ravel(), Y.ravel()], axis=1)
     D = np.asarray(sdf(pts, pose, shape)).reshape(X.shape)
@@ -88,6 +108,12 @@ def main(argv=None) -> None:
     parser.add_argument("--grid", type=int, default=29, help="quiver arrows per axis")
     parser.add_argument("--steps", type=int, default=750, help="trajectory length (x 0.02 s)")
     args = parser.parse_args(argv)
+    import jax
+    import jax.numpy as jnp
+    from tqdm import tqdm
+
+    from rmpc_jax import rmp
+
     args.out.mkdir(parents=True, exist_ok=True)
 
     import matplotlib

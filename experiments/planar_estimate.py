@@ -24,26 +24,6 @@ import json
 import os
 import pathlib
 
-import jax
-
-from rmpc_jax.rollout import DEFAULT_SUBSTEPS
-from rmpc_jax.scene import TIMESTEP, compile_scene, random_scene
-from rmpc_jax.study.bench import DEFAULT_SEED, c_rollout_steps_per_s, physics_only_fn, timed
-from rmpc_jax.study.planar import (  # noqa: F401  (importable from here as before)
-    CONTACT_DAMPING,
-    CONTACT_FRICTION,
-    CONTACT_STIFFNESS,
-    GRAVITY,
-    SERVO_GAIN,
-    SLIP,
-    TABLE_FRICTION,
-    disc_cover,
-    disc_geometry,
-    make_geometry,
-    planar_rollouts_fn,
-    planar_step,
-)
-
 
 def main(argv=None) -> dict:
     """Time the planar sketch, MJX and C MuJoCo on the bench scene; print and write JSON."""
@@ -56,6 +36,19 @@ def main(argv=None) -> dict:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/planar_estimate.json"))
     args = p.parse_args(argv)
+    import jax
+
+    from rmpc_jax.rollout import DEFAULT_SUBSTEPS
+    from rmpc_jax.scene import TIMESTEP, compile_scene, random_scene
+    from rmpc_jax.study.bench import DEFAULT_SEED, c_rollout_steps_per_s, physics_only_fn, timed
+    from rmpc_jax.study.planar import (
+        GRAVITY,
+        SLIP,
+        TABLE_FRICTION,
+        make_geometry,
+        planar_rollouts_fn,
+    )
+
     for name in ("samples", "horizon", "num_objects", "repeats"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')}: must be >= 1")

@@ -37,20 +37,8 @@ import pathlib
 import platform
 import time
 
-import numpy as np
-from tqdm import tqdm
-
-from rmpc_jax.perception import detect, real_to_sim, segment, synth, views
-from rmpc_jax.scene import HELDOUT_SEED_START
-from rmpc_jax.study.recompose import (  # noqa: F401  (importable from here as before)
-    ASSOCIATE_RADIUS,
-    MATCH_RADIUS,
-    ablations,
-    icp_pose,
-    per_category,
-    score_scene,
-    summarise,
-)
+# The parser reads light constants only, so that --help answers without importing JAX.
+from rmpc_jax.constants import DEFAULT_WEIGHTS, HELDOUT_SEED_START
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -60,13 +48,19 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--scenes", type=int, default=300)
     p.add_argument("--seed-start", type=int, default=HELDOUT_SEED_START)
     p.add_argument("--min-visibility", type=float, default=0.25)
-    p.add_argument("--weights", type=pathlib.Path, default=detect.DEFAULT_WEIGHTS)
+    p.add_argument("--weights", type=pathlib.Path, default=DEFAULT_WEIGHTS)
     p.add_argument("--fps-repeats", type=int, default=3, help="timed recompose calls per cloud")
     p.add_argument("--ablations", action="store_true")
     p.add_argument("--ablation-scenes", type=int, default=40)
     args = p.parse_args(argv)
     if args.seed_start < HELDOUT_SEED_START:
         raise ValueError(f"--seed-start: held-out seeds start at {HELDOUT_SEED_START}")
+    import numpy as np
+    from tqdm import tqdm
+
+    from rmpc_jax.perception import detect, real_to_sim, segment, synth, views
+    from rmpc_jax.study.recompose import ablations, per_category, score_scene, summarise
+
     args.out.mkdir(parents=True, exist_ok=True)
     detector = detect.load_detector(args.weights)
     load0 = os.getloadavg()

@@ -21,21 +21,8 @@ import json
 import pathlib
 import sys
 
-from rmpc_jax.planners import METHODS
-from rmpc_jax.planners.defaults import CEM_ITERATIONS, STUDY
-from rmpc_jax.scene import Scene, compile_scene
-from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
-from rmpc_jax.study.config import search_config
-from rmpc_jax.study.render import (  # noqa: F401  (importable from here as before)
-    CONFIG,
-    draw_objects,
-    draw_robot,
-    episode_summary,
-    lookahead_fn,
-    record_episode,
-    render_gif,
-    summary_path,
-)
+# The parser reads light constants only, so that --help answers without importing JAX.
+from rmpc_jax.constants import CEM_ITERATIONS, METHODS, STUDY, TABLE_FRICTIONS
 
 LOOKAHEAD_SEARCH = "--lookahead: shows the draws of --search sample only"
 
@@ -112,6 +99,10 @@ def robot_settings(args: argparse.Namespace, robot: str) -> argparse.Namespace:
 def main(argv=None) -> None:
     """Run the episode, write the GIF and the JSON summary."""
     args = parse_args(argv)
+    from rmpc_jax.scene import Scene, compile_scene
+    from rmpc_jax.study.config import search_config
+    from rmpc_jax.study.render import episode_summary, record_episode, render_gif, summary_path
+
     if summary_path(args.out).resolve() == args.scene.resolve():
         raise SystemExit(f"--out: its summary {summary_path(args.out)} would overwrite --scene")
     compiled = compile_scene(Scene.from_json(args.scene.read_text()),

@@ -41,36 +41,27 @@ import os
 import pathlib
 import sys
 import time
+from typing import TYPE_CHECKING
 
-from rmpc_jax.planners import METHODS
-from rmpc_jax.planners.defaults import STUDY
-from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
-from rmpc_jax.study import store
-from rmpc_jax.study.budget import MAX_STEPS
-from rmpc_jax.study.config import (  # noqa: F401  (the others: importable from here as before)
-    BACKENDS,
+# The parser reads light constants only, so that --help answers without importing JAX; the
+# study's modules are imported once the flags are parsed.
+from rmpc_jax.constants import (
     CEM_ITERATIONS,
     CLUSTERS,
     DEFAULT_SCENES,
+    DEFAULT_VARIATION,
+    MAX_STEPS,
+    METHODS,
     MIN_GPU_SHARE,
+    STUDY,
+    TABLE_FRICTIONS,
     TASK_TIMEOUT,
-    ConfigError,
-    EvalConfig,
-    load_scenes,
-    parse_scene_seeds,
-    planner_config,
 )
-from rmpc_jax.study.evaluate import run_study  # noqa: F401
-from rmpc_jax.study.report import (  # noqa: F401
-    format_table,
-    plot_recall,
-    plot_trajectories,
-    write_summary,
-)
-from rmpc_jax.study.rows import episode_row  # noqa: F401
-from rmpc_jax.study.runner import COMPILE_COST, assign_units  # noqa: F401
-from rmpc_jax.study.store import RESUME_KEYS, append_row, read_config, read_done, saved_flags  # noqa: F401
-from rmpc_jax.variants import DEFAULT_VARIATION
+from rmpc_jax.constants import STUDY_BACKENDS as BACKENDS
+from rmpc_jax.study import store
+
+if TYPE_CHECKING:
+    from rmpc_jax.study.config import EvalConfig
 
 # Run-to-run reproducibility on GPUs: no autotuning (its timing-dependent picks change the
 # kernels, hence the rounding) and no atomic scatter-adds (their order changes the sums).
@@ -244,6 +235,8 @@ def parse_args(argv=None) -> tuple[EvalConfig, bool]:
     """
     p = build_parser()
     args = p.parse_args(argv)
+    from rmpc_jax.study.config import EvalConfig, parse_scene_seeds
+
     if args.resume is not None:
         # Resuming restores the run's own flags; flags given again must agree (run_study).
         try:
@@ -281,6 +274,9 @@ def main(argv=None) -> None:
     flags = os.environ.get("XLA_FLAGS", "")
     if deterministic and DETERMINISTIC_XLA_FLAGS not in flags:
         os.environ["XLA_FLAGS"] = f"{flags} {DETERMINISTIC_XLA_FLAGS}".strip()
+    from rmpc_jax.study.config import ConfigError
+    from rmpc_jax.study.evaluate import run_study
+
     t0 = time.time()
     try:
         run_study(cfg, command=[sys.executable, "-m", "experiments.sim_eval", *argv])

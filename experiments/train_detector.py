@@ -18,15 +18,22 @@ import json
 import multiprocessing
 import pathlib
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 from tqdm import tqdm
 
-from rmpc_jax.perception import detect, model, segment, synth
-from rmpc_jax.scene import HELDOUT_SEED_START
+# The parser reads light constants only, so that --help answers without importing JAX; the
+# perception modules are imported where they are used.
+from rmpc_jax.constants import DEFAULT_WEIGHTS, HELDOUT_SEED_START
+
+if TYPE_CHECKING:
+    from rmpc_jax.perception import model, segment, synth
 
 
 def _examples(args: tuple[list[int], synth.DropConfig, segment.SegmentConfig]) -> model.Examples:
+    from rmpc_jax.perception import model
+
     seeds, drop_config, seg_config = args
     return model.collect_examples(seeds, drop_config, seg_config)
 
@@ -39,6 +46,8 @@ def build_dataset(
     chunk: int = 8,
 ) -> tuple[model.Examples, float]:
     """Labelled segments of the drop scenes of ``seeds``; returns them and scenes/s."""
+    from rmpc_jax.perception import model
+
     chunks = [seeds[i : i + chunk] for i in range(0, len(seeds), chunk)]
     jobs = [(c, drop_config, seg_config) for c in chunks]
     parts = []
@@ -61,6 +70,8 @@ def build_dataset(
 def accuracy(params: dict, examples: model.Examples, batch: int = 512) -> dict:
     """Category and rest accuracy of ``params`` on ``examples`` (deterministic points)."""
     import jax
+
+    from rmpc_jax.perception import model
 
     fn = jax.jit(model.apply_batch)
     cats, rests = [], []
@@ -92,6 +103,8 @@ def train(
     """Train from scratch; returns the parameters and a log of (step, loss, val accuracy)."""
     import jax
     import optax
+
+    from rmpc_jax.perception import model
 
     key = jax.random.PRNGKey(seed)
     params = model.init_params(key)
@@ -127,10 +140,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--batch", type=int, default=128)
     p.add_argument("--lr", type=float, default=2e-3)
     p.add_argument("--seed", type=int, default=0, help="initialisation and batching seed")
-    p.add_argument("--out", type=pathlib.Path, default=detect.DEFAULT_WEIGHTS.parent)
+    p.add_argument("--out", type=pathlib.Path, default=DEFAULT_WEIGHTS.parent)
     p.add_argument("--cache", type=pathlib.Path, default=None,
                    help="optional .npz to save the generated segments to / load them from")
     args = p.parse_args(argv)
+    from rmpc_jax.perception import model, segment, synth
+
     if args.scenes < 1:
         raise ValueError(f"--scenes: must be >= 1, got {args.scenes}")
     seeds = list(range(args.seed_start, args.seed_start + args.scenes))
@@ -172,7 +187,7 @@ def main(argv: list[str] | None = None) -> None:
         "seed": args.seed,
     }
     args.out.mkdir(parents=True, exist_ok=True)
-    model.save(args.out / detect.DEFAULT_WEIGHTS.name, params, meta)
+    model.save(args.out / DEFAULT_WEIGHTS.name, params, meta)
     summary = {
         **meta,
         "segments_train": len(train_set),
@@ -185,7 +200,7 @@ def main(argv: list[str] | None = None) -> None:
     }
     (args.out / "train_log.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary["final"]))
-    print(f"wrote {args.out / detect.DEFAULT_WEIGHTS.name} "
+    print(f"wrote {args.out / DEFAULT_WEIGHTS.name} "
           f"(data {t_data:.0f} s, training {t_train:.0f} s)")
 
 

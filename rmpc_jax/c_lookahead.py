@@ -58,9 +58,8 @@ import numpy as np
 from mujoco import batch as mj_batch
 
 from rmpc_jax.c_step import c_step_primitive
+from rmpc_jax.constants import PHYSICS_BACKENDS as BACKENDS
 from rmpc_jax.rollout import PhysicsStep, physics_step
-
-BACKENDS = ("mjx", "c", "warp")
 
 # MuJoCo warnings that mean a simulation went unstable (mjtWarning).
 _UNSTABLE = [

@@ -24,7 +24,8 @@ import pathlib
 
 import numpy as np
 
-ASSETS_DIR = pathlib.Path(__file__).resolve().parent.parent / "assets"
+from rmpc_jax.constants import ASSETS_DIR
+
 MESH_DIR = ASSETS_DIR / "meshes"
 
 # Sides of the convex prisms that stand in for cans: 12 sides = 24 vertices, under the

@@ -39,10 +39,10 @@ from typing import Any, Callable
 import jax
 import jax.numpy as jnp
 
+from rmpc_jax.constants import DEFAULT_SUBSTEPS
 from rmpc_jax.mjx_import import mjx
 
 DEFAULT_GAMMA = 0.95
-DEFAULT_SUBSTEPS = 5
 
 
 @jax.tree_util.register_dataclass

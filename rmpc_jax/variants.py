@@ -27,11 +27,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from rmpc_jax.constants import DEFAULT_VARIATION
+
 # The mjx.Model fields a variant replaces.
 FIELDS = ("body_mass", "body_subtreemass", "body_inertia", "body_invweight0", "dof_invweight0",
           "dof_M0", "dof_damping", "dof_frictionloss", "tendon_frictionloss",
           "tendon_invweight0")  # fmt: skip
-DEFAULT_VARIATION = 0.3  # the perturbed world's range (rmpc_jax.loop.host.PERTURBATION)
 
 
 def variant_scales(key: jax.Array, variants: int, num_objects: int,

@@ -22,11 +22,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from rmpc_jax import library
+from rmpc_jax.constants import DEFAULT_WEIGHTS
 from rmpc_jax.library import RESTS
 from rmpc_jax.perception import fit, model, segment, synth
 from rmpc_jax.scene import Object, polygon
 
-DEFAULT_WEIGHTS = library.ASSETS_DIR / "detector" / "pointnet.npz"
 MIN_BATCH = 4
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 
+from rmpc_jax.constants import METHODS
 from rmpc_jax.planners import direct, fixed, mpc, rmpc
 from rmpc_jax.planners.base import Planner, SceneParams, Spec, make_spec, scene_params
 from rmpc_jax.planners.defaults import PAPER, STUDY, planner_defaults
@@ -17,7 +18,6 @@ from rmpc_jax.planners.observation import Observation, observe
 from rmpc_jax.planners.push_plan import with_push_plan
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS
 
-METHODS = ("rmpc", "rmp", "mpc", "open_loop", "direct")
 # The methods that re-read the goal every step and so follow a push plan's sub-goal
 # (open_loop plans once; direct pushes straight at the goal by definition).
 PLANNED = ("rmpc", "rmp", "mpc")

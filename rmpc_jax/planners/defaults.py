@@ -19,37 +19,9 @@ H and reward weight with the paper's single draw.
 
 from __future__ import annotations
 
-import dataclasses
+# The table lives in rmpc_jax.constants, which imports nothing heavy (the command lines' help).
+from rmpc_jax.constants import CEM_ITERATIONS, STUDY, StudySettings  # noqa: F401
 
-
-@dataclasses.dataclass(frozen=True)
-class StudySettings:
-    """One robot kind's planner settings in a study.
-
-    Attributes:
-      samples: K, samples per planning step (``rmpc``, ``mpc``, ``open_loop``).
-      horizon: H, look-ahead control steps (``rmpc``, ``mpc``).
-      search: ``rmpc``'s search over the weights, ``"cem"`` or ``"sample"``.
-      iterations: ``rmpc``'s look-aheads per step (1 for ``"sample"``).
-      disturbance: ``rmpc``'s weight of the obstacles' motion in the reward (1: the paper's).
-      escape_after: ``rmpc``'s escape from a stall at the hand-over, after this many control
-        steps (:mod:`rmpc_jax.planners.rmpc`; 0: off; ``search="sample"`` only).
-    """
-
-    samples: int
-    horizon: int
-    search: str
-    iterations: int
-    disturbance: float
-    escape_after: int = 0
-
-
-STUDY = {
-    "pusher": StudySettings(samples=32, horizon=40, search="cem", iterations=3, disturbance=2.0),
-    "rccar": StudySettings(samples=16, horizon=24, search="sample", iterations=1, disturbance=1.0,
-                           escape_after=50),
-}
-CEM_ITERATIONS = 3  # rmpc --search cem's look-aheads per step where the robot's table has none
 PAPER = {"samples": 64, "horizon": 20, "search": "sample", "iterations": 1, "disturbance": 1.0}
 
 

@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 
 from rmpc_jax import mjx_import
+from rmpc_jax.constants import IMPLS
 from rmpc_jax.mjx_import import mjx
 from rmpc_jax.scene.arrays import LS_ITERATIONS, SOLVER_ITERATIONS, SceneArrays
 from rmpc_jax.scene.mjcf import initial_qpos, scene_mjcf
@@ -110,7 +111,6 @@ def scene_arrays(scene: Scene) -> SceneArrays:
     )
 
 
-IMPLS = ("jax", "warp")  # MJX physics implementations compile_scene accepts
 SOLVER_TOLERANCE = 1e-8  # the planar model's solver tolerance: MuJoCo's default, as built
 
 

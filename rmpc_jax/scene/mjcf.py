@@ -37,6 +37,7 @@ import math
 import numpy as np
 
 from rmpc_jax import library
+from rmpc_jax.constants import TABLE_FRICTIONS
 from rmpc_jax.robots import CONTACT_HALF_HEIGHT, CONTACT_Z
 from rmpc_jax.scene.arrays import (
     CONTACT_SOLREF,
@@ -54,7 +55,6 @@ from rmpc_jax.scene.schema import Scene
 # robot outrank the floor: an object-floor contact takes the object's friction, and
 # robot-object and object-object contacts the larger of the two, as the planar model's pairs.
 FREE_PRIORITY = 1
-TABLE_FRICTIONS = ("axes", "isotropic")
 FRICTION_DIRECTIONS = 4  # tendons per object of table_friction="isotropic"
 
 

@@ -17,12 +17,12 @@ from __future__ import annotations
 import numpy as np
 
 from rmpc_jax import library
+from rmpc_jax.constants import HELDOUT_SEED_START
 from rmpc_jax.robots import get_robot
 from rmpc_jax.scene.geometry import box_polygon, inside, overlap, polygon
 from rmpc_jax.scene.parts import Goal, Object, Robot, Workspace
 from rmpc_jax.scene.schema import Scene
 
-HELDOUT_SEED_START = 1_000_000
 DEV_SEEDS = range(0, HELDOUT_SEED_START)
 HELDOUT_SEEDS = range(HELDOUT_SEED_START, HELDOUT_SEED_START + 500)
 

@@ -25,16 +25,13 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
+from rmpc_jax.constants import MAX_STEPS
 from rmpc_jax.robots import ROBOTS
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS
 from rmpc_jax.scene.arrays import TIMESTEP
 
 CONTROL_DT = DEFAULT_SUBSTEPS * TIMESTEP  # s per control step
 BUDGET_FACTOR = 5.0  # on path_steps: fit_factor on development scenes (docs/results.md)
-# The longest episode a study runs (control steps; 300 s). The committed studies' longest
-# budget is 450 (the car's floor), and no held-out scene's auto budget passes it; every
-# scene of a template runs its longest budget, so one far-flung scene would set them all.
-MAX_STEPS = 3000
 
 
 def success_by_steps(rows: Iterable[dict], grid: Sequence[int]) -> dict[str, list[float]]:

@@ -12,15 +12,14 @@ import datetime
 import json
 import pathlib
 
+from rmpc_jax.constants import CLUSTERS, DEFAULT_SCENES, MIN_GPU_SHARE, TASK_TIMEOUT
+from rmpc_jax.constants import STUDY_BACKENDS as BACKENDS
 from rmpc_jax.planners import METHODS
 from rmpc_jax.planners.defaults import CEM_ITERATIONS, STUDY
 from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
 from rmpc_jax.study.budget import CONTROL_DT, MAX_STEPS, capped_auto_steps
 from rmpc_jax.variants import DEFAULT_VARIATION
 
-DEFAULT_SCENES = 3  # the quick run: the first held-out scenes of one template
-BACKENDS = ("auto", "mjx", "c")  # "auto": "c" where JAX runs on the CPU, else "mjx"
-CLUSTERS = ("local", "ray")  # who runs a study's episodes (--cluster)
 SAMPLED = ("rmpc", "mpc", "open_loop")  # methods that roll out K samples per scene
 # How the planner key of an episode is drawn, recorded in config.json. Runs written before
 # this entry existed drew with the method's index in their own --methods list instead.
@@ -29,15 +28,6 @@ PLANNER_KEYS = "fold_in(PRNGKey(seed), 1000 * scene + METHODS.index(method))"
 # negative seed, and PRNGKey keeps a seed's low 32 bits (JAX without x64), so that seed
 # 2**32 would draw the planner keys of seed 0 and -1 those of 2**32 - 1.
 SEED_LIMIT = 2**32
-# The least --gpus-per-task but 0. A Ray task is one JAX process given GPU_MEMORY x its share
-# of its GPU's memory (rmpc_jax.study.cluster.task_options): at 1/100, 100 processes share a
-# GPU, each with 0.9 % of it for XLA (0.7 GB of 80 GB), and a smaller share leaves a process
-# no useful room; Ray itself refuses shares below its unit of 1e-4, but only once the tasks
-# are submitted, after config.json is written.
-MIN_GPU_SHARE = 0.01
-# The default --task-timeout: seconds a Ray chunk may go without a row (one batch, its
-# compilation included) before the driver cancels it; a batch of the full study takes minutes.
-TASK_TIMEOUT = 4 * 3600.0
 
 
 class ConfigError(ValueError):
