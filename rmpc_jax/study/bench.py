@@ -27,11 +27,12 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
 from mujoco import rollout as mj_rollout
 
 from rmpc_jax import reference, rmp
 from rmpc_jax.c_lookahead import physics_backend
+from rmpc_jax.constants import DEFAULT_SEED  # noqa: F401  (the benches' development scene)
+from rmpc_jax.mjx_import import mjx
 from rmpc_jax.planners import make_planner, observe
 from rmpc_jax.planners.base import (
     controller,
@@ -45,8 +46,6 @@ from rmpc_jax.planners.base import (
 from rmpc_jax.rollout import DEFAULT_SUBSTEPS, cpu_safe_batch, lookahead, physics_step
 from rmpc_jax.scene import CompiledScene, scene_mjcf
 from rmpc_jax.sharding import replicate, shard_leading
-
-DEFAULT_SEED = 0  # development scene (rmpc_jax.scene.DEV_SEEDS)
 
 
 def timed(fn: Callable[[], Any], repeats: int) -> tuple[float, float]:
@@ -292,6 +291,7 @@ def variant_model(compiled: CompiledScene, iterations: int | None = None,
     naconmax = compiled.mjx_data._impl.naconmax  # the compiled scene's buffer (compile_scene)
     return (mjx.put_model(m, impl="warp"), mjx.put_data(m, d, impl="warp", naconmax=naconmax), m)
 
+
 def solver_label(mj_model) -> str:
     """The solver settings of a planning model in :meth:`rmpc_jax.scene.compile.PlanSolver.parse`'s form."""
     from rmpc_jax.scene.compile import PlanSolver
@@ -299,7 +299,6 @@ def solver_label(mj_model) -> str:
     o = mj_model.opt
     refsafe = not o.disableflags & int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)
     return PlanSolver(int(o.iterations), int(o.ls_iterations), float(o.tolerance), refsafe).label()
-
 
 
 def measure(compiled: CompiledScene, samples: int, horizon: int,
