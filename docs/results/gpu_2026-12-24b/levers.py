@@ -26,8 +26,8 @@ out). Per variant and K, one JSON row:
   from the goal, the two bounding circles touching, so that the samples push early): the largest and median return
   difference, Spearman's rank correlation of the returns, whether the best sample is the
   same, the return under ``full`` settings lost by taking this variant's best sample
-  (``pick_loss``), the largest object-pose difference over the horizon (m or rad), and
-  rollouts that went non-finite;
+  (``pick_loss``), each rollout's largest object-pose difference over the horizon (m or
+  rad; the largest and the median over K), and rollouts that went non-finite;
 * with ``--reference`` (a file of ``--save-reference``, e.g. MJX-JAX's ``full`` returns of
   the same weights), the largest return difference from those returns too.
 """
@@ -144,13 +144,15 @@ def accuracy(mine, full) -> dict:
     ok = np.isfinite(r) & np.isfinite(rf)
     diff = np.abs(r[ok] - rf[ok])
     best, best_full = int(np.argmax(np.where(ok, r, -np.inf))), int(np.argmax(rf))
+    per = np.abs(o - of).reshape(o.shape[0], -1).max(axis=1)  # (K,) over the horizon
     return {
         "max_return_diff": float(diff.max()) if diff.size else float("nan"),
         "median_return_diff": float(np.median(diff)) if diff.size else float("nan"),
         "spearman": spearman(r[ok], rf[ok]) if ok.sum() > 2 else float("nan"),
         "same_best": best == best_full,
         "pick_loss": float(rf[best_full] - rf[best]),
-        "max_object_diff": float(np.nanmax(np.abs(o - of))),
+        "max_object_diff": float(np.nanmax(per)),
+        "median_object_diff": float(np.nanmedian(per)),
         "nan": int(nan.sum()),
         "return_spread": float(np.ptp(rf[np.isfinite(rf)])),
     }
@@ -165,7 +167,8 @@ def main(argv=None) -> None:
     p.add_argument("--substeps", type=int, default=DEFAULT_SUBSTEPS)
     p.add_argument("--num-objects", type=int, default=6)
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="development scene seed")
-    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--repeats", type=int, default=5,
+                   help="timed calls after the compile call (0: no timing, accuracy only)")
     p.add_argument("--variants", default=",".join(VARIANTS),
                    help=f"comma-separated, 'full' first (default all: {', '.join(VARIANTS)})")
     p.add_argument("--plan-hz", default="", help="variants whose planner step is timed too")
@@ -216,15 +219,21 @@ def main(argv=None) -> None:
                 times.append(time.perf_counter() - t)  # noqa: B023
                 return out
 
-            first, t_la = timed(call, args.repeats)
+            nan = float("nan")
+            first, t_la = timed(call, args.repeats) if args.repeats else (nan, nan)
             m = cv.lookahead_mj_model
             row = {**head, "variant": name, "K": K,
                    "tolerance": float(m.opt.tolerance), "ls_tolerance": float(m.opt.ls_tolerance),
                    "iterations": int(m.opt.iterations),
                    "ls_iterations": int(m.opt.ls_iterations), "solver_warnings": warnings,
                    "compile_s": round(first - t_la, 2), "lookahead_s": t_la,
-                   "lookahead_min_s": min(times[1:]), "lookahead_max_s": max(times[1:]),
+                   "lookahead_min_s": min(times[1:], default=nan),
+                   "lookahead_max_s": max(times[1:], default=nan),
                    "lookahead_steps_per_s": K * args.horizon * args.substeps / t_la}  # fmt: skip
+            if not args.repeats:  # accuracy only: no timing keys (standard JSON)
+                for k in ("compile_s", "lookahead_s", "lookahead_min_s", "lookahead_max_s",
+                          "lookahead_steps_per_s"):  # fmt: skip
+                    row[k] = None
             if args.backend == "warp":
                 row["warp_buffers"] = dataclasses.asdict(physics.buffers)
                 row["warp_skipped_fields"] = list(physics.skipped)
@@ -240,7 +249,7 @@ def main(argv=None) -> None:
                     ok = np.isfinite(rr) & np.isfinite(r)
                     row[s]["max_return_diff_vs_reference"] = float(np.abs(r[ok] - rr[ok]).max())
                     row[s]["spearman_vs_reference"] = spearman(r[ok], rr[ok])
-            if name in plan_hz:
+            if name in plan_hz and args.repeats:
                 from rmpc_jax import warp_lookahead
 
                 warp_lookahead.SOLVER_WARNINGS = warnings
