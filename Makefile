@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: eval test lint setup clean
+.PHONY: eval test test-fast lint setup clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -28,6 +28,13 @@ TEST_WORKERS ?= 2
 
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder $(ARGS)
+
+# The edit-test loop's tier: ruff and the unit and contract tests, everything but the tests
+# marked slow (tests/conftest.py, SLOW_FILES and SLOW_TESTS: the studies and their store runs,
+# long closed-loop episodes and look-aheads, two-device runs, Ray clusters), in the same
+# worker processes; its goal is 3 min on the quiet 2-core machine. `make test` runs every test.
+test-fast: $(STAMP) lint
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder -m "not slow" $(ARGS)
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -73,8 +73,63 @@ SLOW_FIRST = (
 )  # fmt: skip
 
 
+# The two tiers. ``make test-fast`` (``-m "not slow"``) runs the unit and contract tests for
+# the edit-test loop; ``make test`` (CI) runs every test. ``slow`` marks what the fast tier
+# leaves to ``make test``: the files of studies and their stores' subprocess runs, closed-loop
+# episodes, two-device and Ray runs, the C look-ahead against MJX (SLOW_FILES), and the tests
+# of other files that run a closed loop, a long look-ahead or a training (SLOW_TESTS, by name,
+# ``name[param]`` for one parameter), chosen by their ``--durations`` on the 2-core machine; a
+# contract kept fast where a twin covers it. A test file may mark its own ``@pytest.mark.slow``.
+SLOW_FILES = (
+    "test_bench.py", "test_c_backend.py", "test_c_backend_car.py", "test_cluster.py",
+    "test_cluster_chaos.py", "test_escape.py", "test_loop.py", "test_rccar.py", "test_render.py",
+    "test_rmpc_search.py", "test_sharding.py", "test_sim_eval.py",
+)  # fmt: skip
+SLOW_TESTS = {
+    "test_budget.py": ("test_cut_episode_is_the_episode_of_the_shorter_budget",),
+    "test_divergence.py": ("test_the_mjx_episode_diverges_at_its_non_finite_state",),
+    "test_perception.py": ("test_tiny_training_lowers_the_loss",),
+    "test_planners.py": (
+        "test_contract[open_loop]", "test_contract[mpc]", "test_closed_loop_methods_reach_the_goal",
+        "test_open_loop_runs_and_makes_progress", "test_direct_pushes_through_an_obstacle_on_the_line",
+        "test_rmpc_goes_round_an_obstacle_on_the_line", "test_rmp_reaches_an_off_axis_goal",
+    ),
+    "test_rmp.py": (  # test_vmap_over_scenes_and_weights_without_recompiling stays fast
+        "test_vmap_over_1024_weights_matches_loop", "test_empty_obstacles_equal_far_obstacles",
+        "test_stage_distance_moves_only_the_cars_approach",
+    ),
+    "test_push_plan.py": ("test_the_planner_pushes_toward_the_aim_and_keeps_the_true_goal",),
+    "test_reeds_shepp.py": (
+        "test_car_approach_drives_the_first_segment_of_the_chosen_path",
+        "test_car_plan_over_the_shortest_words_chooses_as_over_all",
+    ),
+    "test_robust.py": (
+        "test_lookahead_in_variants_is_each_variants_lookahead",
+        "test_robust_planner_with_equal_variants_is_plain_rmpc",
+    ),
+    "test_scene.py": (
+        "test_mjx_matches_c_mujoco_while_pushing",
+        "test_isotropic_table_friction_in_mjx_matches_c_mujoco",
+        "test_pruned_lookahead_model_against_c_mujoco",
+        "test_no_recompile_across_scenes_of_one_template",  # its random-scene twin stays fast
+    ),
+}  # fmt: skip
+
+
+def _is_slow(item) -> bool:
+    names = SLOW_TESTS.get(item.path.name, ())
+    return item.path.name in SLOW_FILES or item.originalname in names or item.name in names
+
+
+@pytest.hookimpl(tryfirst=True)  # before ``-m`` deselects by the marks
 def pytest_collection_modifyitems(config, items):
-    """Slowest files first (``SLOW_FIRST``); within a file, and otherwise, collected order."""
+    """Mark ``SLOW_FILES`` and ``SLOW_TESTS`` slow; order the slowest files first (``SLOW_FIRST``).
+
+    Within a file, and otherwise, the collected order.
+    """
+    for item in items:
+        if _is_slow(item):
+            item.add_marker(pytest.mark.slow)
     rank = {name: i for i, name in enumerate(SLOW_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(SLOW_FIRST)))
 
