@@ -15,9 +15,7 @@ import json
 import pathlib
 from typing import TYPE_CHECKING
 
-import numpy as np
-
-# JAX and the field are imported where they are used, so that --help answers without them.
+# NumPy, JAX and the field are imported where they are used, so that --help answers without them.
 if TYPE_CHECKING:
     import jax
 
@@ -86,6 +84,7 @@ def rollout(p0: jax.Array, scene: rmp.SceneState, weights: jax.Array, steps: int
 def _footprint_contours(ax, X, Y, pose, shape, color, label=None):
     import jax
     import jax.numpy as jnp
+    import numpy as np
 
     from rmpc_jax import rmp
 
@@ -110,6 +109,7 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     import jax
     import jax.numpy as jnp
+    import numpy as np
     from tqdm import tqdm
 
     from rmpc_jax import rmp

@@ -20,11 +20,8 @@ import pathlib
 import time
 from typing import TYPE_CHECKING
 
-import numpy as np
-from tqdm import tqdm
-
-# The parser reads light constants only, so that --help answers without importing JAX; the
-# perception modules are imported where they are used.
+# The parser reads light constants only, so that --help answers without importing NumPy or
+# JAX; they and the perception modules are imported where they are used.
 from rmpc_jax.constants import DEFAULT_WEIGHTS, HELDOUT_SEED_START
 
 if TYPE_CHECKING:
@@ -46,6 +43,8 @@ def build_dataset(
     chunk: int = 8,
 ) -> tuple[model.Examples, float]:
     """Labelled segments of the drop scenes of ``seeds``; returns them and scenes/s."""
+    from tqdm import tqdm
+
     from rmpc_jax.perception import model
 
     chunks = [seeds[i : i + chunk] for i in range(0, len(seeds), chunk)]
@@ -70,6 +69,7 @@ def build_dataset(
 def accuracy(params: dict, examples: model.Examples, batch: int = 512) -> dict:
     """Category and rest accuracy of ``params`` on ``examples`` (deterministic points)."""
     import jax
+    import numpy as np
 
     from rmpc_jax.perception import model
 
@@ -102,7 +102,9 @@ def train(
 ) -> tuple[dict, list[dict]]:
     """Train from scratch; returns the parameters and a log of (step, loss, val accuracy)."""
     import jax
+    import numpy as np
     import optax
+    from tqdm import tqdm
 
     from rmpc_jax.perception import model
 
@@ -144,6 +146,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--cache", type=pathlib.Path, default=None,
                    help="optional .npz to save the generated segments to / load them from")
     args = p.parse_args(argv)
+    import numpy as np
+
     from rmpc_jax.perception import model, segment, synth
 
     if args.scenes < 1:

@@ -13,8 +13,8 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 COMMANDS = sorted(p.stem for p in (ROOT / "experiments").glob("*.py") if p.stem != "__init__")
-# What --help must not import: the numerical stack and the library's modules that load it.
-HEAVY = ("jax", "jaxlib", "mujoco", "scipy", "matplotlib", "sklearn", "trimesh", "optax",
+# What --help must not import: the numerical stack, tqdm and the library's modules that load them.
+HEAVY = ("numpy", "tqdm", "jax", "jaxlib", "mujoco", "scipy", "matplotlib", "sklearn", "trimesh", "optax",
          "rmpc_jax.scene", "rmpc_jax.planners", "rmpc_jax.rollout", "rmpc_jax.study.config",
          "rmpc_jax.perception")  # fmt: skip
 
