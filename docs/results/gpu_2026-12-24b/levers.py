@@ -68,6 +68,11 @@ VARIANTS = {  # in the order run (``--budget-s`` skips the last)
     "full": ({}, True),  # the library's: tolerance 1e-8, iterations 6, ls_iterations 10
     "quiet": ({}, False),
     "tol_1e-4": ({"tolerance": 1e-4}, False),
+    # 4 line-search iterations kept MuJoCo Warp's returns, 4 Newton iterations its best sample
+    # (Warp's CPU back end; README.md)
+    "it_4_ls_4": ({"iterations": 4, "ls_iterations": 4}, False),
+    "ls_4": ({"ls_iterations": 4}, False),
+    "it_4": ({"iterations": 4}, False),
     "tol_1e-4_it_3_ls_6": ({"tolerance": 1e-4, "iterations": 3, "ls_iterations": 6}, False),
     "tol_1e-4_it_2_ls_4": ({"tolerance": 1e-4, "iterations": 2, "ls_iterations": 4}, False),
     "tol_1e-6": ({"tolerance": 1e-6}, False),
@@ -76,8 +81,6 @@ VARIANTS = {  # in the order run (``--budget-s`` skips the last)
     "it_3": ({"iterations": 3}, False),
     "it_2": ({"iterations": 2}, False),
     "ls_6": ({"ls_iterations": 6}, False),
-    "ls_4": ({"ls_iterations": 4}, False),
-    "it_4": ({"iterations": 4}, False),
 }
 
 
