@@ -198,8 +198,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="keep only held-out scenes of the first scene's template "
                         "(default: on for the quick run, off with --scenes/--scenes-file)")
     p.add_argument("--backend", choices=BACKENDS, default="auto",
-                   help="look-ahead physics of rmpc, mpc and open_loop: MJX, or C MuJoCo on a "
-                        "thread pool (rmpc_jax.c_lookahead; faster on CPU hosts)")
+                   help="look-ahead physics of rmpc, mpc and open_loop: MJX, C MuJoCo on a "
+                        "thread pool (rmpc_jax.c_lookahead; faster on CPU hosts), or MuJoCo Warp "
+                        "with resident data (warp-lang, a GPU, --batch 1); auto: the fastest "
+                        "installed, said at the start")
     p.add_argument("--lookahead-substeps", type=int, default=None,
                    help="physics steps per 0.1 s control step in the look-ahead of rmpc, mpc "
                         "and open_loop, each of 0.1 s / this (default: the worlds' 5 of 0.02 s); "

@@ -67,7 +67,9 @@ DEFAULT_SEED = 0  # study.bench: the benches' development scene (rmpc_jax.scene.
 MAX_STEPS = 3000
 # study.config
 DEFAULT_SCENES = 3  # the quick run: the first held-out scenes of one template
-STUDY_BACKENDS = ("auto", "mjx", "c")  # "auto": "c" where JAX runs on the CPU, else "mjx"
+# "auto": the fastest installed (rmpc_jax.c_lookahead.fastest_backend): "warp" on a GPU with
+# warp-lang, else "c" where JAX runs on the CPU, else "mjx"
+STUDY_BACKENDS = ("auto", "mjx", "c", "warp")
 CLUSTERS = ("local", "ray")  # who runs a study's episodes (--cluster)
 # The least --gpus-per-task but 0. A Ray task is one JAX process given GPU_MEMORY x its share
 # of its GPU's memory (rmpc_jax.study.cluster.task_options): at 1/100, 100 processes share a

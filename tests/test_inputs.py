@@ -198,3 +198,29 @@ def test_strata_draws_the_first_seeds_of_each_stratum(tmp_path):
     assert json.loads(out.read_text()) == sorted(got, key=lambda s: (got[s] != "obstacle", s))
     with pytest.raises(ValueError, match="holds only"):
         strata.draw("rccar", 3, range(0, 3), {"obstacle": 3})
+
+
+def test_the_warp_back_end_is_refused_where_it_cannot_run(tmp_path, capsys, monkeypatch):
+    """``--backend warp`` without warp-lang, or with more than one scene per call: refused by name."""
+    import importlib.util
+
+    from rmpc_jax.study import config
+
+    out = tmp_path / "out"
+    installed = importlib.util.find_spec("warp") is not None
+    argv = ["--backend", "warp", "--scenes", "1"] + ([] if not installed else ["--batch", "2"])
+    says = "needs warp-lang" if not installed else "steps one scene's model per call"
+    assert says in _refused(argv, out, capsys, monkeypatch)
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: object() if name == "warp" else real(name, *a))
+    for kw in ({"batch": 0}, {"batch": 4}, {"devices": 2}):
+        with pytest.raises(ConfigError, match="--backend: 'warp' steps one scene's model per call"):
+            EvalConfig(backend="warp", **kw)
+    assert EvalConfig(backend="warp").backend == "warp"  # warp-lang "installed", one scene per call
+    # auto: Warp only for runs of one scene per call on one device; said with the reason.
+    monkeypatch.setattr("rmpc_jax.c_lookahead.fastest_backend", lambda: ("warp", "a GPU with warp-lang"))
+    said = []
+    assert config.resolve_backend("auto", 1, None, said.append) == "warp"
+    assert config.resolve_backend("auto", 0, None, said.append) == "mjx"
+    assert said[0] == "--backend auto: warp (a GPU with warp-lang)" and "batches more" in said[1]
+    assert config.resolve_backend("c", 0) == "c"

@@ -117,8 +117,9 @@ class EvalConfig:
       table_friction: the planar model's table friction, ``"axes"`` or ``"isotropic"``
         (:func:`rmpc_jax.scene.compile_scene`); in the ideal world it is the world's too.
       backend: the look-ahead's physics of the sampling planners, ``"mjx"``, ``"c"`` (C
-        MuJoCo on a thread pool, :mod:`rmpc_jax.c_lookahead`) or ``"auto"`` (``"c"`` where
-        JAX runs on the CPU, else ``"mjx"``; :func:`resolve_backend`, applied by
+        MuJoCo on a thread pool, :mod:`rmpc_jax.c_lookahead`), ``"warp"`` (MuJoCo Warp with
+        resident data, :mod:`rmpc_jax.warp_lookahead`: warp-lang, a GPU, ``batch`` 1) or
+        ``"auto"`` (the fastest installed: :func:`resolve_backend`, applied and said by
         :func:`rmpc_jax.study.evaluate.run_study` before the config is saved).
       out: the run's folder (None: ``results/<timestamp>``).
       resume: continue the run in this folder.
@@ -235,6 +236,15 @@ class EvalConfig:
             fill("plan_solver", None if ps.as_built else ps.label())
         if self.backend not in BACKENDS:
             raise ConfigError(f"--backend: unknown {self.backend!r}; known: {', '.join(BACKENDS)}")
+        if self.backend == "warp":
+            import importlib.util  # warp_lookahead.available() without importing JAX here
+
+            if importlib.util.find_spec("warp") is None:
+                raise ConfigError("--backend: 'warp' needs warp-lang (pip install 'rmpc_jax[warp]'); "
+                                  "--backend auto picks the fastest installed")  # fmt: skip
+            if self.batch != 1 or self.devices not in (None, 1):
+                raise ConfigError("--backend: 'warp' steps one scene's model per call: use --batch 1 "
+                                  "(the default) and one device")  # fmt: skip
         if self.search not in ("sample", "cem"):
             raise ConfigError(f"--search: unknown {self.search!r}; known: sample, cem")
         if self.iterations < 1:
@@ -445,16 +455,25 @@ def _scenes(cfg: EvalConfig) -> list[dict]:
     return items
 
 
-def resolve_backend(backend: str) -> str:
-    """``"auto"`` to ``"c"`` where JAX's default device is a CPU, else ``"mjx"``; others as given.
+def resolve_backend(backend: str, batch: int = 1, devices: int | None = None, say=None) -> str:
+    """``"auto"`` to the fastest installed back end that runs this study; others as given.
 
-    Starts JAX's backend: call it after ``XLA_FLAGS`` are set.
+    :func:`rmpc_jax.c_lookahead.fastest_backend`: ``"warp"`` where JAX and Warp see an
+    NVIDIA GPU and warp-lang is installed (and the study steps one scene per call on one
+    device, ``batch`` 1: else ``"mjx"``), else ``"c"`` where JAX's default device is a CPU,
+    else ``"mjx"``. ``say(text)``, if given, is told which and why. Starts JAX's backend:
+    call it after ``XLA_FLAGS`` are set.
     """
     if backend != "auto":
         return backend
-    import jax
+    from rmpc_jax.c_lookahead import fastest_backend
 
-    return "c" if jax.default_backend() == "cpu" else "mjx"
+    picked, why = fastest_backend()
+    if picked == "warp" and (batch != 1 or devices not in (None, 1)):
+        picked, why = "mjx", f"{why}, but Warp steps one scene per call and this run batches more"
+    if say is not None:
+        say(f"--backend auto: {picked} ({why})")
+    return picked
 
 
 def search_config(search: str, iterations: int | None = None, elites: int | None = None) -> dict:
@@ -473,7 +492,7 @@ def planner_config(method: str, cfg: EvalConfig, steps: int | None = None) -> di
 
     ``steps``: the episode budget of the scenes it plans for (default ``cfg.steps``).
     """
-    backend = resolve_backend(cfg.backend)
+    backend = resolve_backend(cfg.backend, cfg.batch, cfg.devices)
     look = {} if backend == "mjx" else {"backend": backend}
     if cfg.lookahead_substeps is not None:
         look["lookahead_substeps"] = cfg.lookahead_substeps

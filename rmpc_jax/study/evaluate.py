@@ -94,7 +94,9 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
         from rmpc_jax.study import cluster
 
         cfg = cluster.connect(cfg)
-    cfg = dataclasses.replace(cfg, backend=resolve_backend(cfg.backend))  # saved resolved
+    say = (lambda text: print(f"sim_eval: {text}", flush=True)) if progress else None
+    backend = resolve_backend(cfg.backend, cfg.batch, cfg.devices, say)
+    cfg = dataclasses.replace(cfg, backend=backend)  # saved resolved
     if items is None:
         items = load_scenes(cfg)  # bad input fails before any write
     else:
