@@ -130,35 +130,17 @@ def test_an_occupied_pre_push_pose_rules_a_leg_out():
 def test_a_car_lined_up_with_the_leg_fits_beside_an_obstacle_its_disc_would_hit():
     """The car's box fits beside an obstacle where its bounding disc would not.
 
-    The obstacle stands 0.20 m to the side of the car's place behind the target: the car's box
-    (half width 0.095 m) clears its 0.05 m disc by the 0.03 m margin, the car's bounding disc
-    (0.178 m) does not.
+    The obstacle stands 0.16 m to the side of the car's place behind the target: the car's box
+    (half width 0.095 m) clears its 0.05 m disc, the car's bounding disc (0.178 m) does not.
     """
     target, goal = np.array([0.0, 0.0]), np.array([1.0, 0.0])
     radius = float(np.hypot(*CAR_HALF))
-    beside = [[-(R_T + CAR_HALF[0] + 0.02), 0.20]]  # level with the car's centre at the pose
+    beside = [[-(R_T + CAR_HALF[0] + 0.02), 0.16]]  # level with the car's centre at the pose
     boxed = _plan(target, beside, [0.05], goal, robot_half=CAR_HALF, robot_radius=radius)
     disc = _plan(target, beside, [0.05], goal, robot_radius=radius)
     assert int(boxed.legs) == 1 and int(disc.legs) != 1
     for half, plan in ((CAR_HALF, boxed), (None, disc)):
         cost, path = plan_numpy(target, R_T, beside, [0.05], goal, radius, robot_half=half)
-        assert float(plan.cost) == pytest.approx(cost, abs=1e-5)
-
-
-def test_a_car_needs_its_margin_and_its_run_in_behind_the_pose():
-    """A pose with 2 mm to spare beside an obstacle, or one whose run-in is blocked, is no pose."""
-    from rmpc_jax.planners.push_plan import ROBOT_MARGIN, STAGE
-
-    target, goal = np.array([0.0, 0.0]), np.array([1.0, 0.0])
-    radius = float(np.hypot(*CAR_HALF))
-    x_pre = -(R_T + CAR_HALF[0] + 0.02)  # the car's centre at the pose
-    tight = [[x_pre, CAR_HALF[1] + 0.05 + 0.002]]  # beside it, 2 mm off its side
-    behind = [[x_pre - CAR_HALF[0] - STAGE + 0.01, 0.0]]  # where its tail passes coming in
-    clear_ = [[x_pre, CAR_HALF[1] + 0.05 + ROBOT_MARGIN + 0.005]]
-    for obstacle, straight in ((tight, False), (behind, False), (clear_, True)):
-        plan = _plan(target, obstacle, [0.05], goal, robot_half=CAR_HALF, robot_radius=radius)
-        assert (int(plan.legs) == 1) == straight, obstacle
-        cost, path = plan_numpy(target, R_T, obstacle, [0.05], goal, radius, robot_half=CAR_HALF)
         assert float(plan.cost) == pytest.approx(cost, abs=1e-5)
 
 

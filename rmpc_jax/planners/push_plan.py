@@ -47,8 +47,6 @@ LEG_COST = 0.25  # m: the price of a reposition (each leg after the first)
 HOLD = 0.10  # m: the last plan's first waypoint is kept while it costs at most this more
 AIM_POINTS = 16  # points on each later leg tested for a clear push from the target (the aim)
 STANDOFF = 0.02  # m: the pre-push pose's gap between robot and target discs
-ROBOT_MARGIN = 0.03  # m: the robot's clearance at its pre-push pose (the field's obstacle_margin)
-STAGE = 0.05  # m: a car comes in along the leg from this far behind its pose (stage_distance)
 
 
 class LegPlan(NamedTuple):
@@ -111,11 +109,9 @@ def leg_clear(a, b, centres, inflated, start_gap, radii, standoff, robot_radius,
       radii: (M,) the obstacles' bounding radii.
       standoff: () distance from the target's centre to the robot's at the pre-push pose.
       robot_radius: () the robot's bounding radius: its disc at the pre-push pose clears
-        every obstacle disc by :data:`ROBOT_MARGIN` (a robot whose footprint keeps its yaw).
-      robot_half: (2,) or None: the half extents of a robot that turns, which comes in along
-        the leg from :data:`STAGE` behind its pre-push pose: the box it covers from there to
-        the pose clears every obstacle disc by :data:`ROBOT_MARGIN` instead (the margin its
-        field's Reeds–Shepp approach keeps, so that a pose the plan admits can be reached).
+        every obstacle disc (a robot whose footprint keeps its yaw).
+      robot_half: (2,) or None: the half extents of a robot that turns, which stands at the
+        pre-push pose lined up with the leg: that box clears every obstacle disc instead.
     """
     a, b = jnp.broadcast_arrays(a, b)
     lead = (1,) * (a.ndim - 1)
@@ -124,16 +120,15 @@ def leg_clear(a, b, centres, inflated, start_gap, radii, standoff, robot_radius,
     swept = segment_distance(a[..., None, :], b[..., None, :], c)  # (..., M)
     u = (b - a) / jnp.maximum(jnp.linalg.norm(b - a, axis=-1, keepdims=True), 1e-9)
     pre = a - standoff * u  # (..., 2)
-    r = radii.reshape(lead + radii.shape) + ROBOT_MARGIN
+    d = c - pre[..., None, :]  # (..., M, 2)
+    r = radii.reshape(lead + radii.shape)
     if robot_half is None:
-        posed = jnp.linalg.norm(c - pre[..., None, :], axis=-1) - robot_radius  # (..., M)
-    else:  # the box at its pose and STAGE behind it, as one box
-        d = c - (pre - 0.5 * STAGE * u)[..., None, :]  # (..., M, 2)
+        posed = jnp.linalg.norm(d, axis=-1) - robot_radius  # (..., M)
+    else:
         ux, uy = u[..., None, 0], u[..., None, 1]  # (..., 1)
         along = d[..., 0] * ux + d[..., 1] * uy
         side = d[..., 1] * ux - d[..., 0] * uy
-        out = jnp.stack([jnp.abs(along) - (robot_half[0] + 0.5 * STAGE),
-                         jnp.abs(side) - robot_half[1]], axis=-1)  # fmt: skip
+        out = jnp.stack([jnp.abs(along) - robot_half[0], jnp.abs(side) - robot_half[1]], axis=-1)
         posed = jnp.linalg.norm(jnp.maximum(out, 0.0), axis=-1)  # (..., M): box to centre
     return jnp.all((swept >= need - 1e-6) & (posed >= r), axis=-1)
 
@@ -275,13 +270,10 @@ def plan_numpy(target, target_radius, centres, radii, goal, robot_radius, margin
 
     def posed_clear(pre, u, c, r):
         if robot_half is None:
-            return np.linalg.norm(pre - c) - robot_radius >= r + ROBOT_MARGIN
+            return np.linalg.norm(pre - c) - robot_radius >= r
         rot = np.array([[u[0], u[1]], [-u[1], u[0]]])  # world -> the robot's (along, across)
-        for back in np.linspace(0.0, STAGE, 11):  # the box at every place of its straight run in
-            local = np.abs(rot @ (c - (pre - back * u))) - np.asarray(robot_half, float)
-            if np.linalg.norm(np.maximum(local, 0.0)) < r + ROBOT_MARGIN - 1e-6:
-                return False
-        return True
+        local = np.abs(rot @ (c - pre)) - np.asarray(robot_half, float)
+        return np.linalg.norm(np.maximum(local, 0.0)) >= r
 
     def ok(a, b, gap):
         for c, need, r in zip(centres, np.minimum(inflated, gap), radii):
