@@ -196,3 +196,50 @@ def test_car_plan_over_the_shortest_words_chooses_as_over_all(monkeypatch):
     free = np.asarray(jax.jit(jax.vmap(plan))(*args[:3], far))
     changed = ~np.all(np.abs(free - every) <= 1e-5 * (1.0 + np.abs(every)), axis=1)
     assert changed.mean() >= 0.05, f"{changed.mean():.4f}"
+
+
+def _straight(length):
+    """A one-word batch (C = 1): the straight word ``length`` ahead along +x."""
+    return rs.Path(jnp.zeros((1, 5)), jnp.array([[length, 0.0, 0.0, 0.0, 0.0]]), jnp.array([length]))
+
+
+def test_collided_length_counts_metres_not_the_share_of_the_word():
+    # An obstacle beside the first ~0.3 m of a straight drive: a 0.6 m and a 1.2 m word
+    # both drive that stretch in collision, and the charge must be the same metres (a
+    # share of the word would charge the short word twice the long one's, and so favour
+    # longer words where every word ends in the same collision, e.g. a pre-push pose within
+    # the obstacle margin).
+    from rmpc_jax import rmp
+    from rmpc_jax.rmp import car
+
+    robot, start = _car((0.13, 0.0), 0.0), jnp.zeros(3)  # the rear axle at the origin
+    scene = _scene([(0.2, 0.13, 0.0)])  # 3 cm obstacle 13 cm beside the path
+    margin = rmp.unpack(rmp.default_weights())["obstacle_margin"]
+    short, long_ = (float(car.collided_length(robot, scene, start, _straight(ell), margin)[0])
+                    for ell in (0.6, 1.2))  # fmt: skip
+    assert 0.1 < short < 0.5, short
+    assert abs(short - long_) <= 0.08, (short, long_)  # one sample spacing of the long word
+    assert short / 0.6 > 1.6 * long_ / 1.2  # the shares differ: the check is not vacuous
+    # Without the obstacle nothing collides (the target is far away).
+    assert float(car.collided_length(robot, _scene(), start, _straight(0.6), margin)[0]) == 0.0
+
+
+def test_collided_length_changes_smoothly_as_the_car_drives():
+    # The charge is what the approach's word choice compares at every control step; a jump
+    # of one sample (the word's length / RS_SAMPLES) per millimetre driven makes the choice
+    # flip between words (and gears) from one step to the next.
+    from rmpc_jax import rmp
+    from rmpc_jax.rmp import car
+
+    scene = _scene([(0.5, 0.12, 0.0)])
+    margin = rmp.unpack(rmp.default_weights())["obstacle_margin"]
+
+    def charge(x):
+        start = jnp.stack([x, 0.0, 0.0])
+        robot = _car((0.0, 0.0), 0.0)
+        return car.collided_length(robot, scene, start, _straight(1.0 - x), margin)[0]
+
+    xs = jnp.arange(0.0, 0.3, 0.001)  # the car drives 0.3 m along its word, 1 mm a step
+    c = np.asarray(jax.vmap(charge)(xs))
+    assert c.max() - c.min() > 0.1  # the stretch in collision changes: not vacuous
+    assert np.abs(np.diff(c)).max() <= 0.015, np.abs(np.diff(c)).max()

@@ -31,6 +31,7 @@ from rmpc_jax.rmp.tuning import (
     RS_GEAR,
     RS_SAMPLES,
     RS_SKIP,
+    RS_SOFT,
     RS_WORDS,
 )
 from rmpc_jax.rmp.weights import unpack
@@ -64,11 +65,14 @@ def car_plan(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Arra
     (:mod:`rmpc_jax.reeds_shepp`, turning radius ``robot.turn_radius``; the collision check
     below is nearly all of the car's field, and a longer word is almost never the cheapest:
     the 12 shortest choose as all 44 in 99.98 % of development states, docs/benchmarks.md),
-    the leaf takes the shortest after charging each the fraction of its length along which
-    the car's footprint (three discs of its half-width along the heading) overlaps an
-    obstacle (``obstacle_margin`` added) or the target (except over its last ``RS_FINAL``,
-    which may end in contact), ``RS_COLLISION_COST``
-    metres for a word that collides throughout, and a word that starts in the gear opposite
+    the leaf takes the shortest after charging each ``RS_COLLISION_COST`` metres per metre of
+    its length along which the car's footprint (three discs of its half-width along the
+    heading) overlaps an obstacle (``obstacle_margin`` added) or the target (except over its
+    last ``RS_FINAL``, which may end in contact) — each sampled pose counting from 0 to 1 as
+    the overlap deepens over ``RS_SOFT``, so that the charge changes smoothly as the car
+    drives, and a collision that every word shares (a pre-push pose within the margin of an
+    obstacle) costs every word the same instead of favouring longer ones —, and a word that
+    starts in the gear opposite
     to the car's motion twice its stopping distance ``v^2 / (2 RS_BRAKE)`` plus ``RS_GEAR``,
     which also settles near-ties between words of opposite first gears. First segments
     shorter than ``RS_SKIP`` count as driven. Re-planned at every call, the first segment is a
@@ -127,26 +131,9 @@ def car_plan(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Arra
     finite = jnp.isfinite(words.length)
     safe = reeds_shepp.Path(words.kinds, jnp.where(finite[:, None], words.lengths, 0.0),
                             jnp.where(finite, words.length, 0.0))  # fmt: skip
-    poses = jax.vmap(reeds_shepp.sample_poses, (None, 0, None, None))(
-        start, safe, radius, RS_SAMPLES
-    )  # (C, S, 3) rear-axle poses
-    half_len, half_w = robot.half[0], robot.half[1]
-    heading = jnp.stack([jnp.cos(poses[..., 2]), jnp.sin(poses[..., 2])], -1)  # (C, S, 2)
-    offsets = jnp.stack([b - (half_len - half_w), b, b + (half_len - half_w)])  # (3,)
-    discs = poses[..., None, :2] + offsets[None, None, :, None] * heading[..., None, :]  # (C, S, 3, 2)
-    obj_pose = jnp.concatenate([scene.target_pose[None], scene.obstacle_pose])  # (N, 3)
-    obj_shape = jnp.concatenate([scene.target_shape[None], scene.obstacle_shape])
-    sdf = jax.vmap(footprint_sdf, (None, 0, 0), -1)
-    dist = jax.vmap(jax.vmap(jax.vmap(sdf, (0, None, None)), (0, None, None)), (0, None, None))(
-        discs, obj_pose, obj_shape
-    )  # (C, S, 3, N)
-    dist = jnp.min(dist, axis=2)  # (C, S, N)
-    frac = (jnp.arange(RS_SAMPLES) + 0.5) / RS_SAMPLES
-    final = frac[None, :] * words.length[:, None] > words.length[:, None] - RS_FINAL  # (C, S)
-    margin = jnp.concatenate([jnp.zeros(1), jnp.full(obj_pose.shape[0] - 1, w["obstacle_margin"])])
-    hit = dist < half_w + margin[None, None, :]
-    hit = hit.at[:, :, 0].set(hit[:, :, 0] & ~final)
-    cost = words.length + RS_COLLISION_COST * jnp.mean(jnp.any(hit, -1), -1)
+    cost = words.length + RS_COLLISION_COST * collided_length(
+        robot, scene, start, safe, w["obstacle_margin"]
+    )
     # A word that starts in the other gear first has to stop: the car runs on for
     # v^2 / (2 a) while braking and comes back, so charge twice that. With the car's own
     # momentum this also breaks the near-ties between words of opposite first gears.
@@ -163,6 +150,43 @@ def car_plan(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Arra
     w_des = gear * speed * (h + (b * kind / radius) * perp(h))
     f = w["approach_damping"] * (w_des - robot.vel)
     return f, w["approach_scale"] * jnp.eye(2, dtype=f.dtype), g_line, gear
+
+
+def collided_length(robot: RobotState, scene: SceneState, start: jax.Array, words: reeds_shepp.Path,
+                    obstacle_margin) -> jax.Array:  # fmt: skip
+    """How many metres of each word the car drives in collision, (C,) for C words.
+
+    ``RS_SAMPLES`` rear-axle poses along each word from ``start`` (3,); at each, the car's
+    footprint is three discs of its half-width along the heading, and the pose counts from 0
+    (the discs clear every obstacle by ``obstacle_margin`` and the target by nothing) to 1
+    (``RS_SOFT`` deeper), the target not at all over the word's last ``RS_FINAL`` (the path
+    may end in contact). The mean over the poses times the word's length: a stretch in
+    collision costs the same in a short word as in a long one, and the charge changes
+    smoothly as the car drives.
+    """
+    radius, b = robot.turn_radius, robot.axle
+    poses = jax.vmap(reeds_shepp.sample_poses, (None, 0, None, None))(
+        start, words, radius, RS_SAMPLES
+    )  # (C, S, 3) rear-axle poses
+    half_len, half_w = robot.half[0], robot.half[1]
+    heading = jnp.stack([jnp.cos(poses[..., 2]), jnp.sin(poses[..., 2])], -1)  # (C, S, 2)
+    offsets = jnp.stack([b - (half_len - half_w), b, b + (half_len - half_w)])  # (3,)
+    discs = (
+        poses[..., None, :2] + offsets[None, None, :, None] * heading[..., None, :]
+    )  # (C, S, 3, 2)
+    obj_pose = jnp.concatenate([scene.target_pose[None], scene.obstacle_pose])  # (N, 3)
+    obj_shape = jnp.concatenate([scene.target_shape[None], scene.obstacle_shape])
+    sdf = jax.vmap(footprint_sdf, (None, 0, 0), -1)
+    dist = jax.vmap(jax.vmap(jax.vmap(sdf, (0, None, None)), (0, None, None)), (0, None, None))(
+        discs, obj_pose, obj_shape
+    )  # (C, S, 3, N)
+    dist = jnp.min(dist, axis=2)  # (C, S, N)
+    frac = (jnp.arange(RS_SAMPLES) + 0.5) / RS_SAMPLES
+    final = frac[None, :] * words.length[:, None] > words.length[:, None] - RS_FINAL  # (C, S)
+    margin = jnp.concatenate([jnp.zeros(1), jnp.full(obj_pose.shape[0] - 1, obstacle_margin)])
+    overlap = jnp.clip((half_w + margin[None, None, :] - dist) / RS_SOFT, 0.0, 1.0)  # (C, S, N)
+    overlap = overlap.at[:, :, 0].set(jnp.where(final, 0.0, overlap[:, :, 0]))
+    return words.length * jnp.mean(jnp.max(overlap, -1), -1)
 
 
 def pose_point(robot: RobotState, geo: PushGeometry) -> jax.Array:
