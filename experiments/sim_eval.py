@@ -120,6 +120,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rmpc, rmp and mpc: push toward the sub-goals of a plan of push legs "
                         "round the obstacles, made every step (rmpc_jax/planners/push_plan.py; "
                         "default off)")
+    p.add_argument("--tie-break", action=argparse.BooleanOptionalAction, default=False,
+                   help="rmpc --search sample: rank samples whose look-ahead returns tie by how "
+                        "near their last state is to the pre-push pose (with --push-plan, that "
+                        "of the plan's next push) instead of taking the fixed weights "
+                        "(rmpc_jax/planners/rmpc.py; default off)")
     p.add_argument("--samples", type=int, default=None,
                    help=f"K, samples per planning step (rmpc, mpc); default: {per_robot('samples')}")
     p.add_argument("--horizon", type=int, default=None,

@@ -14,6 +14,7 @@ from rmpc_jax.loop import (
     DIVERGED_SPEED,
     MjxWorld,
     PerturbedWorld,
+    cut_episode,
     jit_planner,
     run_episodes,
     run_host_episode,
@@ -21,6 +22,7 @@ from rmpc_jax.loop import (
     stack_params,
     summarize,
 )
+from rmpc_jax.loop.log import tied_steps_of
 from rmpc_jax.planners import make_planner, scene_params
 from rmpc_jax.scene import Scene, compile_scene
 
@@ -76,6 +78,14 @@ def test_summary_statistics_by_hand():
     assert float(log.collision_ratio) == pytest.approx(2 / 3)
     assert float(log.final_distance) == pytest.approx(0.0, abs=1e-6)
     assert not bool(log.diverged)
+    assert int(log.tied_steps) == 0  # no planner counts given: no tied step
+    # Tied look-ahead steps count within the trajectory only (3 steps here).
+    tied = summarize(jnp.asarray(q), jnp.zeros((4, 4)), jnp.array([0.3, 0.0]), 0.01, oq, 0,
+                     tied=np.array([True, False, True, True]))  # fmt: skip
+    assert int(tied.tied_steps) == 2
+    assert tied_steps_of(jnp.array([0, 1, 1, 2, 0])).tolist() == [False, True, False, True, False]
+    cut = cut_episode(tied, jnp.array([0.3, 0.0]), 0.01, oq, 1)
+    assert int(cut.steps) == 1 and int(cut.tied_steps) == 1  # its one step was tied
 
 
 def test_summary_ends_the_trajectory_where_the_world_diverged():

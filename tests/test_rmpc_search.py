@@ -10,7 +10,14 @@ from rmpc_jax import rmp, rollout
 from rmpc_jax.c_lookahead import CPhysics
 from rmpc_jax.planners import Observation, make_planner, observe, scene_params
 from rmpc_jax.planners.base import approach_potential, controller, rmp_policy, start_data, task
-from rmpc_jax.planners.search import TIE_TOLERANCE, choose, from_unit, sample_around, to_unit
+from rmpc_jax.planners.search import (
+    TIE_TOLERANCE,
+    all_tied,
+    choose,
+    from_unit,
+    sample_around,
+    to_unit,
+)
 from rmpc_jax.scene import Scene, compile_scene
 
 K, H = 8, 6
@@ -178,8 +185,19 @@ def test_tie_break_ranks_flat_returns_by_the_approach_distance(scenes):
     returns, value = np.asarray(returns), np.asarray(value)
     assert np.max(np.abs(returns)) < TIE_TOLERANCE  # flat: the plain argmax would take row 0
     assert int(best) == int(np.argmax(value)) and int(best) != 0
+    assert int(state.tied_count) == 0
     _, state = jax.jit(planner.step)(state, obs)
     assert int(state.last_best) == int(best)
+    assert int(state.tied_count) == 1  # the step's returns ranked nothing: counted
+
+
+def test_all_tied_counts_only_steps_whose_returns_rank_nothing():
+    t = TIE_TOLERANCE
+    assert bool(all_tied(jnp.zeros(4)))
+    assert bool(all_tied(jnp.array([0.0, 0.5 * t, -jnp.inf, 0.0])))  # a non-finite rollout ranks nothing
+    assert bool(all_tied(jnp.full(3, -jnp.inf)))
+    assert not bool(all_tied(jnp.array([0.0, 2.0 * t, 0.0])))
+    assert not bool(all_tied(jnp.array([-1.0, 0.0, -jnp.inf])))
 
 
 def behind_target(compiled) -> Observation:

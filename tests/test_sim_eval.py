@@ -47,7 +47,7 @@ from rmpc_jax.study.store import saved_flags
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ROW_KEYS = {
     "scene", "seed", "method", "world", "template", "num_objects", "success", "steps",
-    "collision_events", "collision_ratio", "final_distance", "nan_count", "wall_s",
+    "collision_events", "collision_ratio", "final_distance", "nan_count", "tied_steps", "wall_s",
     "robot_path", "target_path", "objects_final", "order", "T", "batch", "host", "code",
 }  # fmt: skip
 # Two scenes of one template, two cheap methods: two units, each compiled once.

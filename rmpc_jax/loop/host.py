@@ -32,7 +32,7 @@ import mujoco
 import numpy as np
 
 from rmpc_jax.loop.jitted import jit_planner
-from rmpc_jax.loop.log import EpisodeLog, planner_nan_count, summarize
+from rmpc_jax.loop.log import EpisodeLog, planner_nan_count, planner_tied_count, summarize
 from rmpc_jax.planners import Observation, Planner, SceneParams
 from rmpc_jax.scene import TIMESTEP, CompiledScene, initial_qpos, scene_mjcf
 
@@ -274,6 +274,8 @@ def _host_loop(spec, worlds, T, state, step_fn, to_ctrl, params, hooks, batched)
     alive = np.ones(S, bool)  # within the world's bounds
     end = np.full(S, T)  # control steps within bounds
     nan = np.zeros(S, np.int64)  # planner NaNs up to each world's last step
+    ties = [[] for _ in worlds]  # per step: the planner's returns were all tied
+    tied_before = np.zeros(S, np.int64)
     for t in range(T):
         running = alive & ~done
         if not np.any(running):
@@ -294,6 +296,10 @@ def _host_loop(spec, worlds, T, state, step_fn, to_ctrl, params, hooks, batched)
         ctrl = np.asarray(to_ctrl(jnp.asarray(u)))
         nan_now = np.asarray(planner_nan_count(state)).reshape(-1)
         nan = np.where(running, np.broadcast_to(nan_now[:S] if nan_now.size > 1 else nan_now, (S,)), nan)
+        tied_now = np.broadcast_to(np.asarray(planner_tied_count(state)).reshape(-1)[:S], (S,))
+        for i in range(S):
+            ties[i].append(bool(running[i] and tied_now[i] > tied_before[i]))
+        tied_before = np.array(tied_now)
         for i, w in enumerate(worlds):
             us[i].append(u[i])
             if not running[i]:
@@ -315,8 +321,10 @@ def _host_loop(spec, worlds, T, state, step_fn, to_ctrl, params, hooks, batched)
     for i in range(S):  # the steps after every world ended
         us[i].extend([np.zeros(4, np.float32)] * (T - len(us[i])))
         qs[i].extend([qs[i][-1]] * (T + 1 - len(qs[i])))
-    logs = jax.vmap(summarize, in_axes=(0, 0, 0, 0, None, 0, 0, 0))(
+        ties[i].extend([False] * (T - len(ties[i])))
+    logs = jax.vmap(summarize, in_axes=(0, 0, 0, 0, None, 0, 0, 0, 0))(
         jnp.asarray(np.array(qs)), jnp.asarray(np.array(us)), jnp.asarray(goal), jnp.asarray(tol),
         oq, jnp.asarray(nan, jnp.int32), jnp.asarray(end, jnp.int32), jnp.asarray(~alive),
+        jnp.asarray(np.array(ties)),
     )  # fmt: skip
     return logs if batched else jax.tree_util.tree_map(lambda x: x[0], logs)

@@ -55,6 +55,9 @@ class EpisodeLog:
       nan_count: () planner look-ahead NaNs, plus 1 when ``nonfinite``.
       diverged: () the world diverged (module docstring) and the episode ended there.
       nonfinite: () it diverged because its state became non-finite.
+      tied: (T,) whether the planner's look-ahead returns were all tied at that step (RMPC's
+        ``tied_count`` went up; never for planners that keep none).
+      tied_steps: () tied steps within the trajectory.
     """
 
     qpos: jax.Array
@@ -68,6 +71,8 @@ class EpisodeLog:
     nan_count: jax.Array
     diverged: jax.Array
     nonfinite: jax.Array
+    tied: jax.Array
+    tied_steps: jax.Array
 
 
 def _moved(prev: jax.Array, cur: jax.Array) -> jax.Array:
@@ -82,7 +87,7 @@ def _moved(prev: jax.Array, cur: jax.Array) -> jax.Array:
 
 
 def summarize(qpos, actions, goal, tolerance, object_qpos, nan_count, end=None,
-              diverged=False) -> EpisodeLog:
+              diverged=False, tied=None) -> EpisodeLog:
     """Statistics of a logged episode (works on NumPy or JAX arrays of one episode).
 
     A non-finite row ``qpos[t + 1]`` marks the control step t in which the world's state
@@ -100,6 +105,8 @@ def summarize(qpos, actions, goal, tolerance, object_qpos, nan_count, end=None,
       end: () control steps the world ran within its bounds (default T); the trajectory
         ends there if the goal was not reached before.
       diverged: () whether the world left its bounds.
+      tied: (T,) whether the planner's look-ahead returns were all tied at each step
+        (default: never); :func:`tied_steps_of` makes it from the planner's counts.
     """
     T = actions.shape[0]
     end = T if end is None else end
@@ -122,16 +129,27 @@ def summarize(qpos, actions, goal, tolerance, object_qpos, nan_count, end=None,
     events = jnp.sum(moves & within)
     final = d[steps]
     nan = nan_count + nonfinite
+    tied = jnp.zeros(T, jnp.bool_) if tied is None else jnp.asarray(tied, jnp.bool_)
     return EpisodeLog(
         qpos, actions, moves, success, steps.astype(jnp.int32), events.astype(jnp.int32),
         events / steps, final, nan.astype(jnp.int32), jnp.asarray(diverged, jnp.bool_) | nonfinite,
-        nonfinite,
+        nonfinite, tied, jnp.sum(tied & within).astype(jnp.int32),
     )  # fmt: skip
 
 
 def planner_nan_count(state) -> jax.Array:
     """The look-ahead NaN count a planner keeps in its state (0 for planners without one)."""
     return getattr(state, "nan_count", jnp.int32(0))
+
+
+def planner_tied_count(state) -> jax.Array:
+    """The count of steps with all look-ahead returns tied a planner keeps (0 without one)."""
+    return getattr(state, "tied_count", jnp.int32(0))
+
+
+def tied_steps_of(counts: jax.Array) -> jax.Array:
+    """Per-step tie flags (T,) from the planner's ``tied_count`` after each of T steps (T,)."""
+    return jnp.diff(counts, prepend=jnp.zeros_like(counts[:1])) > 0
 
 
 def cut_episode(log: EpisodeLog, goal, tolerance, object_qpos, end: int) -> EpisodeLog:
@@ -159,4 +177,5 @@ def cut_episode(log: EpisodeLog, goal, tolerance, object_qpos, end: int) -> Epis
     world_end = int(log.steps) if out_of_bounds else T
     planner_nan = int(log.nan_count) - nonfinite
     return summarize(qpos[: end + 1], np.asarray(log.actions)[:end], goal, tolerance, object_qpos,
-                     planner_nan, end=min(end, world_end), diverged=world_end <= end and out_of_bounds)  # fmt: skip
+                     planner_nan, end=min(end, world_end), diverged=world_end <= end and out_of_bounds,
+                     tied=np.asarray(log.tied)[:end])  # fmt: skip

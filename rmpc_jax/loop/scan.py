@@ -5,7 +5,13 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from rmpc_jax.loop.log import EpisodeLog, planner_nan_count, summarize
+from rmpc_jax.loop.log import (
+    EpisodeLog,
+    planner_nan_count,
+    planner_tied_count,
+    summarize,
+    tied_steps_of,
+)
 from rmpc_jax.planners import Observation, Planner, SceneParams
 from rmpc_jax.rollout import physics_step
 
@@ -33,29 +39,32 @@ def episode_fn(planner: Planner, T: int):
         q0 = params.data.qpos
 
         def cond(carry):
-            t, _, _, done, _, _ = carry
+            t, _, _, done, _, _, _ = carry
             return (t < T) & ~done
 
         def body(carry):
-            t, d, state, _, qs, us = carry
+            t, d, state, _, qs, us, ts = carry
             obs = Observation(d.qpos, d.qvel)
             u, state = planner.step(state, obs)
             ctrl = spec.robot.action_to_ctrl(spec.robot_params, u)
             d = physics_step(params.model, d, ctrl, spec.substeps)
             reached = jnp.linalg.norm(d.qpos[oq[0, :2]] - goal) <= tol
             done = reached | ~_finite(d)
-            return t + 1, d, state, done, qs.at[t].set(d.qpos), us.at[t].set(u)
+            ts = ts.at[t].set(planner_tied_count(state))
+            return t + 1, d, state, done, qs.at[t].set(d.qpos), us.at[t].set(u), ts
 
         qs = jnp.zeros((T,) + q0.shape, q0.dtype)
         us = jnp.zeros((T, 4), q0.dtype)
-        carry = (jnp.int32(0), params.data, state, jnp.bool_(False), qs, us)
-        end, d, state, _, qs, us = jax.lax.while_loop(cond, body, carry)
+        ts = jnp.zeros(T, jnp.int32)  # the planner's tied_count after each step
+        carry = (jnp.int32(0), params.data, state, jnp.bool_(False), qs, us, ts)
+        end, d, state, _, qs, us, ts = jax.lax.while_loop(cond, body, carry)
         # The last state, or a NaN row where it is not finite (its qvel alone, say), which
         # summarize turns into the episode's divergence at that step.
         last = jnp.where(_finite(d), d.qpos, jnp.nan)
         qs = jnp.where((jnp.arange(T) < end - 1)[:, None], qs, last[None])
         qpos = jnp.concatenate([q0[None], qs], axis=0)
-        return summarize(qpos, us, goal, tol, oq, planner_nan_count(state))
+        return summarize(qpos, us, goal, tol, oq, planner_nan_count(state),
+                         tied=tied_steps_of(ts))  # fmt: skip
 
     return run
 

@@ -222,6 +222,11 @@ class PlannedState:
         """The wrapped planner's look-ahead NaN count (0 if it keeps none)."""
         return getattr(self.inner, "nan_count", jnp.int32(0))
 
+    @property
+    def tied_count(self) -> jax.Array:
+        """The wrapped planner's count of steps with all look-ahead returns tied (0 if none)."""
+        return getattr(self.inner, "tied_count", jnp.int32(0))
+
 
 def scene_plan(spec: Spec, arrays, qpos: jax.Array, prev: jax.Array | int = -1) -> LegPlan:
     """:func:`plan_legs` for an observed joint state of a scene of ``spec``'s template."""

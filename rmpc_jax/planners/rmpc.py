@@ -87,6 +87,7 @@ from rmpc_jax.planners.escape import (
 from rmpc_jax.planners.search import (
     DEFAULT_STD,
     DEFAULT_STD_MIN,
+    all_tied,
     check_search,
     choose,
     from_unit,
@@ -111,6 +112,8 @@ class RmpcState:
       last_best: () index of the winning sample at the last step.
       anchor: (2,) where the target was when it last moved (escape).
       still: () control steps since then with the robot near the target (escape).
+      tied_count: () control steps so far whose K returns were all tied
+        (:func:`rmpc_jax.planners.search.all_tied`): steps at which the look-ahead ranked nothing.
     """
 
     key: jax.Array
@@ -120,6 +123,7 @@ class RmpcState:
     last_best: jax.Array
     anchor: jax.Array
     still: jax.Array
+    tied_count: jax.Array
 
 
 @jax.tree_util.register_dataclass
@@ -247,7 +251,7 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
         params = params0 if params is None else params
         anchor = jnp.full(2, jnp.inf, jnp.float32)  # the first observation sets it
         return RmpcState(key, params, rmp.default_weights(), jnp.int32(0), jnp.int32(0),
-                         anchor, jnp.int32(0))  # fmt: skip
+                         anchor, jnp.int32(0), jnp.int32(0))  # fmt: skip
 
     def step(state: RmpcState, obs):
         key, sub = jax.random.split(state.key)
@@ -261,7 +265,8 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
         action = spec.robot.clip_action(spec.robot_params, first[best])
         mean = weights[best] if keep_best else state.mean
         nan = state.nan_count + jnp.sum(bad).astype(jnp.int32)
-        return action, RmpcState(key, p, mean, nan, best.astype(jnp.int32), anchor, still)
+        tied = state.tied_count + all_tied(ret).astype(jnp.int32)
+        return action, RmpcState(key, p, mean, nan, best.astype(jnp.int32), anchor, still, tied)
 
     if search == "sample":
         return Planner(init, step, spec)

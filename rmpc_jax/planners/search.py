@@ -70,6 +70,18 @@ def from_unit(z: jax.Array, ranges=None) -> jax.Array:
     return jnp.where(log, jnp.exp(x), x)
 
 
+def all_tied(returns: jax.Array) -> jax.Array:
+    """Whether every finite return of (K,) lies within :data:`TIE_TOLERANCE` of the best (bool ()).
+
+    A step of such returns ranks nothing: the choice falls to row 0 (or to ``choose``'s
+    value). A step whose returns are all non-finite counts as tied too.
+    """
+    finite = jnp.isfinite(returns)
+    best = jnp.max(jnp.where(finite, returns, -jnp.inf))
+    worst = jnp.min(jnp.where(finite, returns, jnp.inf))
+    return ~jnp.any(finite) | (worst >= best - TIE_TOLERANCE)
+
+
 def choose(returns: jax.Array, value: jax.Array) -> jax.Array:
     """The winning sample: the best return, ties within :data:`TIE_TOLERANCE` by ``value``.
 

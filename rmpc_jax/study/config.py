@@ -75,6 +75,9 @@ class EvalConfig:
         0: off; None: the robot's study setting for the ``"sample"`` search, else 0).
       push_plan: rmpc, rmp and mpc push toward the sub-goals of a plan of push legs round
         the obstacles (:mod:`rmpc_jax.planners.push_plan`).
+      tie_break: rmpc with ``search="sample"``: rank samples whose returns tie by how near
+        their last look-ahead state is to the pre-push pose (``make(tie_break=True)``; with
+        ``push_plan``, the pose of the plan's next push).
       samples: K, samples per planning step (rmpc, mpc, open_loop).
       horizon: H, look-ahead control steps (rmpc, mpc).
       lookahead_substeps: S_L, the look-ahead's physics steps per 0.1 s control step, each
@@ -146,6 +149,7 @@ class EvalConfig:
     disturbance: float | None = None
     escape_after: int | None = None
     push_plan: bool = False
+    tie_break: bool = False
     samples: int | None = None
     horizon: int | None = None
     lookahead_substeps: int | None = None
@@ -277,6 +281,10 @@ class EvalConfig:
                               "pose approach")  # fmt: skip
         if not isinstance(self.push_plan, bool):
             raise ConfigError(f"--push-plan: must be True or False, got {self.push_plan!r}")
+        if not isinstance(self.tie_break, bool):
+            raise ConfigError(f"--tie-break: must be True or False, got {self.tie_break!r}")
+        if self.tie_break and self.search != "sample":
+            raise ConfigError("--tie-break: only for rmpc with --search sample")
         if self.pose_approach is True and self.scenes_file is None and self.robot != "rccar":
             raise ConfigError("--pose-approach: only for --robot rccar")
         if self.part is not None and not (
@@ -502,6 +510,7 @@ def planner_config(method: str, cfg: EvalConfig, steps: int | None = None) -> di
         return {"samples": cfg.samples, "horizon": cfg.horizon, "shaping": cfg.shaping,
                 "disturbance": cfg.disturbance,
                 "escape_after": cfg.escape_after,
+                **({"tie_break": True} if cfg.tie_break else {}),
                 **search_config(cfg.search, cfg.iterations, cfg.elites), **robust, **look}  # fmt: skip
     if method == "mpc":
         return {"samples": cfg.samples, "horizon": cfg.horizon, **look}

@@ -36,6 +36,7 @@ def episode_row(item: dict, method: str, world: str, log, k: int, compiled, wall
         "collision_ratio": float(pick(log.collision_ratio)),
         "final_distance": finite_or_none(pick(log.final_distance)),
         "nan_count": int(pick(log.nan_count)),
+        "tied_steps": int(pick(log.tied_steps)),
         "wall_s": round(wall, 3),
         "order": list(compiled.order),
         "robot_path": np.round(path[:, rq[:2]], 4).tolist(),
