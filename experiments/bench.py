@@ -36,7 +36,7 @@ dropped. ``--levers`` also times the look-ahead with 4 instead of 6 solver itera
 with the obstacle-obstacle contact pairs removed (measurements only: the library's model is
 unchanged), in the same ``--impl`` and ``--backend`` (``lever_impl``, ``lever_backend``).
 ``--backend warp`` steps MuJoCo Warp with its data resident on the GPU
-(:mod:`rmpc_jax.warp_lookahead`; its buffers in ``warp_buffers``); ``--backend auto`` picks
+(:mod:`rmpc_jax.physics.warp`; its buffers in ``warp_buffers``); ``--backend auto`` picks
 the fastest installed and prints which. The timers live in :mod:`rmpc_jax.study.bench`. ``--devices N`` (0: all local devices) splits the K samples of the look-ahead and
 physics-only timings over N devices (:func:`rmpc_jax.study.bench.shard_samples`); the planner step and the C
 MuJoCo and reference timings stay on one device.
@@ -80,8 +80,8 @@ def main(argv=None) -> None:
     p.add_argument("--impl", choices=IMPLS, default="jax",
                    help="MJX physics implementation (compile_scene(impl=...)); 'warp' needs the warp extra")
     p.add_argument("--backend", choices=(*BACKENDS, "auto"), default="mjx",
-                   help="look-ahead physics: MJX, C MuJoCo on a thread pool (rmpc_jax.c_lookahead), "
-                        "MuJoCo Warp with resident data (rmpc_jax.warp_lookahead), or 'auto': "
+                   help="look-ahead physics: MJX, C MuJoCo on a thread pool (rmpc_jax.physics.c), "
+                        "MuJoCo Warp with resident data (rmpc_jax.physics.warp), or 'auto': "
                         "the fastest installed (Warp on a GPU with warp-lang, else MJX on a GPU, "
                         "C on a CPU host), printed")
     p.add_argument("--prune-pairs", action="store_true",
@@ -104,7 +104,7 @@ def main(argv=None) -> None:
     import jax
     from tqdm import tqdm
 
-    from rmpc_jax.c_lookahead import fastest_backend
+    from rmpc_jax.physics.backend import fastest_backend
     from rmpc_jax.scene import WARP_WORLDS, compile_scene, random_scene
     from rmpc_jax.scene.compile import PlanSolver
     from rmpc_jax.study.bench import measure, parse_batch_size

@@ -38,7 +38,7 @@ def main(argv=None) -> dict:
     args = p.parse_args(argv)
     import jax
 
-    from rmpc_jax.rollout import DEFAULT_SUBSTEPS
+    from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS
     from rmpc_jax.scene import TIMESTEP, compile_scene, random_scene
     from rmpc_jax.study.bench import DEFAULT_SEED, c_rollout_steps_per_s, physics_only_fn, timed
     from rmpc_jax.study.planar import (

@@ -110,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(rmpc_jax/planners/rmpc.py; 0, the default, is the paper's reward)")
     p.add_argument("--disturbance", type=float, default=None,
                    help="rmpc: the look-ahead reward's weight of the obstacles' motion "
-                        f"(rmpc_jax.rollout.reward; 1 is the paper's; default: {per_robot('disturbance')})")
+                        f"(rmpc_jax.physics.rollout.reward; 1 is the paper's; default: {per_robot('disturbance')})")
     p.add_argument("--escape-after", type=int, default=None,
                    help="rmpc --search sample, rccar: after this many control steps with the "
                         "target still and the car near it, back off to a pose further behind "
@@ -204,7 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: on for the quick run, off with --scenes/--scenes-file)")
     p.add_argument("--backend", choices=BACKENDS, default="auto",
                    help="look-ahead physics of rmpc, mpc and open_loop: MJX, C MuJoCo on a "
-                        "thread pool (rmpc_jax.c_lookahead; faster on CPU hosts), or MuJoCo Warp "
+                        "thread pool (rmpc_jax.physics.c; faster on CPU hosts), or MuJoCo Warp "
                         "with resident data (warp-lang, a GPU, --batch 1); auto: the fastest "
                         "installed, said at the start")
     p.add_argument("--lookahead-substeps", type=int, default=None,

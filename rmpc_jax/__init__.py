@@ -6,7 +6,7 @@ Data flows through the modules in this order:
 * ``scene``    – the JSON scene schema, validation, MJCF and MJX compilation (host side).
 * ``robots``   – robot kinds, one module each: turning an RMP acceleration into controls.
 * ``rmp``      – the RMPflow acceleration field with sampled node weights.
-* ``rollout``  – the batched MJX look-ahead and the paper's reward.
+* ``physics``  – the batched look-ahead, the paper's reward, and its engines (MJX, C, Warp).
 * ``planners`` – RMPC and its baselines as ``(init, step)`` pairs.
 * ``loop``     – closed-loop episodes in the MJX or a host world, and their statistics.
 """

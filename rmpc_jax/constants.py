@@ -20,8 +20,8 @@ TABLE_FRICTIONS = ("axes", "isotropic")  # scene.mjcf: the planar model's table 
 IMPLS = ("jax", "warp")  # scene.compile: MJX physics implementations compile_scene accepts
 
 # The look-ahead's physics
-DEFAULT_SUBSTEPS = 5  # rmpc_jax.rollout: physics steps per control step
-PHYSICS_BACKENDS = ("mjx", "c", "warp")  # rmpc_jax.c_lookahead.BACKENDS
+DEFAULT_SUBSTEPS = 5  # rmpc_jax.physics.rollout: physics steps per control step
+PHYSICS_BACKENDS = ("mjx", "c", "warp")  # rmpc_jax.physics.backend.BACKENDS
 
 # rmpc_jax.planners
 METHODS = ("rmpc", "rmp", "mpc", "open_loop", "direct")
@@ -67,7 +67,7 @@ DEFAULT_SEED = 0  # study.bench: the benches' development scene (rmpc_jax.scene.
 MAX_STEPS = 3000
 # study.config
 DEFAULT_SCENES = 3  # the quick run: the first held-out scenes of one template
-# "auto": the fastest installed (rmpc_jax.c_lookahead.fastest_backend): "warp" on a GPU with
+# "auto": the fastest installed (rmpc_jax.physics.backend.fastest_backend): "warp" on a GPU with
 # warp-lang, else "c" where JAX runs on the CPU, else "mjx"
 STUDY_BACKENDS = ("auto", "mjx", "c", "warp")
 CLUSTERS = ("local", "ray")  # who runs a study's episodes (--cluster)

@@ -37,7 +37,7 @@ def import_notice() -> str:
 
 
 def __getattr__(name: str):
-    # ``from rmpc_jax.mjx_import import mjx`` (rollout, scene.compile) loads MJX on first use.
+    # ``from rmpc_jax.mjx_import import mjx`` (physics.mjx, scene.compile) loads MJX on first use.
     if name == "mjx":
         return load_mjx()
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

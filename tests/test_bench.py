@@ -107,7 +107,7 @@ def test_batched_lookahead_matches_one_vmap():
 
 
 def test_cpu_safe_batch_stays_under_jaxlib_inline_limit():
-    from rmpc_jax.rollout import cpu_safe_batch
+    from rmpc_jax.physics.rollout import cpu_safe_batch
 
     for nv in (3, 11, 20, 40):
         b, cost = cpu_safe_batch(nv), -(-(nv**3) // 3)

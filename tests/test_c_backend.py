@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 from jit_check import assert_step_compiles_once
 
-from rmpc_jax import rmp, rollout
-from rmpc_jax.c_lookahead import CPhysics
+from rmpc_jax import rmp
+from rmpc_jax.physics import rollout
+from rmpc_jax.physics.c import CPhysics
+from rmpc_jax.physics.mjx import physics_step
 from rmpc_jax.planners import Observation, make_planner, observe, scene_params
 from rmpc_jax.planners.base import (
     controller,
@@ -92,7 +94,7 @@ def lookaheads(scenes):
         return f
 
     c = build(CPhysics(scenes[0].mj_model))
-    return {"mjx": jax.jit(build(rollout.physics_step)), "c": jax.jit(c), "c_raw": c}
+    return {"mjx": jax.jit(build(physics_step)), "c": jax.jit(c), "c_raw": c}
 
 
 def c_mujoco_replay(compiled, obs: Observation, traj: rollout.Trajectory):
@@ -290,7 +292,7 @@ def test_a_longer_lookahead_timestep_reaches_both_engines(scenes):
     pushed = np.asarray(traj.objects[:, -1, 0, 0]) - float(obs.qpos[c.object_qpos[0, 0]])
     assert pushed.max() > 0.01
     free = at(c, (-0.3, 0.3))
-    a, b = build(rollout.physics_step)(params, free), build(CPhysics(scenes[0].mj_model))(params, free)
+    a, b = build(physics_step)(params, free), build(CPhysics(scenes[0].mj_model))(params, free)
     np.testing.assert_allclose(np.asarray(a.robot), np.asarray(b.robot), atol=_FREE_TOLERANCE, rtol=0)
     moved = np.linalg.norm(np.asarray(b.robot[:, -1, :2]) - np.array([-0.3, 0.3]), axis=-1)
     assert moved.max() > 0.02
@@ -330,7 +332,7 @@ def test_plan_solver_reaches_both_engines():
     built) the same controls end more than 1e-4 m elsewhere, so the flag reached the C step.
     A C model of other settings is refused by name.
     """
-    from rmpc_jax.c_lookahead import physics_backend
+    from rmpc_jax.physics.backend import physics_backend
     from rmpc_jax.scene.compile import PlanSolver
 
     ps = PlanSolver(3, 5, 1e-6, refsafe=False)

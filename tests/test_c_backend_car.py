@@ -3,7 +3,7 @@
 The car's rear-axle actuators are site transmissions: their velocity derivative couples the
 slides and the hinge of its planar base, which C MuJoCo's ``implicitfast`` drops (the
 mass matrix is diagonal there), so the C look-ahead steps such a model with ``implicit``
-(``rmpc_jax.c_lookahead``, "Integrator"). These tests drive one open-loop sequence of
+(``rmpc_jax.physics.c``, "Integrator"). These tests drive one open-loop sequence of
 ``(v, delta)`` commands through both engines, a control step at a time.
 """
 
@@ -15,8 +15,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from rmpc_jax import rollout
-from rmpc_jax.c_lookahead import CPhysics, drops_coupling
+from rmpc_jax.physics import rollout
+from rmpc_jax.physics.c import CPhysics, drops_coupling
+from rmpc_jax.physics.mjx import physics_step
 from rmpc_jax.robots.rccar import RcCar
 from rmpc_jax.scene import Scene, compile_scene
 
@@ -102,7 +103,7 @@ def test_the_car_model_is_stepped_with_implicit_in_c(scenes):
 
 def test_drive_and_steer_match_mjx(scenes):
     c = scenes["free"]
-    mjx_q = drive(c, rollout.physics_step, DRIVE)
+    mjx_q = drive(c, physics_step, DRIVE)
     c_q = drive(c, CPhysics(c.mj_model), DRIVE)
     r = c.robot_qpos
     turned = np.ptp(mjx_q[:, r[2]])
@@ -116,7 +117,7 @@ def test_drive_and_steer_match_mjx(scenes):
 
 def test_steered_push_matches_mjx(scenes):
     c = scenes["push"]
-    mjx_q = drive(c, rollout.physics_step, PUSH)
+    mjx_q = drive(c, physics_step, PUSH)
     c_q = drive(c, CPhysics(c.mj_model), PUSH)
     box = c.object_qpos[0]
     assert np.linalg.norm(mjx_q[-1, box[:2]] - mjx_q[0, box[:2]]) > 0.1  # the box is pushed

@@ -15,7 +15,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 COMMANDS = sorted(p.stem for p in (ROOT / "experiments").glob("*.py") if p.stem != "__init__")
 # What --help must not import: the numerical stack, tqdm and the library's modules that load them.
 HEAVY = ("numpy", "tqdm", "jax", "jaxlib", "mujoco", "scipy", "matplotlib", "sklearn", "trimesh", "optax",
-         "rmpc_jax.scene", "rmpc_jax.planners", "rmpc_jax.rollout", "rmpc_jax.study.config",
+         "rmpc_jax.scene", "rmpc_jax.planners", "rmpc_jax.physics", "rmpc_jax.study.config",
          "rmpc_jax.perception")  # fmt: skip
 
 _HELP = """
@@ -60,8 +60,9 @@ def test_a_usage_error_needs_no_jax_either():
 
 def test_the_parsers_read_the_library_s_values():
     # The light constants are the library's own names, not copies (rmpc_jax.constants).
-    from rmpc_jax import c_lookahead, constants, library, planners, rollout, variants
+    from rmpc_jax import constants, library, planners, variants
     from rmpc_jax.perception import detect
+    from rmpc_jax.physics import backend, rollout
     from rmpc_jax.planners import defaults
     from rmpc_jax.scene import compile as scene_compile
     from rmpc_jax.scene import mjcf, random
@@ -72,7 +73,7 @@ def test_the_parsers_read_the_library_s_values():
     assert mjcf.TABLE_FRICTIONS is constants.TABLE_FRICTIONS
     assert scene_compile.IMPLS is constants.IMPLS
     assert random.HELDOUT_SEED_START == constants.HELDOUT_SEED_START
-    assert c_lookahead.BACKENDS is constants.PHYSICS_BACKENDS
+    assert backend.BACKENDS is constants.PHYSICS_BACKENDS
     assert config.BACKENDS is constants.STUDY_BACKENDS and config.CLUSTERS is constants.CLUSTERS
     assert budget.MAX_STEPS == constants.MAX_STEPS and bench.DEFAULT_SEED == constants.DEFAULT_SEED
     assert rollout.DEFAULT_SUBSTEPS == constants.DEFAULT_SUBSTEPS

@@ -218,7 +218,7 @@ def test_the_warp_back_end_is_refused_where_it_cannot_run(tmp_path, capsys, monk
             EvalConfig(backend="warp", **kw)
     assert EvalConfig(backend="warp").backend == "warp"  # warp-lang "installed", one scene per call
     # auto: Warp only for runs of one scene per call on one device; said with the reason.
-    monkeypatch.setattr("rmpc_jax.c_lookahead.fastest_backend", lambda: ("warp", "a GPU with warp-lang"))
+    monkeypatch.setattr("rmpc_jax.physics.backend.fastest_backend", lambda: ("warp", "a GPU with warp-lang"))
     said = []
     assert config.resolve_backend("auto", 1, None, said.append) == "warp"
     assert config.resolve_backend("auto", 0, None, said.append) == "mjx"

@@ -128,8 +128,8 @@ def test_batched_scan_matches_the_host_loop(scenes, direct):
 def _scanned_episode(planner, T):
     """The episode as one ``lax.scan`` over all T steps (the loop before the early exit)."""
     from rmpc_jax.loop.log import planner_nan_count
+    from rmpc_jax.physics.mjx import physics_step
     from rmpc_jax.planners import Observation
-    from rmpc_jax.rollout import physics_step
 
     spec, oq = planner.spec, planner.spec.oq()
 

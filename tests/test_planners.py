@@ -7,8 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from rmpc_jax import rollout
 from rmpc_jax.loop import MjxWorld, run_episode, run_host_episode
+from rmpc_jax.physics.mjx import physics_step
 from rmpc_jax.planners import (
     METHODS,
     PAPER,
@@ -252,7 +252,7 @@ def test_embedding_in_user_jit_compiles_once(simple):
             d, state = carry
             u, state = planner.step(state, Observation(d.qpos, d.qvel))
             ctrl = planner.spec.robot.action_to_ctrl(planner.spec.robot_params, u)
-            d = rollout.physics_step(params.model, d, ctrl, planner.spec.substeps)
+            d = physics_step(params.model, d, ctrl, planner.spec.substeps)
             return (d, state), d.qpos[planner.spec.oq()[0, :2]]
 
         return jax.lax.scan(body, (params.data, state), None, length=10)[1]

@@ -15,9 +15,10 @@ import pytest
 
 from rmpc_jax import rmp
 from rmpc_jax.loop import MjxWorld, run_episodes, run_host_episode
+from rmpc_jax.physics.mjx import physics_step
+from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS
 from rmpc_jax.planners import make_planner, scene_params
 from rmpc_jax.robots import ROBOTS, RcCar, RcCarParams
-from rmpc_jax.rollout import DEFAULT_SUBSTEPS, physics_step
 from rmpc_jax.scene import TIMESTEP, Scene, compile_scene, scene_mjcf
 
 DT = DEFAULT_SUBSTEPS * TIMESTEP  # control period, 0.1 s

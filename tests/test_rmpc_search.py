@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from jit_check import assert_step_compiles_once
 
-from rmpc_jax import rmp, rollout
-from rmpc_jax.c_lookahead import CPhysics
+from rmpc_jax import rmp
+from rmpc_jax.physics import rollout
+from rmpc_jax.physics.c import CPhysics
 from rmpc_jax.planners import Observation, make_planner, observe, scene_params
 from rmpc_jax.planners.base import approach_potential, controller, rmp_policy, start_data, task
 from rmpc_jax.planners.search import (

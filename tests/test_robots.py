@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS
 from rmpc_jax.robots import (
     CONTACT_HALF_HEIGHT,
     CONTACT_Z,
@@ -22,7 +23,6 @@ from rmpc_jax.robots import (
     RobotKind,
     get_robot,
 )
-from rmpc_jax.rollout import DEFAULT_SUBSTEPS
 from rmpc_jax.scene import TIMESTEP
 
 DT = DEFAULT_SUBSTEPS * TIMESTEP  # control period, 0.1 s

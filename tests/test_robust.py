@@ -7,8 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from rmpc_jax import rmp, rollout, variants
-from rmpc_jax.c_lookahead import CPhysics
+from rmpc_jax import rmp, variants
+from rmpc_jax.physics import rollout
+from rmpc_jax.physics.c import CPhysics
 from rmpc_jax.planners import make_planner, observe, scene_params
 from rmpc_jax.planners.base import controller, make_spec, rmp_policy, start_data, task
 from rmpc_jax.scene import Scene, compile_scene

@@ -1,7 +1,7 @@
 """The look-ahead and the paper's reward, against NumPy and closed-form answers.
 
 One look-ahead is compiled (with and without reward shaping, in one jitted call). It steps
-C MuJoCo (``rmpc_jax.c_lookahead``): the reward, the returns, the shaping and the terminal
+C MuJoCo (``rmpc_jax.physics.c``): the reward, the returns, the shaping and the terminal
 value do not depend on the physics, and the MJX physics is tested against C MuJoCo in
 ``tests/test_c_backend.py``; the C look-ahead compiles in a third of the MJX one's time.
 """
@@ -11,8 +11,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from rmpc_jax import rmp, rollout
-from rmpc_jax.c_lookahead import CPhysics
+from rmpc_jax import rmp
+from rmpc_jax.physics import rollout
+from rmpc_jax.physics.c import CPhysics
 from rmpc_jax.planners import observe, scene_params
 from rmpc_jax.planners.base import controller, make_spec, rmp_policy, start_data, task
 from rmpc_jax.scene import Scene, compile_scene

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from rmpc_jax import library
-from rmpc_jax.rollout import mjx_step
+from rmpc_jax.physics.mjx import mjx_step
 from rmpc_jax.scene import (
     HELDOUT_SEED_START,
     LS_ITERATIONS,

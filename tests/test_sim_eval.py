@@ -591,7 +591,7 @@ def test_perturbed_world_counts_unstable_resets():
 
 
 def test_cpu_batches_are_capped_below_the_lapack_deadlock_size():
-    from rmpc_jax.rollout import cpu_safe_batch
+    from rmpc_jax.physics.rollout import cpu_safe_batch
 
     size = cpu_cap(193, "rmpc", 32, 12, 1)
     assert 1 <= size < 193 and size * 32 <= cpu_safe_batch(12)

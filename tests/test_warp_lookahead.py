@@ -13,8 +13,10 @@ import pytest
 from jit_check import assert_step_compiles_once
 from test_c_backend import K, at, behind_target, small_scene
 
-from rmpc_jax import rmp, rollout
-from rmpc_jax.c_lookahead import fastest_backend, physics_backend
+from rmpc_jax import rmp
+from rmpc_jax.physics import rollout
+from rmpc_jax.physics.backend import fastest_backend, physics_backend
+from rmpc_jax.physics.mjx import physics_step
 from rmpc_jax.planners import make_planner, observe, scene_params
 from rmpc_jax.planners.base import (
     controller,
@@ -26,7 +28,7 @@ from rmpc_jax.planners.base import (
 )
 from rmpc_jax.scene import compile_scene
 
-warp_lookahead = pytest.importorskip("rmpc_jax.warp_lookahead")
+warp_lookahead = pytest.importorskip("rmpc_jax.physics.warp")
 if not warp_lookahead.available():
     pytest.skip("the warp extra (pip install 'rmpc_jax[warp]')", allow_module_level=True)
 if not (warp_lookahead.gpu_available() or os.environ.get("RMPC_WARP_ON_CPU") == "1"):
@@ -67,7 +69,7 @@ def lookaheads(scenes):
 
         return jax.jit(f)
 
-    return {"mjx": build(rollout.physics_step), "warp": build(warp), "physics": warp}
+    return {"mjx": build(physics_step), "warp": build(warp), "physics": warp}
 
 
 def test_every_traced_field_drives_the_warp_model(lookaheads):

@@ -22,8 +22,8 @@ from typing import Callable, NamedTuple
 import jax
 
 from rmpc_jax.loop.scan import episode_fn
+from rmpc_jax.physics.mjx import physics_step
 from rmpc_jax.planners import Planner
-from rmpc_jax.rollout import physics_step
 
 MAX_PLANNERS = 8  # planners whose jitted functions are kept (least recently used go first)
 

@@ -12,8 +12,8 @@ from rmpc_jax.loop.log import (
     summarize,
     tied_steps_of,
 )
+from rmpc_jax.physics.mjx import physics_step
 from rmpc_jax.planners import Observation, Planner, SceneParams
-from rmpc_jax.rollout import physics_step
 
 
 def episode_fn(planner: Planner, T: int):

@@ -11,12 +11,12 @@ import dataclasses
 import inspect
 
 from rmpc_jax.constants import METHODS
+from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS
 from rmpc_jax.planners import direct, fixed, mpc, rmpc
 from rmpc_jax.planners.base import Planner, SceneParams, Spec, make_spec, scene_params
 from rmpc_jax.planners.defaults import PAPER, STUDY, planner_defaults
 from rmpc_jax.planners.observation import Observation, observe
 from rmpc_jax.planners.push_plan import with_push_plan
-from rmpc_jax.rollout import DEFAULT_SUBSTEPS
 
 # The methods that re-read the goal every step and so follow a push plan's sub-goal
 # (open_loop plans once; direct pushes straight at the goal by definition).

@@ -30,9 +30,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from rmpc_jax import rmp
+from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS, Task
 from rmpc_jax.planners.observation import Observation
 from rmpc_jax.rmp.car import car_gear
-from rmpc_jax.rollout import DEFAULT_SUBSTEPS, Task
 from rmpc_jax.scene import CompiledScene
 from rmpc_jax.scene.arrays import TIMESTEP, SceneArrays
 
@@ -213,7 +213,7 @@ def rmp_inputs(spec: Spec, arrays: SceneArrays, qpos: jax.Array, qvel: jax.Array
 
 
 def task(spec: Spec, arrays: SceneArrays) -> Task:
-    """The look-ahead's :class:`~rmpc_jax.rollout.Task` for a scene: qpos addresses and goal."""
+    """The look-ahead's :class:`~rmpc_jax.physics.rollout.Task` for a scene: qpos addresses and goal."""
     return Task(spec.oq(), spec.rq(), arrays.goal, arrays.radii)
 
 
@@ -279,7 +279,7 @@ def lookahead_model(spec: Spec, params: SceneParams):
 
     The scene's planning model (``params.lookahead_model()``) with its timestep set to
     ``spec.lookahead_timestep``; the model itself where that is the scene's timestep. The
-    C look-ahead (:mod:`rmpc_jax.c_lookahead`) reads the timestep from this traced model as
+    C look-ahead (:mod:`rmpc_jax.physics.c`) reads the timestep from this traced model as
     it reads every other value. MuJoCo keeps a contact's time constant at two timesteps or
     more (``refsafe``), so a longer timestep also softens the imagined contacts.
     """

@@ -14,7 +14,7 @@ episode (``steps`` control steps, several refinement rounds), then replays the p
 actions without feedback.
 
 Both take ``backend="mjx" | "c"`` and ``mj_model`` for the look-ahead's physics, as RMPC
-does (:func:`rmpc_jax.c_lookahead.physics_backend`).
+does (:func:`rmpc_jax.physics.backend.physics_backend`).
 """
 
 from __future__ import annotations
@@ -25,7 +25,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from rmpc_jax.c_lookahead import physics_backend
+from rmpc_jax.physics.backend import physics_backend
+from rmpc_jax.physics.mjx import physics_step
+from rmpc_jax.physics.rollout import DEFAULT_GAMMA, PhysicsStep, Trajectory, lookahead
 from rmpc_jax.planners.base import (
     Planner,
     SceneParams,
@@ -36,7 +38,6 @@ from rmpc_jax.planners.base import (
     start_data,
     task,
 )
-from rmpc_jax.rollout import DEFAULT_GAMMA, PhysicsStep, Trajectory, lookahead, physics_step
 from rmpc_jax.scene.arrays import SceneArrays
 
 CLEARANCE_SIGMA = 0.03  # m, decay length of the obstacle penalty

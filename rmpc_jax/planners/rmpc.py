@@ -63,7 +63,8 @@ import numpy as np
 
 from rmpc_jax import rmp
 from rmpc_jax import variants as model_variants
-from rmpc_jax.c_lookahead import physics_backend
+from rmpc_jax.physics.backend import physics_backend
+from rmpc_jax.physics.rollout import DEFAULT_GAMMA, lookahead
 from rmpc_jax.planners.base import (
     Planner,
     SceneParams,
@@ -94,7 +95,6 @@ from rmpc_jax.planners.search import (
     sample_around,
     to_unit,
 )
-from rmpc_jax.rollout import DEFAULT_GAMMA, lookahead
 
 _VARIANT_STREAM = 0x7A41  # fold_in data of the step key's model-variant stream
 

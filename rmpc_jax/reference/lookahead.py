@@ -21,7 +21,7 @@ def _np_clip_norm(v, max_norm):
 
 
 def _reward(prev, cur, goal, radii):
-    """NumPy :func:`rmpc_jax.rollout.reward`."""
+    """NumPy :func:`rmpc_jax.physics.rollout.reward`."""
     d_prev = np.linalg.norm(prev[0, :2] - goal)
     d_cur = np.linalg.norm(cur[0, :2] - goal)
     delta = cur[1:] - prev[1:]

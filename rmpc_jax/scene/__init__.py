@@ -2,7 +2,7 @@
 
 This package is the host-side half of the pipeline: everything that parses, checks,
 builds MJCF or touches ``mujoco.MjModel`` / ``mjx.put_model`` lives here, so that the
-jitted code in :mod:`rmpc_jax.rollout` only ever sees arrays.
+jitted code in :mod:`rmpc_jax.physics.rollout` only ever sees arrays.
 
 Modules, in the order data flows through them:
 

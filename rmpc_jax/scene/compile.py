@@ -122,7 +122,7 @@ class PlanSolver:
     (``CompiledScene.plan_model``, ``plan_mj_model``); both look-ahead back ends read them
     from there: MJX keeps ``iterations`` and ``ls_iterations`` as static model fields and
     ``tolerance`` as a traced one, and the C look-ahead steps a copy of ``plan_mj_model``
-    (its static options checked against the traced model's, :mod:`rmpc_jax.c_lookahead`)
+    (its static options checked against the traced model's, :mod:`rmpc_jax.physics.c`)
     with the traced tolerance. The default is the planar model as built
     (:mod:`rmpc_jax.scene.arrays`).
 

@@ -45,7 +45,7 @@ def cpu_cap(size: int, method: str, samples: int, nv: int, nd: int, backend: str
       backend: the look-ahead's physics; with ``"c"`` the K samples step in C MuJoCo, and
         only the world's S scenes factorize in XLA.
     """
-    from rmpc_jax.rollout import cpu_safe_batch
+    from rmpc_jax.physics.rollout import cpu_safe_batch
 
     per_scene = samples if method in SAMPLED and backend == "mjx" else 1
     cap = max(nd, cpu_safe_batch(nv) // per_scene // nd * nd)

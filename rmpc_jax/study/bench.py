@@ -30,9 +30,11 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from rmpc_jax import reference, rmp
-from rmpc_jax.c_lookahead import physics_backend
 from rmpc_jax.constants import DEFAULT_SEED  # noqa: F401  (the benches' development scene)
 from rmpc_jax.mjx_import import mjx
+from rmpc_jax.physics.backend import physics_backend
+from rmpc_jax.physics.mjx import physics_step
+from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS, cpu_safe_batch, lookahead
 from rmpc_jax.planners import make_planner, observe
 from rmpc_jax.planners.base import (
     controller,
@@ -43,7 +45,6 @@ from rmpc_jax.planners.base import (
     start_data,
     task,
 )
-from rmpc_jax.rollout import DEFAULT_SUBSTEPS, cpu_safe_batch, lookahead, physics_step
 from rmpc_jax.scene import CompiledScene, scene_mjcf
 from rmpc_jax.sharding import replicate, shard_leading
 
@@ -97,10 +98,10 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
       substeps: S.
       variant: ``(mjx.Model, mjx.Data, MjModel)`` to use instead of the compiled scene's
         (levers, :func:`variant_model`).
-      batch_size: sequential rollout batches (:func:`rmpc_jax.rollout.lookahead`).
+      batch_size: sequential rollout batches (:func:`rmpc_jax.physics.rollout.lookahead`).
       devices: more than one: split the K samples over them (:func:`shard_samples`).
       backend: the look-ahead's physics, ``"mjx"``, ``"c"`` or ``"warp"``
-        (:func:`rmpc_jax.c_lookahead.physics_backend`).
+        (:func:`rmpc_jax.physics.backend.physics_backend`).
       lookahead_substeps: S_L, the look-ahead's physics steps per control step (None: S).
 
     Returns:
@@ -159,7 +160,7 @@ def physics_only_fn(compiled: CompiledScene, samples: int, horizon: int, substep
 
     The look-ahead's (maybe pruned) model at its timestep (``lookahead_substeps`` S_L; None: S),
     stepped by the look-ahead's own physics ``backend`` (``"mjx"``: ``mjx.step``; ``"c"``:
-    :class:`rmpc_jax.c_lookahead.CPhysics`, the same host call; ``"warp"``: MuJoCo Warp's
+    :class:`rmpc_jax.physics.c.CPhysics`, the same host call; ``"warp"``: MuJoCo Warp's
     resident data), from the scene's initial state.
 
     Args:
@@ -214,11 +215,11 @@ def c_replay_steps_per_s(compiled: CompiledScene, ctrl: np.ndarray, substeps: in
     ``H * S_L`` steps, each control ``ctrl (K, H, nu)`` held for S_L steps, from the scene's
     initial state.
     """
-    from rmpc_jax.c_lookahead import drops_coupling
+    from rmpc_jax.physics.c import drops_coupling
 
     m = copy.copy(compiled.lookahead_mj_model)
     m.opt.timestep = substeps * float(compiled.mj_model.opt.timestep) / lookahead_substeps
-    if drops_coupling(m):  # as CPhysics steps it (rmpc_jax.c_lookahead, "Integrator")
+    if drops_coupling(m):  # as CPhysics steps it (rmpc_jax.physics.c, "Integrator")
         m.opt.integrator = int(mujoco.mjtIntegrator.mjINT_IMPLICIT)
     m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
     d = mujoco.MjData(m)

@@ -26,8 +26,8 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 
 from rmpc_jax.constants import MAX_STEPS
+from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS
 from rmpc_jax.robots import ROBOTS
-from rmpc_jax.rollout import DEFAULT_SUBSTEPS
 from rmpc_jax.scene.arrays import TIMESTEP
 
 CONTROL_DT = DEFAULT_SUBSTEPS * TIMESTEP  # s per control step

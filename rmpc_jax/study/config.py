@@ -69,7 +69,7 @@ class EvalConfig:
       variation: robust rmpc: the variants' objects' friction and mass within ``1 +- this``.
       quantile: robust rmpc: score a sample by this quantile of its G returns (None: mean).
       disturbance: rmpc: the look-ahead reward's weight of the obstacles' motion
-        (:func:`rmpc_jax.rollout.reward`).
+        (:func:`rmpc_jax.physics.rollout.reward`).
       escape_after: rmpc with ``search="sample"`` and the pose approach: the escape from a
         stall at the hand-over after this many control steps (:mod:`rmpc_jax.planners.rmpc`;
         0: off; None: the robot's study setting for the ``"sample"`` search, else 0).
@@ -120,8 +120,8 @@ class EvalConfig:
       table_friction: the planar model's table friction, ``"axes"`` or ``"isotropic"``
         (:func:`rmpc_jax.scene.compile_scene`); in the ideal world it is the world's too.
       backend: the look-ahead's physics of the sampling planners, ``"mjx"``, ``"c"`` (C
-        MuJoCo on a thread pool, :mod:`rmpc_jax.c_lookahead`), ``"warp"`` (MuJoCo Warp with
-        resident data, :mod:`rmpc_jax.warp_lookahead`: warp-lang, a GPU, ``batch`` 1) or
+        MuJoCo on a thread pool, :mod:`rmpc_jax.physics.c`), ``"warp"`` (MuJoCo Warp with
+        resident data, :mod:`rmpc_jax.physics.warp`: warp-lang, a GPU, ``batch`` 1) or
         ``"auto"`` (the fastest installed: :func:`resolve_backend`, applied and said by
         :func:`rmpc_jax.study.evaluate.run_study` before the config is saved).
       out: the run's folder (None: ``results/<timestamp>``).
@@ -241,7 +241,7 @@ class EvalConfig:
         if self.backend not in BACKENDS:
             raise ConfigError(f"--backend: unknown {self.backend!r}; known: {', '.join(BACKENDS)}")
         if self.backend == "warp":
-            import importlib.util  # warp_lookahead.available() without importing JAX here
+            import importlib.util  # physics.warp.available() without importing JAX here
 
             if importlib.util.find_spec("warp") is None:
                 raise ConfigError("--backend: 'warp' needs warp-lang (pip install 'rmpc_jax[warp]'); "
@@ -466,7 +466,7 @@ def _scenes(cfg: EvalConfig) -> list[dict]:
 def resolve_backend(backend: str, batch: int = 1, devices: int | None = None, say=None) -> str:
     """``"auto"`` to the fastest installed back end that runs this study; others as given.
 
-    :func:`rmpc_jax.c_lookahead.fastest_backend`: ``"warp"`` where JAX and Warp see an
+    :func:`rmpc_jax.physics.backend.fastest_backend`: ``"warp"`` where JAX and Warp see an
     NVIDIA GPU and warp-lang is installed (and the study steps one scene per call on one
     device, ``batch`` 1: else ``"mjx"``), else ``"c"`` where JAX's default device is a CPU,
     else ``"mjx"``. ``say(text)``, if given, is told which and why. Starts JAX's backend:
@@ -474,7 +474,7 @@ def resolve_backend(backend: str, batch: int = 1, devices: int | None = None, sa
     """
     if backend != "auto":
         return backend
-    from rmpc_jax.c_lookahead import fastest_backend
+    from rmpc_jax.physics.backend import fastest_backend
 
     picked, why = fastest_backend()
     if picked == "warp" and (batch != 1 or devices not in (None, 1)):

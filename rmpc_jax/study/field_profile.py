@@ -21,6 +21,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from rmpc_jax import rmp
+from rmpc_jax.physics.mjx import mjx_step, physics_step
+from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS, lookahead, object_poses, reward
 from rmpc_jax.planners import observe
 from rmpc_jax.planners.base import (
     SceneParams,
@@ -32,14 +34,6 @@ from rmpc_jax.planners.base import (
     scene_params,
     start_data,
     task,
-)
-from rmpc_jax.rollout import (
-    DEFAULT_SUBSTEPS,
-    lookahead,
-    mjx_step,
-    object_poses,
-    physics_step,
-    reward,
 )
 from rmpc_jax.scene import CompiledScene, compile_scene, random_scene
 from rmpc_jax.study.bench import DEFAULT_SEED, physics_only_fn

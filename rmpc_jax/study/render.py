@@ -28,11 +28,11 @@ def lookahead_fn(planner, samples: int, horizon: int, disturbance: float = 1.0):
 
     It draws the same K weight vectors from the state's key as ``rmpc``'s step does and
     returns the imagined control-point paths; ``disturbance`` is the planner's reward weight
-    (:func:`rmpc_jax.rollout.reward`), so that ``best`` is the planner's choice.
+    (:func:`rmpc_jax.physics.rollout.reward`), so that ``best`` is the planner's choice.
     """
+    from rmpc_jax.physics.rollout import DEFAULT_GAMMA, lookahead
     from rmpc_jax.planners.base import controller, lookahead_model, rmp_policy, start_data, task
     from rmpc_jax.planners.search import sample_around
-    from rmpc_jax.rollout import DEFAULT_GAMMA, lookahead
 
     spec = planner.spec
 

@@ -1,11 +1,13 @@
-"""The batched MJX look-ahead and the paper's reward.
+"""The batched look-ahead (K futures of H control steps) and the paper's reward.
 
 One look-ahead imagines K futures of horizon H from the same MJX state. Each future is
 driven by a *policy* evaluated on the simulated state at every control step (closed loop
 inside the imagination): for RMPC the policy is the RMPflow field with one sampled weight
 vector, for MPC an open sequence of velocity commands. A control step spans
-``substeps`` physics steps, taken by a :data:`PhysicsStep`: :func:`physics_step` (MJX, the
-default) or :class:`rmpc_jax.c_lookahead.CPhysics` (C MuJoCo through a host callback).
+``substeps`` physics steps, taken by a :data:`PhysicsStep` of one of the engines beside this
+module (:mod:`rmpc_jax.physics.backend`): :func:`rmpc_jax.physics.mjx.physics_step` (the
+default), :class:`rmpc_jax.physics.c.CPhysics` (C MuJoCo through a host callback) or
+:class:`rmpc_jax.physics.warp.WarpPhysics`.
 
 Reward (Section 3 of the paper), per control step t::
 
@@ -40,7 +42,7 @@ import jax
 import jax.numpy as jnp
 
 from rmpc_jax.constants import DEFAULT_SUBSTEPS
-from rmpc_jax.mjx_import import mjx
+from rmpc_jax.physics.mjx import physics_step
 
 DEFAULT_GAMMA = 0.95
 
@@ -137,21 +139,6 @@ def discounted_return(rewards: jax.Array, gamma: float) -> jax.Array:
     return jnp.sum(rewards * gamma ** jnp.arange(h, dtype=rewards.dtype), axis=-1)
 
 
-def mjx_step(model: Any, data: Any) -> Any:
-    """One ``mjx.step``, with implicit rank promotion allowed for MJX's internals only.
-
-    The rest of the package runs under ``jax_numpy_rank_promotion="raise"``.
-    """
-    with jax.numpy_rank_promotion("allow"):
-        return mjx.step(model, data)
-
-
-def physics_step(model: Any, data: Any, ctrl: jax.Array, substeps: int):
-    """Apply ``ctrl`` and advance ``substeps`` MJX steps."""
-    data = data.replace(ctrl=ctrl)
-    return jax.lax.fori_loop(0, substeps, lambda _, d: mjx_step(model, d), data)
-
-
 def rollout_one(
     model: Any,
     data: Any,
@@ -231,7 +218,7 @@ def lookahead(
       potential: optional ``Phi(qpos, qvel) -> ()`` for reward shaping (module docstring);
         it changes ``returns`` only, not ``rewards``.
       physics: how a control step is taken (:data:`PhysicsStep`); ``model`` is its first
-        argument. :class:`rmpc_jax.c_lookahead.CPhysics` receives the K samples of a
+        argument. :class:`rmpc_jax.physics.c.CPhysics` receives the K samples of a
         control step in one host call.
       model_fields: optional ``{name: (K, ...)}`` of ``mjx.Model`` fields, one value per
         rollout: rollout k imagines in ``model.replace(name=value[k], ...)``

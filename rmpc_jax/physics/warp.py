@@ -3,7 +3,7 @@
 MJX's ``impl="warp"`` runs every ``mjx.step`` as one foreign call that carries the whole
 ``mjx.Data`` and ``mjx.Model`` across (~280 buffers) and rebuilds MuJoCo Warp's data from
 them, five times per control step. The look-ahead reads only qpos and qvel between control
-steps (:mod:`rmpc_jax.rollout`), so :class:`WarpPhysics` keeps one ``mujoco_warp.Data`` of
+steps (:mod:`rmpc_jax.physics.rollout`), so :class:`WarpPhysics` keeps one ``mujoco_warp.Data`` of
 all the worlds of a call resident on the GPU and moves only the state across, once per
 control step:
 
@@ -14,7 +14,7 @@ control step:
 * out: qpos, qvel and qacc_warmstart.
 
 A look-ahead of horizon H is H such calls; the RMPflow field, the controller and the reward
-stay jitted JAX between them (:func:`rmpc_jax.rollout.lookahead`), batched over K by its
+stay jitted JAX between them (:func:`rmpc_jax.physics.rollout.lookahead`), batched over K by its
 ``vmap``. The foreign call is Warp's ``jax_callable``; under ``vmap`` it sees the K (times
 any outer batch) worlds at once, and an unbatched input (the shared initial state) is
 broadcast to every world.
@@ -24,7 +24,7 @@ field of the traced ``mjx.Model`` that MuJoCo Warp has under the same name and s
 (masses, inertias, geom sizes, frictions, solver parameters, the timestep, the constants
 ``mj_setConst`` derives) is a view into one flat device vector, overwritten from the traced
 model at every call, so the scenes of one template share one compiled planner, as with
-``backend="c"`` (:mod:`rmpc_jax.c_lookahead`). A field whose values differ from MuJoCo
+``backend="c"`` (:mod:`rmpc_jax.physics.c`). A field whose values differ from MuJoCo
 Warp's own at setup (another layout) is left out and listed in :attr:`WarpPhysics.skipped`.
 One call steps one model: per-rollout model fields (``lookahead(model_fields=...)``) and a
 ``vmap`` over scenes with different models are refused.
@@ -177,7 +177,7 @@ class _World:
 
 
 class WarpPhysics:
-    """MuJoCo Warp look-ahead physics with resident data: a :data:`~rmpc_jax.rollout.PhysicsStep`.
+    """MuJoCo Warp look-ahead physics with resident data: a :data:`~rmpc_jax.physics.rollout.PhysicsStep`.
 
     Args:
       mj_model: the ``mujoco.MjModel`` the look-ahead's ``mjx.Model`` was put from

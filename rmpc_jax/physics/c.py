@@ -1,10 +1,10 @@
 """C MuJoCo physics for the look-ahead: the planners' ``backend="c"`` for CPU hosts.
 
-The look-ahead (:func:`rmpc_jax.rollout.lookahead`) needs only the state between control
+The look-ahead (:func:`rmpc_jax.physics.rollout.lookahead`) needs only the state between control
 steps: the RMPflow field, the controller and the reward read qpos and qvel. So the physics
 of a control step can run in C MuJoCo while everything else stays jitted JAX.
-:class:`CPhysics` is a drop-in for :func:`rmpc_jax.rollout.physics_step`: inside jitted
-code it is a host call (:func:`rmpc_jax.c_step.c_step_primitive`) that steps the K samples
+:class:`CPhysics` is a drop-in for :func:`rmpc_jax.physics.mjx.physics_step`: inside jitted
+code it is a host call (:func:`rmpc_jax.physics.c_step.c_step_primitive`) that steps the K samples
 of one control step on a ``mujoco.batch.Batch`` (a persistent thread pool, one simulation
 per sample). A look-ahead of horizon H makes H host calls.
 
@@ -24,7 +24,7 @@ simulation that MuJoCo flags unstable (its qpos, qvel or qacc warnings) returns 
 MJX's would, so that the look-ahead scores it ``-inf``.
 
 **Batching and the host call.** Under the look-ahead's vmap over K, and any outer vmap (S
-scenes), one host call (:func:`rmpc_jax.c_step.c_step_primitive`) steps all the
+scenes), one host call (:func:`rmpc_jax.physics.c_step.c_step_primitive`) steps all the
 simulations of a control step, each on its scene's model.
 
 **Integrator.** MJX's ``implicitfast`` solves ``(M - h D) qacc = f`` with the dense
@@ -57,9 +57,7 @@ import mujoco
 import numpy as np
 from mujoco import batch as mj_batch
 
-from rmpc_jax.c_step import c_step_primitive
-from rmpc_jax.constants import PHYSICS_BACKENDS as BACKENDS
-from rmpc_jax.rollout import PhysicsStep, physics_step
+from rmpc_jax.physics.c_step import c_step_primitive
 
 # MuJoCo warnings that mean a simulation went unstable (mjtWarning).
 _UNSTABLE = [
@@ -77,63 +75,6 @@ _STRUCTURE = (
 _OPTIONS = ("iterations", "ls_iterations", "jacobian", "cone", "disableflags", "enableflags",
             "integrator", "solver")  # fmt: skip
 _MODEL_CACHE = 256  # C models kept (an LRU): more than the scenes x model variants one call steps
-
-
-def physics_backend(backend: str, mj_model: Any = None, model: Any = None,
-                    nthread: int = 0) -> PhysicsStep:  # fmt: skip
-    """The look-ahead's :data:`~rmpc_jax.rollout.PhysicsStep` for a planner's ``backend``.
-
-    Args:
-      backend: ``"mjx"`` (:func:`rmpc_jax.rollout.physics_step`), ``"c"`` (:class:`CPhysics`)
-        or ``"warp"`` (:class:`rmpc_jax.warp_lookahead.WarpPhysics`, which needs ``model``).
-      mj_model: for ``"c"`` and ``"warp"``, the ``mujoco.MjModel`` the look-ahead's ``mjx.Model`` was put
-        from (``compiled.mj_model``; with ``compile_scene(prune_obstacle_pairs=True)``, the
-        pruned one).
-      model: the look-ahead's ``mjx.Model``, checked against ``mj_model`` now (optional).
-      nthread: C MuJoCo threads (0: :class:`CPhysics`'s default, OMP_NUM_THREADS or one per core).
-
-    Raises:
-      ValueError: an unknown backend, a missing or mismatched ``mj_model``.
-    """
-    if backend == "mjx":
-        if mj_model is not None:
-            raise ValueError("mj_model: only for backend='c'")
-        return physics_step
-    if backend == "c":
-        if mj_model is None:
-            raise ValueError(
-                "backend: 'c' steps C MuJoCo and needs the look-ahead's MjModel: pass "
-                "mj_model=compiled.mj_model"
-            )
-        physics = CPhysics(mj_model, nthread)
-        if model is not None:
-            physics.layout(model)
-        return physics
-    if backend == "warp":  # MuJoCo Warp with resident data (rmpc_jax.warp_lookahead)
-        if mj_model is None or model is None:
-            raise ValueError("backend: 'warp' needs the look-ahead's MjModel and mjx.Model: pass "
-                             "mj_model=compiled.mj_model and model")  # fmt: skip
-        from rmpc_jax.warp_lookahead import WarpPhysics
-
-        return WarpPhysics(mj_model, model)
-    raise ValueError(f"backend: unknown {backend!r}; known: {', '.join(BACKENDS)}")
-
-
-def fastest_backend() -> tuple[str, str]:
-    """``(backend, why)``: the fastest look-ahead physics installed on this host.
-
-    ``"warp"`` where JAX and Warp see an NVIDIA GPU and ``warp-lang`` is installed, else
-    ``"mjx"`` on an accelerator and ``"c"`` on a CPU host (docs/benchmarks.md).
-    """
-    from rmpc_jax import warp_lookahead
-
-    platform = jax.default_backend()
-    if warp_lookahead.gpu_available():
-        return "warp", "a GPU with warp-lang installed"
-    if platform != "cpu":
-        why = "warp-lang is not installed" if not warp_lookahead.available() else "Warp sees no GPU"
-        return "mjx", f"a {platform} device, but {why}"
-    return "c", "JAX runs on the CPU"
 
 
 def drops_coupling(mj_model: Any) -> bool:
@@ -223,10 +164,10 @@ def env_threads() -> int:
 
 
 class CPhysics:
-    """C MuJoCo control steps for jitted look-aheads (a :data:`~rmpc_jax.rollout.PhysicsStep`).
+    """C MuJoCo control steps for jitted look-aheads (a :data:`~rmpc_jax.physics.rollout.PhysicsStep`).
 
     ``physics(model, data, ctrl, substeps)`` has the signature and results of
-    :func:`rmpc_jax.rollout.physics_step` for the fields a rollout reads (module docstring).
+    :func:`rmpc_jax.physics.mjx.physics_step` for the fields a rollout reads (module docstring).
     One instance serves any number of planners, scenes and traces of its template; host
     calls are serialized by a lock.
 

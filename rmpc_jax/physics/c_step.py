@@ -12,7 +12,7 @@ without ``pure_callback``'s ``jax.device_put`` of every argument before the host
 sees it. Like ``pure_callback`` it has no derivative rule, and it is pure: XLA may drop or
 merge calls whose results are unused or equal.
 
-:class:`rmpc_jax.c_lookahead.CPhysics` binds it with its own host function.
+:class:`rmpc_jax.physics.c.CPhysics` binds it with its own host function.
 """
 
 from __future__ import annotations
