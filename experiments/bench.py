@@ -37,8 +37,8 @@ with the obstacle-obstacle contact pairs removed (measurements only: the library
 unchanged), in the same ``--impl`` and ``--backend`` (``lever_impl``, ``lever_backend``).
 ``--backend warp`` steps MuJoCo Warp with its data resident on the GPU
 (:mod:`rmpc_jax.physics.warp`; its buffers in ``warp_buffers``); ``--backend auto`` picks
-the fastest installed and prints which. The timers live in :mod:`rmpc_jax.study.bench`. ``--devices N`` (0: all local devices) splits the K samples of the look-ahead and
-physics-only timings over N devices (:func:`rmpc_jax.study.bench.shard_samples`); the planner step and the C
+the fastest installed and prints which. The timers live in :mod:`rmpc_jax.bench.throughput`. ``--devices N`` (0: all local devices) splits the K samples of the look-ahead and
+physics-only timings over N devices (:func:`rmpc_jax.bench.throughput.shard_samples`); the planner step and the C
 MuJoCo and reference timings stay on one device.
 """
 
@@ -104,10 +104,10 @@ def main(argv=None) -> None:
     import jax
     from tqdm import tqdm
 
+    from rmpc_jax.bench.throughput import measure, parse_batch_size
     from rmpc_jax.physics.backend import fastest_backend
     from rmpc_jax.scene import WARP_WORLDS, compile_scene, random_scene
     from rmpc_jax.scene.compile import PlanSolver
-    from rmpc_jax.study.bench import measure, parse_batch_size
 
     study = STUDY[args.robot]
     if args.samples is None:

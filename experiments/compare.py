@@ -3,8 +3,8 @@
 Pools the episodes of one or more ``experiments.sim_eval`` run folders over the same world
 (for example RMPC from a GPU run and the baselines from a CPU run, each made with
 ``--methods``) and compares every method with ``--reference`` (default ``rmpc``) on the
-scenes that both ran (``rmpc_jax.study.compare``). Runs of two worlds are refused with the
-key they differ in and the two runs (``rmpc_jax.study.compare``, "One world": the budget,
+scenes that both ran (``rmpc_jax.analysis.compare``). Runs of two worlds are refused with the
+key they differ in and the two runs (``rmpc_jax.analysis.compare``, "One world": the budget,
 the observation, in the ideal world the table friction, in the perturbed world the seed
 and each seed's scene index).
 
@@ -57,7 +57,7 @@ def main(argv=None) -> None:
     args = p.parse_args(argv)
     if not 0 < args.alpha < 1:
         p.error(f"--alpha: must be in (0, 1), got {args.alpha}")
-    from rmpc_jax.study.compare import compare_runs, write_comparison  # imports JAX
+    from rmpc_jax.analysis.compare import compare_runs, write_comparison  # imports JAX
 
     try:
         comparison = compare_runs(args.runs, args.reference, args.alpha, by_stratum=args.strata)

@@ -21,7 +21,7 @@ optimized XLA program and, secondary, the median wall time:
   this machine's device.
 
 ``--horizon H`` adds the look-ahead itself (K rollouts of H control steps driven by the field,
-as :func:`rmpc_jax.study.bench.lookahead_fn`) and ``replay``: the same rollouts driven open
+as :func:`rmpc_jax.bench.throughput.lookahead_fn`) and ``replay``: the same rollouts driven open
 loop by the actions the field chose, so the physics (contacts, solver iterations) is the
 same and only the field is missing. ``field_fraction = 1 - replay / lookahead`` is then the
 field's share of the look-ahead's time, with the reward in both.
@@ -62,7 +62,7 @@ def main(argv=None) -> None:
     args = p.parse_args(argv)
 
     # Imported after parsing: --help and usage errors need no JAX.
-    from rmpc_jax.study.field_profile import (
+    from rmpc_jax.bench.field_profile import (
         field_setup,
         lookahead_profile,
         optimized_hlo,

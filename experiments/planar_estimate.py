@@ -3,7 +3,7 @@
 ``python -m experiments.planar_estimate [--samples K] [--horizon H] [--dt DT] [--out FILE]``
 
 It times the cheapest credible alternative JAX physics path for the planar case
-(:mod:`rmpc_jax.study.planar`) on the bench's scene: every footprint covered by a few discs, penalty contacts (spring-damper
+(:mod:`rmpc_jax.bench.planar`) on the bench's scene: every footprint covered by a few discs, penalty contacts (spring-damper
 normal force, regularised Coulomb friction) between the discs of different bodies,
 regularised table friction on each body, a velocity servo on the robot, and semi-implicit
 Euler, all dense (no scatter), batched over K with ``vmap``. It is a sketch: not validated
@@ -38,16 +38,21 @@ def main(argv=None) -> dict:
     args = p.parse_args(argv)
     import jax
 
-    from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS
-    from rmpc_jax.scene import TIMESTEP, compile_scene, random_scene
-    from rmpc_jax.study.bench import DEFAULT_SEED, c_rollout_steps_per_s, physics_only_fn, timed
-    from rmpc_jax.study.planar import (
+    from rmpc_jax.bench.planar import (
         GRAVITY,
         SLIP,
         TABLE_FRICTION,
         make_geometry,
         planar_rollouts_fn,
     )
+    from rmpc_jax.bench.throughput import (
+        DEFAULT_SEED,
+        c_rollout_steps_per_s,
+        physics_only_fn,
+        timed,
+    )
+    from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS
+    from rmpc_jax.scene import TIMESTEP, compile_scene, random_scene
 
     for name in ("samples", "horizon", "num_objects", "repeats"):
         if getattr(args, name) < 1:

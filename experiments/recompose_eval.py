@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> None:
     from tqdm import tqdm
 
     from rmpc_jax.perception import detect, real_to_sim, segment, synth, views
-    from rmpc_jax.study.recompose import ablations, per_category, score_scene, summarise
+    from rmpc_jax.perception.score import ablations, per_category, score_scene, summarise
 
     args.out.mkdir(parents=True, exist_ok=True)
     detector = detect.load_detector(args.weights)

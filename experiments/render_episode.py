@@ -99,9 +99,9 @@ def robot_settings(args: argparse.Namespace, robot: str) -> argparse.Namespace:
 def main(argv=None) -> None:
     """Run the episode, write the GIF and the JSON summary."""
     args = parse_args(argv)
+    from rmpc_jax.analysis.render import episode_summary, record_episode, render_gif, summary_path
     from rmpc_jax.scene import Scene, compile_scene
     from rmpc_jax.study.config import search_config
-    from rmpc_jax.study.render import episode_summary, record_episode, render_gif, summary_path
 
     if summary_path(args.out).resolve() == args.scene.resolve():
         raise SystemExit(f"--out: its summary {summary_path(args.out)} would overwrite --scene")

@@ -9,6 +9,9 @@ Data flows through the modules in this order:
 * ``physics``  – the batched look-ahead, the paper's reward, and its engines (MJX, C, Warp).
 * ``planners`` – RMPC and its baselines as ``(init, step)`` pairs.
 * ``loop``     – closed-loop episodes in the MJX or a host world, and their statistics.
+* ``perception`` – depth point clouds to a scene (Real-to-Sim), for the perturbed world.
+* ``study``    – running and storing studies (``experiments.sim_eval``).
+* ``analysis``, ``bench`` – comparing finished studies; timing and profiling.
 """
 
 __version__ = "0.1.0"

@@ -59,7 +59,7 @@ STUDY = {
 CEM_ITERATIONS = 3  # rmpc --search cem's look-aheads per step where the robot's table has none
 
 # rmpc_jax.study
-DEFAULT_SEED = 0  # study.bench: the benches' development scene (rmpc_jax.scene.DEV_SEEDS)
+DEFAULT_SEED = 0  # bench.throughput: the benches' development scene (rmpc_jax.scene.DEV_SEEDS)
 # study.budget: the longest episode a study runs (control steps; 300 s). The committed
 # studies' longest budget is 450 (the car's floor), and no held-out scene's auto budget
 # passes it; every scene of a template runs its longest budget, so one far-flung scene

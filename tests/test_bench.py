@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from rmpc_jax import rmp
+from rmpc_jax.bench import planar, throughput
 from rmpc_jax.scene import Scene, compile_scene, random_scene
-from rmpc_jax.study import bench, planar
 
 _KEYS = {
     "device", "platform", "cores", "jax", "mujoco", "template", "impl", "table_friction", "K", "H",
@@ -27,7 +27,7 @@ def test_measure_smoke():
     # devices in test_sharding.py.
     c = compile_scene(random_scene(0, num_objects=1))
     # Two world steps a control step, one look-ahead step of twice the timestep.
-    r = bench.measure(c, samples=2, horizon=2, substeps=2, repeats=1, reference_samples=1,
+    r = throughput.measure(c, samples=2, horizon=2, substeps=2, repeats=1, reference_samples=1,
                       backend="c", lookahead_substeps=1)  # fmt: skip
     assert _KEYS <= set(r), sorted(_KEYS - set(r))
     assert (r["substeps"], r["lookahead_substeps"]) == (2, 1)
@@ -70,10 +70,10 @@ def test_physics_only_replays_the_lookaheads_own_pushes():
     c = _pushing_scene()
     K, H, S = 4, 6, 5
     w = rmp.sample_weights(jax.random.PRNGKey(3), K, include_default=True)
-    run, _ = bench.lookahead_fn(c, K, H, S, backend="c")
+    run, _ = throughput.lookahead_fn(c, K, H, S, backend="c")
     ctrl = run.controls(w)
     assert ctrl.shape == (K, H, c.mj_model.nu)
-    got = np.asarray(bench.physics_only_fn(c, K, H, S, backend="c", ctrl=ctrl)())  # (K, nq)
+    got = np.asarray(throughput.physics_only_fn(c, K, H, S, backend="c", ctrl=ctrl)())  # (K, nq)
     m, d = c.lookahead_mj_model, mujoco.MjData(c.lookahead_mj_model)
     box = c.object_qpos[0, 0]
     for k in range(K):
@@ -83,11 +83,11 @@ def test_physics_only_replays_the_lookaheads_own_pushes():
             mujoco.mj_step(m, d, nstep=S)
         np.testing.assert_allclose(got[k], d.qpos, atol=1e-6, rtol=0)
     assert (got[:, box] - c.qpos0()[box]).max() > 0.01  # pushed
-    const = np.asarray(bench.physics_only_fn(c, K, H, S, backend="c")())  # one constant control
+    const = np.asarray(throughput.physics_only_fn(c, K, H, S, backend="c")())  # one constant control
     assert np.ptp(const, axis=0).max() == 0 and np.abs(const - got).max() > 0.01
     with pytest.raises(ValueError, match="ctrl"):
-        bench.physics_only_fn(c, K, H, S, backend="c", ctrl=ctrl[:, :2])
-    assert bench.c_replay_steps_per_s(c, ctrl, S, S, 1, 1) > 0
+        throughput.physics_only_fn(c, K, H, S, backend="c", ctrl=ctrl[:, :2])
+    assert throughput.c_replay_steps_per_s(c, ctrl, S, S, 1, 1) > 0
 
 
 def test_batched_lookahead_matches_one_vmap():
@@ -99,8 +99,8 @@ def test_batched_lookahead_matches_one_vmap():
     """
     c = _pushing_scene()
     w = rmp.sample_weights(jax.random.PRNGKey(3), 5, include_default=True)
-    whole, _ = bench.lookahead_fn(c, 5, 6, 2, backend="c")
-    batched, _ = bench.lookahead_fn(c, 5, 6, 2, batch_size=2, backend="c")
+    whole, _ = throughput.lookahead_fn(c, 5, 6, 2, backend="c")
+    batched, _ = throughput.lookahead_fn(c, 5, 6, 2, batch_size=2, backend="c")
     ret = np.asarray(whole(w))
     assert np.all(np.isfinite(ret)) and len(np.unique(ret)) >= 4  # the samples differ
     np.testing.assert_allclose(np.asarray(batched(w)), ret, rtol=1e-5, atol=1e-6)
@@ -113,12 +113,12 @@ def test_cpu_safe_batch_stays_under_jaxlib_inline_limit():
         b, cost = cpu_safe_batch(nv), -(-(nv**3) // 3)
         assert b >= 1 and b * cost < 2e5
         assert (b + 2) * cost >= 2e5  # and not needlessly small
-    assert bench.parse_batch_size("none", 256, None) is None
-    assert bench.parse_batch_size("8", 256, None) == 8
-    assert bench.parse_batch_size("300", 256, None) is None
+    assert throughput.parse_batch_size("none", 256, None) is None
+    assert throughput.parse_batch_size("8", 256, None) == 8
+    assert throughput.parse_batch_size("300", 256, None) is None
     for bad in ("0", "eight"):
         with pytest.raises(ValueError, match="--batch-size"):
-            bench.parse_batch_size(bad, 256, None)
+            throughput.parse_batch_size(bad, 256, None)
 
 
 # --------------------------------------------------------------------------- planar sketch

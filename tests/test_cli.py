@@ -16,7 +16,7 @@ COMMANDS = sorted(p.stem for p in (ROOT / "experiments").glob("*.py") if p.stem 
 # What --help must not import: the numerical stack, tqdm and the library's modules that load them.
 HEAVY = ("numpy", "tqdm", "jax", "jaxlib", "mujoco", "scipy", "matplotlib", "sklearn", "trimesh", "optax",
          "rmpc_jax.scene", "rmpc_jax.planners", "rmpc_jax.physics", "rmpc_jax.study.config",
-         "rmpc_jax.perception")  # fmt: skip
+         "rmpc_jax.analysis", "rmpc_jax.bench", "rmpc_jax.perception")  # fmt: skip
 
 _HELP = """
 import runpy, sys
@@ -61,12 +61,13 @@ def test_a_usage_error_needs_no_jax_either():
 def test_the_parsers_read_the_library_s_values():
     # The light constants are the library's own names, not copies (rmpc_jax.constants).
     from rmpc_jax import constants, library, planners, variants
+    from rmpc_jax.bench import throughput
     from rmpc_jax.perception import detect
     from rmpc_jax.physics import backend, rollout
     from rmpc_jax.planners import defaults
     from rmpc_jax.scene import compile as scene_compile
     from rmpc_jax.scene import mjcf, random
-    from rmpc_jax.study import bench, budget, config
+    from rmpc_jax.study import budget, config
 
     assert planners.METHODS is constants.METHODS
     assert defaults.STUDY is constants.STUDY and defaults.CEM_ITERATIONS == constants.CEM_ITERATIONS
@@ -75,7 +76,7 @@ def test_the_parsers_read_the_library_s_values():
     assert random.HELDOUT_SEED_START == constants.HELDOUT_SEED_START
     assert backend.BACKENDS is constants.PHYSICS_BACKENDS
     assert config.BACKENDS is constants.STUDY_BACKENDS and config.CLUSTERS is constants.CLUSTERS
-    assert budget.MAX_STEPS == constants.MAX_STEPS and bench.DEFAULT_SEED == constants.DEFAULT_SEED
+    assert budget.MAX_STEPS == constants.MAX_STEPS and throughput.DEFAULT_SEED == constants.DEFAULT_SEED
     assert rollout.DEFAULT_SUBSTEPS == constants.DEFAULT_SUBSTEPS
     assert variants.DEFAULT_VARIATION == constants.DEFAULT_VARIATION
     assert detect.DEFAULT_WEIGHTS == constants.DEFAULT_WEIGHTS

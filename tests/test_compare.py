@@ -1,4 +1,4 @@
-"""Paired comparison of runs (rmpc_jax.study.compare, experiments.compare): no JAX compile."""
+"""Paired comparison of runs (rmpc_jax.analysis.compare, experiments.compare): no JAX compile."""
 
 import gzip
 import json
@@ -11,15 +11,8 @@ import sys
 import pytest
 from scipy.stats import binomtest
 
-from rmpc_jax.study.compare import (
-    ahead_of_all,
-    compare_runs,
-    format_paired,
-    load_runs,
-    mcnemar_exact,
-    paired,
-    wilcoxon_paired,
-)
+from rmpc_jax.analysis.compare import ahead_of_all, compare_runs, format_paired, load_runs, paired
+from rmpc_jax.analysis.stats import mcnemar_exact, wilcoxon_paired
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -296,9 +289,9 @@ def test_cli_usage_errors_name_the_flag(tmp_path, argv, message):
 
 def test_strata_split_the_comparison_by_the_scenes_straight_push(tmp_path):
     """Within each stratum of scenes.json (obstacle / clear) a paired table of its own."""
+    from rmpc_jax.analysis.compare import compare_runs, strata_of
     from rmpc_jax.scene import Scene
     from rmpc_jax.scene.geometry import straight_push_blocked
-    from rmpc_jax.study.compare import compare_runs, strata_of
 
     def scene(can_y):  # a box pushed 0.6 m along x; the can on the line (0) or beside it
         return {"version": 1, "workspace": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]},

@@ -52,8 +52,8 @@ def test_mjx_is_imported_through_mjx_import_only():
 
 
 def test_the_bench_timers_import_quietly():
-    # rmpc_jax.study.bench imported MJX itself, before anything else had: the notice went to stdout.
-    res = subprocess.run([sys.executable, "-c", "import rmpc_jax.study.bench"], capture_output=True,
+    # rmpc_jax.bench.throughput imported MJX itself, before anything else had: the notice went to stdout.
+    res = subprocess.run([sys.executable, "-c", "import rmpc_jax.bench.throughput"], capture_output=True,
                          text=True, timeout=300, cwd=ROOT)  # fmt: skip
     assert res.returncode == 0, res.stderr[-2000:]
     assert res.stdout == "" and "Failed to import" not in res.stderr

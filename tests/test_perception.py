@@ -35,6 +35,7 @@ from rmpc_jax.perception import (
     views,
     workspace_camera,
 )
+from rmpc_jax.perception.score import score_scene, summarise
 from rmpc_jax.scene import (
     Goal,
     Object,
@@ -47,7 +48,6 @@ from rmpc_jax.scene import (
     scene_mjcf,
 )
 from rmpc_jax.scene.random import FLOOR, TABLE
-from rmpc_jax.study.recompose import score_scene, summarise
 
 # Ray casting is float64 in MuJoCo; the cloud is float32 (6e-8 relative at ~1 m).
 _RAY_TOL = 1e-6

@@ -12,8 +12,8 @@ import sys
 import pytest
 from PIL import Image
 
+from rmpc_jax.analysis.render import record_episode, summary_path
 from rmpc_jax.scene import Scene, compile_scene
-from rmpc_jax.study.render import record_episode, summary_path
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 STEPS = 6

@@ -38,7 +38,7 @@ BENCH_SCRIPT = r"""
 import json
 import jax, numpy as np
 assert len(jax.local_devices()) == 2, jax.local_devices()
-from rmpc_jax.study import bench
+from rmpc_jax.bench import throughput
 from rmpc_jax import rmp
 from rmpc_jax.scene import Scene, compile_scene
 # The pusher behind the box, so that the four weight vectors push it unlike each other.
@@ -48,11 +48,11 @@ c = compile_scene(Scene.from_dict({
     "objects": [{"category": "cracker_box", "x": 0.0, "y": 0.0, "yaw": 0.0}],
     "target": 0, "goal": {"x": 0.5, "y": 0.0, "tolerance": 0.05}}))
 w = rmp.sample_weights(jax.random.PRNGKey(3), 4, include_default=True)  # (K = 4, W)
-one = bench.lookahead_fn(c, 4, 6, 2)[0](w)
-two = bench.lookahead_fn(c, 4, 6, 2, devices=jax.local_devices())[0](w)
-ws = bench.shard_samples(w, jax.local_devices())
+one = throughput.lookahead_fn(c, 4, 6, 2)[0](w)
+two = throughput.lookahead_fn(c, 4, 6, 2, devices=jax.local_devices())[0](w)
+ws = throughput.shard_samples(w, jax.local_devices())
 try:
-    bench.shard_samples(w[:3], jax.local_devices())
+    throughput.shard_samples(w[:3], jax.local_devices())
     odd = "accepted"
 except ValueError as e:
     odd = str(e)

@@ -13,6 +13,8 @@ Data flows through the modules in this order:
 * ``detect``  – the detector: classify and fit the segments of one cloud, then clean up;
 * ``real_to_sim`` – :func:`recompose`, :func:`recompose_objects` and the closed-loop
   :func:`perceive_scene`.
+* ``score``   – recomposition scored against ground truth (``experiments.recompose_eval``;
+  not imported here).
 
 Nothing is loaded at import; the shipped weights (``assets/detector``) are read on the
 first detection.

@@ -3,7 +3,7 @@
 This is the look-ahead the way the paper's PyTorch-and-Bullet code runs it: one sample after
 another, one control step after another, the RMPflow field evaluated leaf by leaf on small
 arrays in Python, and the simulator stepped once per physics step. It is the baseline of
-``ratio_vs_reference`` in :mod:`rmpc_jax.study.bench`; it is not used by any planner.
+``ratio_vs_reference`` in :mod:`rmpc_jax.bench.throughput`; it is not used by any planner.
 
 :func:`rmp_accel` is a float64 NumPy port of the current :func:`rmpc_jax.rmp.rmp_accel`: the
 box-aware robot footprint (:func:`robot_footprint`), footprint-to-footprint clearances

@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from rmpc_jax import rmp
+from rmpc_jax.bench.throughput import DEFAULT_SEED, physics_only_fn
 from rmpc_jax.physics.mjx import mjx_step, physics_step
 from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS, lookahead, object_poses, reward
 from rmpc_jax.planners import observe
@@ -36,7 +37,6 @@ from rmpc_jax.planners.base import (
     task,
 )
 from rmpc_jax.scene import CompiledScene, compile_scene, random_scene
-from rmpc_jax.study.bench import DEFAULT_SEED, physics_only_fn
 
 _SKIP = {"parameter", "constant", "get-tuple-element", "tuple", "bitcast"}
 _OP = re.compile(r"=\s.*?\b([a-z][a-z0-9\-]*)\(")
@@ -241,7 +241,7 @@ def field_setup(samples: int, num_objects: int, scene_seed: int | None = None, s
     Args:
       samples: K.
       num_objects: N of :func:`rmpc_jax.scene.random_scene`.
-      scene_seed: the scene's seed (None: the bench's, :data:`rmpc_jax.study.bench.DEFAULT_SEED`).
+      scene_seed: the scene's seed (None: the bench's, :data:`rmpc_jax.bench.throughput.DEFAULT_SEED`).
       seed: seed of the K states and weights.
       substeps: S (None: the look-ahead's default).
     """

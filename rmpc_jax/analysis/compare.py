@@ -38,8 +38,8 @@ import pathlib
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.stats import binomtest, wilcoxon
 
+from rmpc_jax.analysis.stats import mcnemar_exact, wilcoxon_paired
 from rmpc_jax.metrics import recall_at
 from rmpc_jax.study.config import EvalConfig, planner_config
 from rmpc_jax.study.report import plot_recall
@@ -59,38 +59,6 @@ from rmpc_jax.study.store import (
 WORLD_KEYS = ("world", "steps", "budget_rule", "robot", "perception", "pose_noise", "true_yaw",
               "world_version", "seed", "table_friction")  # fmt: skip
 PAIRED_KS = (0, 5, 10)  # the successful-recall thresholds (%) of the study's goal
-
-
-def mcnemar_exact(only_a: int, only_b: int) -> float:
-    """Two-sided exact McNemar p-value from the discordant counts.
-
-    Args:
-      only_a: scenes where the first method succeeded and the second did not.
-      only_b: scenes where the second succeeded and the first did not.
-
-    Returns:
-      The binomial test of ``only_a`` out of ``only_a + only_b`` at 1/2; 1 with no discordant
-      scene.
-    """
-    for name, v in (("only_a", only_a), ("only_b", only_b)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-            raise ValueError(f"{name}: must be an integer >= 0, got {v!r}")
-    n = int(only_a) + int(only_b)
-    return float(binomtest(int(only_a), n, 0.5).pvalue) if n else 1.0
-
-
-def wilcoxon_paired(a: Sequence[float], b: Sequence[float]) -> float:
-    """Two-sided Wilcoxon signed-rank p-value of paired values (S,) and (S,).
-
-    Pairs with no difference are left out (Wilcoxon's original treatment); 1 when every
-    pair is equal.
-    """
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    if a.shape != b.shape or a.ndim != 1:
-        raise ValueError(f"a, b: paired values need one shape (S,), got {a.shape} and {b.shape}")
-    d = a - b
-    d = d[d != 0]
-    return float(wilcoxon(d).pvalue) if d.size else 1.0
 
 
 def read_rows(path: pathlib.Path) -> list[dict]:
@@ -191,7 +159,7 @@ def load_runs(folders: Sequence[pathlib.Path],
         diff = [k for k in WORLD_KEYS if world[k] != first_world[k]]
         if diff:
             shown = ", ".join(f"{k} {first_world[k]!r} against {world[k]!r}" for k in diff)
-            raise ValueError(f"runs: {first} and {folder} ran in two worlds (rmpc_jax.study.compare, "
+            raise ValueError(f"runs: {first} and {folder} ran in two worlds (rmpc_jax.analysis.compare, "
                              f"\"One world\"): they differ in {shown}")  # fmt: skip
     seeds = {config.get("seed") for _, _, config, _ in runs}
     rows, methods = [], {}
@@ -238,8 +206,8 @@ def paired(rows: Sequence[dict], reference: str = "rmpc", ks: Sequence[float] = 
     Returns:
       ``{"reference": ..., "methods": {m: {...}}}``. Each entry holds ``scenes`` (the
       number of shared scenes), ``success`` and ``success_ref`` (counts), ``only_ref`` and
-      ``only_method`` (discordant scenes), ``p`` (:func:`mcnemar_exact`), the mean collision
-      ratios with ``p_collision`` (:func:`wilcoxon_paired` on the per-scene ratios), per
+      ``only_method`` (discordant scenes), ``p`` (:func:`~rmpc_jax.analysis.stats.mcnemar_exact`), the mean collision
+      ratios with ``p_collision`` (:func:`~rmpc_jax.analysis.stats.wilcoxon_paired` on the per-scene ratios), per
       k ``recall@k`` / ``recall_ref@k`` (successful recall on the shared scenes) with
       ``p@k``, McNemar on "succeeded with collision ratio <= k %", and on the scenes that
       both solve (``both_solved`` of them) the mean collision ratios ``collision_both`` /
