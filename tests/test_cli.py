@@ -76,7 +76,8 @@ def test_the_parsers_read_the_library_s_values():
     assert random.HELDOUT_SEED_START == constants.HELDOUT_SEED_START
     assert backend.BACKENDS is constants.PHYSICS_BACKENDS
     assert config.BACKENDS is constants.STUDY_BACKENDS and config.CLUSTERS is constants.CLUSTERS
-    assert budget.MAX_STEPS == constants.MAX_STEPS and throughput.DEFAULT_SEED == constants.DEFAULT_SEED
+    assert budget.MAX_STEPS == constants.MAX_STEPS
+    assert throughput.DEFAULT_SEED == constants.DEFAULT_SEED
     assert rollout.DEFAULT_SUBSTEPS == constants.DEFAULT_SUBSTEPS
     assert variants.DEFAULT_VARIATION == constants.DEFAULT_VARIATION
     assert detect.DEFAULT_WEIGHTS == constants.DEFAULT_WEIGHTS
