@@ -20,7 +20,7 @@ finite returns are all equal (nothing pushed, no shaping) carry no ranking and l
 distribution unchanged. The cost per step is ``iterations`` look-aheads of K.
 
 With ``shaping > 0`` the returns get potential-based shaping with
-``Phi = -shaping * rmp.approach_distance`` (:mod:`rmpc_jax.rollout`): while no rollout moves
+``Phi = -shaping * rmp.approach_distance`` (:mod:`rmpc_jax.physics.rollout`): while no rollout moves
 the target the paper's reward is 0 for all K and ``argmax`` takes row 0, the fixed weights;
 shaped, the rollout that ends nearest the pre-push pose wins. Off (0) by default.
 
@@ -40,7 +40,7 @@ sample has the push off and the staging pinned, so that the car comes in again l
 (:mod:`rmpc_jax.planners.escape`).
 
 ``backend="c"`` steps the look-ahead's physics in C MuJoCo on a thread pool instead of MJX
-(:mod:`rmpc_jax.c_lookahead`; for CPU hosts); the field, reward and choice stay jitted.
+(:mod:`rmpc_jax.physics.c`; for CPU hosts); the field, reward and choice stay jitted.
 
 Robust RMPC (``variants = G > 1``): every weight vector is imagined in G versions of the
 planning model, the nominal one and G - 1 whose objects' table friction and mass are
@@ -178,10 +178,10 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
     """Build the RMPC planner (see the module docstring).
 
     ``batch_size`` runs the K look-ahead rollouts in sequential batches of that size
-    (:func:`rmpc_jax.rollout.lookahead`; e.g. ``rollout.cpu_safe_batch(nv)`` on CPU).
+    (:func:`rmpc_jax.physics.rollout.lookahead`; e.g. ``rollout.cpu_safe_batch(nv)`` on CPU).
     ``shaping`` (>= 0, unitless) scales the shaping potential (module docstring).
     ``backend`` is the look-ahead's physics, ``"mjx"`` or ``"c"``; ``"c"`` needs
-    ``mj_model``, the C model of the look-ahead (:func:`rmpc_jax.c_lookahead.physics_backend`).
+    ``mj_model``, the C model of the look-ahead (:func:`rmpc_jax.physics.backend.physics_backend`).
 
     ``search`` is ``"sample"`` (one draw of K per step, the paper's RMPC) or ``"cem"``
     (module docstring), whose settings are ``iterations`` (look-aheads per step),
@@ -192,7 +192,7 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
     (0, 1)) make it robust RMPC (module docstring).
 
     ``disturbance`` (>= 0) weighs the obstacles' motion in the look-ahead's reward
-    (:func:`rmpc_jax.rollout.reward`; 1 is the paper's reward).
+    (:func:`rmpc_jax.physics.rollout.reward`; 1 is the paper's reward).
 
     ``tie_break`` ranks tied returns by the approach distance of the last look-ahead state
     (module docstring; ``search="sample"`` only).
