@@ -266,17 +266,19 @@ def test_pose_approach_turns_the_car_onto_the_push_line(physics):
 def test_the_mapping_drives_in_the_gear_of_the_approach_plan():
     """The pose approach is the car's default, and its first move is the plan's.
 
-    Ahead of the box and facing away from it, the shortest collision-free Reeds–Shepp path
-    back to the pre-push pose starts in reverse: the gear is -1, and the policy's first
-    action reverses. Behind the pose and off the axis the plan drives forward (+1); lined up
-    in contact the push takes over (0: the mapping's own gear rule).
+    Beside and behind the box, facing along the push, the plan backs up first: the gear is
+    -1, and the policy's first action reverses. Ahead of the box and facing away from it,
+    every short word that backs up drives through the box (0.31-0.37 m of it in collision),
+    so the plan loops round forward (+1) on the collision-free word; behind the pose and off
+    the axis it drives forward (+1); lined up in contact the push takes over (0: the
+    mapping's own gear rule).
     """
     from rmpc_jax.planners.base import field_weights, rmp_inputs, rmp_policy
     from rmpc_jax.rmp.car import car_gear
 
     box = {"category": "box", "size": [0.08, 0.12, 0.08], "x": 0.0, "y": 0.0}
     ws = {"x": [-1.5, 1.5], "y": [-1.0, 1.0]}
-    poses = {(1.2, 0.0, 0.0): -1.0, (-0.8, 0.12, 0.0): 1.0, (-0.19, 0.0, 0.0): 0.0}
+    poses = {(-0.5, 0.45, 0.0): -1.0, (1.2, 0.0, 0.0): 1.0, (-0.8, 0.12, 0.0): 1.0, (-0.19, 0.0, 0.0): 0.0}
     scenes = [compile_scene(car_scene(q, [box], goal=(0.5, 0.0), ws=ws)) for q in poses]
     spec = make_planner(scenes[0], "rmp").spec
     assert spec.pose_approach  # the default for a robot that turns
