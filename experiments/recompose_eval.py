@@ -17,6 +17,10 @@ scored against the ground truth:
   (:func:`rmpc_jax.perception.yaw_period`: boxes 180 degrees, upright cans any angle);
   objects resting in no scene orientation (``rest == "other"``) are left out of the
   rest and yaw scores;
+``--with-camera`` hands ``recompose`` each cloud in its camera's frame with the camera, so
+that segmentation's range-grown height band applies (as in the closed loop, whose
+``perceive_scene`` knows its camera); by default the world-frame clouds get the fixed band.
+
 * **FPS** of ``recompose`` (after a warm-up that compiles every batch size), by wall
   clock and by process CPU time (the machine may be shared), and a per-stage breakdown.
 
@@ -50,6 +54,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--min-visibility", type=float, default=0.25)
     p.add_argument("--weights", type=pathlib.Path, default=DEFAULT_WEIGHTS)
     p.add_argument("--fps-repeats", type=int, default=3, help="timed recompose calls per cloud")
+    p.add_argument("--with-camera", action="store_true",
+                   help="camera-frame clouds with their camera: the range-grown height band")
     p.add_argument("--ablations", action="store_true")
     p.add_argument("--ablation-scenes", type=int, default=40)
     args = p.parse_args(argv)
@@ -72,19 +78,24 @@ def main(argv: list[str] | None = None) -> None:
         samples.append(views.render_view(synth.make_drop_scene(seed), 0))
         t_gen += time.perf_counter() - t0
 
+    def cloud(s):
+        """The cloud and camera ``recompose`` is handed."""
+        return (s.camera.world_to_camera(s.points), s.camera) if args.with_camera else (s.points, None)
+
     # Warm-up: compile every batch size the clouds need (brax-style: drop compile runs).
     for s in samples[:20]:
-        real_to_sim.recompose_objects(s.points, detector=detector)
+        real_to_sim.recompose_objects(*cloud(s), detector=detector)
     scored, times, cpu, fails = [], [], [], []
     stage = {"segment": [], "network_and_fit": [], "clean": [], "scene": []}
     for s in tqdm(samples, desc="recompose", unit="scene"):
-        dets = real_to_sim.recompose_objects(s.points, detector=detector)
+        points, camera = cloud(s)
+        dets = real_to_sim.recompose_objects(points, camera, detector=detector)
         scored.append(score_scene(s, dets, args.min_visibility))
         best, best_cpu = np.inf, np.inf
         for _ in range(args.fps_repeats):
             t0, c0 = time.perf_counter(), time.process_time()
             try:
-                real_to_sim.recompose(s.points, detector=detector)
+                real_to_sim.recompose(points, camera, detector=detector)
             except ValueError as e:
                 fails.append(f"{s.seed}: {e}")
             best = min(best, time.perf_counter() - t0)
@@ -92,7 +103,7 @@ def main(argv: list[str] | None = None) -> None:
         times.append(best)
         cpu.append(best_cpu)
         t0 = time.perf_counter()
-        segs = segment.segment_cloud(s.points, detector.segment_config)
+        segs = segment.segment_cloud(s.points, detector.segment_config, camera=camera)
         t1 = time.perf_counter()
         raw = detect.detect_segments(segs, detector)
         t2 = time.perf_counter()
@@ -100,7 +111,7 @@ def main(argv: list[str] | None = None) -> None:
         t3 = time.perf_counter()
         if clean:
             try:
-                real_to_sim.recompose(s.points, detector=detector)
+                real_to_sim.recompose(points, camera, detector=detector)
             except ValueError:
                 pass
         t4 = time.perf_counter()
@@ -133,6 +144,7 @@ def main(argv: list[str] | None = None) -> None:
             "load_average_end": os.getloadavg(),
         },
         "seeds": [args.seed_start, args.seed_start + args.scenes - 1],
+        "with_camera": args.with_camera,
         "weights": str(args.weights),
         "train_seeds": detector.meta.get("train_seeds"),
         "min_visibility": args.min_visibility,

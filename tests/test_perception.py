@@ -369,6 +369,63 @@ def test_no_plane_is_a_value_error():
         recompose_objects(wall)
 
 
+FAR_BOX_XML = """
+<mujoco><worldbody>
+  <geom name="floor" type="plane" size="1 1 0.1"/>
+  <geom name="box" type="box" pos="0.8 0.8 0.03" size="0.05 0.04 0.03"/>
+</worldbody></mujoco>
+"""
+
+
+def test_band_floor_is_the_height_noise_of_a_depth_error():
+    """The band against a finite difference: a floor point's depth moved by ``dz``."""
+    cam = workspace_camera(FLOOR.x, FLOOR.y)
+    plane = segment.Plane(np.array([0.0, 0.0, 1.0]), 0.0, 0)
+    floor = np.array([[0.0, 0.0, 0.0], [0.9, 0.9, 0.0], [-0.9, -0.9, 0.0]], np.float32)
+    depth = cam.world_to_camera(floor)[:, 2]
+    dz = 1e-4
+    moved = cam.camera_to_world(cam.world_to_camera(floor) * (1 + dz / depth)[:, None])
+    rise_per_depth = moved[:, 2] / dz  # height change per metre of depth error
+    config = segment.SegmentConfig(band_sigmas=2.5, min_height=1e-4)
+    want = 2.5 * SensorNoise().depth_sigma(depth) * np.abs(rise_per_depth)
+    got = segment.band_floor(floor, floor[:, 2], plane, cam, config)
+    np.testing.assert_allclose(got, want, rtol=1e-4)  # float32 points
+    assert got[1] > got[0] > got[2]  # widest at the far corner, narrowest at the near one
+    assert segment.band_floor(floor, floor[:, 2], plane, None, config) == config.min_height
+    wide = segment.band_floor(floor, floor[:, 2], plane, cam, segment.SegmentConfig())
+    assert np.all(wide >= segment.SegmentConfig().min_height)
+
+
+def test_range_grown_band_drops_the_noisy_floor_and_keeps_a_far_box():
+    """The car's floor camera, a 6 cm box in the far corner (~3.1 m away), the default sensor.
+
+    With the fixed 8 mm band most segments are floor noise; with the camera's range-grown
+    band none is, and the box is still one segment at its place.
+    """
+    m = mujoco.MjModel.from_xml_string(FAR_BOX_XML)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    cam = workspace_camera(FLOOR.x, FLOOR.y)
+    box = np.array([0.8, 0.8])
+    for seed in range(3):
+        pts = render_point_cloud(m, d, cam, np.random.default_rng(seed))
+        fixed = segment.segment_cloud(pts)
+        grown = segment.segment_cloud(pts, camera=cam)
+        noise_fixed = np.linalg.norm(fixed.centre - box, axis=1) > 0.15
+        assert noise_fixed.mean() > 0.5, (seed, len(fixed))
+        assert len(grown) == 1, (seed, grown.centre)
+        assert np.linalg.norm(grown.centre[0] - box) < 0.02  # the seen points' box, not a fit
+        # The top: the highest of M sampled points, ~3 sigma of the ~7 mm height noise there.
+        assert grown.extent[0, 2] == pytest.approx(0.06 + 0.02, abs=0.01)
+
+
+def test_band_config_is_checked():
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="config.band_sigmas"):
+            segment.SegmentConfig(band_sigmas=bad)
+    assert segment.SegmentConfig(band_sigmas=0.0).band_sigmas == 0.0  # the fixed band
+
+
 def test_nan_points_are_dropped_with_a_warning(heldout):
     s = heldout[1]
     clean = recompose_objects(s.points)

@@ -47,7 +47,8 @@ def recompose_objects(
     Args:
       points: (P, 3) points in metres: in the world frame, or in ``camera``'s frame
         when a camera is given.
-      camera: the camera that took a camera-frame cloud, or ``None``.
+      camera: the camera that took a camera-frame cloud (it also sizes segmentation's
+        range-grown height band), or ``None``.
       detector: a :class:`Detector` (default: the shipped weights).
       nan_policy: ``"drop"`` non-finite points with a warning, or ``"raise"``.
 
@@ -62,7 +63,7 @@ def recompose_objects(
     detector = load_detector() if detector is None else detector
     if camera is not None:
         points = camera.camera_to_world(segment.check_cloud(points, nan_policy))
-    segs = segment.segment_cloud(points, detector.segment_config, nan_policy)
+    segs = segment.segment_cloud(points, detector.segment_config, nan_policy, camera)
     if len(segs) == 0:
         warnings.warn(
             f"points: no objects above the table plane ({segs.plane.inliers} of "
@@ -269,7 +270,7 @@ def perceive_scene(
     points = sensor.render_point_cloud(mj_model, mj_data, camera, rng, noise, geomgroup,
                                        exclude_body)
     try:
-        segs = segment.segment_cloud(points, detector.segment_config)
+        segs = segment.segment_cloud(points, detector.segment_config, camera=camera)
     except ValueError as e:
         warnings.warn(f"perceive_scene: keeping the previous poses: {e}", stacklevel=2)
         return template

@@ -7,7 +7,11 @@ inference so that the network always sees segments made the same way:
    (empty, wrong shape, wrong units) and drops non-finite points with a warning;
 2. :func:`fit_plane` finds the table: vectorised RANSAC over plane hypotheses within
    ``max_tilt_deg`` of horizontal, then a least-squares refit on the inliers;
-3. points between ``min_height`` and ``max_height`` above the plane are clustered, either
+3. points between the height band's floor and ``max_height`` above the plane are clustered
+   (the floor is ``min_height``, or, given the camera that took the cloud, the larger of
+   ``min_height`` and ``band_sigmas`` standard deviations of each point's height noise under
+   the sensor model ``noise``: the car's floor camera sees the floor at up to ~3 m, where
+   depth noise alone lifts floor returns past 8 mm), either
    by connected components of their occupancy grid on the table (``"grid"``, default:
    single-linkage clustering at the cell size, where neighbouring cells whose top heights
    differ by ``step`` or more stay apart; ~2 ms) or by DBSCAN (``"dbscan"``, sklearn, on
@@ -29,6 +33,8 @@ import warnings
 
 import numpy as np
 
+from rmpc_jax.perception import sensor
+
 MAX_SPAN = 20.0  # m: a cloud wider than this is not in metres
 
 
@@ -42,6 +48,10 @@ class SegmentConfig:
       plane_threshold: inlier distance of the table plane (m).
       max_tilt_deg: largest angle between the table normal and the world z axis.
       min_height, max_height: height band above the table kept as object points (m).
+      band_sigmas: with the cloud's camera given, a point is kept only above this many
+        standard deviations of its height noise under ``noise`` (and above ``min_height``);
+        0 keeps the fixed band.
+      noise: the sensor model that sizes the range-grown band.
       method: ``"grid"`` (occupancy connected components) or ``"dbscan"``.
       cell: grid cell / DBSCAN voxel size (m).
       min_cell_points: grid cells with fewer points are noise.
@@ -58,6 +68,8 @@ class SegmentConfig:
     max_tilt_deg: float = 30.0
     min_height: float = 0.008
     max_height: float = 0.45
+    band_sigmas: float = 2.5
+    noise: sensor.SensorNoise = sensor.SensorNoise()
     method: str = "grid"
     cell: float = 0.008
     min_cell_points: int = 1
@@ -72,6 +84,8 @@ class SegmentConfig:
             raise ValueError(f"config.method: unknown {self.method!r}; known: grid, dbscan")
         if not 0 < self.min_height < self.max_height:
             raise ValueError("config.min_height: must lie in (0, max_height)")
+        if not (np.isfinite(self.band_sigmas) and self.band_sigmas >= 0):
+            raise ValueError(f"config.band_sigmas: must be finite and >= 0, got {self.band_sigmas}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -156,9 +170,9 @@ def _check(points, nan_policy: str) -> tuple[np.ndarray, np.ndarray | None]:
         raise ValueError(f"points: expected an (P, 3) array, got shape {pts.shape}")
     if len(pts) == 0:
         raise ValueError("points: the point cloud is empty (0 points)")
-    # A non-finite coordinate makes the row sum non-finite (a matrix-vector product is
-    # ~20x faster than isfinite(...).all(axis=1) on a 100k-point cloud).
-    finite = np.isfinite(pts @ np.ones(3, np.float32))
+    # A non-finite coordinate makes the row sum non-finite (~20x faster than
+    # isfinite(...).all(axis=1) on a 100k-point cloud).
+    finite = np.isfinite(pts[:, 0] + pts[:, 1] + pts[:, 2])
     index = None
     if not finite.all():
         bad = int(np.size(finite) - np.count_nonzero(finite))
@@ -179,6 +193,16 @@ def _check(points, nan_policy: str) -> tuple[np.ndarray, np.ndarray | None]:
             "(millimetres? divide by 1000)"
         )
     return pts, index
+
+
+def _dot3(points: np.ndarray, v) -> np.ndarray:
+    """``points @ v`` for (P, 3) float32 points and a (3,) vector, as three column products.
+
+    OpenBLAS runs a large matrix-vector product on several threads; on a small, busy CPU
+    waiting for them costs ~10 ms per call on a 180k-point cloud, against ~0.3 ms here.
+    """
+    v = np.asarray(v, np.float32)
+    return points[:, 0] * v[0] + points[:, 1] * v[1] + points[:, 2] * v[2]
 
 
 def fit_plane(points: np.ndarray, config: SegmentConfig, rng: np.random.Generator) -> Plane:
@@ -274,13 +298,45 @@ def _cluster_dbscan(pts: np.ndarray, config: SegmentConfig) -> np.ndarray:
     return labels[inverse.reshape(-1)]
 
 
-def segment_cloud(points, config: SegmentConfig = SegmentConfig(), nan_policy: str = "drop") -> Segments:
+def band_floor(
+    points: np.ndarray, height: np.ndarray, plane: Plane, camera: sensor.Camera | None,
+    config: SegmentConfig,
+) -> np.ndarray | float:
+    """The lowest height above the table kept as an object point, per point (P,) or fixed.
+
+    A depth error ``dz`` moves a point along its ray by ``dz / (u . a)`` (``u`` the unit ray,
+    ``a`` the optical axis), so its height by ``dz (u . n) / (u . a) = dz (p - c) . n / z``,
+    with ``z`` the point's depth and ``c`` the camera centre: the height noise of a floor
+    point is ``sigma(z)`` times the camera's height over its depth.
+
+    Args:
+      points: (P, 3) world-frame points.
+      height: (P,) their heights above the plane.
+      plane: the table plane.
+      camera: the camera that took the cloud, or ``None`` (the fixed ``min_height``).
+      config: segmentation parameters.
+    """
+    if camera is None or config.band_sigmas == 0:
+        return config.min_height
+    axis = camera.rotation[:, 2]
+    depth = _dot3(points, axis) - np.float32(axis @ camera.position)
+    rise = height - np.float32(plane.normal @ camera.position + plane.offset)  # (p - c) . n
+    sigma = config.noise.depth_sigma(depth) * np.abs(rise) / np.maximum(depth, np.float32(1e-3))
+    return np.maximum(np.float32(config.min_height), np.float32(config.band_sigmas) * sigma)
+
+
+def segment_cloud(
+    points, config: SegmentConfig = SegmentConfig(), nan_policy: str = "drop",
+    camera: sensor.Camera | None = None,
+) -> Segments:
     """Check a world-frame cloud, remove the table and cut the rest into object segments.
 
     Args:
       points: (P, 3) world-frame points (m).
       config: segmentation parameters.
       nan_policy: see :func:`check_cloud`.
+      camera: the camera that took the cloud, which sizes the range-grown height band
+        (:func:`band_floor`); ``None``: the fixed ``min_height`` band.
 
     Returns:
       The :class:`Segments` (possibly none).
@@ -289,9 +345,12 @@ def segment_cloud(points, config: SegmentConfig = SegmentConfig(), nan_policy: s
     rng = np.random.default_rng(config.seed)
     plane = fit_plane(pts, config, rng)
     rot, origin = plane.frame()
-    h = pts @ plane.normal.astype(np.float32) + np.float32(plane.offset)
+    h = _dot3(pts, plane.normal) + np.float32(plane.offset)
     keep = np.flatnonzero((h > config.min_height) & (h < config.max_height))
-    obj = (pts[keep] - origin.astype(np.float32)) @ rot.T.astype(np.float32)
+    if camera is not None:  # the range-grown band, on the few points above the fixed one
+        keep = keep[h[keep] > band_floor(pts[keep], h[keep], plane, camera, config)]
+    q = pts[keep] - origin.astype(np.float32)
+    obj = np.stack([_dot3(q, r) for r in rot], axis=1)
     m = config.num_points
     empty = np.zeros((0, m, 3), np.float32)
     nothing = Segments(plane, empty, empty, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 3)),

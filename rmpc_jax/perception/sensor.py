@@ -222,6 +222,10 @@ class SensorNoise:
     dropout: float = 0.01
     quantum: float = 0.001
 
+    def depth_sigma(self, z):
+        """Standard deviation of the depth noise at depth ``z`` (m), any shape."""
+        return self.sigma0 + self.sigma2 * (z - 0.4) ** 2
+
     @property
     def is_noiseless(self) -> bool:
         """Whether this sensor model changes nothing."""
@@ -330,7 +334,7 @@ def corrupt_depth(
     p_drop = np.clip((noise.grazing_hi - cos) / span, 0.0, 1.0)
     p_drop = 1.0 - (1.0 - p_drop) * (1.0 - noise.dropout)
     keep = valid & (rng.random(z.shape) >= p_drop)
-    sigma = noise.sigma0 + noise.sigma2 * (np.nan_to_num(z) - 0.4) ** 2
+    sigma = noise.depth_sigma(np.nan_to_num(z))
     z = z + sigma * rng.standard_normal(z.shape)
     if noise.quantum > 0:
         z = np.round(z / noise.quantum) * noise.quantum
