@@ -130,8 +130,10 @@ class Camera:
         return _rotate(np.asarray(points) - self.position, self.rotation.T)
 
     def camera_to_world(self, points: np.ndarray) -> np.ndarray:
-        """Points (P, 3) from the camera frame into the world."""
-        return _rotate(np.asarray(points), self.rotation) + self.position
+        """Points (P, 3) from the camera frame into the world, in their own float type."""
+        pts = np.asarray(points)
+        dtype = pts.dtype if np.issubdtype(pts.dtype, np.floating) else np.float64
+        return _rotate(pts.astype(dtype, copy=False), self.rotation) + self.position.astype(dtype)
 
     def sees(self, points: np.ndarray, margin: float = 0.0) -> np.ndarray:
         """Which world points (P, 3) project inside the image, ignoring occlusion (P,) bool.
