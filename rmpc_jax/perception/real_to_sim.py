@@ -250,7 +250,7 @@ def perceive_scene(
       camera: the camera.
       rng: numpy generator of the sensor noise (``None`` only with a noiseless sensor).
       template: the scene of the previous step (same categories and order each step).
-      noise: the sensor model.
+      noise: the sensor model (it also sizes segmentation's range-grown height band).
       detector: default: the shipped weights.
       geomgroup: geom groups the camera sees; the default hides group 3, the planar
         model's collision prisms.
@@ -270,7 +270,10 @@ def perceive_scene(
     points = sensor.render_point_cloud(mj_model, mj_data, camera, rng, noise, geomgroup,
                                        exclude_body)
     try:
-        segs = segment.segment_cloud(points, detector.segment_config, camera=camera)
+        config = detector.segment_config
+        if config.noise != noise:  # the height band is sized for the sensor that rendered
+            config = dataclasses.replace(config, noise=noise)
+        segs = segment.segment_cloud(points, config, camera=camera)
     except ValueError as e:
         warnings.warn(f"perceive_scene: keeping the previous poses: {e}", stacklevel=2)
         return template
