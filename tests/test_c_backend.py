@@ -86,9 +86,9 @@ def lookaheads(scenes):
     def build(physics):
         def f(params, obs):
             return rollout.lookahead(
+                rollout.LookaheadConfig(H, spec.substeps, physics=physics),
                 params.lookahead_model()[0], start_data(params, obs),
                 rmp_policy(spec, params.arrays), controller(spec), w, task(spec, params.arrays),
-                H, spec.substeps, physics=physics,
             )  # fmt: skip
 
         return f
@@ -192,8 +192,9 @@ def test_non_finite_actions_score_minus_inf(scenes):
     w = jnp.concatenate([w, jnp.full((1, w.shape[1]), jnp.nan)])  # the last gives NaN actions
     physics = CPhysics(c.mj_model)
     traj = jax.jit(lambda obs: rollout.lookahead(
-        params.lookahead_model()[0], start_data(params, obs), rmp_policy(spec, params.arrays),
-        controller(spec), w, task(spec, params.arrays), H, spec.substeps, physics=physics,
+        rollout.LookaheadConfig(H, spec.substeps, physics=physics), params.lookahead_model()[0],
+        start_data(params, obs), rmp_policy(spec, params.arrays), controller(spec), w,
+        task(spec, params.arrays),
     ))(at(c, behind_target(c)))  # fmt: skip
     assert np.all(~np.isfinite(np.asarray(traj.first_action[3])))
     assert np.asarray(traj.nan).tolist() == [False, False, False, True]
@@ -271,9 +272,9 @@ def test_a_longer_lookahead_timestep_reaches_both_engines(scenes):
 
     def build(physics):
         return jax.jit(lambda p, obs: rollout.lookahead(
+            rollout.LookaheadConfig(H, spec.lookahead_substeps, physics=physics),
             lookahead_model(spec, p), start_data(p, obs), rmp_policy(spec, p.arrays),
-            controller(spec), w, task(spec, p.arrays), H, spec.lookahead_substeps,
-            physics=physics,
+            controller(spec), w, task(spec, p.arrays),
         ))  # fmt: skip
 
     obs = at(c, behind_target(c))
@@ -345,8 +346,9 @@ def test_plan_solver_reaches_both_engines():
     physics = physics_backend("c", c.lookahead_mj_model, model)
     w = rmp.sample_weights(jax.random.PRNGKey(1), K, include_default=True)
     f = jax.jit(lambda p, obs: rollout.lookahead(
+        rollout.LookaheadConfig(H, spec.lookahead_substeps, physics=physics),
         lookahead_model(spec, p), start_data(p, obs), rmp_policy(spec, p.arrays), controller(spec),
-        w, task(spec, p.arrays), H, spec.lookahead_substeps, physics=physics))  # fmt: skip
+        w, task(spec, p.arrays)))  # fmt: skip
     obs = at(c, behind_target(c))
     traj = f(params, obs)
     stepped = list(physics._models.values())  # the C models the host call stepped
@@ -388,9 +390,10 @@ def test_plan_solver_returns_against_full_settings(setting, scene, scenes):
 
     def returns(c):
         spec = make_spec(c)
+        config = rollout.LookaheadConfig(H, spec.substeps, physics=CPhysics(c.lookahead_mj_model))
         f = jax.jit(lambda p, obs: rollout.lookahead(
-            p.lookahead_model()[0], start_data(p, obs), rmp_policy(spec, p.arrays), controller(spec),
-            w, task(spec, p.arrays), H, spec.substeps, physics=CPhysics(c.lookahead_mj_model)))  # fmt: skip
+            config, p.lookahead_model()[0], start_data(p, obs), rmp_policy(spec, p.arrays),
+            controller(spec), w, task(spec, p.arrays)))  # fmt: skip
         return np.asarray(f(scene_params(c), obs).returns)
 
     ref = returns(full)

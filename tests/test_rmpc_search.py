@@ -113,9 +113,9 @@ def test_cem_step_jits_once(scenes):
 def sample_lookahead(spec, params, obs, weights, physics, **kw):
     """The step's look-ahead written out: K = len(weights) RMPflow rollouts of H steps."""
     return rollout.lookahead(
-        params.lookahead_model()[0], start_data(params, obs), rmp_policy(spec, params.arrays),
-        controller(spec), weights, task(spec, params.arrays), H, spec.substeps, physics=physics,
-        **kw,
+        rollout.LookaheadConfig(H, spec.substeps, physics=physics), params.lookahead_model()[0],
+        start_data(params, obs), rmp_policy(spec, params.arrays), controller(spec), weights,
+        task(spec, params.arrays), **kw,
     )  # fmt: skip
 
 
@@ -233,9 +233,9 @@ def test_refinement_finds_better_weights(scenes):
         eps = jax.random.normal(jax.random.PRNGKey(9), (32, rmp.NUM_WEIGHTS))
         z = unit_mean[None, :] + 0.25 * eps
         traj = rollout.lookahead(
-            params.lookahead_model()[0], start_data(params, obs), rmp_policy(spec, params.arrays),
-            controller(spec), from_unit(z), task(spec, params.arrays), H, spec.substeps,
-            physics=cphys,
+            rollout.LookaheadConfig(H, spec.substeps, physics=cphys), params.lookahead_model()[0],
+            start_data(params, obs), rmp_policy(spec, params.arrays), controller(spec),
+            from_unit(z), task(spec, params.arrays),
         )  # fmt: skip
         return jnp.mean(traj.returns)
 

@@ -101,9 +101,9 @@ def test_lookahead_in_variants_is_each_variants_lookahead(pushing):
     fields = variants.vary_objects(model, spec.oq(), scales)
 
     def run(model, weights, fields=None):
-        return rollout.lookahead(model, start_data(p, obs), rmp_policy(spec, p.arrays),
-                                 controller(spec), weights, task(spec, p.arrays), H, spec.substeps,
-                                 physics=physics, model_fields=fields)  # fmt: skip
+        return rollout.lookahead(rollout.LookaheadConfig(H, spec.substeps, physics=physics), model,
+                                 start_data(p, obs), rmp_policy(spec, p.arrays), controller(spec),
+                                 weights, task(spec, p.arrays), model_fields=fields)  # fmt: skip
 
     batched = jax.jit(run)(model, jnp.tile(w, (G, 1)),
                            {k: jnp.repeat(v, K, axis=0) for k, v in fields.items()})

@@ -98,6 +98,24 @@ def pushing():
     )
 
 
+@pytest.mark.parametrize(
+    ("config", "field"),
+    [
+        (dict(horizon=0), "horizon"),
+        (dict(horizon=2.0), "horizon"),
+        (dict(horizon=3, substeps=True), "substeps"),
+        (dict(horizon=3, gamma=1.5), "gamma"),
+        (dict(horizon=3, gamma="0.9"), "gamma"),
+        (dict(horizon=3, batch_size=0), "batch_size"),
+        (dict(horizon=3, disturbance=-1.0), "disturbance"),
+        (dict(horizon=3, physics=None), "physics"),
+    ],
+)
+def test_lookahead_config_names_the_bad_field(config, field):
+    with pytest.raises(ValueError, match=f"^{field}: "):
+        rollout.LookaheadConfig(**config)
+    rollout.LookaheadConfig(3, 2, 1.0, 4, 0.0)  # the bounds themselves are valid
+
 @pytest.fixture(scope="module")
 def lookaheads(pushing):
     """K = 4 RMPflow rollouts (the last with NaN weights): plain and terminal-valued, shaped."""
@@ -111,11 +129,10 @@ def lookaheads(pushing):
 
     @jax.jit
     def both(w):
-        args = (params.lookahead_model()[0], start_data(params, observe(pushing)),
-                rmp_policy(spec, params.arrays), controller(spec), w, task(spec, params.arrays), H,
-                spec.substeps, gamma)  # fmt: skip
-        return (rollout.lookahead(*args, terminal=value, physics=physics),
-                rollout.lookahead(*args, potential=phi, physics=physics))
+        config = rollout.LookaheadConfig(H, spec.substeps, gamma, physics=physics)
+        args = (config, params.lookahead_model()[0], start_data(params, observe(pushing)),
+                rmp_policy(spec, params.arrays), controller(spec), w, task(spec, params.arrays))  # fmt: skip
+        return rollout.lookahead(*args, terminal=value), rollout.lookahead(*args, potential=phi)
 
     physics = CPhysics(pushing.lookahead_mj_model)
 

@@ -62,9 +62,9 @@ def lookaheads(scenes):
     def build(physics):
         def f(params, obs):
             return rollout.lookahead(
+                rollout.LookaheadConfig(H, spec.substeps, physics=physics),
                 lookahead_model(spec, params), start_data(params, obs),
                 rmp_policy(spec, params.arrays), controller(spec), w, task(spec, params.arrays),
-                H, spec.substeps, physics=physics,
             )  # fmt: skip
 
         return jax.jit(f)
@@ -156,9 +156,10 @@ def test_per_rollout_model_fields_are_refused(scenes, lookaheads):
     mass = jnp.tile(params.model.body_mass[None], (K, 1))
     with pytest.raises(Exception, match="one model per call"):
         jax.block_until_ready(rollout.lookahead(
+            rollout.LookaheadConfig(2, spec.substeps, physics=lookaheads["physics"]),
             lookahead_model(spec, params), start_data(params, observe(c)),
-            rmp_policy(spec, params.arrays), controller(spec), w, task(spec, params.arrays), 2,
-            spec.substeps, physics=lookaheads["physics"], model_fields={"body_mass": mass},
+            rmp_policy(spec, params.arrays), controller(spec), w, task(spec, params.arrays),
+            model_fields={"body_mass": mass},
         ).returns)  # fmt: skip
 
 

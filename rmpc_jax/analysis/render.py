@@ -30,22 +30,21 @@ def lookahead_fn(planner, samples: int, horizon: int, disturbance: float = 1.0):
     returns the imagined control-point paths; ``disturbance`` is the planner's reward weight
     (:func:`rmpc_jax.physics.rollout.reward`), so that ``best`` is the planner's choice.
     """
-    from rmpc_jax.physics.rollout import DEFAULT_GAMMA, lookahead
+    from rmpc_jax.physics.rollout import DEFAULT_GAMMA, LookaheadConfig, lookahead
     from rmpc_jax.planners.base import controller, lookahead_model, rmp_policy, start_data, task
     from rmpc_jax.planners.search import sample_around
 
     spec = planner.spec
+    config = LookaheadConfig(horizon, spec.lookahead_substeps, DEFAULT_GAMMA,
+                             disturbance=disturbance)  # fmt: skip
 
     def imagine(state, obs):
         _, sub = jax.random.split(state.key)
         weights = sample_around(sub, state.mean, samples)
         p = state.params
-        traj = lookahead(
-            lookahead_model(spec, p), start_data(p, obs), rmp_policy(spec, p.arrays),
-            controller(spec), weights, task(spec, p.arrays), horizon, spec.lookahead_substeps,
-            DEFAULT_GAMMA,
-            disturbance=disturbance,
-        )  # fmt: skip
+        traj = lookahead(config, lookahead_model(spec, p), start_data(p, obs),
+                         rmp_policy(spec, p.arrays), controller(spec), weights,
+                         task(spec, p.arrays))  # fmt: skip
         point = lambda q: spec.robot.control_point(q, jnp.zeros_like(q))[0]
         return jax.vmap(jax.vmap(point))(traj.robot), jnp.argmax(traj.returns)
 

@@ -23,7 +23,13 @@ import numpy as np
 from rmpc_jax import rmp
 from rmpc_jax.bench.throughput import DEFAULT_SEED, physics_only_fn
 from rmpc_jax.physics.mjx import mjx_step, physics_step
-from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS, lookahead, object_poses, reward
+from rmpc_jax.physics.rollout import (
+    DEFAULT_SUBSTEPS,
+    LookaheadConfig,
+    lookahead,
+    object_poses,
+    reward,
+)
 from rmpc_jax.planners import observe
 from rmpc_jax.planners.base import (
     SceneParams,
@@ -283,16 +289,16 @@ def lookahead_profile(compiled, spec, params, K, H, weights, repeats, batch_size
     model = params.lookahead_model()[0]
     data = start_data(params, obs)
     tk = task(spec, params.arrays)
+    config = LookaheadConfig(H, spec.substeps, batch_size=batch_size)
 
     def closed(weights):
-        traj = lookahead(model, data, rmp_policy(spec, params.arrays), controller(spec), weights,
-                         tk, H, spec.substeps, batch_size=batch_size)  # fmt: skip
+        traj = lookahead(config, model, data, rmp_policy(spec, params.arrays), controller(spec),
+                         weights, tk)  # fmt: skip
         return traj.returns, traj.actions
 
     def replay(actions):
         policy = lambda q, v, t, seq: seq[t]  # noqa: E731
-        traj = lookahead(model, data, policy, controller(spec), actions, tk, H, spec.substeps,
-                         batch_size=batch_size)  # fmt: skip
+        traj = lookahead(config, model, data, policy, controller(spec), actions, tk)
         return traj.returns, traj.actions
 
     row = {"piece": "lookahead", "H": H, "batch_size": batch_size}

@@ -34,7 +34,7 @@ from rmpc_jax.constants import DEFAULT_SEED  # noqa: F401  (the benches' develop
 from rmpc_jax.mjx_import import mjx
 from rmpc_jax.physics.backend import physics_backend
 from rmpc_jax.physics.mjx import physics_step
-from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS, cpu_safe_batch, lookahead
+from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS, LookaheadConfig, cpu_safe_batch, lookahead
 from rmpc_jax.planners import make_planner, observe
 from rmpc_jax.planners.base import (
     controller,
@@ -98,7 +98,7 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
       substeps: S.
       variant: ``(mjx.Model, mjx.Data, MjModel)`` to use instead of the compiled scene's
         (levers, :func:`variant_model`).
-      batch_size: sequential rollout batches (:func:`rmpc_jax.physics.rollout.lookahead`).
+      batch_size: sequential rollout batches (:class:`rmpc_jax.physics.rollout.LookaheadConfig`).
       devices: more than one: split the K samples over them (:func:`shard_samples`).
       backend: the look-ahead's physics, ``"mjx"``, ``"c"`` or ``"warp"``
         (:func:`rmpc_jax.physics.backend.physics_backend`).
@@ -123,14 +123,15 @@ def lookahead_fn(compiled: CompiledScene, samples: int, horizon: int, substeps: 
     physics = physics_backend(backend, mj_model, params.lookahead_model()[0])
 
     to_ctrl = jax.vmap(jax.vmap(lambda u: controller(spec)(None, None, u)))  # state-free mapping
+    config = LookaheadConfig(horizon, spec.lookahead_substeps, batch_size=batch_size,
+                             physics=physics)  # fmt: skip
 
     @jax.jit
     def f(params, obs, weights):
         count[0] += 1  # Python side effect: runs once per trace
         traj = lookahead(
-            lookahead_model(spec, params), start_data(params, obs), rmp_policy(spec, params.arrays),
-            controller(spec), weights, task(spec, params.arrays), horizon, spec.lookahead_substeps,
-            batch_size=batch_size, physics=physics,
+            config, lookahead_model(spec, params), start_data(params, obs),
+            rmp_policy(spec, params.arrays), controller(spec), weights, task(spec, params.arrays),
         )  # fmt: skip
         return traj.returns, to_ctrl(traj.actions)  # (K,), (K, H, nu)
 

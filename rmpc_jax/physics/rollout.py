@@ -40,6 +40,7 @@ from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from rmpc_jax.constants import DEFAULT_SUBSTEPS
 from rmpc_jax.physics.mjx import physics_step
@@ -102,6 +103,8 @@ Controller = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
 # A physics step maps (model, data, ctrl (nu,), substeps) -> data one control step later;
 # rollouts read only qpos and qvel of the result.
 PhysicsStep = Callable[[Any, Any, jax.Array, int], Any]
+# A function of the state (qpos (nq,), qvel (nv,)) -> (): a shaping potential or a terminal value.
+StateFn = Callable[[jax.Array, jax.Array], jax.Array]
 
 
 def object_poses(qpos: jax.Array, object_qpos: jax.Array) -> jax.Array:
@@ -139,29 +142,77 @@ def discounted_return(rewards: jax.Array, gamma: float) -> jax.Array:
     return jnp.sum(rewards * gamma ** jnp.arange(h, dtype=rewards.dtype), axis=-1)
 
 
+@dataclasses.dataclass(frozen=True)
+class LookaheadConfig:
+    """Static settings of a look-ahead, fixed when a planner is built.
+
+    What changes from call to call (the model and state, the policy and its K parameters,
+    the task, per-rollout model fields and the functions that close over a scene's traced
+    arrays: ``potential``, ``terminal``) is an argument of :func:`lookahead`; what Python
+    branches or loops on, and the engine, is here.
+
+    Attributes:
+      horizon: H, control steps.
+      substeps: physics steps per control step.
+      gamma: discount, in [0, 1].
+      batch_size: None, or run the K rollouts as sequential batches of this many
+        (``jax.lax.map``) where it is below K; that bounds memory and the batch of MJX's
+        dense factorizations. On CPU with jaxlib 0.10 keep ``batch_size * nv**3 / 3`` under
+        2e5 (see :func:`cpu_safe_batch`): above that jaxlib's LAPACK kernels split the batch
+        onto XLA's intra-op thread pool and wait for it, which deadlocks when as many such
+        calls run at once as the pool has threads (seen at K = 256 on 2 cores).
+      disturbance: w, the reward's weight of the obstacles' motion (:func:`reward`), >= 0.
+      physics: how a control step is taken (:data:`PhysicsStep`);
+        :class:`rmpc_jax.physics.c.CPhysics` receives the K samples of a control step in
+        one host call.
+
+    Raises:
+      ValueError: naming the first invalid field.
+    """
+
+    horizon: int
+    substeps: int = DEFAULT_SUBSTEPS
+    gamma: float = DEFAULT_GAMMA
+    batch_size: int | None = None
+    disturbance: float = 1.0
+    physics: PhysicsStep = physics_step
+
+    def __post_init__(self):
+        counts = {"horizon": self.horizon, "substeps": self.substeps, "batch_size": self.batch_size}
+        for name, v in counts.items():
+            if name == "batch_size" and v is None:
+                continue
+            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
+                raise ValueError(f"{name}: must be a positive integer, got {v!r}")
+        if not (_is_number(self.gamma) and 0.0 <= self.gamma <= 1.0):
+            raise ValueError(f"gamma: must be a number in [0, 1], got {self.gamma!r}")
+        if not (_is_number(self.disturbance) and self.disturbance >= 0.0):
+            raise ValueError(f"disturbance: must be a number >= 0, got {self.disturbance!r}")
+        if not callable(self.physics):
+            raise ValueError(f"physics: must be a PhysicsStep (a callable), got {self.physics!r}")
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
 def rollout_one(
-    model: Any,
-    data: Any,
-    policy: Policy,
-    controller: Controller,
-    policy_params: Any,
-    task: Task,
-    horizon: int,
-    substeps: int = DEFAULT_SUBSTEPS,
-    gamma: float = DEFAULT_GAMMA,
-    potential: Callable[[jax.Array, jax.Array], jax.Array] | None = None,
-    physics: PhysicsStep = physics_step,
-    disturbance: float = 1.0,
-    terminal: Callable[[jax.Array, jax.Array], jax.Array] | None = None,
-) -> Trajectory:
-    """One imagined future (unbatched: every output lacks the leading K axis)."""
+    config: LookaheadConfig, model: Any, data: Any, policy: Policy, controller: Controller,
+    policy_params: Any, task: Task, *, potential: StateFn | None = None,
+    terminal: StateFn | None = None,
+) -> Trajectory:  # fmt: skip
+    """One imagined future (unbatched: every output lacks the leading K axis).
+
+    The arguments are those of :func:`lookahead`, with ``policy_params`` of one rollout.
+    """
+    horizon, gamma, physics = config.horizon, config.gamma, config.physics
 
     def body(carry, t):
         d, prev = carry
         u = policy(d.qpos, d.qvel, t, policy_params)
-        d = physics(model, d, controller(d.qpos, d.qvel, u), substeps)
+        d = physics(model, d, controller(d.qpos, d.qvel, u), config.substeps)
         cur = object_poses(d.qpos, task.object_qpos)
-        r = reward(prev, cur, task.goal, task.radii, disturbance)
+        r = reward(prev, cur, task.goal, task.radii, config.disturbance)
         # A non-finite action counts too: C MuJoCo zeroes a non-finite ctrl (with a warning)
         # and steps on, where MJX's state turns non-finite.
         ok = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)) & jnp.all(jnp.isfinite(u))
@@ -180,50 +231,28 @@ def rollout_one(
 
 
 def lookahead(
-    model: Any,
-    data: Any,
-    policy: Policy,
-    controller: Controller,
-    policy_params: Any,
-    task: Task,
-    horizon: int,
-    substeps: int = DEFAULT_SUBSTEPS,
-    gamma: float = DEFAULT_GAMMA,
-    batch_size: int | None = None,
-    potential: Callable[[jax.Array, jax.Array], jax.Array] | None = None,
-    physics: PhysicsStep = physics_step,
-    model_fields: dict | None = None,
-    disturbance: float = 1.0,
-    terminal: Callable[[jax.Array, jax.Array], jax.Array] | None = None,
-) -> Trajectory:
+    config: LookaheadConfig, model: Any, data: Any, policy: Policy, controller: Controller,
+    policy_params: Any, task: Task, *, model_fields: dict | None = None,
+    potential: StateFn | None = None, terminal: StateFn | None = None,
+) -> Trajectory:  # fmt: skip
     """K imagined futures at once: the one place where rollouts are batched.
 
     Args:
-      model: ``mjx.Model`` of the scene (shared by all K).
+      config: the static settings (:class:`LookaheadConfig`: H, substeps, gamma, batches,
+        the reward's weight, the engine).
+      model: ``mjx.Model`` of the scene (shared by all K); the first argument of
+        ``config.physics``.
       data: ``mjx.Data`` of the current state (shared by all K).
       policy: see :data:`Policy`; it is evaluated on the simulated state every step.
       controller: maps an action to actuator controls.
       policy_params: pytree whose leaves have a leading K axis (weights (K, W), or action
         sequences (K, H, 2)).
       task: what the reward scores (:class:`Task`; shared by all K).
-      horizon: H, static.
-      substeps: physics steps per control step, static.
-      gamma: discount.
-      batch_size: static; if set and below K, the K rollouts run as sequential batches of
-        this many (``jax.lax.map``), which bounds memory and the batch of MJX's dense
-        factorizations. On CPU with jaxlib 0.10 keep ``batch_size * nv**3 / 3`` under 2e5
-        (see :func:`cpu_safe_batch`): above that jaxlib's LAPACK kernels split the batch
-        onto XLA's intra-op thread pool and wait for it, which deadlocks when as many such
-        calls run at once as the pool has threads (seen at K = 256 on 2 cores).
-      potential: optional ``Phi(qpos, qvel) -> ()`` for reward shaping (module docstring);
-        it changes ``returns`` only, not ``rewards``.
-      physics: how a control step is taken (:data:`PhysicsStep`); ``model`` is its first
-        argument. :class:`rmpc_jax.physics.c.CPhysics` receives the K samples of a
-        control step in one host call.
       model_fields: optional ``{name: (K, ...)}`` of ``mjx.Model`` fields, one value per
         rollout: rollout k imagines in ``model.replace(name=value[k], ...)``
         (:mod:`rmpc_jax.variants`).
-      disturbance: the reward's weight of the obstacles' motion (:func:`reward`).
+      potential: optional ``Phi(qpos, qvel) -> ()`` for reward shaping (module docstring);
+        it changes ``returns`` only, not ``rewards``.
       terminal: optional ``V(qpos, qvel) -> ()`` of the last state, returned as
         ``Trajectory.terminal`` and not part of the return (RMPC breaks ties of the
         return with it, :mod:`rmpc_jax.planners.rmpc`).
@@ -234,10 +263,11 @@ def lookahead(
     def one(args):
         p, fields = args
         m = model if fields is None else model.replace(**fields)
-        return rollout_one(m, data, policy, controller, p, task, horizon, substeps, gamma,
-                           potential, physics, disturbance, terminal)  # fmt: skip
+        return rollout_one(config, m, data, policy, controller, p, task, potential=potential,
+                           terminal=terminal)  # fmt: skip
 
     k = jax.tree_util.tree_leaves(policy_params)[0].shape[0]
+    batch_size = config.batch_size
     if batch_size is None or batch_size >= k:
         return jax.vmap(one)((policy_params, model_fields))
     return jax.lax.map(one, (policy_params, model_fields), batch_size=batch_size)
@@ -249,6 +279,6 @@ def cpu_safe_batch(nv: int) -> int:
     jaxlib's CPU LAPACK kernels run a batch on the calling thread while
     ``batch * cost < 2e5`` FLOP (``GetLapackBatchChunkSize`` in ``lapack_kernels.cc``),
     with a Cholesky costing about ``nv**3 / 3``; larger batches fan out to the intra-op
-    pool and can deadlock (see :func:`lookahead`). Pass the result as ``batch_size``.
+    pool and can deadlock (see :class:`LookaheadConfig`). Pass the result as ``batch_size``.
     """
     return max(1, int(2e5 // max(1, -(-(nv**3) // 3))) - 1)

@@ -27,7 +27,13 @@ import numpy as np
 
 from rmpc_jax.physics.backend import physics_backend
 from rmpc_jax.physics.mjx import physics_step
-from rmpc_jax.physics.rollout import DEFAULT_GAMMA, PhysicsStep, Trajectory, lookahead
+from rmpc_jax.physics.rollout import (
+    DEFAULT_GAMMA,
+    LookaheadConfig,
+    PhysicsStep,
+    Trajectory,
+    lookahead,
+)
 from rmpc_jax.planners.base import (
     Planner,
     SceneParams,
@@ -116,10 +122,9 @@ def _optimise(spec, cfg, params: SceneParams, data, key, plan, horizon,
     knots = jax.random.normal(key, (cfg.samples, cfg.knots, 2)) * cfg.noise * scale[None, None, :]
     noise = jnp.einsum("hk,skc->shc", interp, knots)  # (K, H, 2)
     seqs = spec.robot.clip_command(spec.robot_params, plan[None] + noise).at[0].set(plan)
-    traj = lookahead(
-        lookahead_model(spec, params), data, command_policy(spec), controller(spec), seqs,
-        task(spec, params.arrays), horizon, spec.lookahead_substeps, cfg.gamma, physics=physics,
-    )  # fmt: skip
+    look = LookaheadConfig(horizon, spec.lookahead_substeps, cfg.gamma, physics=physics)
+    traj = lookahead(look, lookahead_model(spec, params), data, command_policy(spec),
+                     controller(spec), seqs, task(spec, params.arrays))  # fmt: skip
     best = jnp.argmin(mpc_cost(traj, params.arrays, cfg))
     pick = jax.tree_util.tree_map(lambda x: x[best], traj)
     return seqs[best], pick, jnp.sum(traj.nan).astype(jnp.int32)

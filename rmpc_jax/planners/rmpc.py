@@ -64,7 +64,7 @@ import numpy as np
 from rmpc_jax import rmp
 from rmpc_jax import variants as model_variants
 from rmpc_jax.physics.backend import physics_backend
-from rmpc_jax.physics.rollout import DEFAULT_GAMMA, lookahead
+from rmpc_jax.physics.rollout import DEFAULT_GAMMA, LookaheadConfig, lookahead
 from rmpc_jax.planners.base import (
     Planner,
     SceneParams,
@@ -178,7 +178,7 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
     """Build the RMPC planner (see the module docstring).
 
     ``batch_size`` runs the K look-ahead rollouts in sequential batches of that size
-    (:func:`rmpc_jax.physics.rollout.lookahead`; e.g. ``rollout.cpu_safe_batch(nv)`` on CPU).
+    (:class:`rmpc_jax.physics.rollout.LookaheadConfig`; e.g. ``rollout.cpu_safe_batch(nv)`` on CPU).
     ``shaping`` (>= 0, unitless) scales the shaping potential (module docstring).
     ``backend`` is the look-ahead's physics, ``"mjx"`` or ``"c"``; ``"c"`` needs
     ``mj_model``, the C model of the look-ahead (:func:`rmpc_jax.physics.backend.physics_backend`).
@@ -217,6 +217,8 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
     check_escape(spec, search, escape_after, escape_steps, escape_stage)
     window = (escape_after, escape_steps) if escape_after else (0, 0)
     physics = physics_backend(backend, mj_model, params0.lookahead_model()[0])
+    config = LookaheadConfig(horizon, spec.lookahead_substeps, gamma, batch_size,
+                             float(disturbance), physics)  # fmt: skip
     ctrl = controller(spec)
 
     object_dofs = spec.oq()
@@ -233,9 +235,8 @@ def make(spec: Spec, params0: SceneParams, samples: int = 64, horizon: int = 20,
             fields = {k: jnp.repeat(v, samples, axis=0) for k, v in fields.items()}  # (G K, ...)
             weights = jnp.tile(weights, (variants, 1))  # (G K, W)
         traj = lookahead(
-            model, start_data(p, obs), rmp_policy(spec, p.arrays), ctrl, weights,
-            task(spec, p.arrays), horizon, spec.lookahead_substeps, gamma, batch_size, phi, physics,
-            fields, float(disturbance), value,
+            config, model, start_data(p, obs), rmp_policy(spec, p.arrays), ctrl, weights,
+            task(spec, p.arrays), model_fields=fields, potential=phi, terminal=value,
         )  # fmt: skip
         if variants == 1:
             return traj.returns, traj.first_action, traj.nan, traj.terminal
