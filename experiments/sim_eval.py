@@ -107,14 +107,14 @@ def build_parser() -> argparse.ArgumentParser:
                         "on for the car; --no-pose-approach: the point attractor)")
     p.add_argument("--shaping", type=float, default=0.0,
                    help="rmpc: scale of the potential-based reward shaping toward the pre-push pose "
-                        "(rmpc_jax/planners/rmpc.py; 0, the default, is the paper's reward)")
+                        "(rmpc_jax/planners/rmpc_base.py; 0, the default, is the paper's reward)")
     p.add_argument("--disturbance", type=float, default=None,
                    help="rmpc: the look-ahead reward's weight of the obstacles' motion "
                         f"(rmpc_jax.physics.rollout.reward; 1 is the paper's; default: {per_robot('disturbance')})")
     p.add_argument("--escape-after", type=int, default=None,
                    help="rmpc --search sample, rccar: after this many control steps with the "
                         "target still and the car near it, back off to a pose further behind "
-                        "and come in again (rmpc_jax/planners/rmpc.py; 0: off; default: "
+                        "and come in again (rmpc_jax/planners/sample.py; 0: off; default: "
                         f"{per_robot('escape_after')})")
     p.add_argument("--push-plan", action=argparse.BooleanOptionalAction, default=False,
                    help="rmpc, rmp and mpc: push toward the sub-goals of a plan of push legs "
@@ -124,7 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rmpc --search sample: rank samples whose look-ahead returns tie by how "
                         "near their last state is to the pre-push pose (with --push-plan, that "
                         "of the plan's next push) instead of taking the fixed weights "
-                        "(rmpc_jax/planners/rmpc.py; default off)")
+                        "(rmpc_jax/planners/sample.py; default off)")
     p.add_argument("--samples", type=int, default=None,
                    help=f"K, samples per planning step (rmpc, mpc); default: {per_robot('samples')}")
     p.add_argument("--horizon", type=int, default=None,

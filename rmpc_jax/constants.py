@@ -39,7 +39,7 @@ class StudySettings:
       iterations: ``rmpc``'s look-aheads per step (1 for ``"sample"``).
       disturbance: ``rmpc``'s weight of the obstacles' motion in the reward (1: the paper's).
       escape_after: ``rmpc``'s escape from a stall at the hand-over, after this many control
-        steps (:mod:`rmpc_jax.planners.rmpc`; 0: off; ``search="sample"`` only).
+        steps (:mod:`rmpc_jax.planners.sample`; 0: off; ``search="sample"`` only).
     """
 
     samples: int

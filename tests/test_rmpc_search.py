@@ -9,8 +9,17 @@ from jit_check import assert_step_compiles_once
 from rmpc_jax import rmp
 from rmpc_jax.physics import rollout
 from rmpc_jax.physics.c import CPhysics
-from rmpc_jax.planners import Observation, make_planner, observe, scene_params
+from rmpc_jax.planners import (
+    Observation,
+    cem,
+    make_planner,
+    make_spec,
+    observe,
+    sample,
+    scene_params,
+)
 from rmpc_jax.planners.base import approach_potential, controller, rmp_policy, start_data, task
+from rmpc_jax.planners.rmpc import CemState, RmpcConfig
 from rmpc_jax.planners.search import (
     TIE_TOLERANCE,
     all_tied,
@@ -265,3 +274,16 @@ def test_refinement_finds_better_weights(scenes):
 def test_bad_settings_name_the_field(scenes, config, field):
     with pytest.raises(ValueError, match=field):
         make_planner(scenes[0], "rmpc", **{"samples": K, **config})
+
+
+def test_config_fills_the_elites_and_a_search_builds_only_its_own(scenes):
+    """``RmpcConfig`` resolves CEM's default E; each search module refuses the other's config."""
+    assert RmpcConfig(samples=K, search="cem").elites == max(2, K // 8)
+    assert RmpcConfig(samples=K).elites is None
+    spec, params = make_spec(scenes[0]), scene_params(scenes[0])
+    with pytest.raises(ValueError, match="^search: 'cem'"):
+        sample.make(spec, params, RmpcConfig(samples=K, search="cem"))
+    with pytest.raises(ValueError, match="^search: 'sample'"):
+        cem.make(spec, params, RmpcConfig(samples=K))
+    assert isinstance(cem.make(spec, params, RmpcConfig(samples=K, search="cem")).init(
+        jax.random.PRNGKey(0)), CemState)  # fmt: skip

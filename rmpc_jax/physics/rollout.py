@@ -255,7 +255,7 @@ def lookahead(
         it changes ``returns`` only, not ``rewards``.
       terminal: optional ``V(qpos, qvel) -> ()`` of the last state, returned as
         ``Trajectory.terminal`` and not part of the return (RMPC breaks ties of the
-        return with it, :mod:`rmpc_jax.planners.rmpc`).
+        return with it, :mod:`rmpc_jax.planners.sample`).
 
     Returns:
       A :class:`Trajectory` with leading axis K.

@@ -24,7 +24,7 @@ PLANNED = ("rmpc", "rmp", "mpc")
 
 # method -> (builder(spec, params0, **config), the dataclass its ``**config`` fills, if any)
 _BUILDERS = {
-    "rmpc": (rmpc.make, None),
+    "rmpc": (rmpc.make, rmpc.RmpcConfig),
     "rmp": (fixed.make, None),
     "mpc": (mpc.make_mpc, mpc.MpcConfig),
     "open_loop": (mpc.make_open_loop, mpc.MpcConfig),

@@ -2,7 +2,7 @@
 
 :func:`sample_around` is RMPC's draw of K weight vectors (row 0 the mean); :func:`to_unit`
 and :func:`from_unit` map weights to and from the unit box in which ``search="cem"``
-(:mod:`rmpc_jax.planners.rmpc`) fits its Gaussian; :func:`choose` picks the winning sample
+(:mod:`rmpc_jax.planners.cem`) fits its Gaussian; :func:`choose` picks the winning sample
 with ties broken by a value (``tie_break``). Shapes: K samples, W weights
 (:data:`rmpc_jax.rmp.WEIGHT_NAMES`).
 """

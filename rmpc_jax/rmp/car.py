@@ -232,7 +232,7 @@ def approach_distance(robot: RobotState, scene: SceneState) -> jax.Array:
     (``robot.turn_radius``) the length of the shortest Reeds–Shepp path from its rear axle
     to the pose lined up behind the target (:mod:`rmpc_jax.reeds_shepp`), otherwise the
     Euclidean distance of its control point to the pre-push point. It ignores obstacles;
-    RMPC uses ``-shaping * approach_distance`` as a potential (``planners.rmpc``).
+    RMPC uses ``-shaping * approach_distance`` as a potential (``planners.rmpc_base``).
 
     Returns:
       () distance, finite for any finite input.

@@ -50,7 +50,7 @@ WEIGHT_TABLE: tuple[tuple[str, float, float, float, bool], ...] = (
     # Pinned by default: sampling it over STAGE_RANGE did not help on development scenes.
     ("line_gate", 1.0, 1.0, 1.0, False),  # how far a car's "lined up" (g_line) counts, 0-1:
     # 0 keeps the push off and stages the full stage_distance back (RMPC's escape,
-    # planners.rmpc); pinned at 1; unused by the pusher.
+    # planners.sample); pinned at 1; unused by the pusher.
 )
 
 WEIGHT_NAMES: tuple[str, ...] = tuple(row[0] for row in WEIGHT_TABLE)

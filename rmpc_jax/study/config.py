@@ -71,7 +71,7 @@ class EvalConfig:
       disturbance: rmpc: the look-ahead reward's weight of the obstacles' motion
         (:func:`rmpc_jax.physics.rollout.reward`).
       escape_after: rmpc with ``search="sample"`` and the pose approach: the escape from a
-        stall at the hand-over after this many control steps (:mod:`rmpc_jax.planners.rmpc`;
+        stall at the hand-over after this many control steps (:mod:`rmpc_jax.planners.sample`;
         0: off; None: the robot's study setting for the ``"sample"`` search, else 0).
       push_plan: rmpc, rmp and mpc push toward the sub-goals of a plan of push legs round
         the obstacles (:mod:`rmpc_jax.planners.push_plan`).
