@@ -12,14 +12,11 @@ from jit_check import assert_step_compiles_once
 
 from rmpc_jax.planners import make_planner, observe, scene_params
 from rmpc_jax.planners.push_plan import (
-    GRACE,
     LEG_COST,
-    MARGIN,
     PlannedState,
     plan_legs,
     plan_numpy,
     segment_distance,
-    start_need,
     with_push_plan,
 )
 from rmpc_jax.scene import Scene, compile_scene
@@ -247,37 +244,3 @@ def test_the_straight_push_is_blocked_where_an_obstacle_overlaps_the_sweep():
     assert not blocked(0.3, 0.08) and not blocked(0.3, -0.08)
     assert not blocked(0.8, 0.0)  # beyond the goal, past the sweep
     assert not straight_push_blocked(Scene.from_dict({**SCENE, "objects": SCENE["objects"][:1]}))
-
-
-@pytest.mark.parametrize("dip, straight", [(GRACE - 0.002, True), (GRACE + 0.002, False)])
-def test_a_target_just_inside_the_margin_keeps_a_leg_that_grazes_within_the_grace(dip, straight):
-    """A target 5 mm inside an obstacle's margin: the straight leg that passes ``dip`` closer.
-
-    The obstacle stands beside the target; the goal lies at an angle toward it, so the leg's
-    closest approach is ``c cos(theta)`` for the target's distance ``c`` from the obstacle. Within
-    GRACE (1 cm) the straight push stays the plan; beyond it the plan goes round.
-    """
-    radius = 0.06
-    c = radius + R_T + MARGIN - 0.005  # 5 mm inside the margin, above half of it
-    theta = np.arccos(1.0 - dip / c)
-    target, centre = np.zeros(2), np.array([0.0, c])
-    goal = np.array([np.cos(theta), np.sin(theta)])
-    assert float(segment_distance(jnp.asarray(target), jnp.asarray(goal), jnp.asarray(centre))) == pytest.approx(c - dip, abs=1e-6)
-    plan = _plan(target, [centre], [radius], goal)
-    assert (int(plan.first) == -1 and int(plan.legs) == 1) is straight
-    cost, path = plan_numpy(target, R_T, [centre], [radius], goal, R_ROBOT)
-    assert (path == []) is straight
-    assert float(plan.cost) == pytest.approx(cost, abs=1e-5)
-
-
-def test_the_grace_stops_at_half_the_margin():
-    """Within GRACE of its gap but below half the margin: the leg is not admitted."""
-    radius = 0.06
-    c = radius + R_T + 0.5 * MARGIN + 0.002  # 2 mm above half the margin
-    dip = 0.004  # within GRACE, but it would end 2 mm below half the margin
-    theta = np.arccos(1.0 - dip / c)
-    goal = np.array([np.cos(theta), np.sin(theta)])
-    need = start_need(jnp.zeros(2), jnp.asarray([[0.0, c]]), jnp.asarray([radius + R_T]))
-    assert float(need[0]) == pytest.approx(radius + R_T + 0.5 * MARGIN, abs=1e-6)
-    plan = _plan(np.zeros(2), [[0.0, c]], [radius], goal)
-    assert int(plan.first) != -1

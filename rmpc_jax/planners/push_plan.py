@@ -6,11 +6,8 @@ instead: one to three straight push legs, ``target -> w1 -> w2 -> goal``, throug
 placed round each obstacle's inflated footprint, such that
 
 * the disc the target sweeps (its bounding radius plus ``margin``) clears every obstacle
-  on every leg; a target already closer to an obstacle than that may come at most
-  :data:`GRACE` closer on its first leg, and no closer than half the margin, and one
-  already within half the margin may only move away (a push that slides it off) — so that
-  a target the push has carried a few millimetres into the margin keeps its plan instead
-  of turning back;
+  on every leg; a target already closer to an obstacle than that may only move away from
+  it on its first leg (a push that slides it off);
 * every leg starts from a free pre-push pose: the robot's disc behind the leg's start, along
   the leg, clears every obstacle (a leg whose pre-push pose is occupied is no leg);
 * the plan is the cheapest of all such paths, by length plus :data:`LEG_COST` for each
@@ -50,7 +47,6 @@ LEG_COST = 0.25  # m: the price of a reposition (each leg after the first)
 HOLD = 0.10  # m: the last plan's first waypoint is kept while it costs at most this more
 AIM_POINTS = 16  # points on each later leg tested for a clear push from the target (the aim)
 STANDOFF = 0.02  # m: the pre-push pose's gap between robot and target discs
-GRACE = 0.01  # m: how much closer than it is a target within the margin may pass an obstacle
 
 
 class LegPlan(NamedTuple):
@@ -107,9 +103,9 @@ def leg_clear(a, b, centres, inflated, start_gap, radii, standoff, robot_radius,
       b: (..., 2) the leg's end.
       centres: (M, 2) obstacle centres.
       inflated: (M,) the least distance of the target's centre from each obstacle centre.
-      start_gap: (M,) the least distance the leg may keep from each obstacle centre where
-        its start is the target's current position (:func:`start_need`: a leg may start
-        inside an inflated disc only there), else ``inflated``.
+      start_gap: (M,) the distance of the leg's start from each obstacle where it is the
+        target's current position (a leg may start inside an inflated disc only there, and
+        then only move away), else ``inflated``.
       radii: (M,) the obstacles' bounding radii.
       standoff: () distance from the target's centre to the robot's at the pre-push pose.
       robot_radius: () the robot's bounding radius: its disc at the pre-push pose clears
@@ -137,18 +133,6 @@ def leg_clear(a, b, centres, inflated, start_gap, radii, standoff, robot_radius,
     return jnp.all((swept >= need - 1e-6) & (posed >= r), axis=-1)
 
 
-def start_need(target, centres, touching, margin: float = MARGIN):
-    """(M,) the least distance a first leg from ``target`` (2,) keeps from each obstacle centre.
-
-    ``touching`` (M,) is where the target's and each obstacle's bounding discs touch. Outside
-    the margin band this is ``touching + margin`` (any leg); a target within the band may
-    come :data:`GRACE` closer than it is, down to half the margin, and one within half the
-    margin no closer than it is (:func:`leg_clear` takes the least of this and the band).
-    """
-    here = jnp.linalg.norm(target[None] - centres, axis=-1)  # (M,)
-    return jnp.minimum(here, jnp.maximum(here - GRACE, touching + 0.5 * margin))
-
-
 def plan_legs(target: jax.Array, target_radius: jax.Array, centres: jax.Array,
               radii: jax.Array, goal: jax.Array, robot_radius: jax.Array,
               prev: jax.Array | int = -1, margin: float = MARGIN,
@@ -171,7 +155,7 @@ def plan_legs(target: jax.Array, target_radius: jax.Array, centres: jax.Array,
     reach = robot_radius if robot_half is None else robot_half[0]
     standoff = target_radius + reach + STANDOFF
     w = waypoints(centres, inflated)  # (P, 2)
-    here = start_need(target, centres, radii + target_radius, margin)  # (M,)
+    here = jnp.linalg.norm(target[None] - centres, axis=-1)  # (M,): the start's own gaps
     wide = inflated  # a leg from a waypoint has no exemption
 
     def clear(a, b, gap):
@@ -288,7 +272,6 @@ def plan_numpy(target, target_radius, centres, radii, goal, robot_radius, margin
     standoff = target_radius + reach + STANDOFF
     w = np.asarray(waypoints(jnp.asarray(centres, jnp.float32), jnp.asarray(inflated, jnp.float32)))
     here = np.linalg.norm(target - centres, axis=-1)
-    here = np.minimum(here, np.maximum(here - GRACE, radii + target_radius + 0.5 * margin))
 
     def posed_clear(pre, u, c, r):
         if robot_half is None:
