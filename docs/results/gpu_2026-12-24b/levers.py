@@ -16,7 +16,7 @@ out). Per variant and K, one JSON row:
 
 * ``lookahead_s``: median of ``--repeats`` calls of the jitted look-ahead ``(K, H)`` at the
   bench's observation, new weights every call, after a first (compile) call that is
-  dropped (``rmpc_jax.study.bench.timed``, as the bench's ``lookahead_s``), with the
+  dropped (``rmpc_jax.bench.throughput.timed``, as the bench's ``lookahead_s``), with the
   fastest and slowest call; ``lookahead_steps_per_s`` = ``K H S / lookahead_s``;
 * ``plan_hz`` (variants named by ``--plan-hz``): jitted ``make_planner(..., "rmpc",
   search="sample").step`` calls per second, as the bench's;
@@ -48,7 +48,9 @@ import numpy as np
 from mujoco import mjx
 
 from rmpc_jax import rmp
-from rmpc_jax.c_lookahead import BACKENDS, physics_backend
+from rmpc_jax.bench.throughput import DEFAULT_SEED, timed
+from rmpc_jax.physics.backend import BACKENDS, physics_backend
+from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS, LookaheadConfig, lookahead
 from rmpc_jax.planners import Observation, make_planner, observe
 from rmpc_jax.planners.base import (
     controller,
@@ -59,9 +61,7 @@ from rmpc_jax.planners.base import (
     start_data,
     task,
 )
-from rmpc_jax.rollout import DEFAULT_SUBSTEPS, lookahead
 from rmpc_jax.scene import WARP_WORLDS, compile_scene, random_scene
-from rmpc_jax.study.bench import DEFAULT_SEED, timed
 
 # name: (opt settings of the planning model, MuJoCo Warp's iteration-cap prints)
 VARIANTS = {  # in the order run (``--budget-s`` skips the last)
@@ -100,7 +100,7 @@ def variant_scene(compiled, opt: dict):
 
 def build(cv, horizon: int, substeps: int, backend: str, warnings: bool):
     """``(f(obs, weights) -> (returns, objects, nan), physics)``: the jitted look-ahead of ``cv``."""
-    from rmpc_jax import warp_lookahead
+    from rmpc_jax.physics import warp as warp_lookahead
 
     spec = make_spec(cv, substeps)
     params = scene_params(cv)
@@ -110,10 +110,10 @@ def build(cv, horizon: int, substeps: int, backend: str, warnings: bool):
 
     @jax.jit
     def f(params, obs, w):
+        config = LookaheadConfig(horizon, spec.lookahead_substeps, physics=physics)
         traj = lookahead(
-            lookahead_model(spec, params), start_data(params, obs), rmp_policy(spec, params.arrays),
-            controller(spec), w, task(spec, params.arrays), horizon, spec.lookahead_substeps,
-            physics=physics,
+            config, lookahead_model(spec, params), start_data(params, obs),
+            rmp_policy(spec, params.arrays), controller(spec), w, task(spec, params.arrays),
         )  # fmt: skip
         return traj.returns, traj.objects, traj.nan
 
@@ -253,7 +253,7 @@ def main(argv=None) -> None:
                     row[s]["max_return_diff_vs_reference"] = float(np.abs(r[ok] - rr[ok]).max())
                     row[s]["spearman_vs_reference"] = spearman(r[ok], rr[ok])
             if name in plan_hz and args.repeats:
-                from rmpc_jax import warp_lookahead
+                from rmpc_jax.physics import warp as warp_lookahead
 
                 warp_lookahead.SOLVER_WARNINGS = warnings
                 planner = make_planner(cv, "rmpc", substeps=args.substeps, samples=K,

@@ -28,10 +28,10 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 from levers import VARIANTS, build, push_observation, variant_scene  # noqa: E402
 
 from rmpc_jax import rmp  # noqa: E402
+from rmpc_jax.bench.throughput import DEFAULT_SEED  # noqa: E402
+from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS  # noqa: E402
 from rmpc_jax.planners import observe  # noqa: E402
-from rmpc_jax.rollout import DEFAULT_SUBSTEPS  # noqa: E402
 from rmpc_jax.scene import WARP_WORLDS, compile_scene, random_scene  # noqa: E402
-from rmpc_jax.study.bench import DEFAULT_SEED  # noqa: E402
 
 
 def main(argv=None) -> None:
