@@ -231,7 +231,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--deterministic", action=argparse.BooleanOptionalAction, default=True,
                    help=f"GPU: run XLA with {DETERMINISTIC_XLA_FLAGS} (no autotuning, no atomic "
                         "scatter-adds), so that a rerun gives the same episodes (default on; "
-                        "no effect on CPU)")
+                        "no effect on CPU; none on --backend warp either, whose kernels "
+                        "accumulate with atomics: name --backend mjx for identical GPU reruns)")
     return p
 
 
