@@ -70,7 +70,7 @@ def rollout(p0: jax.Array, scene: rmp.SceneState, weights: jax.Array, steps: int
     def step(carry, _):
         p, v = carry
         a = rmp.rmp_accel(rmp.RobotState(p, v, jnp.float32(ROBOT_RADIUS)), scene, weights)
-        v = clip_norm(v + DT * clip_norm(a, rmp.MAX_ACCEL), rmp.MAX_SPEED)
+        v = clip_norm(v + DT * clip_norm(a, rmp.tuning.MAX_ACCEL), rmp.tuning.MAX_SPEED)
         p, v = _project_out(p + DT * v, v, scene.target_pose, scene.target_shape, ROBOT_RADIUS)
         sdf = jax.vmap(rmp.footprint_sdf, (None, 0, 0))
         obs = jnp.min(sdf(p, scene.obstacle_pose, scene.obstacle_shape)) - ROBOT_RADIUS

@@ -59,7 +59,7 @@ def _integrate(accel_fn, p0, steps, contact=None):
     def step(carry, _):
         p, v = carry
         a = accel_fn(p, v)
-        v = _clip_norm(v + _DT * _clip_norm(a, rmp.MAX_ACCEL), rmp.MAX_SPEED)
+        v = _clip_norm(v + _DT * _clip_norm(a, rmp.tuning.MAX_ACCEL), rmp.tuning.MAX_SPEED)
         p = p + _DT * v
         if contact is not None:
             d, g = jax.value_and_grad(rmp.footprint_sdf)(p, *contact)
@@ -259,7 +259,7 @@ def test_robot_footprint_is_a_box_or_a_disc():
 
 
 # T log 2 of the soft maximum in footprint_distance: its largest underestimate.
-_SMAX_SLACK = rmp.SMAX_T * np.log(2.0) + 1e-6
+_SMAX_SLACK = rmp.tuning.SMAX_T * np.log(2.0) + 1e-6
 
 
 def test_footprint_distance_analytic_and_conservative():
@@ -705,7 +705,7 @@ def test_push_direction_follows_the_tangent_round_a_blocking_obstacle():
     np.testing.assert_allclose(_angle(half), 0.5 * np.degrees(alpha - beta), atol=1e-3)
     # The turn is capped where a flat pusher could no longer drag the target along.
     near = push(_detour_scene([0.15, 0.0]), 0.04, margin, 1.0, -1.0)
-    np.testing.assert_allclose(_angle(near), -np.degrees(rmp.DETOUR_MAX), atol=1e-3)
+    np.testing.assert_allclose(_angle(near), -np.degrees(rmp.tuning.DETOUR_MAX), atol=1e-3)
 
 
 @pytest.mark.parametrize(

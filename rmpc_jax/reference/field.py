@@ -24,25 +24,25 @@ from rmpc_jax.reference.geometry import (
     support_distance,
 )
 
-_GOAL_FALLBACK = np.asarray(rmp.GOAL_FALLBACK, np.float64)
+_GOAL_FALLBACK = np.asarray(rmp.tuning.GOAL_FALLBACK, np.float64)
 _INDEX = {name: i for i, name in enumerate(rmp.WEIGHT_NAMES)}
 
 
 def goal_attractor(x, xd, gain, damping, scale):
     """NumPy :func:`rmpc_jax.rmp.goal_attractor`: ``f (2,), M (2, 2)``."""
-    s = soft_normalize(x, rmp.ATTRACTOR_SOFTNESS)
+    s = soft_normalize(x, rmp.tuning.ATTRACTOR_SOFTNESS)
     f = -gain * s - damping * xd
-    b = math.exp(-float(x @ x) / (2.0 * rmp.ATTRACTOR_SIGMA**2))
-    M = scale * ((1.0 - b) * np.outer(s, s) + (b + rmp.METRIC_FLOOR) * np.eye(2))
+    b = math.exp(-float(x @ x) / (2.0 * rmp.tuning.ATTRACTOR_SIGMA**2))
+    M = scale * ((1.0 - b) * np.outer(s, s) + (b + rmp.tuning.METRIC_FLOOR) * np.eye(2))
     return f, M
 
 
 def distance_avoidance(d, dd, scale, gain, damping, reach):
     """NumPy :func:`rmpc_jax.rmp.distance_avoidance`: ``f (), m ()``."""
-    z = max(d / reach, rmp.AVOID_ZMIN)
+    z = max(d / reach, rmp.tuning.AVOID_ZMIN)
     near = max(1.0 - z, 0.0)
     w = near * near / z
-    u = smoothstep((rmp.V_OFF - dd) / (rmp.V_OFF + rmp.V_APPROACH))
+    u = smoothstep((rmp.tuning.V_OFF - dd) / (rmp.tuning.V_OFF + rmp.tuning.V_APPROACH))
     f = gain * near * near - damping * near * min(dd, 0.0)
     return f, scale * w * u
 
@@ -53,7 +53,7 @@ def solve_metric(A, b):
     a, c, o = A[0, 0], A[1, 1], A[0, 1]
     tr = a + c
     det = a * c - o * o
-    if det > rmp.PINV_RTOL * tr * tr:
+    if det > rmp.tuning.PINV_RTOL * tr * tr:
         P = np.array([[c, -o], [-o, a]]) / det
     elif tr > 1e-30:
         P = A / tr / tr
@@ -91,7 +91,7 @@ def push_direction(target_pose, target_shape, obstacle_pose, obstacle_shape, goa
     left = psi_l + psi_r < side * (psi_l - psi_r)
     psi = gain * (psi_l if left else psi_r)
     if clip:
-        psi = float(np.clip(psi, -rmp.DETOUR_MAX, rmp.DETOUR_MAX))
+        psi = float(np.clip(psi, -rmp.tuning.DETOUR_MAX, rmp.tuning.DETOUR_MAX))
     return math.cos(psi) * u0 + math.sin(psi) * n0, psi
 
 
@@ -116,7 +116,7 @@ def snap_direction(u, yaw, limit, facing, turn):
         else:
             t = qf - sense * quarter + sense * min(max(d + quarter, -limit), limit)
     else:
-        q = qf if abs(_wrap(a - qf)) < quarter / 2 + rmp.FACE_HYSTERESIS else round(a / quarter) * quarter
+        q = qf if abs(_wrap(a - qf)) < quarter / 2 + rmp.tuning.FACE_HYSTERESIS else round(a / quarter) * quarter
         t = q + min(max(_wrap(a - q), -limit), limit)
     return math.cos(t) * e1 + math.sin(t) * e2
 
@@ -159,7 +159,7 @@ def rmp_accel(robot, scene, weights) -> np.ndarray:
     # Off-centre push during a detour, shifted along the robot's lateral axis: the push
     # geometry is built round c_v.
     spare = support_distance(u_perp, shape_r, pose_r[2]) - support_distance(u_perp, ts, tp[2])
-    toward = float(np.clip(psi / rmp.OFFSET_RAMP, -1.0, 1.0))
+    toward = float(np.clip(psi / rmp.tuning.OFFSET_RAMP, -1.0, 1.0))
     e_r = axes(pose_r[2])[1]
     c_v = c + (w["push_offset"] * max(spare, 0.0) * toward * float(e_r @ u_perp)) * e_r
     rel = p - c_v
@@ -174,9 +174,9 @@ def rmp_accel(robot, scene, weights) -> np.ndarray:
     along = -float(rel @ u)
     cos_behind = along / max(rho, 1e-6)
     across = abs(float(rel @ u_perp)) - max(spare, 0.0)
-    g_lat = smoothstep((reach * rmp.SIN_CONE_OUT - across) / (reach * (rmp.SIN_CONE_OUT - rmp.SIN_CONE_IN)))
+    g_lat = smoothstep((reach * rmp.tuning.SIN_CONE_OUT - across) / (reach * (rmp.tuning.SIN_CONE_OUT - rmp.tuning.SIN_CONE_IN)))
     g_cone = g_lat * smoothstep(along / (0.5 * reach))
-    g_contact = 1.0 - smoothstep((clearance - rmp.CONTACT_NEAR) / (rmp.CONTACT_FAR - rmp.CONTACT_NEAR))
+    g_contact = 1.0 - smoothstep((clearance - rmp.tuning.CONTACT_NEAR) / (rmp.tuning.CONTACT_FAR - rmp.tuning.CONTACT_NEAR))
     g_push = g_cone * g_contact
 
     A = np.zeros((2, 2))
@@ -195,7 +195,7 @@ def rmp_accel(robot, scene, weights) -> np.ndarray:
     # Approach, toward where the two footprints' boundaries meet on the push axis (p_pre).
     f_app, M_app = goal_attractor(p - p_pre, v, w["approach_gain"], w["approach_damping"],
                                   w["approach_scale"])  # fmt: skip
-    g_front = smoothstep(-cos_behind / rmp.COS_FRONT)
+    g_front = smoothstep(-cos_behind / rmp.tuning.COS_FRONT)
     M_axis = float(u @ M_app @ u) * np.outer(u, u)
     add2(f_app, (1.0 - g_push) * ((1.0 - g_front) * M_app + g_front * M_axis))
 
@@ -211,16 +211,16 @@ def rmp_accel(robot, scene, weights) -> np.ndarray:
         w["field_a1"] * xs * xs - w["field_a2"] * ys * ys - w["field_a3"],
         w["field_a4"] * xs * ys,
     ])  # fmt: skip
-    vf = soft_normalize(field, rmp.FIELD_SOFTNESS)
-    slow = safe_norm(soft_normalize(to_goal, rmp.ATTRACTOR_SOFTNESS))
+    vf = soft_normalize(field, rmp.tuning.FIELD_SOFTNESS)
+    slow = safe_norm(soft_normalize(to_goal, rmp.tuning.ATTRACTOR_SOFTNESS))
     v_des = w["field_speed"] * slow * (vf[0] * u + vf[1] * u_perp)
-    locality = 1.0 / (1.0 + (max(clearance, 0.0) / rmp.FIELD_REACH) ** 2)
+    locality = 1.0 / (1.0 + (max(clearance, 0.0) / rmp.tuning.FIELD_REACH) ** 2)
     add2(w["track_gain"] * (v_des - v), w["field_scale"] * locality * np.eye(2))
 
     # Orbit and robot-vs-target avoidance.
     phi = math.atan2(-local[1], -local[0])
     t_hat = perp(rel / max(safe_norm(rel), 1e-6))
-    v_t = -w["orbit_speed"] * float(np.clip(phi / rmp.ORBIT_ANGLE, -1.0, 1.0))
+    v_t = -w["orbit_speed"] * float(np.clip(phi / rmp.tuning.ORBIT_ANGLE, -1.0, 1.0))
     add1(t_hat, w["track_gain"] * (v_t - float(t_hat @ v)), w["orbit_scale"] * (1.0 - g_cone), 0.0)
     f_tgt, m_tgt = distance_avoidance(clearance - w["target_margin"], dd_t, w["target_scale"],
                                       w["avoid_gain"], w["avoid_damping"], w["avoid_range"])  # fmt: skip

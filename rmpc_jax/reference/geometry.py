@@ -15,12 +15,13 @@ import math
 import numpy as np
 
 from rmpc_jax import rmp
+from rmpc_jax.vec import TINY
 
 
 def safe_norm(x):
-    """Euclidean norm of ``x`` (2,), 0 below ``rmp.TINY`` (NumPy :func:`rmpc_jax.vec.safe_norm`)."""
+    """Euclidean norm of ``x`` (2,), 0 below ``TINY`` (NumPy :func:`rmpc_jax.vec.safe_norm`)."""
     s = float(x @ x)
-    return math.sqrt(s) if s > rmp.TINY else 0.0
+    return math.sqrt(s) if s > TINY else 0.0
 
 
 def smoothstep(t):
@@ -125,7 +126,7 @@ def pair_jet(pose_a, vel, shape_a, pose_b, shape_b):
     sa, n_a, H_a = sdf_hess(pose_b[:2], pose_a, shape_a)
     d_ba = sa - support_distance(n_a, shape_b, pose_b[2])
     g_ab, g_ba = n_b, -n_a
-    T = rmp.SMAX_T
+    T = rmp.tuning.SMAX_T
     hi, lo = max(d_ab, d_ba), min(d_ab, d_ba)
     e = math.exp((lo - hi) / T)
     d = hi + T * math.log1p(e) - T * math.log(2.0)
@@ -134,5 +135,5 @@ def pair_jet(pose_a, vel, shape_a, pose_b, shape_b):
     dg = g_ab - g_ba
     g = s_ab * g_ab + s_ba * g_ba
     H = s_ab * H_b + s_ba * H_a + (s_ab * s_ba / T) * np.outer(dg, dg)
-    curv = float(np.clip(vel @ H @ vel, -rmp.MAX_CURVATURE, rmp.MAX_CURVATURE))
+    curv = float(np.clip(vel @ H @ vel, -rmp.tuning.MAX_CURVATURE, rmp.tuning.MAX_CURVATURE))
     return d, g, float(g @ vel), curv

@@ -18,12 +18,14 @@ Modules, in the order the data flows:
 * :mod:`~rmpc_jax.rmp.car`: the Reeds–Shepp pose approach of a car-like robot.
 * :mod:`~rmpc_jax.rmp.field`: :func:`rmp_accel`, composed of the above.
 
-Every public name is re-exported here, so ``from rmpc_jax import rmp; rmp.rmp_accel(...)``
-works.
+Every public function and type is re-exported here, so ``from rmpc_jax import rmp;
+rmp.rmp_accel(...)`` works; the tuning constants stay in :mod:`rmpc_jax.rmp.tuning`
+(``rmp.tuning.MAX_SPEED``).
 """
 
 from __future__ import annotations
 
+from rmpc_jax.rmp import tuning
 from rmpc_jax.rmp.car import approach_distance, car_approach, rear_axle_pose
 from rmpc_jax.rmp.field import rmp_accel
 from rmpc_jax.rmp.flow import (
@@ -62,44 +64,6 @@ from rmpc_jax.rmp.push import (
     snap_direction,
 )
 from rmpc_jax.rmp.state import RobotState, SceneState
-from rmpc_jax.rmp.tuning import (
-    ATTRACTOR_SIGMA,
-    ATTRACTOR_SOFTNESS,
-    AVOID_ZMIN,
-    CONTACT_FAR,
-    CONTACT_NEAR,
-    COS_FRONT,
-    DETOUR_MAX,
-    FACE_HYSTERESIS,
-    FIELD_REACH,
-    FIELD_SOFTNESS,
-    GOAL_FALLBACK,
-    LINE_ACROSS_IN,
-    LINE_ACROSS_OUT,
-    LINE_AHEAD,
-    LINE_COS_IN,
-    LINE_COS_OUT,
-    MAX_ACCEL,
-    MAX_CURVATURE,
-    MAX_SPEED,
-    METRIC_FLOOR,
-    OFFSET_RAMP,
-    ORBIT_ANGLE,
-    PINV_RTOL,
-    RS_BRAKE,
-    RS_COLLISION_COST,
-    RS_CREEP,
-    RS_FINAL,
-    RS_GEAR,
-    RS_SAMPLES,
-    RS_SKIP,
-    RS_SOFT,
-    SIN_CONE_IN,
-    SIN_CONE_OUT,
-    SMAX_T,
-    V_APPROACH,
-    V_OFF,
-)
 from rmpc_jax.rmp.weights import (
     DEFAULT_RANGES,
     LOG_UNIFORM,
@@ -114,9 +78,9 @@ from rmpc_jax.rmp.weights import (
     unpack,
     weight_noise,
 )
-from rmpc_jax.vec import TINY
 
 __all__ = [
+    "tuning",
     # weights and state
     "DEFAULT_RANGES",
     "LOG_UNIFORM",
@@ -170,43 +134,5 @@ __all__ = [
     "rear_axle_pose",
     # field
     "rmp_accel",
-    # tuning constants
-    "ATTRACTOR_SIGMA",
-    "ATTRACTOR_SOFTNESS",
-    "AVOID_ZMIN",
-    "CONTACT_FAR",
-    "CONTACT_NEAR",
-    "COS_FRONT",
-    "DETOUR_MAX",
-    "FACE_HYSTERESIS",
-    "FIELD_REACH",
-    "FIELD_SOFTNESS",
-    "GOAL_FALLBACK",
-    "LINE_ACROSS_IN",
-    "LINE_ACROSS_OUT",
-    "LINE_AHEAD",
-    "LINE_COS_IN",
-    "LINE_COS_OUT",
-    "MAX_ACCEL",
-    "MAX_CURVATURE",
-    "MAX_SPEED",
-    "METRIC_FLOOR",
-    "OFFSET_RAMP",
-    "ORBIT_ANGLE",
-    "PINV_RTOL",
-    "RS_BRAKE",
-    "RS_COLLISION_COST",
-    "RS_CREEP",
-    "RS_FINAL",
-    "RS_GEAR",
-    "RS_SAMPLES",
-    "RS_SKIP",
-    "RS_SOFT",
-    "SIN_CONE_IN",
-    "SIN_CONE_OUT",
-    "SMAX_T",
-    "TINY",
-    "V_APPROACH",
-    "V_OFF",
 ]
 

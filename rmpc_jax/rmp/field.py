@@ -31,7 +31,7 @@ during a detour), x axis along the push direction ``u`` (:func:`~rmpc_jax.rmp.pu
 "Pushing" is the gate ``g_push`` of :func:`~rmpc_jax.rmp.push_gates`; with the pose approach a
 car must also be lined up as a car, heading included (``g_line``). Units are metres and
 seconds: accelerations are O(0.1-3) m/s^2 and desired speeds 0.2-0.3 m/s, and the caller clips
-to the robot's limits (:data:`~rmpc_jax.rmp.MAX_SPEED`, :data:`~rmpc_jax.rmp.MAX_ACCEL` for the
+to the robot's limits (:data:`~rmpc_jax.rmp.tuning.MAX_SPEED`, :data:`~rmpc_jax.rmp.tuning.MAX_ACCEL` for the
 pusher).
 """
 
