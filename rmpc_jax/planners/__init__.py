@@ -102,10 +102,9 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
         raise ValueError(
             f"config: unknown {', '.join(map(repr, unknown))} for {method!r}; known: {', '.join(known)}"
         )
-    defaults = planner_defaults(compiled.robot.name, method, config)
     spec = make_spec(compiled, substeps, pose_approach, lookahead_substeps)
-    if not spec.pose_approach:
-        defaults.pop("escape_after", None)  # the escape drives the pose approach
+    # The escape drives the pose approach: none without it.
+    defaults = planner_defaults(compiled.robot.name, method, config, spec.pose_approach)
     config = {**defaults, **config}
     if config.get("backend") in ("c", "warp") and config.get("mj_model") is None:
         config["mj_model"] = compiled.lookahead_mj_model

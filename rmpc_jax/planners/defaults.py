@@ -25,15 +25,17 @@ from rmpc_jax.constants import CEM_ITERATIONS, STUDY, StudySettings  # noqa: F40
 PAPER = {"samples": 64, "horizon": 20, "search": "sample", "iterations": 1, "disturbance": 1.0}
 
 
-def planner_defaults(robot: str, method: str, given=()) -> dict:
-    """The :data:`STUDY` settings that ``make_planner`` fills in for ``method`` on ``robot``.
+def planner_defaults(robot: str, method: str, given=(), pose_approach: bool = True) -> dict:
+    """The :data:`STUDY` settings that ``method`` on ``robot`` takes where ``given`` has none.
 
-    ``rmpc`` takes K, H, the search, the reward's disturbance weight and, with the
-    ``"sample"`` search, the escape (where the table has one); its iterations
-    follow the search in use (the table's for the table's search, :data:`CEM_ITERATIONS`
-    for another ``"cem"``, 1 for ``"sample"``). ``mpc`` takes K and H, ``open_loop`` K.
-    Keys in ``given`` (the caller's settings) are left out, and so is everything for a
-    robot kind without a row or a method without such settings.
+    The one defaulting rule of the planners' settings: ``make_planner`` and the study's
+    :class:`rmpc_jax.study.config.EvalConfig` both fill theirs here. ``rmpc`` takes K, H,
+    the search, the reward's disturbance weight and, with the ``"sample"`` search and the
+    pose approach (``pose_approach``), the escape (where the table has one); its
+    iterations follow the search in use (the table's for the table's ``"cem"`` search,
+    :data:`CEM_ITERATIONS` for another ``"cem"``, 1 for ``"sample"``). ``mpc`` takes K and
+    H, ``open_loop`` K. Keys in ``given`` (the caller's settings) are left out, and so is
+    everything for a robot kind without a row or a method without such settings.
 
     Returns:
       ``{name: value}`` to add to the caller's settings.
@@ -43,13 +45,13 @@ def planner_defaults(robot: str, method: str, given=()) -> dict:
     s = STUDY[robot]
     if method == "rmpc":
         search = given["search"] if "search" in given else s.search
-        if search == s.search:
-            iterations = s.iterations
+        if search != "cem":
+            iterations = 1
         else:
-            iterations = CEM_ITERATIONS if search == "cem" else 1
+            iterations = s.iterations if search == s.search else CEM_ITERATIONS
         out = {"samples": s.samples, "horizon": s.horizon, "search": search,
                "iterations": iterations, "disturbance": s.disturbance}  # fmt: skip
-        if s.escape_after and search == "sample":
+        if s.escape_after and search == "sample" and pose_approach:
             out["escape_after"] = s.escape_after
     elif method == "mpc":
         out = {"samples": s.samples, "horizon": s.horizon}
