@@ -267,9 +267,9 @@ def parse_args(argv=None) -> tuple[EvalConfig, bool]:
         except ValueError:
             p.error(f"--part: expected I/P or I/P/N with 0 <= I < P, got {args.part!r}")
     try:
-        cfg = EvalConfig(**flags)
-        if cfg.resume is None and cfg.out is not None:
-            store.check_new_folder(cfg.out)
+        cfg = EvalConfig.from_flags(**flags)
+        if cfg.run.resume is None and cfg.run.out is not None:
+            store.check_new_folder(cfg.run.out)
     except ValueError as e:
         p.error(str(e))
     return cfg, deterministic

@@ -87,8 +87,8 @@ def test_an_auto_run_records_its_budget_rule_and_refuses_another(tmp_path):
 
     assert budget.budget_rule(3.5) == ("max(floor, ceil(3.5 * L / (v_max * 0.1 s))); "
                                        "floor: pusher 80, rccar 450")  # fmt: skip
-    assert "budget_rule" not in EvalConfig(steps=80).to_json()
-    new = EvalConfig(steps="auto").to_json()
+    assert "budget_rule" not in EvalConfig.from_flags(steps=80).to_json()
+    new = EvalConfig.from_flags(steps="auto").to_json()
     assert new["budget_rule"] == budget.budget_rule()
     store.check_resume(dict(new), new, tmp_path)  # the same rule resumes
     other = {**new, "budget_rule": budget.budget_rule(1234)}
@@ -100,7 +100,7 @@ def test_an_auto_run_records_its_budget_rule_and_refuses_another(tmp_path):
     with pytest.raises(ValueError, match=r"records the --steps auto budget rule 'max\(80, ceil\(4 "):
         store.check_resume(legacy, other, tmp_path)
     # A run with a fixed T has no rule to check.
-    fixed = EvalConfig(steps=80).to_json()
+    fixed = EvalConfig.from_flags(steps=80).to_json()
     store.check_resume(fixed, {**fixed, "budget_rule": "anything"}, tmp_path)
 
 
@@ -131,8 +131,8 @@ def test_cut_episode_is_the_episode_of_the_shorter_budget():
 def test_steps_auto_is_a_config_value():
     from rmpc_jax.study.config import ConfigError, EvalConfig
 
-    assert EvalConfig(steps="auto").steps == "auto"
+    assert EvalConfig.from_flags(steps="auto").world.steps == "auto"
     with pytest.raises(ConfigError, match="^--steps: a number of control steps or 'auto'"):
-        EvalConfig(steps="soon")
+        EvalConfig.from_flags(steps="soon")
     with pytest.raises(ConfigError, match="^--steps: must be >= 1"):
-        EvalConfig(steps=0)
+        EvalConfig.from_flags(steps=0)

@@ -64,14 +64,14 @@ def ray_address(tmp_path_factory):
 def reference(tmp_path_factory):
     """The study run by this process alone (--workers 1)."""
     out = tmp_path_factory.mktemp("local")
-    run_study(EvalConfig(**FLAGS, out=out), progress=False)
+    run_study(EvalConfig.from_flags(**FLAGS, out=out), progress=False)
     return out
 
 
 @pytest.fixture(scope="module")
 def ray_run(tmp_path_factory, ray_address):
     out = tmp_path_factory.mktemp("ray")
-    run_study(EvalConfig(**FLAGS, cluster="ray", out=out), progress=False)
+    run_study(EvalConfig.from_flags(**FLAGS, cluster="ray", out=out), progress=False)
     return out
 
 
@@ -94,7 +94,7 @@ def _episodes(folder, method="direct"):
 
 def _chunk(scenes):
     """The driver's name for the chunk of ``scenes`` of FLAGS' unit (Chunk.name)."""
-    return Chunk("direct", load_scenes(EvalConfig(**FLAGS))[0]["obj"].template_key(), scenes).name()
+    return Chunk("direct", load_scenes(EvalConfig.from_flags(**FLAGS))[0]["obj"].template_key(), scenes).name()
 
 
 def _driver(monkeypatch, faults=None, **kwargs):
@@ -159,34 +159,34 @@ def test_cluster_flags_are_checked_and_only_schedule():
                         ({"cluster": "ray", "task_timeout": float("nan")}, "--task-timeout: .*, got nan"),
                         ({"cluster": "ray", "task_timeout": "1h"}, "--task-timeout: .*, got '1h'")):  # fmt: skip
         with pytest.raises(ConfigError, match=says):
-            EvalConfig(**flags)
-    assert EvalConfig(cluster="ray", task_timeout=2).task_timeout == 2
+            EvalConfig.from_flags(**flags)
+    assert EvalConfig.from_flags(cluster="ray", task_timeout=2).run.task_timeout == 2
     for key in ("cluster", "address", "gpus_per_task", "ship_code", "task_timeout", "fail_fast"):
         assert key not in store.RESUME_KEYS and key not in store.RESTORED_KEYS
         assert key in cluster.SCHEDULING
-    local = EvalConfig(backend="c").to_json()
-    ray = EvalConfig(backend="c", cluster="ray", address="auto", ship_code=True, task_timeout=60.0,
+    local = EvalConfig.from_flags(backend="c").to_json()
+    ray = EvalConfig.from_flags(backend="c", cluster="ray", address="auto", ship_code=True, task_timeout=60.0,
                      fail_fast=True)  # fmt: skip
     store.check_resume(local, ray.to_json(), ".")
-    assert cluster.study_key(ray, {}) == cluster.study_key(EvalConfig(backend="c"), {})
+    assert cluster.study_key(ray, {}) == cluster.study_key(EvalConfig.from_flags(backend="c"), {})
     cfg, _ = sim_eval.parse_args(ARGS + ["--cluster", "ray", "--ship-code", "--task-timeout", "30",
                                          "--fail-fast"])  # fmt: skip
-    assert (cfg.ship_code, cfg.task_timeout, cfg.fail_fast) == (True, 30.0, True)
+    assert (cfg.run.ship_code, cfg.run.task_timeout, cfg.run.fail_fast) == (True, 30.0, True)
     cfg, _ = sim_eval.parse_args(ARGS + ["--cluster", "ray"])
-    assert (cfg.ship_code, cfg.task_timeout, cfg.fail_fast) == (False, 4 * 3600.0, False)
+    assert (cfg.run.ship_code, cfg.run.task_timeout, cfg.run.fail_fast) == (False, 4 * 3600.0, False)
 
 
 def test_without_ray_the_cluster_flag_names_the_extra(monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
     with pytest.raises(ConfigError, match=re.escape('pip install -e ".[cluster]"')):
-        run_study(EvalConfig(**FLAGS, cluster="ray", out=tmp_path), progress=False)
+        run_study(EvalConfig.from_flags(**FLAGS, cluster="ray", out=tmp_path), progress=False)
     assert not any(tmp_path.iterdir())
 
 
 def test_code_is_shipped_only_where_this_process_joins_ray(ray_address, tmp_path):
     """The fixture joined Ray without a runtime_env: there is no job to ship the code with."""
     with pytest.raises(ConfigError, match="--ship-code: this process joined Ray already"):
-        run_study(EvalConfig(**FLAGS, cluster="ray", ship_code=True, out=tmp_path), progress=False)
+        run_study(EvalConfig.from_flags(**FLAGS, cluster="ray", ship_code=True, out=tmp_path), progress=False)
     assert not any(tmp_path.iterdir())  # refused before anything is written
 
 
@@ -213,7 +213,7 @@ def test_resume_after_an_interrupted_ray_run(reference, ray_run, tmp_path, capsy
     other = {**json.loads(full[0]), "method": "rmp"}
     (tmp_path / store.EPISODES).write_text(
         "\n".join([full[0], json.dumps(other), full[1]]) + "\n" + full[2][:30])
-    run_study(EvalConfig(**FLAGS, cluster="ray", resume=tmp_path), progress=True)
+    run_study(EvalConfig.from_flags(**FLAGS, cluster="ray", resume=tmp_path), progress=True)
     lines = _lines(tmp_path)
     assert lines[:3] == [full[0], json.dumps(other), full[1]] and len(lines) == 5
     assert _episodes(tmp_path) == _episodes(reference)
@@ -226,7 +226,7 @@ def test_resume_after_an_interrupted_ray_run(reference, ray_run, tmp_path, capsy
 def test_without_streaming_each_chunk_comes_whole(reference, ray_address, tmp_path, monkeypatch):
     """Ray Client (ray://) cannot stream generator tasks: a chunk's rows then come as one list."""
     monkeypatch.setattr(cluster, "_client_mode", lambda ray: True)
-    run_study(EvalConfig(**FLAGS, cluster="ray", out=tmp_path), progress=False)
+    run_study(EvalConfig.from_flags(**FLAGS, cluster="ray", out=tmp_path), progress=False)
     assert _episodes(tmp_path) == _episodes(reference)
 
 
@@ -236,7 +236,7 @@ def test_a_killed_worker_is_retried_and_no_row_is_lost_or_doubled(reference, ray
     marker = tmp_path / "killed"
     _driver(monkeypatch, {"kill_after": [1, str(marker)]})
     out = tmp_path / "run"
-    run_study(EvalConfig(**FLAGS, cluster="ray", out=out), progress=False)
+    run_study(EvalConfig.from_flags(**FLAGS, cluster="ray", out=out), progress=False)
     assert marker.exists()  # a worker died with one of its chunk's two rows sent
     # The second attempt ran the dead chunk's one scene left: no row came twice.
     assert re.search(r"scenes \[\d, \d\]: WorkerCrashedError: .*running its 1 scenes left "
@@ -252,7 +252,7 @@ def test_a_task_of_other_code_fails_its_chunk(ray_address, tmp_path, monkeypatch
     monkeypatch.setattr(provenance, "code_version", lambda *a, **k: dict(other))
     out = tmp_path / "run"
     with pytest.raises(SystemExit) as e:
-        run_study(EvalConfig(**FLAGS, cluster="ray", out=out), progress=False)
+        run_study(EvalConfig.from_flags(**FLAGS, cluster="ray", out=out), progress=False)
     message = str(e.value)
     assert "2 of 2 Ray chunks failed" in message, message
     for scenes in ((0, 1), (2, 3)):
@@ -267,7 +267,7 @@ def test_failed_chunks_are_listed_and_a_hung_one_times_out(reference, ray_addres
     faults = {"raise_on": [["direct", 0]], "wait_after": [0, str(tmp_path), None]}
     _driver(monkeypatch, faults)
     with pytest.raises(SystemExit) as e:
-        run_study(EvalConfig(**FLAGS, cluster="ray", task_timeout=3, out=tmp_path / "run"),
+        run_study(EvalConfig.from_flags(**FLAGS, cluster="ray", task_timeout=3, out=tmp_path / "run"),
                   progress=False)  # fmt: skip
     assert str(e.value).splitlines()[1:3] == [
         f"  {_chunk((0, 1))}: RuntimeError: fault injected ({cluster.FAULTS_ENV}): raise_on "
@@ -279,7 +279,7 @@ def test_failed_chunks_are_listed_and_a_hung_one_times_out(reference, ray_addres
     with pytest.raises(SystemExit, match=r"1 of 2 Ray chunks failed; stopped at the first "
                        r"\(fail-fast\), 1 chunks cancelled:\n  direct / pusher/.*, "
                        r"scenes \[0, 1\]: RuntimeError"):  # fmt: skip
-        run_study(EvalConfig(**FLAGS, cluster="ray", fail_fast=True, out=tmp_path / "fast"),
+        run_study(EvalConfig.from_flags(**FLAGS, cluster="ray", fail_fast=True, out=tmp_path / "fast"),
                   progress=False)  # fmt: skip
     assert time.monotonic() - t0 < 60
     assert _episodes(tmp_path / "run") == _episodes(tmp_path / "fast") == {}
@@ -299,8 +299,8 @@ def test_ray_runs_refuse_a_folder_of_other_flags(ray_run, ray_address, tmp_path)
                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)  # fmt: skip
     assert res.returncode == 2 and f"--resume {folder}" in res.stderr, res.stderr[-2000:]
     with pytest.raises(ValueError, match="--steps was 6, now 7"):
-        run_study(EvalConfig(**{**FLAGS, "steps": 7}, cluster="ray", resume=folder), progress=False)
+        run_study(EvalConfig.from_flags(**{**FLAGS, "steps": 7}, cluster="ray", resume=folder), progress=False)
     assert (folder / store.EPISODES).read_text() == before
     # The cluster flags only schedule: the finished Ray run resumes locally, adding nothing.
-    run_study(EvalConfig(**FLAGS, resume=folder), progress=False)
+    run_study(EvalConfig.from_flags(**FLAGS, resume=folder), progress=False)
     assert (folder / store.EPISODES).read_text() == before

@@ -87,7 +87,7 @@ def ray_cluster():
 def reference(tmp_path_factory):
     """The study's rows as this process alone (--workers 1) makes them."""
     out = tmp_path_factory.mktemp("local")
-    run_study(EvalConfig(**FLAGS, out=out), progress=False)
+    run_study(EvalConfig.from_flags(**FLAGS, out=out), progress=False)
     assert set(_episodes(out)) == WANTED
     return _episodes(out)
 
@@ -137,7 +137,7 @@ def client_run(ray_cluster, killed, tmp_path_factory):
             runtime_env=_faults(raise_on=[["mpc", 2]], exit_on=[["mpc", 7]])))  # fmt: skip
         try:
             with pytest.raises(SystemExit) as e:
-                run_study(EvalConfig(**FLAGS, cluster="ray", address=f"ray://127.0.0.1:{port}",
+                run_study(EvalConfig.from_flags(**FLAGS, cluster="ray", address=f"ray://127.0.0.1:{port}",
                                      ship_code=True, resume=out), progress=False)  # fmt: skip
             assert cluster._client_mode(ray)
 
@@ -207,7 +207,7 @@ def test_a_killed_driver_keeps_its_rows_and_resumes_locally(killed, reference, t
     assert before == {k: reference[k] for k in before}  # rmpc's included, made on the cluster
     local = tmp_path / "local"
     shutil.copytree(killed, local)
-    run_study(EvalConfig(**FLAGS, resume=local), progress=False)
+    run_study(EvalConfig.from_flags(**FLAGS, resume=local), progress=False)
     assert _episodes(local) == reference
 
 
@@ -239,7 +239,7 @@ def test_a_node_removed_mid_stream(ray_cluster, client_run, reference, joined, t
 
     def drive():
         try:
-            run_study(EvalConfig(**FLAGS, cluster="ray", resume=folder), progress=False)
+            run_study(EvalConfig.from_flags(**FLAGS, cluster="ray", resume=folder), progress=False)
         except BaseException as e:  # noqa: BLE001 (handed to the test's thread)
             errors.append(e)
 

@@ -57,13 +57,13 @@ def test_a_seed_outside_32_bits_is_refused(tmp_path, capsys, monkeypatch, argv):
     out = tmp_path / "out"
     assert "--seed: an integer in [0, 2**32)" in _refused([*argv, "--scenes", "1"], out, capsys, monkeypatch)
     with pytest.raises(ConfigError, match=r"--seed: an integer in \[0, 2\*\*32\)"):
-        EvalConfig(seed=int(argv[1]), world=argv[3] if len(argv) > 2 else "ideal")
+        EvalConfig.from_flags(seed=int(argv[1]), world=argv[3] if len(argv) > 2 else "ideal")
     # The bound is the libraries': numpy's SeedSequence refuses negative entropy, and JAX's
     # 32-bit PRNGKey would give seed 2**32 the keys of seed 0.
     with pytest.raises(ValueError, match="non-negative"):
         np.random.default_rng([-1, 0])
     assert np.array_equal(jax.random.PRNGKey(SEED_LIMIT), jax.random.PRNGKey(0))
-    assert EvalConfig(seed=SEED_LIMIT - 1).seed == SEED_LIMIT - 1
+    assert EvalConfig.from_flags(seed=SEED_LIMIT - 1).world.seed == SEED_LIMIT - 1
 
 
 def test_a_gpu_share_too_small_to_run_a_task_is_refused(tmp_path, capsys, monkeypatch):
@@ -73,9 +73,9 @@ def test_a_gpu_share_too_small_to_run_a_task_is_refused(tmp_path, capsys, monkey
                                                                                      monkeypatch)  # fmt: skip
     for share in (1e-5, MIN_GPU_SHARE / 2, float("inf")):
         with pytest.raises(ConfigError, match="--gpus-per-task"):
-            EvalConfig(cluster="ray", gpus_per_task=share)
+            EvalConfig.from_flags(cluster="ray", gpus_per_task=share)
     for share in (0.0, MIN_GPU_SHARE, 0.25, 1.0):
-        assert EvalConfig(cluster="ray", gpus_per_task=share).gpus_per_task == share
+        assert EvalConfig.from_flags(cluster="ray", gpus_per_task=share).run.gpus_per_task == share
 
 
 def test_a_robot_kind_that_is_no_name_is_refused(tmp_path, capsys, monkeypatch):
@@ -84,7 +84,7 @@ def test_a_robot_kind_that_is_no_name_is_refused(tmp_path, capsys, monkeypatch):
     says = "--scenes-file: scenes[0]: scene.robot.kind: expected a robot kind's name, got ['pusher']"
     assert says in _refused(["--scenes-file", str(path)], out, capsys, monkeypatch)
     with pytest.raises(ConfigError, match=r"scenes\[0\]: scene\.robot\.kind"):
-        run_study(EvalConfig(scenes_file=path, methods=("direct",), out=out), progress=False)
+        run_study(EvalConfig.from_flags(scenes_file=path, methods=("direct",), out=out), progress=False)
     assert not out.exists()
     with pytest.raises(ValueError, match="scene.robot.kind: expected"):
         Scene.from_dict({**SCENE, "robot": {**SCENE["robot"], "kind": {"pusher": 1}}})
@@ -96,7 +96,7 @@ def test_a_workspace_beyond_a_kilometre_is_refused(tmp_path, capsys, monkeypatch
     says = "--scenes-file: scenes[0]: scene.workspace.x: must lie within +-1000 m"
     assert says in _refused(["--scenes-file", str(path)], out, capsys, monkeypatch)
     with pytest.raises(ConfigError, match=r"scenes\[0\]: scene\.workspace\.x"):
-        run_study(EvalConfig(scenes_file=path, methods=("direct",), out=out), progress=False)
+        run_study(EvalConfig.from_flags(scenes_file=path, methods=("direct",), out=out), progress=False)
     assert not out.exists()
     with pytest.raises(ValueError, match="scene.workspace.y: must lie within"):
         Scene.from_dict({**SCENE, "workspace": {"x": [-1.0, 1.0], "y": [-1.0, 2 * MAX_COORDINATE]}})
@@ -121,17 +121,17 @@ def test_a_scene_whose_budget_passes_the_cap_is_refused(tmp_path, capsys, monkey
     err = _refused(["--scenes-file", str(path)], out, capsys, monkeypatch)
     assert says in err and f"above MAX_STEPS = {MAX_STEPS}" in err
     with pytest.raises(ConfigError, match=r"scenes\[0\]: --steps auto: T = 299167"):
-        run_study(EvalConfig(scenes_file=path, methods=("direct",), out=out), progress=False)
+        run_study(EvalConfig.from_flags(scenes_file=path, methods=("direct",), out=out), progress=False)
     assert not out.exists()
     # A fixed T below the cap runs it (the episode just ends there).
-    assert len(load_scenes(EvalConfig(scenes_file=path, steps=80))) == 1
+    assert len(load_scenes(EvalConfig.from_flags(scenes_file=path, steps=80))) == 1
 
 
 def test_a_fixed_budget_passes_the_cap_no_further(tmp_path, capsys, monkeypatch):
     out = tmp_path / "out"
     argv = ["--steps", str(MAX_STEPS + 1), "--scenes", "1"]
     assert f"--steps: at most MAX_STEPS = {MAX_STEPS} control steps" in _refused(argv, out, capsys, monkeypatch)
-    assert EvalConfig(steps=MAX_STEPS).steps == MAX_STEPS
+    assert EvalConfig.from_flags(steps=MAX_STEPS).world.steps == MAX_STEPS
 
 
 def test_the_cap_lies_above_every_robot_floor_and_a_vanishing_speed_is_refused(tmp_path):
@@ -144,7 +144,7 @@ def test_the_cap_lies_above_every_robot_floor_and_a_vanishing_speed_is_refused(t
     # max_speed 1e-308 makes an infinite budget: refused, not an OverflowError.
     path = _scenes_file(tmp_path, robot={"max_speed": 1e-308})
     with pytest.raises(ConfigError, match=r"scenes\[0\]: --steps auto: T = inf"):
-        load_scenes(EvalConfig(scenes_file=path))
+        load_scenes(EvalConfig.from_flags(scenes_file=path))
 
 
 def test_scene_seeds_draw_those_scenes_in_order_and_bad_ones_are_refused(tmp_path, capsys, monkeypatch):
@@ -153,22 +153,22 @@ def test_scene_seeds_draw_those_scenes_in_order_and_bad_ones_are_refused(tmp_pat
     seeds = tmp_path / "seeds.json"
     seeds.write_text(json.dumps([7, 3, 11]))
     cfg, _ = sim_eval.parse_args(["--scene-seeds", str(seeds), "--scenes", "2", "--robot", "rccar"])
-    assert cfg.scene_seeds == (7, 3, 11) and not cfg.quick
+    assert cfg.world.scene_seeds == (7, 3, 11) and not cfg.world.quick
     items = load_scenes(cfg)
     assert [(it["scene"], it["seed"]) for it in items] == [(0, 7), (1, 3)]
     assert items[1]["obj"].to_dict() == random_scene(3, num_objects=3, robot="rccar").to_dict()
-    assert sim_eval.parse_args(["--scene-seeds", "5:8"])[0].scene_seeds == (5, 6, 7)
+    assert sim_eval.parse_args(["--scene-seeds", "5:8"])[0].world.scene_seeds == (5, 6, 7)
     # What config.json holds (a list) reads back as the same seeds on --resume, and a
     # resume with other seeds is refused.
     run = tmp_path / "run"
     run.mkdir()
-    saved = json.loads(json.dumps(EvalConfig(scene_seeds=[5, 6], scenes=2).to_json()))
+    saved = json.loads(json.dumps(EvalConfig.from_flags(scene_seeds=[5, 6], scenes=2).to_json()))
     (run / "config.json").write_text(json.dumps(saved))
     resumed, _ = sim_eval.parse_args(["--resume", str(run)])
-    assert resumed.scene_seeds == (5, 6) and saved["scene_seeds"] == [5, 6]
+    assert resumed.world.scene_seeds == (5, 6) and saved["scene_seeds"] == [5, 6]
     store.check_resume(saved, resumed.to_json(), run)
     with pytest.raises(ValueError, match="--scene-seeds was \\[5, 6\\], now \\[5, 7\\]"):
-        store.check_resume(saved, EvalConfig(scene_seeds=[5, 7], scenes=2).to_json(), run)
+        store.check_resume(saved, EvalConfig.from_flags(scene_seeds=[5, 7], scenes=2).to_json(), run)
     for bad, says in ((json.dumps([1, 1]), "seed 1 is given twice"), (json.dumps([]), "non-empty"),
                       (json.dumps([-1]), "not a scene seed"), (json.dumps(["3"]), "not a scene seed"),
                       (json.dumps({"a": 1}), "non-empty list")):  # fmt: skip
@@ -215,8 +215,8 @@ def test_the_warp_back_end_is_refused_where_it_cannot_run(tmp_path, capsys, monk
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: object() if name == "warp" else real(name, *a))
     for kw in ({"batch": 0}, {"batch": 4}, {"devices": 2}):
         with pytest.raises(ConfigError, match="--backend: 'warp' steps one scene's model per call"):
-            EvalConfig(backend="warp", **kw)
-    assert EvalConfig(backend="warp").backend == "warp"  # warp-lang "installed", one scene per call
+            EvalConfig.from_flags(backend="warp", **kw)
+    assert EvalConfig.from_flags(backend="warp").planner.backend == "warp"  # warp-lang "installed", one scene per call
     # auto: Warp only for runs of one scene per call on one device; said with the reason.
     monkeypatch.setattr("rmpc_jax.physics.backend.fastest_backend", lambda: ("warp", "a GPU with warp-lang"))
     said = []

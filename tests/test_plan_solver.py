@@ -9,24 +9,24 @@ from rmpc_jax.study.config import ConfigError, EvalConfig, load_scenes
 
 
 def test_plan_solver_flag_is_canonical_and_checked():
-    assert EvalConfig(plan_solver="1, 4, 0.00000001,norefsafe").plan_solver == "1,4,1e-08,norefsafe"
-    assert EvalConfig(plan_solver="6,10,1e-8").plan_solver is None  # as built
+    assert EvalConfig.from_flags(plan_solver="1, 4, 0.00000001,norefsafe").planner.plan_solver == "1,4,1e-08,norefsafe"
+    assert EvalConfig.from_flags(plan_solver="6,10,1e-8").planner.plan_solver is None  # as built
     for bad, match in (("1,4", "--plan-solver: plan_solver: expected"),
                        ("0,4,1e-8", "--plan-solver: plan_solver.iterations"),
                        ("1,4,-1e-8", "--plan-solver: plan_solver.tolerance")):  # fmt: skip
         with pytest.raises(ConfigError, match=match):
-            EvalConfig(plan_solver=bad)
+            EvalConfig.from_flags(plan_solver=bad)
 
 
 def test_runs_resume_only_with_their_plan_solver(tmp_path):
     """A run of other planning-solver settings is not resumed; one written before the key ran as built."""
-    old = {k: v for k, v in EvalConfig(backend="c").to_json().items() if k != "plan_solver"}
+    old = {k: v for k, v in EvalConfig.from_flags(backend="c").to_json().items() if k != "plan_solver"}
     assert store.saved_flags(old)["plan_solver"] is None
-    store.check_resume(old, EvalConfig(backend="c").to_json(), tmp_path)
+    store.check_resume(old, EvalConfig.from_flags(backend="c").to_json(), tmp_path)
     with pytest.raises(ValueError, match="--plan-solver was None, now '3,10,1e-08'"):
-        store.check_resume(old, EvalConfig(backend="c", plan_solver="3,10,1e-8").to_json(), tmp_path)
-    new = EvalConfig(backend="c", plan_solver="3,10,1e-8").to_json()
-    store.check_resume(new, EvalConfig(backend="c", plan_solver="3,10,1e-08").to_json(), tmp_path)
+        store.check_resume(old, EvalConfig.from_flags(backend="c", plan_solver="3,10,1e-8").to_json(), tmp_path)
+    new = EvalConfig.from_flags(backend="c", plan_solver="3,10,1e-8").to_json()
+    store.check_resume(new, EvalConfig.from_flags(backend="c", plan_solver="3,10,1e-08").to_json(), tmp_path)
 
 
 @pytest.mark.slow
@@ -34,7 +34,7 @@ def test_a_units_planning_model_takes_the_plan_solver():
     """The study's scenes compile with the flag's planning model; the world keeps its solver."""
     from rmpc_jax.study.units import unit_episodes
 
-    cfg = EvalConfig(scene_seeds=(0,), methods=("rmp",), world="perturbed", perception=False,
+    cfg = EvalConfig.from_flags(scene_seeds=(0,), methods=("rmp",), world="perturbed", perception=False,
                      steps=2, backend="c", plan_solver="3,5,1e-6,norefsafe")  # fmt: skip
     items = load_scenes(cfg)
     compiled = {}

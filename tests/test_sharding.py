@@ -24,7 +24,7 @@ out = {}
 # (33 against 62 s under load); the rows compared are the scenes' whole episodes.
 for n in (1, 2):
     d = pathlib.Path(tempfile.mkdtemp())
-    run_study(EvalConfig(scenes=2, num_objects=1, steps=5, methods=("direct",), batch=2,
+    run_study(EvalConfig.from_flags(scenes=2, num_objects=1, steps=5, methods=("direct",), batch=2,
                          devices=n, out=d), progress=False)
     rows = [json.loads(x) for x in (d / "episodes.jsonl").read_text().splitlines()]
     for r in rows:

@@ -167,7 +167,7 @@ def test_resume_refuses_different_flags(tiny_run, tmp_path, jax_cache):
     assert not (tmp_path / "no_such_run").exists()
     # The library refuses too.
     with pytest.raises(ValueError, match=r"--steps was 6, now 7"):
-        run_study(EvalConfig(**{**FLAGS, "steps": 7}, resume=tmp_path), progress=False)
+        run_study(EvalConfig.from_flags(**{**FLAGS, "steps": 7}, resume=tmp_path), progress=False)
 
 
 def test_out_refuses_a_folder_that_holds_a_run(tiny_run, tmp_path, jax_cache):
@@ -179,11 +179,11 @@ def test_out_refuses_a_folder_that_holds_a_run(tiny_run, tmp_path, jax_cache):
     assert f"--resume {tmp_path}" in res.stderr and "another folder" in res.stderr
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == files  # nothing touched
     with pytest.raises(ConfigError, match="--resume"):
-        run_study(EvalConfig(scenes=2, out=tmp_path), progress=False)
+        run_study(EvalConfig.from_flags(scenes=2, out=tmp_path), progress=False)
     # A started run (episodes, no config yet) is a run too.
     (tmp_path / "config.json").unlink()
     with pytest.raises(ValueError, match="already holds a run"):
-        run_study(EvalConfig(scenes=2, out=tmp_path), progress=False)
+        run_study(EvalConfig.from_flags(scenes=2, out=tmp_path), progress=False)
     assert {p.name for p in tmp_path.iterdir()} == set(files) - {"config.json"}
 
 
@@ -256,67 +256,69 @@ def test_perturbed_world_runs(tmp_path, jax_cache, extra):
 )
 def test_bad_config_is_a_value_error(kw):
     with pytest.raises(ValueError, match="--"):
-        EvalConfig(**kw)
+        EvalConfig.from_flags(**kw)
 
 
 def test_config_defaults_and_planner_settings():
-    assert EvalConfig(world="perturbed").perception
-    assert not EvalConfig(world="perturbed", perception=False).perception
-    quick, full = EvalConfig(), EvalConfig(scenes=500)
-    assert (quick.quick, quick.samples, quick.horizon, quick.single_template) == (True, 32, 40, True)
-    assert (full.quick, full.samples, full.horizon, full.single_template) == (False, 32, 40, False)
-    assert (full.search, full.iterations, full.elites, full.backend) == ("cem", 3, None, "auto")
-    assert EvalConfig(search="sample").iterations == 1
+    assert EvalConfig.from_flags(world="perturbed").world.perception
+    assert not EvalConfig.from_flags(world="perturbed", perception=False).world.perception
+    quick, full = EvalConfig.from_flags(), EvalConfig.from_flags(scenes=500)
+    q, f = quick.planner, full.planner
+    assert (quick.world.quick, q.samples, q.horizon, quick.world.single_template) == (True, 32, 40, True)
+    assert (full.world.quick, f.samples, f.horizon, full.world.single_template) == (False, 32, 40, False)
+    assert (f.search, f.iterations, f.elites, f.backend) == ("cem", 3, None, "auto")
+    assert EvalConfig.from_flags(search="sample").planner.iterations == 1
     # The car's own study settings (rmpc_jax.planners.defaults.STUDY); flags override them.
-    car = EvalConfig(robot="rccar", scenes=10)
-    assert (car.samples, car.horizon, car.search, car.iterations, car.disturbance) == (
+    car = EvalConfig.from_flags(robot="rccar", scenes=10)
+    c = car.planner
+    assert (c.samples, c.horizon, c.search, c.iterations, c.disturbance) == (
         16, 24, "sample", 1, 1.0)  # fmt: skip
-    assert EvalConfig(robot="rccar", search="cem").iterations == 3
-    assert EvalConfig(robot="rccar", samples=8, disturbance=2.0).samples == 8
+    assert EvalConfig.from_flags(robot="rccar", search="cem").planner.iterations == 3
+    assert EvalConfig.from_flags(robot="rccar", samples=8, disturbance=2.0).planner.samples == 8
     with pytest.raises(ConfigError, match="--robot: unknown 'tank'"):
-        EvalConfig(robot="tank")
-    assert not quick.perception
-    assert quick.pose_approach is None  # the robot's default (make_planner's)
-    assert EvalConfig(robot="rccar", pose_approach=False).pose_approach is False
-    cfg = EvalConfig(shaping=2, backend="mjx")
+        EvalConfig.from_flags(robot="tank")
+    assert not quick.world.perception
+    assert quick.planner.pose_approach is None  # the robot's default (make_planner's)
+    assert EvalConfig.from_flags(robot="rccar", pose_approach=False).planner.pose_approach is False
+    cfg = EvalConfig.from_flags(shaping=2, backend="mjx")
     rmpc = planner_config("rmpc", cfg)
     assert (rmpc["shaping"], rmpc["search"], rmpc["iterations"]) == (2.0, "cem", 3)
     assert "elites" not in rmpc and "backend" not in rmpc
     assert rmpc["disturbance"] == STUDY["pusher"].disturbance == 2.0
-    assert planner_config("rmpc", EvalConfig(disturbance=3.0))["disturbance"] == 3.0
-    assert "disturbance" not in planner_config("mpc", EvalConfig(disturbance=3.0))
-    assert planner_config("rmpc", EvalConfig(elites=5))["elites"] == 5
+    assert planner_config("rmpc", EvalConfig.from_flags(disturbance=3.0))["disturbance"] == 3.0
+    assert "disturbance" not in planner_config("mpc", EvalConfig.from_flags(disturbance=3.0))
+    assert planner_config("rmpc", EvalConfig.from_flags(elites=5))["elites"] == 5
     # The escape: the car's study setting for the "sample" search; 0 (off) is passed too.
-    assert rmpc["escape_after"] == cfg.escape_after == 0
+    assert rmpc["escape_after"] == cfg.planner.escape_after == 0
     assert STUDY["rccar"].escape_after > 0
-    off = planner_config("rmpc", EvalConfig(robot="rccar", escape_after=0))
+    off = planner_config("rmpc", EvalConfig.from_flags(robot="rccar", escape_after=0))
     assert off["escape_after"] == 0
-    assert EvalConfig(robot="rccar", search="cem").escape_after == 0
-    assert EvalConfig(robot="rccar").escape_after == STUDY["rccar"].escape_after
-    on = planner_config("rmpc", EvalConfig(robot="rccar", escape_after=7, backend="c"))
+    assert EvalConfig.from_flags(robot="rccar", search="cem").planner.escape_after == 0
+    assert EvalConfig.from_flags(robot="rccar").planner.escape_after == STUDY["rccar"].escape_after
+    on = planner_config("rmpc", EvalConfig.from_flags(robot="rccar", escape_after=7, backend="c"))
     assert on["escape_after"] == 7
-    assert "escape_after" not in planner_config("rmp", EvalConfig(robot="rccar", escape_after=7))
-    robust = planner_config("rmpc", EvalConfig(variants=4, quantile=0.25))
+    assert "escape_after" not in planner_config("rmp", EvalConfig.from_flags(robot="rccar", escape_after=7))
+    robust = planner_config("rmpc", EvalConfig.from_flags(variants=4, quantile=0.25))
     assert (robust["variants"], robust["variation"], robust["quantile"]) == (4, 0.3, 0.25)
     assert "variants" not in rmpc
-    plain = planner_config("rmpc", EvalConfig(search="sample"))
+    plain = planner_config("rmpc", EvalConfig.from_flags(search="sample"))
     assert plain["search"] == "sample" and "iterations" not in plain
     assert "shaping" not in planner_config("mpc", cfg) and "search" not in planner_config("mpc", cfg)
     assert planner_config("open_loop", cfg, 80) == {"samples": 32, "steps": 80}
-    assert planner_config("open_loop", EvalConfig(steps=120, backend="mjx")) == {"samples": 32, "steps": 120}
-    c = EvalConfig(backend="c")
+    assert planner_config("open_loop", EvalConfig.from_flags(steps=120, backend="mjx")) == {"samples": 32, "steps": 120}
+    c = EvalConfig.from_flags(backend="c")
     assert all(planner_config(m, c)["backend"] == "c" for m in ("rmpc", "mpc", "open_loop"))
     assert planner_config("direct", c) == {}
     # The look-ahead's substeps: passed to the methods with a look-ahead, absent by default.
     assert all("lookahead_substeps" not in planner_config(m, c) for m in ("rmpc", "mpc", "open_loop"))
-    three = EvalConfig(backend="c", lookahead_substeps=3)
+    three = EvalConfig.from_flags(backend="c", lookahead_substeps=3)
     assert all(planner_config(m, three)["lookahead_substeps"] == 3
                for m in ("rmpc", "mpc", "open_loop"))  # fmt: skip
     assert planner_config("rmp", three) == planner_config("direct", three) == {}
     # "auto": C MuJoCo where JAX runs on the CPU (as in this suite), MJX on accelerators.
     auto = "c" if jax.default_backend() == "cpu" else "mjx"
     assert resolve_backend("auto") == auto and resolve_backend("mjx") == "mjx"
-    assert planner_config("mpc", EvalConfig()).get("backend", "mjx") == auto
+    assert planner_config("mpc", EvalConfig.from_flags()).get("backend", "mjx") == auto
 
 
 def test_saved_configs_without_the_search_flags_resume_as_plain_rmpc(tmp_path):
@@ -324,37 +326,37 @@ def test_saved_configs_without_the_search_flags_resume_as_plain_rmpc(tmp_path):
     old = {"samples": 32, "horizon": 15, "backend": "mjx", "methods": ["rmpc"]}
     flags = saved_flags(old)
     assert (flags["search"], flags["iterations"], flags["elites"]) == ("sample", 1, None)
-    store.check_resume(old, EvalConfig(**{**flags, "methods": ("rmpc",)}).to_json(), tmp_path)
+    store.check_resume(old, EvalConfig.from_flags(**{**flags, "methods": ("rmpc",)}).to_json(), tmp_path)
     with pytest.raises(ValueError, match="--search was 'sample', now 'cem'"):
-        store.check_resume(old, EvalConfig(samples=32, horizon=15, backend="mjx").to_json(), tmp_path)
+        store.check_resume(old, EvalConfig.from_flags(samples=32, horizon=15, backend="mjx").to_json(), tmp_path)
 
 
 def test_runs_resume_only_with_their_lookahead_substeps(tmp_path):
     """A config.json written before --lookahead-substeps imagined at the world's timestep."""
-    old = {k: v for k, v in EvalConfig(backend="c").to_json().items() if k != "lookahead_substeps"}
+    old = {k: v for k, v in EvalConfig.from_flags(backend="c").to_json().items() if k != "lookahead_substeps"}
     flags = saved_flags(old)
     assert flags["lookahead_substeps"] is None
-    store.check_resume(old, EvalConfig(**{**flags, "methods": tuple(old["methods"])}).to_json(),
+    store.check_resume(old, EvalConfig.from_flags(**{**flags, "methods": tuple(old["methods"])}).to_json(),
                        tmp_path)  # fmt: skip
     with pytest.raises(ValueError, match="--lookahead-substeps was None, now 3"):
-        store.check_resume(old, EvalConfig(backend="c", lookahead_substeps=3).to_json(), tmp_path)
+        store.check_resume(old, EvalConfig.from_flags(backend="c", lookahead_substeps=3).to_json(), tmp_path)
 
 
 def test_saved_configs_without_the_disturbance_resume_with_the_papers_reward(tmp_path):
     """A config.json written before --disturbance existed scored with w = 1 (the paper's)."""
     assert STUDY["pusher"].disturbance != 1.0  # the study's default differs, so the legacy value matters
-    old = {k: v for k, v in EvalConfig(backend="mjx").to_json().items() if k != "disturbance"}
+    old = {k: v for k, v in EvalConfig.from_flags(backend="mjx").to_json().items() if k != "disturbance"}
     flags = saved_flags(old)
     assert flags["disturbance"] == 1.0
-    store.check_resume(old, EvalConfig(**{**flags, "methods": tuple(old["methods"])}).to_json(),
+    store.check_resume(old, EvalConfig.from_flags(**{**flags, "methods": tuple(old["methods"])}).to_json(),
                        tmp_path)  # fmt: skip
     with pytest.raises(ValueError, match="--disturbance was 1.0, now 2.0"):
-        store.check_resume(old, EvalConfig(backend="mjx").to_json(), tmp_path)
+        store.check_resume(old, EvalConfig.from_flags(backend="mjx").to_json(), tmp_path)
 
 
 def test_perturbed_runs_of_another_world_version_are_not_resumed(tmp_path):
     """Version 1 slid every object at the floor's friction; 2 stepped a world on after success."""
-    new = EvalConfig(world="perturbed", backend="mjx").to_json()
+    new = EvalConfig.from_flags(world="perturbed", backend="mjx").to_json()
     assert new["world_version"] == WORLD_VERSION == 3
     store.check_resume(dict(new), new, tmp_path)
     old = {k: v for k, v in new.items() if k != "world_version"}
@@ -362,7 +364,7 @@ def test_perturbed_runs_of_another_world_version_are_not_resumed(tmp_path):
         store.check_resume(old, new, tmp_path)
     with pytest.raises(ValueError, match=r"records the perturbed-world version 2; this code's is 3 "):
         store.check_resume({**new, "world_version": 2}, new, tmp_path)
-    ideal = EvalConfig(backend="mjx").to_json()  # the ideal world is not the free world
+    ideal = EvalConfig.from_flags(backend="mjx").to_json()  # the ideal world is not the free world
     store.check_resume({k: v for k, v in ideal.items() if k != "world_version"}, ideal, tmp_path)
     flags = saved_flags(old)
     assert "world_version" not in flags and (flags["true_yaw"], flags["pose_noise"]) == (False, True)
@@ -399,7 +401,7 @@ def test_a_planner_that_does_not_observe_is_not_perceived(tmp_path, monkeypatch)
     from rmpc_jax.planners import make_planner, scene_params
 
     c = compile_scene(random_scene(4, num_objects=2))
-    cfg = EvalConfig(world="perturbed", methods=("open_loop",), steps=5)
+    cfg = EvalConfig.from_flags(world="perturbed", methods=("open_loop",), steps=5)
     planners = {m: make_planner(c, m, **planner_config(m, cfg, 5)) for m in METHODS}
     assert [m for m, p in planners.items() if not p.observes] == ["open_loop"]
     blind = planners["open_loop"]
@@ -426,7 +428,7 @@ def test_a_planner_that_does_not_observe_is_not_perceived(tmp_path, monkeypatch)
         return on_step
 
     monkeypatch.setattr(perception, "perception_hook", counted)
-    run_study(EvalConfig(scenes=1, num_objects=2, steps=3, methods=("open_loop", "direct"),
+    run_study(EvalConfig.from_flags(scenes=1, num_objects=2, steps=3, methods=("open_loop", "direct"),
                          world="perturbed", out=tmp_path), progress=False)  # fmt: skip
     rows = {r["method"]: r for r in map(json.loads, _lines(tmp_path))}
     assert rows.keys() == {"open_loop", "direct"} and calls["n"] == rows["direct"]["steps"] > 0
@@ -619,7 +621,7 @@ def test_resume_refuses_other_code_unless_allowed(tiny_run, tmp_path, jax_cache)
     assert json.loads((tmp_path / "config.json").read_text())["code"] == other
     # Allowed (the library's flag is the command line's --allow-code-change): resumed, and
     # config.json says which code made the first 4 episodes.
-    run_study(EvalConfig(**FLAGS, resume=tmp_path, allow_code_change=True), progress=False)
+    run_study(EvalConfig.from_flags(**FLAGS, resume=tmp_path, allow_code_change=True), progress=False)
     cfg = json.loads((tmp_path / "config.json").read_text())
     assert cfg["code"] == code and cfg["code_history"] == [{**other, "until_episode": 4}]
     assert (tmp_path / "episodes.jsonl").read_text() == before
@@ -661,7 +663,7 @@ def test_two_drivers_on_one_folder_are_refused(tiny_run, tmp_path, jax_cache):
         assert f'"pid": {holders[0].pid}' in res.stderr and "another driver" in res.stderr
         assert {p.name: p.read_bytes() for p in held.iterdir()} == files
         with pytest.raises(ConfigError, match="in use by another sim_eval driver"):
-            run_study(EvalConfig(**FLAGS, out=fresh), progress=False)  # both new, one folder
+            run_study(EvalConfig.from_flags(**FLAGS, out=fresh), progress=False)  # both new, one folder
         assert [p.name for p in fresh.iterdir()] == [".run.lock"]  # no config.json written
     finally:
         for h in holders:

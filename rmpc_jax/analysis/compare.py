@@ -41,7 +41,7 @@ import numpy as np
 
 from rmpc_jax.analysis.stats import mcnemar_exact, wilcoxon_paired
 from rmpc_jax.metrics import recall_at
-from rmpc_jax.study.config import EvalConfig, planner_config
+from rmpc_jax.study.config import FLAGS, EvalConfig, planner_config
 from rmpc_jax.study.report import plot_recall
 from rmpc_jax.study.store import (
     CONFIG,
@@ -95,15 +95,15 @@ def planner_settings(method: str, config: dict) -> dict:
     uses), plus the run's look-ahead backend and table friction; a config written before a
     flag existed takes that flag's meaning then (:data:`rmpc_jax.study.store.LEGACY_FLAGS`).
     """
-    names = {f.name for f in dataclasses.fields(EvalConfig)} - {"out", "resume", "part", "quick"}
+    names = set(FLAGS) - {"out", "resume", "part", "quick"}
     flags = {k: v for k, v in {**LEGACY_FLAGS, **config}.items() if k in names}
     flags["methods"] = (method,)
     try:
-        cfg = EvalConfig(**flags)
+        cfg = EvalConfig.from_flags(**flags)
     except (TypeError, ValueError) as e:
         raise ValueError(f"runs: cannot read the planner settings of {method!r}: {e}") from None
     settings = {k: v for k, v in planner_config(method, cfg).items() if k != "backend"}
-    return {**settings, "backend": cfg.backend, "table_friction": cfg.table_friction}
+    return {**settings, "backend": cfg.planner.backend, "table_friction": cfg.world.table_friction}
 
 
 def world_of(config: dict) -> dict:

@@ -79,8 +79,8 @@ def batch_size(cfg: EvalConfig, method: str, scenes: int, nv: int, nd: int, cpu:
       nd: devices each batch is split over.
       cpu: the batch runs on CPU devices (:func:`cpu_cap` applies).
     """
-    size = unit_batch_size(scenes, cfg.batch, nd)
+    size = unit_batch_size(scenes, cfg.run.batch, nd)
     if cpu:
-        rollouts = cfg.samples * (cfg.variants if method == "rmpc" else 1)
-        size = cpu_cap(size, method, rollouts, nv, nd, cfg.backend)
+        rollouts = cfg.planner.samples * (cfg.planner.variants if method == "rmpc" else 1)
+        size = cpu_cap(size, method, rollouts, nv, nd, cfg.planner.backend)
     return size

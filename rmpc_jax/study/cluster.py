@@ -213,13 +213,13 @@ def chunk_batch_size(cfg: EvalConfig, method: str, group: list[dict]) -> int:
 
     from rmpc_jax.scene import scene_mjcf
 
-    nd = cfg.devices or 1
+    nd = cfg.run.devices or 1
     nv = 0
-    if not cfg.gpus_per_task:
+    if not cfg.run.gpus_per_task:
         xml = scene_mjcf(group[0]["obj"], "planar", posed=False, keyframe=False,
-                         table_friction=cfg.table_friction)  # fmt: skip
+                         table_friction=cfg.world.table_friction)  # fmt: skip
         nv = mujoco.MjModel.from_xml_string(xml).nv
-    return batching.batch_size(cfg, method, len(group), nv, nd, cpu=not cfg.gpus_per_task)
+    return batching.batch_size(cfg, method, len(group), nv, nd, cpu=not cfg.run.gpus_per_task)
 
 
 def make_chunks(units: Sequence[tuple[str, tuple, Sequence[int], int]], slots: int) -> list[Chunk]:
@@ -323,7 +323,7 @@ def chunk_rows(cfg: EvalConfig, method: str, group: list[dict], scenes: Sequence
         _WORKER.update(key=key, compiled={}, planners={})
     mine = set(scenes)
     todo = [it for it in group if it["scene"] in mine]
-    devices = batching.select_devices(cfg.devices)
+    devices = batching.select_devices(cfg.run.devices)
     rows = unit_episodes(cfg, method, group, todo, devices, _WORKER["compiled"],
                          _WORKER["planners"])  # fmt: skip
     _fault_after(faults, method, scenes, 0)
@@ -382,11 +382,11 @@ def _claim(path: str) -> bool:
 
 
 def connect(cfg: EvalConfig) -> EvalConfig:
-    """Join the Ray cluster of ``cfg.address``, or start a local one, unless Ray is up.
+    """Join the Ray cluster of ``cfg.run.address``, or start a local one, unless Ray is up.
 
     With no address a new local Ray instance starts (``ray.init(address="local")``), and
     stops when this process ends. ``"auto"``, ``"host:port"`` (a machine of the cluster)
-    and ``"ray://host:port"`` (Ray Client) join a running cluster. With ``cfg.ship_code``
+    and ``"ray://host:port"`` (Ray Client) join a running cluster. With ``cfg.run.ship_code``
     the job's ``runtime_env`` ships this checkout's code to the workers
     (:func:`code_runtime_env`).
 
@@ -401,29 +401,29 @@ def connect(cfg: EvalConfig) -> EvalConfig:
     """
     ray = import_ray()
     if not ray.is_initialized():
-        runtime_env = code_runtime_env() if cfg.ship_code else None
-        client = (cfg.address or "").startswith("ray://")
+        runtime_env = code_runtime_env() if cfg.run.ship_code else None
+        client = (cfg.run.address or "").startswith("ray://")
         for attempt in range(1, CLIENT_TRIES + 1 if client else 2):
             try:
-                ray.init(address=cfg.address or "local", runtime_env=runtime_env)
+                ray.init(address=cfg.run.address or "local", runtime_env=runtime_env)
                 break
             except ConnectionError as e:  # e.g. "auto" on a machine that runs no Ray
                 if client and attempt < CLIENT_TRIES and "Initialization failure from server" in str(e):
-                    print(f"sim_eval: --address {cfg.address}: the Ray Client server failed to "
+                    print(f"sim_eval: --address {cfg.run.address}: the Ray Client server failed to "
                           f"start this session; trying again ({attempt + 1} of {CLIENT_TRIES}): "
                           f"{str(e).strip().splitlines()[-1]}", file=sys.stderr)  # fmt: skip
                     ray.shutdown()
                     continue
-                raise ConfigError(f"--address {cfg.address}: cannot join a Ray cluster there "
+                raise ConfigError(f"--address {cfg.run.address}: cannot join a Ray cluster there "
                                   f"(started with ray start?): {e}") from None  # fmt: skip
-    elif cfg.ship_code and not ray.get_runtime_context().runtime_env.get("working_dir"):
+    elif cfg.run.ship_code and not ray.get_runtime_context().runtime_env.get("working_dir"):
         raise ConfigError("--ship-code: this process joined Ray already, without the code; "
                           "ship it where it joins: ray.init(runtime_env=cluster.code_runtime_env())")  # fmt: skip
     nodes = [n for n in ray.nodes() if n.get("Alive")]
     node_gpus = max((n["Resources"].get("GPU", 0) for n in nodes), default=0)
-    share = gpu_share(cfg.gpus_per_task, node_gpus)
-    backend = cfg.backend if cfg.backend != "auto" else ("mjx" if share > 0 else "c")
-    return dataclasses.replace(cfg, gpus_per_task=share, backend=backend)
+    share = gpu_share(cfg.run.gpus_per_task, node_gpus)
+    backend = cfg.planner.backend if cfg.planner.backend != "auto" else ("mjx" if share > 0 else "c")
+    return cfg.replace(gpus_per_task=share, backend=backend)
 
 
 @dataclasses.dataclass
@@ -450,9 +450,9 @@ def run_chunks(cfg: EvalConfig, out: pathlib.Path, groups: Mapping[tuple, list[d
     The chunks are submitted at once and Ray schedules them (with Ray Client, as many as
     the cluster runs at once, and the next as one ends). Rows are appended as they arrive,
     in no fixed order. A chunk whose worker died runs again for its scenes left. A chunk
-    fails when ``cfg.task_timeout`` seconds pass with no row from it, from its start (with
+    fails when ``cfg.run.task_timeout`` seconds pass with no row from it, from its start (with
     Ray Client, where a chunk's rows come when it ends, a chunk of B batches may take B
-    times this from its submission); ``cfg.fail_fast`` stops at the first chunk that fails
+    times this from its submission); ``cfg.run.fail_fast`` stops at the first chunk that fails
     for good, cancelling the others.
 
     Args:
@@ -473,7 +473,7 @@ def run_chunks(cfg: EvalConfig, out: pathlib.Path, groups: Mapping[tuple, list[d
     from tqdm import tqdm
 
     units, sizes = [], {}
-    for method in cfg.methods:
+    for method in cfg.planner.methods:
         for tkey, group in groups.items():
             left = [it["scene"] for it in group if (it["scene"], method) not in episodes.done
                     and (it["scene"], method) in wanted]  # fmt: skip
@@ -481,13 +481,13 @@ def run_chunks(cfg: EvalConfig, out: pathlib.Path, groups: Mapping[tuple, list[d
                 sizes[method, tkey] = chunk_batch_size(cfg, method, group)
                 units.append((method, tkey, left, sizes[method, tkey]))
     resources = ray.cluster_resources()
-    slots = task_slots(resources, cfg.gpus_per_task)
+    slots = task_slots(resources, cfg.run.gpus_per_task)
     chunks = make_chunks(units, slots)
     print(f"sim_eval: writing to {out}; Ray: {len(chunks)} chunks of {len(units)} units, "
           f"{slots} at once ({resources.get('CPU', 0):g} CPUs, {resources.get('GPU', 0):g} GPUs, "
-          f"{cfg.gpus_per_task:g} GPU per task)", file=sys.stderr)  # fmt: skip
+          f"{cfg.run.gpus_per_task:g} GPU per task)", file=sys.stderr)  # fmt: skip
     stream = not _client_mode(ray)
-    options = task_options(cfg.gpus_per_task)
+    options = task_options(cfg.run.gpus_per_task)
     extra = dict(runtime_env or {})
     env_vars = {**options["runtime_env"]["env_vars"], **extra.pop("env_vars", {})}
     options["runtime_env"] = {**extra, "env_vars": env_vars}
@@ -547,14 +547,14 @@ def run_chunks(cfg: EvalConfig, out: pathlib.Path, groups: Mapping[tuple, list[d
                     failed.append((a.chunk._replace(scenes=left_of(a.chunk)),
                                    "the task ended without their rows"))  # fmt: skip
             for k, a in list(pending.items()):
-                if _overdue(a, now, cfg.task_timeout, stream, sizes[a.chunk.method, a.chunk.template]):
+                if _overdue(a, now, cfg.run.task_timeout, stream, sizes[a.chunk.method, a.chunk.template]):
                     ray.cancel(a.ref, force=True)
                     del pending[k]
                     failed.append((a.chunk._replace(scenes=left_of(a.chunk)),
-                                   f"timed out: no row for {cfg.task_timeout:g} s; cancelled"))  # fmt: skip
+                                   f"timed out: no row for {cfg.run.task_timeout:g} s; cancelled"))  # fmt: skip
             bar.set_postfix_str(f"{finished}/{len(chunks)} chunks"
                                 + (f", {len(failed)} failed" if failed else ""))  # fmt: skip
-            if cfg.fail_fast and failed and (pending or queue):
+            if cfg.run.fail_fast and failed and (pending or queue):
                 cancelled = len(pending) + len(queue)
                 for a in pending.values():
                     ray.cancel(a.ref, force=True)

@@ -1,7 +1,9 @@
 """What a simulation study runs: :class:`EvalConfig`, its scenes and per-method settings.
 
-The field names of :class:`EvalConfig` are the ``sim_eval`` flags, and every check raises a
-:class:`ConfigError` that names the flag. :func:`load_scenes` gives the held-out scenes (or
+:class:`EvalConfig` is three groups: :class:`WorldConfig` (the episodes: scenes, world,
+budget, seed), :class:`PlannerConfig` (the methods and their settings) and :class:`RunConfig`
+(folder, processes, cluster). Their field names are the ``sim_eval`` flags, and every check
+raises a :class:`ConfigError` that names the flag. :func:`load_scenes` gives the held-out scenes (or
 those of a scenes file); :data:`PLANNER_KEYS` says how each episode's planner key is drawn.
 """
 
@@ -15,7 +17,7 @@ import pathlib
 from rmpc_jax.constants import CLUSTERS, DEFAULT_SCENES, MIN_GPU_SHARE, TASK_TIMEOUT
 from rmpc_jax.constants import STUDY_BACKENDS as BACKENDS
 from rmpc_jax.planners import METHODS
-from rmpc_jax.planners.defaults import CEM_ITERATIONS, STUDY
+from rmpc_jax.planners.defaults import CEM_ITERATIONS, STUDY, planner_defaults
 from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
 from rmpc_jax.study.budget import CONTROL_DT, MAX_STEPS, capped_auto_steps
 from rmpc_jax.variants import DEFAULT_VARIATION
@@ -30,69 +32,262 @@ PLANNER_KEYS = "fold_in(PRNGKey(seed), 1000 * scene + METHODS.index(method))"
 SEED_LIMIT = 2**32
 
 
+# The flat form of a config, in config.json's order: each name is a sim_eval flag
+# (--num-objects: num_objects), and so a field of one of EvalConfig's groups, but "quick".
+FLAGS = ("scenes", "scenes_file", "scene_seeds", "methods", "seed", "num_objects", "robot",
+         "pose_approach", "shaping", "search", "iterations", "elites", "variants", "variation",
+         "quantile", "disturbance", "escape_after", "push_plan", "tie_break", "samples", "horizon",
+         "lookahead_substeps", "steps", "world", "perception", "true_yaw", "pose_noise", "batch",
+         "workers", "part", "cluster", "address", "gpus_per_task", "ship_code", "task_timeout",
+         "fail_fast", "devices", "single_template", "prune_pairs", "plan_solver", "table_friction",
+         "backend", "out", "resume", "allow_code_change", "quick")  # fmt: skip
+
+
 class ConfigError(ValueError):
     """A study's flags or input files are wrong; the message names the flag."""
 
 
-@dataclasses.dataclass(frozen=True)
-class EvalConfig:
-    """What a study runs. Field names are the ``sim_eval`` flags (``--num-objects``: ``num_objects``).
+def _fill(obj, name: str, value) -> None:
+    """Set a field of a frozen config in its ``__post_init__``."""
+    object.__setattr__(obj, name, value)
 
-    ``None`` fields take the defaults of the run's kind: a quick run (neither ``scenes`` nor
-    ``scenes_file`` given) uses one template, a full run every template; ``samples``,
-    ``horizon``, ``search``, ``iterations`` and ``disturbance`` are the robot kind's study
-    settings (:data:`rmpc_jax.planners.defaults.STUDY`, by ``robot``, also for a
-    ``scenes_file``); ``perception`` defaults to on in the perturbed world.
+
+def _at_least_one(obj, names) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if value is not None and value != "auto" and value < 1:
+            raise ConfigError(f"--{name.replace('_', '-')}: must be >= 1")
+
+
+def _check_bool(flag: str, value) -> None:
+    if not isinstance(value, bool):
+        raise ConfigError(f"{flag}: must be True or False, got {value!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class WorldConfig:
+    """The episodes of a study: its scenes, the world they run in, their budget and seed.
 
     Attributes:
-      scenes: number of held-out scenes (or of the first scenes of ``scenes_file``).
+      scenes: number of held-out scenes (or of the first scenes of ``scenes_file`` or
+        ``scene_seeds``); None: :data:`~rmpc_jax.constants.DEFAULT_SCENES` for the quick
+        run, all of the file or the seeds otherwise.
       scenes_file: a JSON list of version-1 scenes instead of random held-out scenes.
       scene_seeds: the seeds of the random scenes instead of the held-out seeds, in their
         order (development studies draw these from :data:`rmpc_jax.scene.DEV_SEEDS`, e.g.
-        by stratum with ``experiments.strata``); ``scenes`` takes the first of them.
-      methods: the methods to run, a subset of :data:`rmpc_jax.planners.METHODS`.
-      seed: the planner PRNG seed (and the perturbed worlds'), in ``[0, SEED_LIMIT)``.
+        by stratum with ``experiments.strata``).
+      single_template: keep only held-out scenes of the first scene's template (None: on
+        for the quick run).
+      seed: the planners' PRNG seed and the perturbed worlds', in ``[0, SEED_LIMIT)``.
       num_objects: objects per random scene, target included.
-      robot: robot kind of random scenes.
-      pose_approach: RC car: approach along Reeds-Shepp paths (rmp, rmpc); None: the robot's
-        default (on for the car).
-      shaping: rmpc: scale of the potential-based reward shaping.
+      robot: robot kind of random scenes; it also picks the planners' study settings
+        (:func:`rmpc_jax.planners.defaults.planner_defaults`), for a ``scenes_file`` too.
+      steps: T, control steps per episode, or ``"auto"`` (the default): each scene's own
+        budget (:func:`rmpc_jax.study.budget.auto_steps`, from its path length and the
+        robot kind's floor); at most :data:`~rmpc_jax.study.budget.MAX_STEPS` either way.
+      world: ``"ideal"`` (MJX, the planning model) or ``"perturbed"`` (C MuJoCo).
+      perception: perturbed world: observe through rendered, recomposed point clouds
+        (None: on in the perturbed world).
+      true_yaw: perturbed world with perception: the objects' positions from perception,
+        their yaw from the world (the perception ablation).
+      pose_noise: perturbed world without perception: true poses with 5 mm / 2 deg noise
+        (True) or exact (False).
+      table_friction: the planar model's table friction, ``"axes"`` or ``"isotropic"``
+        (:func:`rmpc_jax.scene.compile_scene`); in the ideal world it is the world's too.
+      quick: whether this is the quick run: neither ``scenes``, ``scenes_file`` nor
+        ``scene_seeds`` given (derived; kept in ``config.json``).
+    """
+
+    scenes: int | None = None
+    scenes_file: pathlib.Path | None = None
+    scene_seeds: tuple[int, ...] | None = None
+    single_template: bool | None = None
+    seed: int = 0
+    num_objects: int = 3
+    robot: str = "pusher"
+    steps: int | str = "auto"
+    world: str = "ideal"
+    perception: bool | None = None
+    true_yaw: bool = False
+    pose_noise: bool = True
+    table_friction: str = "axes"
+    quick: bool = dataclasses.field(init=False)
+
+    def __post_init__(self):
+        from rmpc_jax.robots import ROBOTS
+
+        quick = self.scenes is None and self.scenes_file is None and self.scene_seeds is None
+        _fill(self, "quick", quick)
+        if self.scenes_file is not None:
+            _fill(self, "scenes_file", pathlib.Path(self.scenes_file))
+        if self.scene_seeds is not None:
+            _fill(self, "scene_seeds", check_scene_seeds(self.scene_seeds))
+            if self.scenes_file is not None:
+                raise ConfigError("--scene-seeds: give either it or --scenes-file, not both")
+            if isinstance(self.scenes, int) and self.scenes > len(self.scene_seeds):
+                raise ConfigError(f"--scenes: {self.scenes} asked for, --scene-seeds gives "
+                                  f"{len(self.scene_seeds)}")  # fmt: skip
+        if self.single_template is None:
+            _fill(self, "single_template", quick)
+        if self.perception is None:
+            _fill(self, "perception", self.world == "perturbed")
+        if self.robot not in ROBOTS:
+            raise ConfigError(f"--robot: unknown {self.robot!r}; known: {', '.join(ROBOTS)}")
+        if self.robot not in STUDY:
+            raise ConfigError(f"--robot: {self.robot!r} has no study settings "
+                              "(rmpc_jax.planners.defaults.STUDY)")  # fmt: skip
+        if isinstance(self.steps, str) and self.steps != "auto":
+            raise ConfigError(f"--steps: a number of control steps or 'auto', got {self.steps!r}")
+        _at_least_one(self, ("steps", "num_objects", "scenes"))
+        if self.steps != "auto" and self.steps > MAX_STEPS:
+            raise ConfigError(f"--steps: at most MAX_STEPS = {MAX_STEPS} control steps "
+                              f"({MAX_STEPS * CONTROL_DT:g} s, rmpc_jax.study.budget), got {self.steps}")  # fmt: skip
+        if (isinstance(self.seed, bool) or not isinstance(self.seed, int)
+                or not 0 <= self.seed < SEED_LIMIT):  # fmt: skip
+            raise ConfigError(f"--seed: an integer in [0, 2**32), got {self.seed!r} (the perturbed "
+                              "world's default_rng takes no negative seed, PRNGKey 32 bits)")  # fmt: skip
+        if self.world not in ("ideal", "perturbed"):
+            raise ConfigError(f"--world: unknown {self.world!r}; known: ideal, perturbed")
+        if self.perception and self.world != "perturbed":
+            raise ConfigError("--perception needs --world perturbed")
+        if self.true_yaw and not self.perception:
+            raise ConfigError("--true-yaw needs --world perturbed with perception")
+        if not self.pose_noise and (self.world != "perturbed" or self.perception):
+            raise ConfigError("--no-pose-noise needs --world perturbed --no-perception")
+        if self.table_friction not in TABLE_FRICTIONS:
+            raise ConfigError(f"--table-friction: unknown {self.table_friction!r}; "
+                              f"known: {', '.join(TABLE_FRICTIONS)}")  # fmt: skip
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerConfig:
+    """The methods a study runs and their planners' settings.
+
+    ``None`` fields are the robot kind's study settings, filled in by :class:`EvalConfig`
+    from its world's ``robot`` (:func:`rmpc_jax.planners.defaults.planner_defaults`, the
+    rule that ``make_planner`` follows too). The fields given are checked here, and once
+    filled again (``elites`` against K only then, where K is the robot's).
+
+    Attributes:
+      methods: the methods to run, a subset of :data:`rmpc_jax.planners.METHODS`.
+      samples: K, samples per planning step (rmpc, mpc, open_loop).
+      horizon: H, look-ahead control steps (rmpc, mpc).
       search: rmpc's search over the weights, ``"cem"`` (warm-started cross-entropy
-        refinement) or ``"sample"`` (the paper's K independent draws); None: the robot's.
-      iterations: rmpc ``search="cem"``: look-aheads of K per step (None: the robot's for
-        its search, else :data:`~rmpc_jax.planners.defaults.CEM_ITERATIONS`; 1 for
-        ``"sample"``).
+        refinement) or ``"sample"`` (the paper's K independent draws).
+      iterations: rmpc ``search="cem"``: look-aheads of K per step (1 for ``"sample"``).
       elites: rmpc ``search="cem"``: the best samples that refit the distribution (None:
         the planner's default, ``max(2, K // 8)``).
-      variants: rmpc: G, model variants each sample is imagined in (1: plain; > 1: robust
-        RMPC, :mod:`rmpc_jax.variants`).
-      variation: robust rmpc: the variants' objects' friction and mass within ``1 +- this``.
-      quantile: robust rmpc: score a sample by this quantile of its G returns (None: mean).
       disturbance: rmpc: the look-ahead reward's weight of the obstacles' motion
         (:func:`rmpc_jax.physics.rollout.reward`).
       escape_after: rmpc with ``search="sample"`` and the pose approach: the escape from a
         stall at the hand-over after this many control steps (:mod:`rmpc_jax.planners.sample`;
-        0: off; None: the robot's study setting for the ``"sample"`` search, else 0).
+        0: off).
+      shaping: rmpc: scale of the potential-based reward shaping.
+      variants: rmpc: G, model variants each sample is imagined in (1: plain; > 1: robust
+        RMPC, :mod:`rmpc_jax.variants`).
+      variation: robust rmpc: the variants' objects' friction and mass within ``1 +- this``.
+      quantile: robust rmpc: score a sample by this quantile of its G returns (None: mean).
+      pose_approach: RC car: approach along Reeds-Shepp paths (rmp, rmpc); None: the robot's
+        default (on for the car).
       push_plan: rmpc, rmp and mpc push toward the sub-goals of a plan of push legs round
         the obstacles (:mod:`rmpc_jax.planners.push_plan`).
       tie_break: rmpc with ``search="sample"``: rank samples whose returns tie by how near
         their last look-ahead state is to the pre-push pose (``make(tie_break=True)``; with
         ``push_plan``, the pose of the plan's next push).
-      samples: K, samples per planning step (rmpc, mpc, open_loop).
-      horizon: H, look-ahead control steps (rmpc, mpc).
       lookahead_substeps: S_L, the look-ahead's physics steps per 0.1 s control step, each
         of ``0.1 s / S_L`` (rmpc, mpc, open_loop; :class:`rmpc_jax.planners.base.Spec`);
         None: the world's 5 of 0.02 s. The worlds keep their own timestep.
-      steps: T, control steps per episode, or ``"auto"`` (the default): each scene's own
-        budget (:func:`rmpc_jax.study.budget.auto_steps`, from its path length and the
-        robot kind's floor); at most :data:`~rmpc_jax.study.budget.MAX_STEPS` either way.
-      world: ``"ideal"`` (MJX, the planning model) or ``"perturbed"`` (C MuJoCo).
-      perception: perturbed world: observe through rendered, recomposed point clouds.
-      true_yaw: perturbed world with perception: the objects' positions from perception,
-        their yaw from the world (the perception ablation).
-      pose_noise: perturbed world without perception: true poses with 5 mm / 2 deg noise
-        (True) or exact (False).
+      plan_solver: the planning model's solver settings, ``"I,LS,TOL[,norefsafe]"``
+        (:meth:`rmpc_jax.scene.compile.PlanSolver.parse`, kept in its canonical form); None
+        (and the as-built ``"6,10,1e-8"``, which becomes None): as built. The worlds keep theirs.
+      prune_pairs: plan without obstacle-obstacle contact pairs.
+      backend: the look-ahead's physics of the sampling planners, ``"mjx"``, ``"c"`` (C
+        MuJoCo on a thread pool, :mod:`rmpc_jax.physics.c`), ``"warp"`` (MuJoCo Warp with
+        resident data, :mod:`rmpc_jax.physics.warp`: warp-lang, a GPU, ``batch`` 1) or
+        ``"auto"`` (the fastest installed: :func:`resolve_backend`, applied and said by
+        :func:`rmpc_jax.study.evaluate.run_study` before the config is saved).
+    """
+
+    methods: tuple[str, ...] = METHODS
+    samples: int | None = None
+    horizon: int | None = None
+    search: str | None = None
+    iterations: int | None = None
+    elites: int | None = None
+    disturbance: float | None = None
+    escape_after: int | None = None
+    shaping: float = 0.0
+    variants: int = 1
+    variation: float = DEFAULT_VARIATION
+    quantile: float | None = None
+    pose_approach: bool | None = None
+    push_plan: bool = False
+    tie_break: bool = False
+    lookahead_substeps: int | None = None
+    plan_solver: str | None = None
+    prune_pairs: bool = False
+    backend: str = "auto"
+
+    def __post_init__(self):
+        _fill(self, "methods", tuple(self.methods))
+        bad = [m for m in self.methods if m not in METHODS]
+        if bad:
+            raise ConfigError(f"--methods: unknown {bad[0]!r}; known: {', '.join(METHODS)}")
+        if not self.methods:
+            raise ConfigError(f"--methods: none given; known: {', '.join(METHODS)}")
+        _at_least_one(self, ("samples", "horizon", "iterations", "variants", "lookahead_substeps"))
+        if self.search is not None and self.search not in ("sample", "cem"):
+            raise ConfigError(f"--search: unknown {self.search!r}; known: sample, cem")
+        if self.search == "sample" and (self.iterations not in (None, 1) or self.elites is not None):
+            raise ConfigError("--iterations/--elites: only for --search cem (--search sample "
+                              "draws K samples once per step)")  # fmt: skip
+        if self.elites is not None and self.samples is not None and not 1 <= self.elites <= self.samples:
+            raise ConfigError(f"--elites: must be in [1, K = {self.samples}], got {self.elites}")
+        if not 0.0 <= self.variation < 1.0:
+            raise ConfigError(f"--variation: must be in [0, 1), got {self.variation}")
+        if self.quantile is not None and not (0.0 < self.quantile < 1.0 and self.variants > 1):
+            raise ConfigError(f"--quantile: must be in (0, 1), with --variants > 1, got {self.quantile}")
+        if not self.shaping >= 0.0:
+            raise ConfigError("--shaping: must be >= 0")
+        if self.disturbance is not None and not self.disturbance >= 0.0:
+            raise ConfigError("--disturbance: must be >= 0")
+        if self.escape_after is not None and self.escape_after < 0:
+            raise ConfigError("--escape-after: must be >= 0 (0: off)")
+        if self.escape_after and (self.search not in (None, "sample") or self.pose_approach is False):
+            raise ConfigError("--escape-after: only for rmpc with --search sample and the car's "
+                              "pose approach")  # fmt: skip
+        _check_bool("--push-plan", self.push_plan)
+        _check_bool("--tie-break", self.tie_break)
+        if self.tie_break and self.search not in (None, "sample"):
+            raise ConfigError("--tie-break: only for rmpc with --search sample")
+        if self.plan_solver is not None:
+            from rmpc_jax.scene.compile import PlanSolver  # here only: --help stays light
+
+            try:
+                ps = PlanSolver.parse(self.plan_solver)
+            except ValueError as e:
+                raise ConfigError(f"--plan-solver: {e}") from None
+            _fill(self, "plan_solver", None if ps.as_built else ps.label())
+        if self.backend not in BACKENDS:
+            raise ConfigError(f"--backend: unknown {self.backend!r}; known: {', '.join(BACKENDS)}")
+        if self.backend == "warp":
+            import importlib.util  # physics.warp.available() without importing JAX here
+
+            if importlib.util.find_spec("warp") is None:
+                raise ConfigError("--backend: 'warp' needs warp-lang (pip install 'rmpc_jax[warp]'); "
+                                  "--backend auto picks the fastest installed")  # fmt: skip
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """How a study runs: its folder, processes, batches and cluster; never what an episode does.
+
+    ``batch`` and ``devices`` change the compiled shapes, hence maybe the last bits
+    (:mod:`rmpc_jax.study.evaluate`); the other fields only schedule the run.
+
+    Attributes:
       batch: scenes per batched episode call (0: all scenes of a template at once).
+      devices: shard each batch over this many local devices (None: 1; 0: all).
       workers: P, processes that share the units.
       part: ``(I, P)`` or ``(I, P, N)``: this process runs part I of P of the units,
         shared by what is left after the run file's first N episodes
@@ -111,54 +306,14 @@ class EvalConfig:
         cancelled and listed as failed (:data:`TASK_TIMEOUT`, 4 h, unless given).
       fail_fast: ``cluster="ray"``: stop at the first chunk that fails for good, cancelling
         the others (else every chunk runs, and the failed ones are listed at the end).
-      devices: shard each batch over this many local devices (None: 1; 0: all).
-      single_template: keep only held-out scenes of the first scene's template.
-      prune_pairs: plan without obstacle-obstacle contact pairs.
-      plan_solver: the planning model's solver settings, ``"I,LS,TOL[,norefsafe]"``
-        (:meth:`rmpc_jax.scene.compile.PlanSolver.parse`, kept in its canonical form); None
-        (and the as-built ``"6,10,1e-8"``, which becomes None): as built. The worlds keep theirs.
-      table_friction: the planar model's table friction, ``"axes"`` or ``"isotropic"``
-        (:func:`rmpc_jax.scene.compile_scene`); in the ideal world it is the world's too.
-      backend: the look-ahead's physics of the sampling planners, ``"mjx"``, ``"c"`` (C
-        MuJoCo on a thread pool, :mod:`rmpc_jax.physics.c`), ``"warp"`` (MuJoCo Warp with
-        resident data, :mod:`rmpc_jax.physics.warp`: warp-lang, a GPU, ``batch`` 1) or
-        ``"auto"`` (the fastest installed: :func:`resolve_backend`, applied and said by
-        :func:`rmpc_jax.study.evaluate.run_study` before the config is saved).
       out: the run's folder (None: ``results/<timestamp>``).
       resume: continue the run in this folder.
       allow_code_change: resume even though the run's recorded code differs from this code
         (:mod:`rmpc_jax.study.provenance`; the change is recorded in ``code_history``).
-      quick: whether this is the quick run (derived; kept in ``config.json``).
     """
 
-    scenes: int | None = None
-    scenes_file: pathlib.Path | None = None
-    scene_seeds: tuple[int, ...] | None = None
-    methods: tuple[str, ...] = METHODS
-    seed: int = 0
-    num_objects: int = 3
-    robot: str = "pusher"
-    pose_approach: bool | None = None
-    shaping: float = 0.0
-    search: str | None = None
-    iterations: int | None = None
-    elites: int | None = None
-    variants: int = 1
-    variation: float = DEFAULT_VARIATION
-    quantile: float | None = None
-    disturbance: float | None = None
-    escape_after: int | None = None
-    push_plan: bool = False
-    tie_break: bool = False
-    samples: int | None = None
-    horizon: int | None = None
-    lookahead_substeps: int | None = None
-    steps: int | str = "auto"
-    world: str = "ideal"
-    perception: bool | None = None
-    true_yaw: bool = False
-    pose_noise: bool = True
     batch: int = 1
+    devices: int | None = None
     workers: int = 1
     part: tuple[int, ...] | None = None
     cluster: str = "local"
@@ -167,143 +322,26 @@ class EvalConfig:
     ship_code: bool = False
     task_timeout: float = TASK_TIMEOUT
     fail_fast: bool = False
-    devices: int | None = None
-    single_template: bool | None = None
-    prune_pairs: bool = False
-    plan_solver: str | None = None
-    table_friction: str = "axes"
-    backend: str = "auto"
     out: pathlib.Path | None = None
     resume: pathlib.Path | None = None
     allow_code_change: bool = False
-    quick: bool | None = None
 
     def __post_init__(self):
-        from rmpc_jax.robots import ROBOTS
-
-        fill = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
-        quick = self.scenes is None and self.scenes_file is None and self.scene_seeds is None
-        fill("quick", quick)
-        fill("methods", tuple(self.methods))
-        for name, path in (("scenes_file", self.scenes_file), ("out", self.out), ("resume", self.resume)):
-            if path is not None:
-                fill(name, pathlib.Path(path))
-        if self.scene_seeds is not None:
-            fill("scene_seeds", check_scene_seeds(self.scene_seeds))
-            if self.scenes_file is not None:
-                raise ConfigError("--scene-seeds: give either it or --scenes-file, not both")
-            if isinstance(self.scenes, int) and self.scenes > len(self.scene_seeds):
-                raise ConfigError(f"--scenes: {self.scenes} asked for, --scene-seeds gives "
-                                  f"{len(self.scene_seeds)}")  # fmt: skip
-        if self.robot not in ROBOTS:
-            raise ConfigError(f"--robot: unknown {self.robot!r}; known: {', '.join(ROBOTS)}")
-        if self.robot not in STUDY:
-            raise ConfigError(f"--robot: {self.robot!r} has no study settings "
-                              "(rmpc_jax.planners.defaults.STUDY)")  # fmt: skip
-        study = STUDY[self.robot]
-        for name in ("samples", "horizon", "search", "disturbance"):
-            if getattr(self, name) is None:
-                fill(name, getattr(study, name))
-        if self.iterations is None:
-            own = study.iterations if self.search == study.search else CEM_ITERATIONS
-            fill("iterations", own if self.search == "cem" else 1)
-        if self.escape_after is None:
-            own = study.escape_after if self.search == "sample" and self.pose_approach is not False else 0
-            fill("escape_after", own)
-        if self.perception is None:
-            fill("perception", self.world == "perturbed")
-        if self.single_template is None:
-            fill("single_template", quick)
+        for name in ("out", "resume"):
+            if getattr(self, name) is not None:
+                _fill(self, name, pathlib.Path(getattr(self, name)))
         if self.part is not None:
-            fill("part", tuple(self.part))
-        bad = [m for m in self.methods if m not in METHODS]
-        if bad:
-            raise ConfigError(f"--methods: unknown {bad[0]!r}; known: {', '.join(METHODS)}")
-        if not self.methods:
-            raise ConfigError(f"--methods: none given; known: {', '.join(METHODS)}")
-        if isinstance(self.steps, str) and self.steps != "auto":
-            raise ConfigError(f"--steps: a number of control steps or 'auto', got {self.steps!r}")
-        for name in ("samples", "horizon", "steps", "workers", "num_objects"):
-            if name == "steps" and self.steps == "auto":
-                continue
-            if getattr(self, name) < 1:
-                raise ConfigError(f"--{name.replace('_', '-')}: must be >= 1")
-        if self.lookahead_substeps is not None and self.lookahead_substeps < 1:
-            raise ConfigError("--lookahead-substeps: must be >= 1")
-        if self.plan_solver is not None:
-            from rmpc_jax.scene.compile import PlanSolver  # here only: --help stays light
-
-            try:
-                ps = PlanSolver.parse(self.plan_solver)
-            except ValueError as e:
-                raise ConfigError(f"--plan-solver: {e}") from None
-            fill("plan_solver", None if ps.as_built else ps.label())
-        if self.backend not in BACKENDS:
-            raise ConfigError(f"--backend: unknown {self.backend!r}; known: {', '.join(BACKENDS)}")
-        if self.backend == "warp":
-            import importlib.util  # physics.warp.available() without importing JAX here
-
-            if importlib.util.find_spec("warp") is None:
-                raise ConfigError("--backend: 'warp' needs warp-lang (pip install 'rmpc_jax[warp]'); "
-                                  "--backend auto picks the fastest installed")  # fmt: skip
-            if self.batch != 1 or self.devices not in (None, 1):
-                raise ConfigError("--backend: 'warp' steps one scene's model per call: use --batch 1 "
-                                  "(the default) and one device")  # fmt: skip
-        if self.search not in ("sample", "cem"):
-            raise ConfigError(f"--search: unknown {self.search!r}; known: sample, cem")
-        if self.iterations < 1:
-            raise ConfigError("--iterations: must be >= 1")
-        if self.search == "sample" and (self.iterations != 1 or self.elites is not None):
-            raise ConfigError("--iterations/--elites: only for --search cem (--search sample "
-                              "draws K samples once per step)")  # fmt: skip
-        if self.elites is not None and not 1 <= self.elites <= self.samples:
-            raise ConfigError(f"--elites: must be in [1, K = {self.samples}], got {self.elites}")
-        if self.table_friction not in TABLE_FRICTIONS:
-            raise ConfigError(f"--table-friction: unknown {self.table_friction!r}; "
-                              f"known: {', '.join(TABLE_FRICTIONS)}")  # fmt: skip
-        if self.variants < 1:
-            raise ConfigError("--variants: must be >= 1")
-        if not 0.0 <= self.variation < 1.0:
-            raise ConfigError(f"--variation: must be in [0, 1), got {self.variation}")
-        if self.quantile is not None and not (0.0 < self.quantile < 1.0 and self.variants > 1):
-            raise ConfigError(f"--quantile: must be in (0, 1), with --variants > 1, got {self.quantile}")
+            _fill(self, "part", tuple(self.part))
+        _at_least_one(self, ("workers",))
         if self.batch < 0:
             raise ConfigError("--batch: must be >= 0")
-        if not self.shaping >= 0.0:
-            raise ConfigError("--shaping: must be >= 0")
-        if not self.disturbance >= 0.0:
-            raise ConfigError("--disturbance: must be >= 0")
-        if self.escape_after < 0:
-            raise ConfigError("--escape-after: must be >= 0 (0: off)")
-        if self.escape_after and (self.search != "sample" or self.pose_approach is False
-                                  or (self.scenes_file is None and self.robot != "rccar")):
-            raise ConfigError("--escape-after: only for rmpc with --search sample and the car's "
-                              "pose approach")  # fmt: skip
-        if not isinstance(self.push_plan, bool):
-            raise ConfigError(f"--push-plan: must be True or False, got {self.push_plan!r}")
-        if not isinstance(self.tie_break, bool):
-            raise ConfigError(f"--tie-break: must be True or False, got {self.tie_break!r}")
-        if self.tie_break and self.search != "sample":
-            raise ConfigError("--tie-break: only for rmpc with --search sample")
-        if self.pose_approach is True and self.scenes_file is None and self.robot != "rccar":
-            raise ConfigError("--pose-approach: only for --robot rccar")
+        if self.devices is not None and self.devices < 0:
+            raise ConfigError("--devices: must be >= 0")
         if self.part is not None and not (
             len(self.part) in (2, 3) and 0 <= self.part[0] < self.part[1] and min(self.part) >= 0
         ):
             raise ConfigError(f"--part: expected I/P or I/P/N with 0 <= I < P and N >= 0, "
                               f"got {self.part!r}")  # fmt: skip
-        if self.scenes is not None and self.scenes < 1:
-            raise ConfigError("--scenes: must be >= 1")
-        if self.perception and self.world != "perturbed":
-            raise ConfigError("--perception needs --world perturbed")
-        if self.true_yaw and not self.perception:
-            raise ConfigError("--true-yaw needs --world perturbed with perception")
-        if not self.pose_noise and (self.world != "perturbed" or self.perception):
-            raise ConfigError("--no-pose-noise needs --world perturbed --no-perception")
-        if self.world not in ("ideal", "perturbed"):
-            raise ConfigError(f"--world: unknown {self.world!r}; known: ideal, perturbed")
-        if self.devices is not None and self.devices < 0:
-            raise ConfigError("--devices: must be >= 0")
         if self.cluster not in CLUSTERS:
             raise ConfigError(f"--cluster: unknown {self.cluster!r}; known: {', '.join(CLUSTERS)}")
         if self.cluster != "ray" and (self.address is not None or self.gpus_per_task is not None):
@@ -324,16 +362,79 @@ class EvalConfig:
         if self.gpus_per_task and not MIN_GPU_SHARE <= self.gpus_per_task < float("inf"):
             raise ConfigError(f"--gpus-per-task: 0 (CPU tasks) or a share of at least "
                               f"{MIN_GPU_SHARE:g} of a GPU, got {self.gpus_per_task:g}")  # fmt: skip
-        if (isinstance(self.seed, bool) or not isinstance(self.seed, int)
-                or not 0 <= self.seed < SEED_LIMIT):  # fmt: skip
-            raise ConfigError(f"--seed: an integer in [0, 2**32), got {self.seed!r} (the perturbed "
-                              "world's default_rng takes no negative seed, PRNGKey 32 bits)")  # fmt: skip
-        if self.steps != "auto" and self.steps > MAX_STEPS:
-            raise ConfigError(f"--steps: at most MAX_STEPS = {MAX_STEPS} control steps "
-                              f"({MAX_STEPS * CONTROL_DT:g} s, rmpc_jax.study.budget), got {self.steps}")  # fmt: skip
+
+    def folder(self) -> pathlib.Path:
+        """The run's folder: ``resume``, else ``out``, else ``results/<timestamp>``."""
+        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+        return self.resume or self.out or pathlib.Path("results") / stamp
+
+
+_GROUPS = {"world": WorldConfig, "planner": PlannerConfig, "run": RunConfig}
+# Each flag's group (the derived "quick" is the world's).
+_GROUP_OF = {f.name: g for g, cls in _GROUPS.items() for f in dataclasses.fields(cls)}
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalConfig:
+    """What a study runs: its episodes (``world``), planners (``planner``) and run (``run``).
+
+    The planner's ``None`` settings are filled in here from the world's ``robot``
+    (:func:`rmpc_jax.planners.defaults.planner_defaults`), and the settings that span two
+    groups are checked here. ``config.json`` holds the flat form, :data:`FLAGS`:
+    :meth:`to_flags` and :meth:`from_flags` (``EvalConfig.from_flags(samples=8)``, the
+    ``sim_eval`` flags by their names) convert.
+    """
+
+    world: WorldConfig = dataclasses.field(default_factory=WorldConfig)
+    planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
+    run: RunConfig = dataclasses.field(default_factory=RunConfig)
+
+    def __post_init__(self):
+        world, planner = self.world, self.planner
+        rmpc = ("samples", "horizon", "search", "iterations", "disturbance", "escape_after")
+        given = {k: getattr(planner, k) for k in rmpc if getattr(planner, k) is not None}
+        filled = planner_defaults(world.robot, "rmpc", given, planner.pose_approach is not False)
+        if "escape_after" not in given and "escape_after" not in filled:
+            filled["escape_after"] = 0
+        if filled:  # replace checks the filled settings with the given ones
+            planner = dataclasses.replace(planner, **filled)
+            _fill(self, "planner", planner)
+        car_only = world.scenes_file is None and world.robot != "rccar"
+        if planner.escape_after and car_only:
+            raise ConfigError("--escape-after: only for rmpc with --search sample and the car's "
+                              "pose approach")  # fmt: skip
+        if planner.pose_approach is True and car_only:
+            raise ConfigError("--pose-approach: only for --robot rccar")
+        if planner.backend == "warp" and (self.run.batch != 1 or self.run.devices not in (None, 1)):
+            raise ConfigError("--backend: 'warp' steps one scene's model per call: use --batch 1 "
+                              "(the default) and one device")  # fmt: skip
+
+    @classmethod
+    def from_flags(cls, **flags) -> EvalConfig:
+        """The config of these ``sim_eval`` flags by name (:data:`FLAGS`; the rest default).
+
+        Raises:
+          TypeError: a name that is no flag (``quick`` is derived).
+          ConfigError: a bad value, naming its flag.
+        """
+        parts = {g: {} for g in _GROUPS}
+        for name, value in flags.items():
+            if name not in _GROUP_OF or name == "quick":
+                raise TypeError(f"EvalConfig.from_flags: unknown flag {name!r}; known: {', '.join(FLAGS[:-1])}")
+            parts[_GROUP_OF[name]][name] = value
+        return cls(**{g: cls_(**parts[g]) for g, cls_ in _GROUPS.items()})
+
+    def to_flags(self) -> dict:
+        """The flat form: every name of :data:`FLAGS` and its value, in that order."""
+        return {k: getattr(getattr(self, _GROUP_OF[k]), k) for k in FLAGS}
+
+    def replace(self, **flags) -> EvalConfig:
+        """This config with the flags given changed, checked and filled as :meth:`from_flags`."""
+        given = {k: v for k, v in self.to_flags().items() if k != "quick"}
+        return EvalConfig.from_flags(**{**given, **flags})
 
     def to_json(self) -> dict:
-        """The config as written to ``config.json``: paths as strings, and extra keys.
+        """The config as written to ``config.json``: :meth:`to_flags`, paths as strings, and extra keys.
 
         The extra keys are :data:`PLANNER_KEYS`, ``world_version``, the perturbed world's
         version (:data:`rmpc_jax.loop.host.WORLD_VERSION`), and with ``steps="auto"``
@@ -342,19 +443,13 @@ class EvalConfig:
         from rmpc_jax.loop.host import WORLD_VERSION
         from rmpc_jax.study.budget import budget_rule
 
-        out = {k: (str(v) if isinstance(v, pathlib.Path) else v)
-               for k, v in dataclasses.asdict(self).items()}  # fmt: skip
-        if self.scene_seeds is not None:
-            out["scene_seeds"] = list(self.scene_seeds)  # as config.json holds it
+        out = {k: (str(v) if isinstance(v, pathlib.Path) else v) for k, v in self.to_flags().items()}
+        if self.world.scene_seeds is not None:
+            out["scene_seeds"] = list(self.world.scene_seeds)  # as config.json holds it
         out = {**out, "planner_keys": PLANNER_KEYS, "world_version": WORLD_VERSION}
-        if self.steps == "auto":
+        if self.world.steps == "auto":
             out["budget_rule"] = budget_rule()
         return out
-
-    def folder(self) -> pathlib.Path:
-        """The run's folder: ``resume``, else ``out``, else ``results/<timestamp>``."""
-        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-        return self.resume or self.out or pathlib.Path("results") / stamp
 
 
 # ----------------------------------------------------------------------------- inputs
@@ -414,7 +509,7 @@ def check_budgets(cfg: EvalConfig, items: list[dict]) -> None:
     Raises:
       ConfigError: naming the scene (its place in ``scenes_file``, or its held-out seed).
     """
-    if cfg.steps != "auto":
+    if cfg.world.steps != "auto":
         return  # a fixed --steps is checked by EvalConfig
     for it in items:
         try:
@@ -429,11 +524,12 @@ def _scenes(cfg: EvalConfig) -> list[dict]:
     """The scenes of :func:`load_scenes`, their budgets unchecked."""
     from rmpc_jax.scene import HELDOUT_SEED_START, HELDOUT_SEEDS, Scene, random_scene
 
-    if cfg.scenes_file is not None:
+    w = cfg.world
+    if w.scenes_file is not None:
         try:
-            raw = json.loads(cfg.scenes_file.read_text())
+            raw = json.loads(w.scenes_file.read_text())
         except (OSError, json.JSONDecodeError) as e:
-            raise ConfigError(f"--scenes-file: cannot read {cfg.scenes_file}: {e}") from None
+            raise ConfigError(f"--scenes-file: cannot read {w.scenes_file}: {e}") from None
         if not isinstance(raw, list):
             raise ConfigError("--scenes-file: expected a JSON list of scenes")
         items = []
@@ -442,22 +538,22 @@ def _scenes(cfg: EvalConfig) -> list[dict]:
                 items.append({"scene": i, "seed": None, "obj": Scene.from_dict(r)})
             except ValueError as e:
                 raise ConfigError(f"--scenes-file: scenes[{i}]: {e}") from None
-        return items[: cfg.scenes] if cfg.scenes else items
-    if cfg.scene_seeds is not None:
-        seeds = cfg.scene_seeds[: cfg.scenes] if cfg.scenes else cfg.scene_seeds
-        return [{"scene": i, "seed": s, "obj": random_scene(s, num_objects=cfg.num_objects, robot=cfg.robot)}
+        return items[: w.scenes] if w.scenes else items
+    if w.scene_seeds is not None:
+        seeds = w.scene_seeds[: w.scenes] if w.scenes else w.scene_seeds
+        return [{"scene": i, "seed": s, "obj": random_scene(s, num_objects=w.num_objects, robot=w.robot)}
                 for i, s in enumerate(seeds)]  # fmt: skip
-    n = cfg.scenes or DEFAULT_SCENES
+    n = w.scenes or DEFAULT_SCENES
     items, seed = [], HELDOUT_SEED_START
     first_template = None
     while len(items) < n:
         if seed >= HELDOUT_SEEDS.stop:
             raise ConfigError(f"--scenes: only {len(items)} held-out scenes (of {len(HELDOUT_SEEDS)})"
-                              + (" match the first template" if cfg.single_template else ""))  # fmt: skip
-        s = random_scene(seed, num_objects=cfg.num_objects, robot=cfg.robot)
+                              + (" match the first template" if w.single_template else ""))  # fmt: skip
+        s = random_scene(seed, num_objects=w.num_objects, robot=w.robot)
         key = s.template_key()
         first_template = first_template or key
-        if not cfg.single_template or key == first_template:
+        if not w.single_template or key == first_template:
             items.append({"scene": len(items), "seed": seed, "obj": s})
         seed += 1
     return items
@@ -498,24 +594,25 @@ def search_config(search: str, iterations: int | None = None, elites: int | None
 def planner_config(method: str, cfg: EvalConfig, steps: int | None = None) -> dict:
     """The :func:`rmpc_jax.planners.make_planner` settings of ``method``.
 
-    ``steps``: the episode budget of the scenes it plans for (default ``cfg.steps``).
+    ``steps``: the episode budget of the scenes it plans for (default ``cfg.world.steps``).
     """
-    backend = resolve_backend(cfg.backend, cfg.batch, cfg.devices)
+    p = cfg.planner
+    backend = resolve_backend(p.backend, cfg.run.batch, cfg.run.devices)
     look = {} if backend == "mjx" else {"backend": backend}
-    if cfg.lookahead_substeps is not None:
-        look["lookahead_substeps"] = cfg.lookahead_substeps
+    if p.lookahead_substeps is not None:
+        look["lookahead_substeps"] = p.lookahead_substeps
     if method == "rmpc":
-        robust = ({"variants": cfg.variants, "variation": cfg.variation, "quantile": cfg.quantile}
-                  if cfg.variants > 1 else {})  # fmt: skip
-        return {"samples": cfg.samples, "horizon": cfg.horizon, "shaping": cfg.shaping,
-                "disturbance": cfg.disturbance,
-                "escape_after": cfg.escape_after,
-                **({"tie_break": True} if cfg.tie_break else {}),
-                **search_config(cfg.search, cfg.iterations, cfg.elites), **robust, **look}  # fmt: skip
+        robust = ({"variants": p.variants, "variation": p.variation, "quantile": p.quantile}
+                  if p.variants > 1 else {})  # fmt: skip
+        return {"samples": p.samples, "horizon": p.horizon, "shaping": p.shaping,
+                "disturbance": p.disturbance,
+                "escape_after": p.escape_after,
+                **({"tie_break": True} if p.tie_break else {}),
+                **search_config(p.search, p.iterations, p.elites), **robust, **look}  # fmt: skip
     if method == "mpc":
-        return {"samples": cfg.samples, "horizon": cfg.horizon, **look}
+        return {"samples": p.samples, "horizon": p.horizon, **look}
     if method == "open_loop":
-        return {"samples": cfg.samples, "steps": cfg.steps if steps is None else steps, **look}
+        return {"samples": p.samples, "steps": cfg.world.steps if steps is None else steps, **look}
     return {}
 
 

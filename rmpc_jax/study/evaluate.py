@@ -49,7 +49,6 @@ which plans over the unit's T.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import json
 import pathlib
 import sys
@@ -77,7 +76,7 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
     Args:
       cfg: the study.
       items: its scenes (default :func:`load_scenes`).
-      command: the command line that runs this study (``cfg.workers > 1`` starts copies).
+      command: the command line that runs this study (``cfg.run.workers > 1`` starts copies).
       progress: show a progress bar.
 
     Returns:
@@ -87,27 +86,27 @@ def run_study(cfg: EvalConfig, items: list[dict] | None = None, command: Sequenc
       ConfigError: another driver holds the folder (:func:`rmpc_jax.study.store.run_lock`);
         a new run's folder already holds a run; a resumed one's flags, scenes or units'
         (T, batch) differ from its folder's (:func:`check_units`), or its recorded code
-        differs from this code (without ``cfg.allow_code_change``;
+        differs from this code (without ``cfg.run.allow_code_change``;
         :mod:`rmpc_jax.study.provenance`). Each before anything is written.
     """
-    if cfg.cluster == "ray":  # join or start Ray: the tasks' GPU share settles --backend auto
+    if cfg.run.cluster == "ray":  # join or start Ray: the tasks' GPU share settles --backend auto
         from rmpc_jax.study import cluster
 
         cfg = cluster.connect(cfg)
     say = (lambda text: print(f"sim_eval: {text}", flush=True)) if progress else None
-    backend = resolve_backend(cfg.backend, cfg.batch, cfg.devices, say)
-    cfg = dataclasses.replace(cfg, backend=backend)  # saved resolved
+    backend = resolve_backend(cfg.planner.backend, cfg.run.batch, cfg.run.devices, say)
+    cfg = cfg.replace(backend=backend)  # saved resolved
     if items is None:
         items = load_scenes(cfg)  # bad input fails before any write
     else:
         check_budgets(cfg, items)
-    if cfg.part is not None:  # a --workers part: its parent holds the folder and wrote it
-        return _run(cfg, cfg.folder(), items, progress)
-    if cfg.resume is None and cfg.out is None:  # results/<timestamp>, a folder of its own
-        cfg = dataclasses.replace(cfg, out=store.new_folder(cfg.folder()))
-    out = cfg.folder()
+    if cfg.run.part is not None:  # a --workers part: its parent holds the folder and wrote it
+        return _run(cfg, cfg.run.folder(), items, progress)
+    if cfg.run.resume is None and cfg.run.out is None:  # results/<timestamp>, a folder of its own
+        cfg = cfg.replace(out=store.new_folder(cfg.run.folder()))
+    out = cfg.run.folder()
     try:  # before the lock, which leaves its file in the folder: a refused run touches nothing
-        if cfg.resume is None:
+        if cfg.run.resume is None:
             store.check_new_folder(out)
         else:
             store.read_config(out)
@@ -131,14 +130,14 @@ def _prepare(cfg: EvalConfig, out: pathlib.Path, items: list[dict]) -> None:
     code, saved_scenes = provenance.code_version(), []
     saved, done, history, warning = None, 0, [], None
     try:
-        if cfg.resume is None:
+        if cfg.run.resume is None:
             store.check_new_folder(out)
         else:
             saved = store.read_config(out)
             store.check_resume(saved, cfg.to_json(), out)
             episodes = store.EpisodeStore(out / store.EPISODES)  # reads only
             done = len(episodes.done)
-            history, warning = provenance.check_code(saved, code, out, done, cfg.allow_code_change)
+            history, warning = provenance.check_code(saved, code, out, done, cfg.run.allow_code_change)
             saved_scenes = store.check_scenes(out, items)
             check_units(cfg, saved, items, saved_scenes, episodes.rows, out)
     except ValueError as e:
@@ -191,8 +190,8 @@ def check_units(cfg: EvalConfig, saved: dict, items: list[dict], saved_scenes: l
                 + " (repeat them, or write to a new --out)"
             )  # fmt: skip
         return
-    devices = None if cfg.cluster == "ray" else batching.select_devices(cfg.devices)
-    for method in cfg.methods:
+    devices = None if cfg.run.cluster == "ray" else batching.select_devices(cfg.run.devices)
+    for method in cfg.planner.methods:
         for tkey, group in groups.items():
             if (method, tkey) not in made:
                 continue
@@ -222,46 +221,46 @@ def _run(cfg: EvalConfig, out: pathlib.Path, items: list[dict], progress: bool,
     groups: dict = {}
     for it in items:
         groups.setdefault(it["obj"].template_key(), []).append(it)
-    units = [(m, t, len(g)) for m in cfg.methods for t, g in groups.items()]
-    wanted = {(it["scene"], m) for it in items for m in cfg.methods}
+    units = [(m, t, len(g)) for m in cfg.planner.methods for t, g in groups.items()]
+    wanted = {(it["scene"], m) for it in items for m in cfg.planner.methods}
     total, initial = len(wanted), len(episodes.done & wanted)
-    if cfg.part is None:
+    if cfg.run.part is None:
         note = (" (quick default: first held-out scenes of one template; --scenes 500 for the study)"
-                if cfg.quick else "")  # fmt: skip
-        print(f"sim_eval: {len(items)} scenes in {len(groups)} template(s) x {len(cfg.methods)} "
-              f"methods, world={cfg.world}, K={cfg.samples}, H={cfg.horizon}, T={cfg.steps}{note}",
+                if cfg.world.quick else "")  # fmt: skip
+        print(f"sim_eval: {len(items)} scenes in {len(groups)} template(s) x {len(cfg.planner.methods)} "
+              f"methods, world={cfg.world.world}, K={cfg.planner.samples}, H={cfg.planner.horizon}, T={cfg.world.steps}{note}",
               file=sys.stderr)  # fmt: skip
-    if cfg.cluster == "ray":
+    if cfg.run.cluster == "ray":
         from rmpc_jax.study import cluster
 
         cluster.run_chunks(cfg, out, groups, episodes, wanted, progress=progress)
-    elif cfg.workers > 1:
+    elif cfg.run.workers > 1:
         if command is None:
             raise ValueError("command: workers > 1 needs the study's command line to start them")
-        print(f"sim_eval: writing to {out}; {cfg.workers} worker processes", file=sys.stderr)
-        runner.run_workers(command, cfg.workers, out, wanted)
+        print(f"sim_eval: writing to {out}; {cfg.run.workers} worker processes", file=sys.stderr)
+        runner.run_workers(command, cfg.run.workers, out, wanted)
         episodes.refresh()
     else:
-        if cfg.part is not None:
+        if cfg.run.part is not None:
             # Shared by what was left when the workers started: the file's first N rows
             # (runner.worker_command), the same for every worker.
-            head = episodes.rows[: cfg.part[2]] if len(cfg.part) == 3 else []
+            head = episodes.rows[: cfg.run.part[2]] if len(cfg.run.part) == 3 else []
             scene_ids = {t: [it["scene"] for it in g] for t, g in groups.items()}
             left = runner.units_left(units, scene_ids, {store.episode_key(r) for r in head})
-            owner = runner.assign_units(left, cfg.part[1])
-            units = [u for u, o in zip(units, owner) if o == cfg.part[0]]
+            owner = runner.assign_units(left, cfg.run.part[1])
+            units = [u for u, o in zip(units, owner) if o == cfg.run.part[0]]
         evaluate_units(cfg, out, units, groups, episodes, total, initial,
-                       progress=progress and cfg.part is None)  # fmt: skip
-    if cfg.part is not None:
+                       progress=progress and cfg.run.part is None)  # fmt: skip
+    if cfg.run.part is not None:
         return None
     rows = [r for r in episodes.rows if r["scene"] in scenes]
     rows.sort(key=lambda r: r["scene"])  # the file's order is the schedule's: sum in scene order
     found = {r["method"] for r in rows}  # this run's methods first, then earlier runs' ones
-    methods = (*cfg.methods, *(m for m in METHODS if m in found and m not in cfg.methods))
+    methods = (*cfg.planner.methods, *(m for m in METHODS if m in found and m not in cfg.planner.methods))
     summary = report.write_summary(out, rows, methods)
     report.plot_recall(out, rows, methods)
     report.plot_trajectories(out, rows, scenes, methods)
-    longest = (max(int(r["budget"]) for r in rows) if cfg.steps == "auto" else cfg.steps)
+    longest = (max(int(r["budget"]) for r in rows) if cfg.world.steps == "auto" else cfg.world.steps)
     write_budget_curves(out, rows, longest)
     print(report.format_table(summary))
     return summary
@@ -301,9 +300,9 @@ def evaluate_units(cfg: EvalConfig, out: pathlib.Path, units: list[tuple], group
     """
     from tqdm import tqdm
 
-    devices = batching.select_devices(cfg.devices)
-    watch = runner.ParentWatch() if cfg.part is not None else None
-    if cfg.part is None:
+    devices = batching.select_devices(cfg.run.devices)
+    watch = runner.ParentWatch() if cfg.run.part is not None else None
+    if cfg.run.part is None:
         print(f"sim_eval: writing to {out}; devices: {len(devices)} x {devices[0].device_kind}",
               file=sys.stderr)  # fmt: skip
     bar = tqdm(total=total, initial=initial, desc="episodes", unit="ep", disable=not progress)

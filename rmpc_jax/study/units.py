@@ -23,8 +23,8 @@ from rmpc_jax.study.rows import episode_row, world_fields
 
 
 def scene_budget(item: dict, cfg: EvalConfig) -> int:
-    """T of one scene: ``cfg.steps``, or its own :func:`~rmpc_jax.study.budget.auto_steps`."""
-    return budget.auto_steps(item["obj"]) if cfg.steps == "auto" else cfg.steps
+    """T of one scene: ``cfg.world.steps``, or its own :func:`~rmpc_jax.study.budget.auto_steps`."""
+    return budget.auto_steps(item["obj"]) if cfg.world.steps == "auto" else cfg.world.steps
 
 
 def unit_steps(cfg: EvalConfig, group: list[dict]) -> int:
@@ -52,7 +52,7 @@ def model_dofs(cfg: EvalConfig, item: dict) -> int:
     from rmpc_jax.scene import scene_mjcf
 
     xml = scene_mjcf(item["obj"], "planar", posed=False, keyframe=False,
-                     table_friction=cfg.table_friction)  # fmt: skip
+                     table_friction=cfg.world.table_friction)  # fmt: skip
     return mujoco.MjModel.from_xml_string(xml).nv
 
 
@@ -100,12 +100,12 @@ def unit_episodes(cfg: EvalConfig, method: str, group: list[dict], todo: list[di
     status = status or (lambda text: None)
     nd = len(devices)
 
-    solver = None if cfg.plan_solver is None else PlanSolver.parse(cfg.plan_solver)
+    solver = None if cfg.planner.plan_solver is None else PlanSolver.parse(cfg.planner.plan_solver)
 
     def compiled_of(it):
         if it["scene"] not in compiled:
-            compiled[it["scene"]] = compile_scene(it["obj"], prune_obstacle_pairs=cfg.prune_pairs,
-                                                  table_friction=cfg.table_friction,
+            compiled[it["scene"]] = compile_scene(it["obj"], prune_obstacle_pairs=cfg.planner.prune_pairs,
+                                                  table_friction=cfg.world.table_friction,
                                                   plan_solver=solver)  # fmt: skip
         return compiled[it["scene"]]
 
@@ -126,16 +126,16 @@ def unit_episodes(cfg: EvalConfig, method: str, group: list[dict], todo: list[di
     if planners is not None and (method, tkey) in planners:
         planner, fn = planners[method, tkey]
     else:
-        planner = make_planner(first, method, pose_approach=cfg.pose_approach,
-                               push_plan=cfg.push_plan, **planner_config(method, cfg, T))  # fmt: skip
+        planner = make_planner(first, method, pose_approach=cfg.planner.pose_approach,
+                               push_plan=cfg.planner.push_plan, **planner_config(method, cfg, T))  # fmt: skip
         status(f"{method} / {len(tkey[1])} objects: compiling")
-        if cfg.world == "ideal":
+        if cfg.world.world == "ideal":
             fn = jax.jit(jax.vmap(episode_fn(planner, T)))
         else:
             fn = jax.jit(jax.vmap(planner.step))
         if planners is not None:
             planners[method, tkey] = planner, fn
-    if cfg.part is not None:
+    if cfg.run.part is not None:
         print(f"{time.strftime('%H:%M:%S')} {method} {tkey}: {len(todo)} scenes, batch {size}",
               file=sys.stderr, flush=True)  # fmt: skip
     for b in range(0, len(todo), size):
@@ -145,11 +145,11 @@ def unit_episodes(cfg: EvalConfig, method: str, group: list[dict], todo: list[di
         padded = chunk + [chunk[-1]] * (size - len(chunk))
         comp = [compiled_of(it) for it in padded]
         keys = jax.numpy.stack([
-            jax.random.fold_in(jax.random.PRNGKey(cfg.seed), 1000 * it["scene"] + mi)
+            jax.random.fold_in(jax.random.PRNGKey(cfg.world.seed), 1000 * it["scene"] + mi)
             for it in padded])  # fmt: skip
         params = stack_params([scene_params(c) for c in comp])
         t0 = time.time()
-        if cfg.world == "ideal":
+        if cfg.world.world == "ideal":
             batch_in = (params, keys)
             if nd > 1:
                 batch_in = shard_scenes(batch_in, devices)
@@ -161,13 +161,13 @@ def unit_episodes(cfg: EvalConfig, method: str, group: list[dict], todo: list[di
             # world's observation (run_host_episodes), which is what copies of that
             # world would show, at none of their simulation and rendering.
             real = comp[: len(chunk)]
-            rngs = [np.random.default_rng([cfg.seed, it["scene"]]) for it in chunk]
-            worlds = [PerturbedWorld(c, r, planner.spec.substeps, noise=cfg.pose_noise)
+            rngs = [np.random.default_rng([cfg.world.seed, it["scene"]]) for it in chunk]
+            worlds = [PerturbedWorld(c, r, planner.spec.substeps, noise=cfg.world.pose_noise)
                       for c, r in zip(real, rngs)]  # fmt: skip
             # A planner that never reads its observation (open_loop) is not perceived:
             # its episodes are the same, at none of the rendering (Planner.observes).
-            hooks = ([perception_hook(c, r, true_yaw=cfg.true_yaw) for c, r in zip(real, rngs)]
-                     if cfg.perception and planner.observes else None)  # fmt: skip
+            hooks = ([perception_hook(c, r, true_yaw=cfg.world.true_yaw) for c, r in zip(real, rngs)]
+                     if cfg.world.perception and planner.observes else None)  # fmt: skip
             logs = run_host_episodes(planner, worlds, T, keys, params,
                                      step_fn=fn, on_step=hooks)  # fmt: skip
         wall = (time.time() - t0) / len(chunk)
@@ -178,8 +178,8 @@ def unit_episodes(cfg: EvalConfig, method: str, group: list[dict], todo: list[di
                 cut = cut_episode(one, c.arrays.goal, c.arrays.tolerance, c.object_qpos,
                                   budgets[it["scene"]])  # fmt: skip
                 log, j = jax.tree_util.tree_map(lambda x: np.asarray(x)[None], cut), 0
-            row = {**episode_row(it, method, cfg.world, log, j, c, wall), **made}
-            if cfg.steps == "auto":
+            row = {**episode_row(it, method, cfg.world.world, log, j, c, wall), **made}
+            if cfg.world.steps == "auto":
                 row["budget"] = budgets[it["scene"]]
             if worlds is not None:
                 row.update(world_fields(worlds[k], log, j))
