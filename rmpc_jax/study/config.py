@@ -420,7 +420,8 @@ class EvalConfig:
         parts = {g: {} for g in _GROUPS}
         for name, value in flags.items():
             if name not in _GROUP_OF or name == "quick":
-                raise TypeError(f"EvalConfig.from_flags: unknown flag {name!r}; known: {', '.join(FLAGS[:-1])}")
+                known = ", ".join(f for f in FLAGS if f != "quick")
+                raise TypeError(f"EvalConfig.from_flags: unknown flag {name!r}; known: {known}")
             parts[_GROUP_OF[name]][name] = value
         return cls(**{g: cls_(**parts[g]) for g, cls_ in _GROUPS.items()})
 

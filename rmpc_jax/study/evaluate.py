@@ -227,8 +227,9 @@ def _run(cfg: EvalConfig, out: pathlib.Path, items: list[dict], progress: bool,
     if cfg.run.part is None:
         note = (" (quick default: first held-out scenes of one template; --scenes 500 for the study)"
                 if cfg.world.quick else "")  # fmt: skip
-        print(f"sim_eval: {len(items)} scenes in {len(groups)} template(s) x {len(cfg.planner.methods)} "
-              f"methods, world={cfg.world.world}, K={cfg.planner.samples}, H={cfg.planner.horizon}, T={cfg.world.steps}{note}",
+        p = cfg.planner
+        print(f"sim_eval: {len(items)} scenes in {len(groups)} template(s) x {len(p.methods)} "
+              f"methods, world={cfg.world.world}, K={p.samples}, H={p.horizon}, T={cfg.world.steps}{note}",
               file=sys.stderr)  # fmt: skip
     if cfg.run.cluster == "ray":
         from rmpc_jax.study import cluster
