@@ -22,7 +22,7 @@ import pathlib
 import sys
 
 # The parser reads light constants only, so that --help answers without importing JAX.
-from rmpc_jax.constants import CEM_ITERATIONS, METHODS, STUDY, TABLE_FRICTIONS
+from rmpc_jax.constants import CEM_ITERATIONS, METHODS, TABLE_FRICTIONS
 
 LOOKAHEAD_SEARCH = "--lookahead: shows the draws of --search sample only"
 
@@ -82,13 +82,14 @@ def robot_settings(args: argparse.Namespace, robot: str) -> argparse.Namespace:
     Raises:
       SystemExit: (2, a usage error) ``--lookahead`` with the robot's search ``cem``.
     """
-    study = STUDY[robot]
+    from rmpc_jax.planners.defaults import planner_defaults
+
     out = argparse.Namespace(**vars(args))
-    for name in ("samples", "horizon", "search", "disturbance"):
-        if getattr(out, name) is None:
-            setattr(out, name, getattr(study, name))
-    if out.iterations is None and out.search == "cem":
-        out.iterations = study.iterations if out.search == study.search else CEM_ITERATIONS
+    names = ("samples", "horizon", "search", "iterations", "disturbance")
+    given = {n: getattr(out, n) for n in names if getattr(out, n) is not None}
+    for name, value in planner_defaults(robot, "rmpc", given).items():
+        if name in names:  # not the escape, which the recorded episode does not run
+            setattr(out, name, value)
     if out.lookahead and out.search != "sample":
         print(f"python -m experiments.render_episode: error: {LOOKAHEAD_SEARCH} (pass it)",
               file=sys.stderr)  # fmt: skip
@@ -101,7 +102,7 @@ def main(argv=None) -> None:
     args = parse_args(argv)
     from rmpc_jax.analysis.render import episode_summary, record_episode, render_gif, summary_path
     from rmpc_jax.scene import Scene, compile_scene
-    from rmpc_jax.study.config import search_config
+    from rmpc_jax.study.methods import search_config
 
     if summary_path(args.out).resolve() == args.scene.resolve():
         raise SystemExit(f"--out: its summary {summary_path(args.out)} would overwrite --scene")

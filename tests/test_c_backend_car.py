@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from scene_dicts import make_scene
 
 from rmpc_jax.physics import rollout
 from rmpc_jax.physics.c import CPhysics, drops_coupling
@@ -42,16 +43,7 @@ PUSH = [(0.2, 0.0)] + [(0.3, 0.0)] * 14 + [(0.3, 0.2)] * 15
 
 
 def car_scene(objects) -> Scene:
-    return Scene.from_dict(
-        {
-            "version": 1,
-            "workspace": {"x": [-1.0, 1.5], "y": [-1.0, 1.0]},
-            "robot": {"kind": "rccar", "x": -0.45, "y": 0.0, "yaw": 0.3},
-            "objects": objects,
-            "target": 0,
-            "goal": {"x": 1.0, "y": 0.0, "tolerance": 0.05},
-        }
-    )
+    return make_scene("rccar", (-0.45, 0.0, 0.3), objects, goal=(1.0, 0.0), workspace=((-1.0, 1.5), (-1.0, 1.0)))
 
 
 @pytest.fixture(scope="module")

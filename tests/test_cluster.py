@@ -26,8 +26,9 @@ import pytest
 from experiments import sim_eval
 from rmpc_jax.study import cluster, provenance, store
 from rmpc_jax.study.cluster import Chunk, gpu_share, make_chunks, task_options, task_slots
-from rmpc_jax.study.config import ConfigError, EvalConfig, load_scenes
+from rmpc_jax.study.config import ConfigError, EvalConfig
 from rmpc_jax.study.evaluate import run_study
+from rmpc_jax.study.scenes import load_scenes
 
 # Ray starts its processes through subprocess (fork, then exec at once), which JAX warns of.
 pytestmark = pytest.mark.filterwarnings("ignore:os.fork\\(\\) was called:RuntimeWarning")

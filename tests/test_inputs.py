@@ -19,8 +19,9 @@ from rmpc_jax.scene import Scene
 from rmpc_jax.scene.schema import MAX_COORDINATE
 from rmpc_jax.study import store
 from rmpc_jax.study.budget import BUDGET_FACTOR, MAX_STEPS, auto_steps, path_steps
-from rmpc_jax.study.config import MIN_GPU_SHARE, SEED_LIMIT, ConfigError, EvalConfig, load_scenes
+from rmpc_jax.study.config import MIN_GPU_SHARE, SEED_LIMIT, ConfigError, EvalConfig
 from rmpc_jax.study.evaluate import run_study
+from rmpc_jax.study.scenes import load_scenes
 
 SCENE = {
     "version": 1,
@@ -78,26 +79,32 @@ def test_a_gpu_share_too_small_to_run_a_task_is_refused(tmp_path, capsys, monkey
         assert EvalConfig.from_flags(cluster="ray", gpus_per_task=share).run.gpus_per_task == share
 
 
-def test_a_robot_kind_that_is_no_name_is_refused(tmp_path, capsys, monkeypatch):
-    path = _scenes_file(tmp_path, robot={"kind": ["pusher"]})
+def _scenes_file_refused(tmp_path, capsys, monkeypatch, says: str, match: str, **changes) -> None:
+    """A scenes file of ``SCENE`` with ``changes``, refused by ``sim_eval`` and ``run_study``.
+
+    ``sim_eval`` says ``says``, ``run_study`` raises a :class:`ConfigError` matching ``match``;
+    neither writes the run's folder.
+    """
+    path = _scenes_file(tmp_path, **changes)
     out = tmp_path / "out"
-    says = "--scenes-file: scenes[0]: scene.robot.kind: expected a robot kind's name, got ['pusher']"
     assert says in _refused(["--scenes-file", str(path)], out, capsys, monkeypatch)
-    with pytest.raises(ConfigError, match=r"scenes\[0\]: scene\.robot\.kind"):
+    with pytest.raises(ConfigError, match=match):
         run_study(EvalConfig.from_flags(scenes_file=path, methods=("direct",), out=out), progress=False)
     assert not out.exists()
+
+
+def test_a_robot_kind_that_is_no_name_is_refused(tmp_path, capsys, monkeypatch):
+    says = "--scenes-file: scenes[0]: scene.robot.kind: expected a robot kind's name, got ['pusher']"
+    _scenes_file_refused(tmp_path, capsys, monkeypatch, says, r"scenes\[0\]: scene\.robot\.kind",
+                         robot={"kind": ["pusher"]})  # fmt: skip
     with pytest.raises(ValueError, match="scene.robot.kind: expected"):
         Scene.from_dict({**SCENE, "robot": {**SCENE["robot"], "kind": {"pusher": 1}}})
 
 
 def test_a_workspace_beyond_a_kilometre_is_refused(tmp_path, capsys, monkeypatch):
-    path = _scenes_file(tmp_path, workspace={"x": [-1e308, 1e308], "y": [-1e308, 1e308]})
-    out = tmp_path / "out"
     says = "--scenes-file: scenes[0]: scene.workspace.x: must lie within +-1000 m"
-    assert says in _refused(["--scenes-file", str(path)], out, capsys, monkeypatch)
-    with pytest.raises(ConfigError, match=r"scenes\[0\]: scene\.workspace\.x"):
-        run_study(EvalConfig.from_flags(scenes_file=path, methods=("direct",), out=out), progress=False)
-    assert not out.exists()
+    _scenes_file_refused(tmp_path, capsys, monkeypatch, says, r"scenes\[0\]: scene\.workspace\.x",
+                         workspace={"x": [-1e308, 1e308], "y": [-1e308, 1e308]})  # fmt: skip
     with pytest.raises(ValueError, match="scene.workspace.y: must lie within"):
         Scene.from_dict({**SCENE, "workspace": {"x": [-1.0, 1.0], "y": [-1.0, 2 * MAX_COORDINATE]}})
     edge = Scene.from_dict({**SCENE, "workspace": {"x": [-MAX_COORDINATE, 1.0], "y": [-1.0, 1.0]}})
@@ -204,7 +211,7 @@ def test_the_warp_back_end_is_refused_where_it_cannot_run(tmp_path, capsys, monk
     """``--backend warp`` without warp-lang, or with more than one scene per call: refused by name."""
     import importlib.util
 
-    from rmpc_jax.study import config
+    from rmpc_jax.study import methods
 
     out = tmp_path / "out"
     installed = importlib.util.find_spec("warp") is not None
@@ -220,7 +227,7 @@ def test_the_warp_back_end_is_refused_where_it_cannot_run(tmp_path, capsys, monk
     # auto: Warp only for runs of one scene per call on one device; said with the reason.
     monkeypatch.setattr("rmpc_jax.physics.backend.fastest_backend", lambda: ("warp", "a GPU with warp-lang"))
     said = []
-    assert config.resolve_backend("auto", 1, None, said.append) == "warp"
-    assert config.resolve_backend("auto", 0, None, said.append) == "mjx"
+    assert methods.resolve_backend("auto", 1, None, said.append) == "warp"
+    assert methods.resolve_backend("auto", 0, None, said.append) == "mjx"
     assert said[0] == "--backend auto: warp (a GPU with warp-lang)" and "batches more" in said[1]
-    assert config.resolve_backend("c", 0) == "c"
+    assert methods.resolve_backend("c", 0) == "c"

@@ -5,7 +5,8 @@ import mujoco
 import pytest
 
 from rmpc_jax.study import store
-from rmpc_jax.study.config import ConfigError, EvalConfig, load_scenes
+from rmpc_jax.study.config import ConfigError, EvalConfig
+from rmpc_jax.study.scenes import load_scenes
 
 
 def test_plan_solver_flag_is_canonical_and_checked():

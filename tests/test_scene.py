@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from scene_dicts import make_scene
 
 from rmpc_jax import library
 from rmpc_jax.physics.mjx import mjx_step
@@ -46,16 +47,7 @@ def push_scene(obstacle: bool = False) -> Scene:
     objects = [{"category": "wood_block", "x": 0.0, "y": 0.0, "yaw": 0.0}]
     if obstacle:
         objects.append({"category": "tomato_soup_can", "x": 0.3, "y": 0.0, "yaw": 0.0})
-    return Scene.from_dict(
-        {
-            "version": 1,
-            "workspace": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]},
-            "robot": {"kind": "pusher", "x": -0.1, "y": 0.0, "yaw": 0.0},
-            "objects": objects,
-            "target": 0,
-            "goal": {"x": 0.5, "y": 0.0, "tolerance": 0.05},
-        }
-    )
+    return make_scene("pusher", (-0.1, 0.0, 0.0), objects, goal=(0.5, 0.0))
 
 
 def test_example_round_trip():

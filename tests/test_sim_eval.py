@@ -32,15 +32,9 @@ from rmpc_jax.planners.defaults import STUDY
 from rmpc_jax.scene import compile_scene, random_scene
 from rmpc_jax.study import store
 from rmpc_jax.study.batching import cpu_cap, unit_batch_size
-from rmpc_jax.study.config import (
-    PLANNER_KEYS,
-    ConfigError,
-    EvalConfig,
-    check_planner_keys,
-    planner_config,
-    resolve_backend,
-)
+from rmpc_jax.study.config import PLANNER_KEYS, ConfigError, EvalConfig
 from rmpc_jax.study.evaluate import run_study
+from rmpc_jax.study.methods import check_planner_keys, planner_config, resolve_backend
 from rmpc_jax.study.runner import assign_units
 from rmpc_jax.study.store import saved_flags
 

@@ -41,7 +41,8 @@ import numpy as np
 
 from rmpc_jax.analysis.stats import mcnemar_exact, wilcoxon_paired
 from rmpc_jax.metrics import recall_at
-from rmpc_jax.study.config import FLAGS, EvalConfig, planner_config
+from rmpc_jax.study.config import FLAGS, EvalConfig
+from rmpc_jax.study.methods import planner_config
 from rmpc_jax.study.report import plot_recall
 from rmpc_jax.study.store import (
     CONFIG,
@@ -91,7 +92,7 @@ def _run_files(folder: pathlib.Path) -> tuple[dict, pathlib.Path]:
 def planner_settings(method: str, config: dict) -> dict:
     """The planner settings that ``method`` ran with in a run of ``config.json`` ``config``.
 
-    Those of :func:`rmpc_jax.study.config.planner_config` (only the flags that the method
+    Those of :func:`rmpc_jax.study.methods.planner_config` (only the flags that the method
     uses), plus the run's look-ahead backend and table friction; a config written before a
     flag existed takes that flag's meaning then (:data:`rmpc_jax.study.store.LEGACY_FLAGS`).
     """

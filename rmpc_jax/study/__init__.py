@@ -1,8 +1,9 @@
 """Running and storing studies: the code behind ``python -m experiments.sim_eval``.
 
 * :mod:`~rmpc_jax.study.config`: what the simulation study runs,
-  :class:`~rmpc_jax.study.config.EvalConfig`, and its scenes; :mod:`~rmpc_jax.study.budget`:
-  the episode budget of a scene.
+  :class:`~rmpc_jax.study.config.EvalConfig`; :mod:`~rmpc_jax.study.scenes`: its scenes;
+  :mod:`~rmpc_jax.study.methods`: each method's planner settings;
+  :mod:`~rmpc_jax.study.budget`: the episode budget of a scene.
 * :mod:`~rmpc_jax.study.evaluate`: the study itself, :func:`~rmpc_jax.study.evaluate.run_study`;
   :mod:`~rmpc_jax.study.units`: its units of work (a batch of episodes) and
   :mod:`~rmpc_jax.study.batching`: their batch sizes.

@@ -1,10 +1,11 @@
-"""What a simulation study runs: :class:`EvalConfig`, its scenes and per-method settings.
+"""What a simulation study runs: :class:`EvalConfig`.
 
 :class:`EvalConfig` is three groups: :class:`WorldConfig` (the episodes: scenes, world,
 budget, seed), :class:`PlannerConfig` (the methods and their settings) and :class:`RunConfig`
 (folder, processes, cluster). Their field names are the ``sim_eval`` flags, and every check
-raises a :class:`ConfigError` that names the flag. :func:`load_scenes` gives the held-out scenes (or
-those of a scenes file); :data:`PLANNER_KEYS` says how each episode's planner key is drawn.
+raises a :class:`ConfigError` that names the flag. :data:`PLANNER_KEYS` says how each
+episode's planner key is drawn. Its scenes: :mod:`rmpc_jax.study.scenes`; each method's
+planner settings: :mod:`rmpc_jax.study.methods`.
 """
 
 from __future__ import annotations
@@ -14,12 +15,12 @@ import datetime
 import json
 import pathlib
 
-from rmpc_jax.constants import CLUSTERS, DEFAULT_SCENES, MIN_GPU_SHARE, TASK_TIMEOUT
+from rmpc_jax.constants import CLUSTERS, MIN_GPU_SHARE, TASK_TIMEOUT
 from rmpc_jax.constants import STUDY_BACKENDS as BACKENDS
 from rmpc_jax.planners import METHODS
-from rmpc_jax.planners.defaults import CEM_ITERATIONS, STUDY, planner_defaults
+from rmpc_jax.planners.defaults import STUDY, planner_defaults
 from rmpc_jax.scene.mjcf import TABLE_FRICTIONS
-from rmpc_jax.study.budget import CONTROL_DT, MAX_STEPS, capped_auto_steps
+from rmpc_jax.study.budget import CONTROL_DT, MAX_STEPS
 from rmpc_jax.variants import DEFAULT_VARIATION
 
 SAMPLED = ("rmpc", "mpc", "open_loop")  # methods that roll out K samples per scene
@@ -490,155 +491,3 @@ def parse_scene_seeds(spec: str) -> tuple[int, ...]:
     except (OSError, json.JSONDecodeError) as e:
         raise ConfigError(f"--scene-seeds: cannot read {spec}: {e}") from None
     return check_scene_seeds(raw)
-
-
-def load_scenes(cfg: EvalConfig) -> list[dict]:
-    """The evaluation scenes as ``{"scene": i, "seed": s or None, "obj": Scene}``.
-
-    Raises:
-      ConfigError: an unreadable or invalid ``scenes_file``, too few held-out scenes, or a
-        scene whose budget would pass the cap (:func:`check_budgets`).
-    """
-    items = _scenes(cfg)
-    check_budgets(cfg, items)
-    return items
-
-
-def check_budgets(cfg: EvalConfig, items: list[dict]) -> None:
-    """Refuse a scene whose ``--steps auto`` budget would pass :data:`~rmpc_jax.study.budget.MAX_STEPS`.
-
-    Raises:
-      ConfigError: naming the scene (its place in ``scenes_file``, or its held-out seed).
-    """
-    if cfg.world.steps != "auto":
-        return  # a fixed --steps is checked by EvalConfig
-    for it in items:
-        try:
-            capped_auto_steps(it["obj"])
-        except ValueError as e:
-            where = (f"--scenes-file: scenes[{it['scene']}]" if it["seed"] is None
-                     else f"--scenes: scene {it['scene']} (seed {it['seed']})")  # fmt: skip
-            raise ConfigError(f"{where}: {e}") from None
-
-
-def _scenes(cfg: EvalConfig) -> list[dict]:
-    """The scenes of :func:`load_scenes`, their budgets unchecked."""
-    from rmpc_jax.scene import HELDOUT_SEED_START, HELDOUT_SEEDS, Scene, random_scene
-
-    w = cfg.world
-    if w.scenes_file is not None:
-        try:
-            raw = json.loads(w.scenes_file.read_text())
-        except (OSError, json.JSONDecodeError) as e:
-            raise ConfigError(f"--scenes-file: cannot read {w.scenes_file}: {e}") from None
-        if not isinstance(raw, list):
-            raise ConfigError("--scenes-file: expected a JSON list of scenes")
-        items = []
-        for i, r in enumerate(raw):
-            try:
-                items.append({"scene": i, "seed": None, "obj": Scene.from_dict(r)})
-            except ValueError as e:
-                raise ConfigError(f"--scenes-file: scenes[{i}]: {e}") from None
-        return items[: w.scenes] if w.scenes else items
-    if w.scene_seeds is not None:
-        seeds = w.scene_seeds[: w.scenes] if w.scenes else w.scene_seeds
-        return [{"scene": i, "seed": s, "obj": random_scene(s, num_objects=w.num_objects, robot=w.robot)}
-                for i, s in enumerate(seeds)]  # fmt: skip
-    n = w.scenes or DEFAULT_SCENES
-    items, seed = [], HELDOUT_SEED_START
-    first_template = None
-    while len(items) < n:
-        if seed >= HELDOUT_SEEDS.stop:
-            raise ConfigError(f"--scenes: only {len(items)} held-out scenes (of {len(HELDOUT_SEEDS)})"
-                              + (" match the first template" if w.single_template else ""))  # fmt: skip
-        s = random_scene(seed, num_objects=w.num_objects, robot=w.robot)
-        key = s.template_key()
-        first_template = first_template or key
-        if not w.single_template or key == first_template:
-            items.append({"scene": len(items), "seed": seed, "obj": s})
-        seed += 1
-    return items
-
-
-def resolve_backend(backend: str, batch: int = 1, devices: int | None = None, say=None) -> str:
-    """``"auto"`` to the fastest installed back end that runs this study; others as given.
-
-    :func:`rmpc_jax.physics.backend.fastest_backend`: ``"warp"`` where JAX and Warp see an
-    NVIDIA GPU and warp-lang is installed (and the study steps one scene per call on one
-    device, ``batch`` 1: else ``"mjx"``), else ``"c"`` where JAX's default device is a CPU,
-    else ``"mjx"``. ``say(text)``, if given, is told which and why. Starts JAX's backend:
-    call it after ``XLA_FLAGS`` are set.
-    """
-    if backend != "auto":
-        return backend
-    from rmpc_jax.physics.backend import fastest_backend
-
-    picked, why = fastest_backend()
-    if picked == "warp" and (batch != 1 or devices not in (None, 1)):
-        picked, why = "mjx", f"{why}, but Warp steps one scene per call and this run batches more"
-    if say is not None:
-        say(f"--backend auto: {picked} ({why})")
-    return picked
-
-
-def search_config(search: str, iterations: int | None = None, elites: int | None = None) -> dict:
-    """Rmpc's :func:`rmpc_jax.planners.make_planner` search settings of these flags.
-
-    ``iterations`` None: :data:`CEM_ITERATIONS` for ``"cem"``; ``elites`` None: the planner's.
-    """
-    if search != "cem":
-        return {"search": search}
-    out = {"search": search, "iterations": iterations or CEM_ITERATIONS}
-    return out if elites is None else {**out, "elites": elites}
-
-
-def planner_config(method: str, cfg: EvalConfig, steps: int | None = None) -> dict:
-    """The :func:`rmpc_jax.planners.make_planner` settings of ``method``.
-
-    ``steps``: the episode budget of the scenes it plans for (default ``cfg.world.steps``).
-    """
-    p = cfg.planner
-    backend = resolve_backend(p.backend, cfg.run.batch, cfg.run.devices)
-    look = {} if backend == "mjx" else {"backend": backend}
-    if p.lookahead_substeps is not None:
-        look["lookahead_substeps"] = p.lookahead_substeps
-    if method == "rmpc":
-        robust = ({"variants": p.variants, "variation": p.variation, "quantile": p.quantile}
-                  if p.variants > 1 else {})  # fmt: skip
-        return {"samples": p.samples, "horizon": p.horizon, "shaping": p.shaping,
-                "disturbance": p.disturbance,
-                "escape_after": p.escape_after,
-                **({"tie_break": True} if p.tie_break else {}),
-                **search_config(p.search, p.iterations, p.elites), **robust, **look}  # fmt: skip
-    if method == "mpc":
-        return {"samples": p.samples, "horizon": p.horizon, **look}
-    if method == "open_loop":
-        return {"samples": p.samples, "steps": cfg.world.steps if steps is None else steps, **look}
-    return {}
-
-
-def method_index(method: str) -> int:
-    """The index of ``method`` in :data:`rmpc_jax.planners.METHODS` (its planner-key stream)."""
-    return METHODS.index(method)
-
-
-def check_planner_keys(saved: dict, folder: pathlib.Path) -> None:
-    """Refuse to resume a run whose planner keys were drawn otherwise than :data:`PLANNER_KEYS`.
-
-    A run written before ``config.json`` recorded ``planner_keys`` drew each method's keys
-    with its index in that run's ``--methods``; resuming it is safe only where every method
-    has the same index in :data:`rmpc_jax.planners.METHODS` (e.g. all methods, in order).
-
-    Raises:
-      ConfigError: the resumed episodes would be drawn with other keys than the saved ones.
-    """
-    if saved.get("planner_keys") == PLANNER_KEYS:
-        return
-    listed = list(saved.get("methods") or [])
-    moved = [m for i, m in enumerate(listed) if m in METHODS and METHODS.index(m) != i]
-    if "planner_keys" in saved or moved:
-        how = (f"as {saved['planner_keys']}" if "planner_keys" in saved
-               else f"by each method's place in --methods {','.join(listed)}")  # fmt: skip
-        raise ConfigError(f"--resume: {folder} drew its planner keys {how}, this version as "
-                          f"{PLANNER_KEYS}; resuming would mix the two in one run: write to a "
-                          "new --out")  # fmt: skip

@@ -56,14 +56,9 @@ from collections.abc import Sequence
 
 from rmpc_jax.planners import METHODS
 from rmpc_jax.study import batching, budget, provenance, report, runner, store
-from rmpc_jax.study.config import (
-    ConfigError,
-    EvalConfig,
-    check_budgets,
-    check_planner_keys,
-    load_scenes,
-    resolve_backend,
-)
+from rmpc_jax.study.config import ConfigError, EvalConfig
+from rmpc_jax.study.methods import check_planner_keys, resolve_backend
+from rmpc_jax.study.scenes import check_budgets, load_scenes
 from rmpc_jax.study.units import model_dofs, unit_batch, unit_episodes, unit_steps
 
 # ----------------------------------------------------------------------------- run

@@ -18,7 +18,8 @@ import numpy as np
 
 from rmpc_jax.study import budget, provenance, runner
 from rmpc_jax.study.batching import batch_size
-from rmpc_jax.study.config import EvalConfig, method_index, planner_config
+from rmpc_jax.study.config import EvalConfig
+from rmpc_jax.study.methods import method_index, planner_config
 from rmpc_jax.study.rows import episode_row, world_fields
 
 
