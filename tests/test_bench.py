@@ -3,10 +3,11 @@
 import jax
 import numpy as np
 import pytest
+from scene_dicts import make_scene
 
 from rmpc_jax import rmp
 from rmpc_jax.bench import planar, throughput
-from rmpc_jax.scene import Scene, compile_scene, random_scene
+from rmpc_jax.scene import compile_scene, random_scene
 
 _KEYS = {
     "device", "platform", "cores", "jax", "mujoco", "template", "impl", "table_friction", "K", "H",
@@ -49,11 +50,8 @@ def test_measure_smoke():
 
 def _pushing_scene():
     """The pusher behind a box: the field pushes it from the first step."""
-    return compile_scene(Scene.from_dict({
-        "version": 1, "workspace": {"x": [-1.0, 1.0], "y": [-1.0, 1.0]},
-        "robot": {"kind": "pusher", "x": -0.12, "y": 0.0, "yaw": 0.0},
-        "objects": [{"category": "cracker_box", "x": 0.0, "y": 0.0, "yaw": 0.0}],
-        "target": 0, "goal": {"x": 0.5, "y": 0.0, "tolerance": 0.05}}))  # fmt: skip
+    box = {"category": "cracker_box", "x": 0.0, "y": 0.0, "yaw": 0.0}
+    return compile_scene(make_scene("pusher", (-0.12, 0.0, 0.0), [box], goal=(0.5, 0.0)))
 
 
 def test_physics_only_replays_the_lookaheads_own_pushes():

@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 from jit_check import assert_step_compiles_once
+from scene_dicts import make_scene
 
 from rmpc_jax import rmp
 from rmpc_jax.physics import rollout
@@ -41,19 +42,8 @@ _MJX_TOLERANCE = 2e-3
 def small_scene(target="sugar_box", obstacles=((0.25, 0.05),), **target_overrides) -> Scene:
     """The target at the origin, cans at ``obstacles``, the goal 0.5 m along +x."""
     cans = [{"category": "tomato_soup_can", "x": x, "y": y} for x, y in obstacles]
-    return Scene.from_dict(
-        {
-            "version": 1,
-            "workspace": {"x": [-0.6, 0.9], "y": [-0.6, 0.6]},
-            "robot": {"kind": "pusher", "x": -0.3, "y": 0.3, "yaw": 0.0},
-            "objects": [
-                {"category": target, "x": 0.0, "y": 0.0, "yaw": 0.0, **target_overrides},
-                *cans,
-            ],
-            "target": 0,
-            "goal": {"x": 0.5, "y": 0.0, "tolerance": 0.05},
-        }
-    )
+    objects = [{"category": target, "x": 0.0, "y": 0.0, "yaw": 0.0, **target_overrides}, *cans]
+    return make_scene("pusher", (-0.3, 0.3, 0.0), objects, goal=(0.5, 0.0), workspace=((-0.6, 0.9), (-0.6, 0.6)))
 
 
 @pytest.fixture(scope="module")

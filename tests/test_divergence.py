@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scene_dicts import make_scene
 
 from rmpc_jax.loop import (
     MjxWorld,
@@ -40,13 +41,9 @@ GOAL = jnp.array([0.3, 0.0])
 
 def pusher_scene() -> Scene:
     """The robot 0.3 m behind a sugar box, a soup can off the line, the goal 0.5 m ahead."""
-    return Scene.from_dict({
-        "version": 1, "workspace": {"x": [-0.6, 0.9], "y": [-0.6, 0.6]},
-        "robot": {"kind": "pusher", "x": -0.3, "y": 0.0, "yaw": 0.0},
-        "objects": [{"category": "sugar_box", "x": 0.0, "y": 0.0, "yaw": 0.0},
-                    {"category": "tomato_soup_can", "x": 0.3, "y": 0.25}],
-        "target": 0, "goal": {"x": 0.5, "y": 0.0, "tolerance": 0.05},
-    })  # fmt: skip
+    objects = [{"category": "sugar_box", "x": 0.0, "y": 0.0, "yaw": 0.0},
+               {"category": "tomato_soup_can", "x": 0.3, "y": 0.25}]  # fmt: skip
+    return make_scene("pusher", (-0.3, 0.0, 0.0), objects, goal=(0.5, 0.0), workspace=((-0.6, 0.9), (-0.6, 0.6)))
 
 
 def nan_planner(spec) -> Planner:

@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scene_dicts import make_scene
 
 from rmpc_jax import rmp
 from rmpc_jax.planners import Observation, make_planner, observe, scene_params
@@ -26,14 +27,8 @@ I_GATE = rmp.WEIGHT_NAMES.index("line_gate")
 
 def car_scene(robot=(-0.4, 0.05, 0.6)) -> Scene:
     """A box at the origin, the goal 0.5 m along +x, the car behind it turned 34 deg away."""
-    return Scene.from_dict({
-        "version": 1,
-        "workspace": {"x": [-1.5, 1.5], "y": [-1.0, 1.0]},
-        "robot": {"kind": "rccar", "x": robot[0], "y": robot[1], "yaw": robot[2]},
-        "objects": [{"category": "box", "size": [0.08, 0.12, 0.08], "x": 0.0, "y": 0.0}],
-        "target": 0,
-        "goal": {"x": 0.5, "y": 0.0, "tolerance": 0.05},
-    })  # fmt: skip
+    box = {"category": "box", "size": [0.08, 0.12, 0.08], "x": 0.0, "y": 0.0}
+    return make_scene("rccar", robot, [box], goal=(0.5, 0.0), workspace=((-1.5, 1.5), (-1.0, 1.0)))
 
 
 @pytest.fixture(scope="module")

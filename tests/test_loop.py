@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scene_dicts import make_scene
 
 from rmpc_jax.loop import (
     DIVERGED_MARGIN,
@@ -33,19 +34,9 @@ HOST_VS_SCAN_TOL = 1e-4  # m, rad
 
 def pusher_scene(goal_y=0.0, robot=(-0.3, 0.0), can=(0.3, 0.25), goal_x=0.5) -> Scene:
     """A sugar box to push 0.5 m along x and a soup can off the line: one template."""
-    return Scene.from_dict(
-        {
-            "version": 1,
-            "workspace": {"x": [-0.6, 0.9], "y": [-0.6, 0.6]},
-            "robot": {"kind": "pusher", "x": robot[0], "y": robot[1], "yaw": 0.0},
-            "objects": [
-                {"category": "sugar_box", "x": 0.0, "y": 0.0, "yaw": 0.0},
-                {"category": "tomato_soup_can", "x": can[0], "y": can[1]},
-            ],
-            "target": 0,
-            "goal": {"x": goal_x, "y": goal_y, "tolerance": 0.05},
-        }
-    )
+    objects = [{"category": "sugar_box", "x": 0.0, "y": 0.0, "yaw": 0.0},
+               {"category": "tomato_soup_can", "x": can[0], "y": can[1]}]  # fmt: skip
+    return make_scene("pusher", (*robot, 0.0), objects, goal=(goal_x, goal_y), workspace=((-0.6, 0.9), (-0.6, 0.6)))
 
 
 @pytest.fixture(scope="module")

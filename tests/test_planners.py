@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scene_dicts import make_scene
 
 from rmpc_jax.loop import MjxWorld, run_episode, run_host_episode
 from rmpc_jax.physics.mjx import physics_step
@@ -39,16 +40,7 @@ def line_scene(goal_y=0.0, robot=(-0.3, 0.25), obstacle=None) -> Scene:
     objects = [{"category": "sugar_box", "x": 0.0, "y": 0.0, "yaw": 0.0}]
     if obstacle is not None:
         objects.append({"category": "tomato_soup_can", "x": obstacle[0], "y": obstacle[1]})
-    return Scene.from_dict(
-        {
-            "version": 1,
-            "workspace": {"x": [-0.6, 0.9], "y": [-0.6, 0.6]},
-            "robot": {"kind": "pusher", "x": robot[0], "y": robot[1], "yaw": 0.0},
-            "objects": objects,
-            "target": 0,
-            "goal": {"x": 0.5, "y": goal_y, "tolerance": 0.05},
-        }
-    )
+    return make_scene("pusher", (*robot, 0.0), objects, goal=(0.5, goal_y), workspace=((-0.6, 0.9), (-0.6, 0.6)))
 
 
 @pytest.fixture(scope="module")

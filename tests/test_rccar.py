@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from scene_dicts import make_scene
 
 from rmpc_jax import rmp
 from rmpc_jax.loop import MjxWorld, run_episodes, run_host_episode
@@ -41,18 +42,8 @@ T_PUSH = 150
 def car_scene(robot=(0.0, 0.0, 0.0), objects=None, goal=(2.0, 2.5), ws=3.0, **params) -> Scene:
     """A car scene; without ``objects`` the (required) target stands far away."""
     objects = objects or [{"category": "box", "size": [0.08, 0.12, 0.08], "x": 2.5, "y": 2.5}]
-    r = {"kind": "rccar", "x": robot[0], "y": robot[1], "yaw": robot[2], **params}
-    ws = ws if isinstance(ws, dict) else {"x": [-ws, ws], "y": [-ws, ws]}
-    return Scene.from_dict(
-        {
-            "version": 1,
-            "workspace": ws,
-            "robot": r,
-            "objects": objects,
-            "target": 0,
-            "goal": {"x": goal[0], "y": goal[1], "tolerance": 0.05},
-        }
-    )
+    ws = (ws["x"], ws["y"]) if isinstance(ws, dict) else ((-ws, ws), (-ws, ws))
+    return make_scene("rccar", robot, objects, goal=goal, workspace=ws, **params)
 
 
 def push_scene(obstacle, goal=(0.5, 0.0)) -> Scene:
