@@ -291,6 +291,43 @@ def test_the_mapping_drives_in_the_gear_of_the_approach_plan():
             assert float(u[0]) * want > 0, f"{c.scene.robot}: v = {float(u[0]):.3f}"
 
 
+def test_the_policy_plans_the_approach_once_per_call():
+    """``rmp_accel_and_gear`` is ``rmp_accel`` and ``car_gear`` exactly, from one plan.
+
+    The look-ahead's policy calls it once: one Reeds–Shepp word choice (``top_k``) per call,
+    where ``rmp_accel`` beside ``car_gear`` plans twice, and inside the look-ahead's scan XLA
+    does not merge the two (issue #55: 880 against 581 fusions in the scan body at K = 16).
+    """
+    from rmpc_jax.planners.base import field_weights, rmp_inputs, rmp_policy
+    from rmpc_jax.rmp.car import car_gear
+
+    box = {"category": "box", "size": [0.08, 0.12, 0.08], "x": 0.0, "y": 0.0}
+    ws = {"x": [-1.5, 1.5], "y": [-1.0, 1.0]}
+    scenes = [compile_scene(car_scene(q, [box], goal=(0.5, 0.0), ws=ws))
+              for q in ((-0.5, 0.45, 0.0), (1.2, 0.0, 0.0), (-0.19, 0.0, 0.0))]  # fmt: skip
+    spec = make_planner(scenes[0], "rmp").spec
+    weights = rmp.sample_weights(jax.random.PRNGKey(0), 4, include_default=True)
+
+    @jax.jit
+    def both(arrays, q, qd, w):
+        robot, scene = rmp_inputs(spec, arrays, q, qd)
+        w = field_weights(spec, w)
+        return rmp.rmp_accel_and_gear(robot, scene, w), (rmp.rmp_accel(robot, scene, w),
+                                                         car_gear(robot, scene, w))  # fmt: skip
+
+    for c in scenes:
+        for w in weights:
+            (a, g), (a_ref, g_ref) = both(c.arrays, c.mjx_data.qpos, c.mjx_data.qvel, w)
+            np.testing.assert_array_equal(a, a_ref)
+            assert float(g) == float(g_ref)
+    c = scenes[0]
+    jaxpr = str(jax.make_jaxpr(rmp_policy(spec, c.arrays))(c.mjx_data.qpos, c.mjx_data.qvel, 0,
+                                                            weights[0]))  # fmt: skip
+    assert jaxpr.count("top_k") == 1
+    robot, scene = rmp_inputs(spec, c.arrays, c.mjx_data.qpos, c.mjx_data.qvel, turning=False)
+    assert rmp.rmp_accel_and_gear(robot, scene, weights[0])[1] is None  # no pose approach
+
+
 def test_stage_distance_moves_the_approach_goal_back_until_lined_up():
     """Until the car is lined up its Reeds–Shepp goal lies ``stage_distance`` behind the pose.
 

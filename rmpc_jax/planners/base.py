@@ -32,7 +32,6 @@ import numpy as np
 from rmpc_jax import rmp
 from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS, Task
 from rmpc_jax.planners.observation import Observation
-from rmpc_jax.rmp.car import car_gear
 from rmpc_jax.scene import CompiledScene
 from rmpc_jax.scene.arrays import TIMESTEP, SceneArrays
 
@@ -239,14 +238,16 @@ def rmp_policy(spec: Spec, arrays: SceneArrays):
     """The RMPflow policy ``(qpos, qvel, t, weights (W,)) -> action (4,)`` for look-aheads.
 
     The weights go through :func:`field_weights`; with ``spec.pose_approach`` the mapping
-    drives in the gear of the approach plan (:func:`rmpc_jax.rmp.car.car_gear`).
+    drives in the gear of the approach plan (:func:`rmpc_jax.rmp.car.car_gear`, from the
+    field's own plan: :func:`rmpc_jax.rmp.rmp_accel_and_gear`).
     """
 
     def policy(qpos, qvel, t, weights):
         robot, scene = rmp_inputs(spec, arrays, qpos, qvel)
         weights = field_weights(spec, weights)
-        accel = rmp.rmp_accel(robot, scene, weights)
-        gear = car_gear(robot, scene, weights) if spec.pose_approach else None
+        # One evaluation of the car's approach plan for both (rmp.rmp_accel_and_gear); gear
+        # is None without the pose approach (rmp_inputs gives the robot no turn_radius).
+        accel, gear = rmp.rmp_accel_and_gear(robot, scene, weights)
         rq = spec.rq()
         return spec.robot.accel_to_action(
             spec.robot_params, qvel[rq], accel, spec.dt, qpos_r=qpos[rq], gear=gear

@@ -16,7 +16,8 @@ Modules, in the order the data flows:
 * :mod:`~rmpc_jax.rmp.push`: the push direction, its detour and face snapping, the push gates
   and the paper's pushing field.
 * :mod:`~rmpc_jax.rmp.car`: the Reeds–Shepp pose approach of a car-like robot.
-* :mod:`~rmpc_jax.rmp.field`: :func:`rmp_accel`, composed of the above.
+* :mod:`~rmpc_jax.rmp.field`: :func:`rmp_accel`, composed of the above, and
+  :func:`rmp_accel_and_gear` (with a car's gear, for its action mapping).
 
 Every public function and type is re-exported here, so ``from rmpc_jax import rmp;
 rmp.rmp_accel(...)`` works; the tuning constants stay in :mod:`rmpc_jax.rmp.tuning`
@@ -27,7 +28,7 @@ from __future__ import annotations
 
 from rmpc_jax.rmp import tuning
 from rmpc_jax.rmp.car import approach_distance, car_approach, rear_axle_pose
-from rmpc_jax.rmp.field import rmp_accel
+from rmpc_jax.rmp.field import rmp_accel, rmp_accel_and_gear
 from rmpc_jax.rmp.flow import (
     damping_group,
     distance_avoidance,
@@ -134,5 +135,6 @@ __all__ = [
     "rear_axle_pose",
     # field
     "rmp_accel",
+    "rmp_accel_and_gear",
 ]
 

@@ -202,7 +202,9 @@ def car_gear(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.Ar
     """The gear in which the car's approach plan starts, for its action mapping.
 
     The plan of the approach leaf of :func:`~rmpc_jax.rmp.rmp_accel` (:func:`car_plan`, with
-    the field's push geometry and the same inputs; jitted together, XLA computes it once):
+    the field's push geometry and the same inputs; a policy that also needs the field takes
+    both from :func:`~rmpc_jax.rmp.rmp_accel_and_gear`, which plans once, since XLA does not
+    always merge the two plans):
     +1 forward or -1 reverse while the car is less than half lined up (``g_line < 0.5``),
     and 0 from there, where the push takes over and the mapping chooses the gear itself
     (:meth:`rmpc_jax.robots.RcCar.point_to_command`). The resolved acceleration mixes the

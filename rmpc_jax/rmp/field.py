@@ -40,7 +40,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from rmpc_jax.rmp.car import car_approach
+from rmpc_jax.rmp.car import car_plan
 from rmpc_jax.rmp.flow import (
     damping_group,
     distance_avoidance,
@@ -80,6 +80,21 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
     Returns:
       (2,) acceleration (m/s^2), not clipped; finite for any finite input.
     """
+    return rmp_accel_and_gear(robot, scene, weights)[0]
+
+
+def rmp_accel_and_gear(robot: RobotState, scene: SceneState, weights: jax.Array):
+    """:func:`rmp_accel` and, for a car, the gear of its approach plan, from one plan.
+
+    The gear is :func:`~rmpc_jax.rmp.car.car_gear`'s (+1 or -1 while the car is less than
+    half lined up, 0 from there), taken from the Reeds–Shepp plan the approach leaf makes.
+    A policy that needs both calls this rather than ``rmp_accel`` and ``car_gear``: inside
+    the look-ahead's ``lax.scan`` XLA does not merge the second plan, the most expensive part
+    of the car's field, into the first (measured 2026-12-25, docs/results/push_plan_dev/bench_k32).
+
+    Returns:
+      ``(accel (2,), gear ())``; ``gear`` is None for a robot without ``turn_radius``.
+    """
     w = unpack(weights)
     v = robot.vel
     pose_r, shape_r = robot_footprint(robot)
@@ -88,7 +103,7 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
     clearance, n_t, dd_t, curv_t = pair_jet(
         pose_r, v, shape_r, scene.target_pose, scene.target_shape
     )
-    f_app, M_app, g_cone, g_push, g_place = _approach_leaf(robot, scene, geo, clearance, w)
+    f_app, M_app, g_cone, g_push, g_place, gear = _approach_leaf(robot, scene, geo, clearance, w)
     f_goal, M_goal = _goal_leaf(robot, scene, geo.u, g_push, w)
     f_field, M_field = _field_leaf(robot, scene, geo, clearance, g_cone, w)
     t_hat, f_orb, m_orb = _orbit_leaf(robot, geo, g_cone, w)
@@ -123,20 +138,22 @@ def rmp_accel(robot: RobotState, scene: SceneState, weights: jax.Array) -> jax.A
         ),  # fmt: skip
         damping_group(v, w),
     ]
-    return solve_metric(*sum_pullbacks(groups))
+    return solve_metric(*sum_pullbacks(groups)), gear
 
 
 def _approach_leaf(robot: RobotState, scene: SceneState, geo: PushGeometry, clearance, w):
     """Approach leaf, robot -> pre-push point (or, for a car, pose), and the push gates.
 
     Returns:
-      ``f (2,), M (2, 2), g_cone (), g_push (), g_place ()``: for a car ``g_cone`` and
-      ``g_push`` include ``g_line``; ``g_place`` is the cone without it (behind the target,
-      whatever the heading: it gates robot-vs-target avoidance).
+      ``f (2,), M (2, 2), g_cone (), g_push (), g_place (), gear ()``: for a car ``g_cone``
+      and ``g_push`` include ``g_line``; ``g_place`` is the cone without it (behind the
+      target, whatever the heading: it gates robot-vs-target avoidance); ``gear`` is the
+      car's (:func:`rmp_accel_and_gear`), None for a robot without ``turn_radius``.
     """
     u = geo.u
     g_cone, g_push, cos_behind = push_gates(geo.rel, u, clearance, geo.reach, geo.slack)
     g_place = g_cone
+    gear = None
     if robot.turn_radius is None:
         # Off while pushing so it never holds the robot back. In front of the target the
         # straight line to p_pre runs through it, and the attractor's sideways pull toward
@@ -154,10 +171,11 @@ def _approach_leaf(robot: RobotState, scene: SceneState, geo: PushGeometry, clea
         # The push gates also need it lined up as a car (heading and offset, g_line); the
         # approach drives it on until contact, then the pushing field alone.
         p_pose = geo.c_v - u * (geo.reach - geo.reach_r + robot.half[0])
-        f_app, M_app, g_line = car_approach(robot, scene, p_pose, u, geo.slack, w)
+        f_app, M_app, g_line, gear = car_plan(robot, scene, p_pose, u, geo.slack, w)
+        gear = jnp.where(g_line < 0.5, gear, 0.0)  # as car_gear
         g_cone, g_push = g_line * g_cone, g_line * g_push
         M_app = (1.0 - g_push) * M_app
-    return f_app, M_app, g_cone, g_push, g_place
+    return f_app, M_app, g_cone, g_push, g_place, gear
 
 
 def _goal_leaf(robot: RobotState, scene: SceneState, u, g_push, w):
