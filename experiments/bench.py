@@ -2,7 +2,7 @@
 
 ``python -m experiments.bench [--out FILE] [--samples K ...] [--horizon H ...]
 [--num-objects N] [--substeps S] [--lookahead-substeps S_L ...] [--plan-solver I,LS,TOL ...]
-[--levers] [--devices N] [--robot KIND] [--study]``
+[--levers] [--devices N] [--robot KIND] [--study] [--push-plan]``
 
 For each configuration (K, H), pairing ``--samples`` and ``--horizon`` element-wise, at each
 ``--lookahead-substeps`` S_L (default: S) and each ``--plan-solver`` setting of the planning
@@ -14,7 +14,8 @@ prints one JSON object and writes the list to ``--out``:
   look-ahead steps S_L of ``S / S_L`` timesteps per control step;
 * ``plan_hz``: jitted ``make_planner(c, "rmpc", samples=K, horizon=H).step`` calls per second
   (with ``--study``, at the ``--robot``'s study settings, the ``planner`` key: the search,
-  its look-aheads per step and the reward's disturbance weight, as ``sim_eval`` runs it);
+  its look-aheads per step and the reward's disturbance weight, as ``sim_eval`` runs it;
+  with ``--push-plan``, wrapped in the push plan, ``make_planner(..., push_plan=True)``);
 * ``c_rollout_steps_per_s``: ``mujoco.rollout.rollout`` of open-loop controls of the same
   shape (K rollouts of ``H * S`` steps) on ``compiled.mj_model``, one thread per core;
 * ``reference_steps_per_s``: :mod:`rmpc_jax.reference` (NumPy RMPflow + ``mj_step`` in
@@ -68,6 +69,9 @@ def main(argv=None) -> None:
     p.add_argument("--study", action="store_true",
                    help="time the planner at the robot's study settings (sim_eval's defaults, "
                         "rmpc_jax.planners.defaults.STUDY: K, H, search, iterations, disturbance)")
+    p.add_argument("--push-plan", action="store_true",
+                   help="time the planner with its push plan (make_planner(..., push_plan=True), "
+                        "sim_eval's --push-plan); the look-ahead rows are unchanged")
     p.add_argument("--substeps", type=int, default=DEFAULT_SUBSTEPS, help="S")
     p.add_argument("--lookahead-substeps", type=int, nargs="+", default=None, metavar="S_L",
                    help="the look-ahead's physics steps per control step, each of S / S_L "
@@ -119,6 +123,8 @@ def main(argv=None) -> None:
     settings = ({"search": study.search, "disturbance": study.disturbance,
                  **({"iterations": study.iterations} if study.search == "cem" else {})}
                 if args.study else {})  # fmt: skip
+    if args.push_plan:
+        settings["push_plan"] = True
     local = jax.local_devices()
     if not 0 <= args.devices <= len(local):
         p.error(f"--devices: must lie in [0, {len(local)}] (local devices), got {args.devices}")
