@@ -125,6 +125,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "near their last state is to the pre-push pose (with --push-plan, that "
                         "of the plan's next push) instead of taking the fixed weights "
                         "(rmpc_jax/planners/sample.py; default off)")
+    p.add_argument("--hold", type=float, default=None,
+                   help="rmpc --search sample: draw the last step's winning weights again and "
+                        "keep them unless a sample's return beats theirs by more than this "
+                        "(m of discounted return; rmpc_jax/planners/sample.py; default off)")
     p.add_argument("--samples", type=int, default=None,
                    help=f"K, samples per planning step (rmpc, mpc); default: {per_robot('samples')}")
     p.add_argument("--horizon", type=int, default=None,

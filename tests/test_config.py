@@ -35,6 +35,8 @@ OLD_RUN = pathlib.Path(__file__).parent.parent / "docs/results/push_plan_dev/cle
         (PlannerConfig, {"search": "sample", "iterations": 3}, "--iterations"),
         (PlannerConfig, {"samples": 4, "elites": 5}, "--elites"),
         (PlannerConfig, {"search": "cem", "tie_break": True}, "--tie-break"),
+        (PlannerConfig, {"hold": -0.01}, "--hold"),
+        (PlannerConfig, {"search": "cem", "hold": 0.01}, "--hold"),
         (PlannerConfig, {"pose_approach": False, "escape_after": 5}, "--escape-after"),
         (PlannerConfig, {"plan_solver": "1,4"}, "--plan-solver"),
         (PlannerConfig, {"lookahead_substeps": 0}, "--lookahead-substeps"),
@@ -70,6 +72,9 @@ def test_the_planners_checks_see_the_robots_settings():
     assert EvalConfig(world=WorldConfig(robot="rccar"), planner=PlannerConfig(tie_break=True)).planner.tie_break
     with pytest.raises(ConfigError, match="^--tie-break: only for rmpc with --search sample"):
         EvalConfig(planner=PlannerConfig(tie_break=True))  # the pusher's: "cem"
+    assert EvalConfig(world=WorldConfig(robot="rccar"), planner=PlannerConfig(hold=0.005)).planner.hold == 0.005
+    with pytest.raises(ConfigError, match="^--hold: only for rmpc with --search sample"):
+        EvalConfig(planner=PlannerConfig(hold=0.005))
 
 
 def test_warp_is_checked_against_the_runs_batch(monkeypatch):

@@ -201,6 +201,39 @@ def test_tie_break_ranks_flat_returns_by_the_approach_distance(scenes):
     assert int(state.tied_count) == 1  # the step's returns ranked nothing: counted
 
 
+@pytest.mark.parametrize("hold", [0.0, 1e3])
+def test_hold_keeps_the_last_winner_unless_beaten_by_more_than_hold(scenes, hold):
+    """``hold=h``: row 1 is the last step's winner, kept unless a return beats it by > h.
+
+    On a push (returns that rank), from a state whose held weights are not the defaults:
+    the winner is the one the rule written out here picks from the same look-ahead, and it
+    becomes the next step's held weights. ``h = 0`` lets the best return win (a different
+    row than 1 on this scene), a huge ``h`` keeps row 1.
+    """
+    c = scenes[0]
+    planner = make_planner(c, "rmpc", samples=K, horizon=H, backend="c", search="sample", hold=hold)
+    params, obs, key = scene_params(c), behind_target(c), jax.random.PRNGKey(4)
+    spec, cphys = planner.spec, CPhysics(c.lookahead_mj_model)
+    state = planner.init(key, params)
+    np.testing.assert_array_equal(np.asarray(state.held), np.asarray(rmp.default_weights()))
+    held = sample_around(jax.random.PRNGKey(11), rmp.default_weights(), 2)[1]
+    state = sample.RmpcState(**{**vars(state), "held": held})
+
+    @jax.jit
+    def reference(state, obs):
+        _, sub = jax.random.split(state.key)
+        weights = sample_around(sub, state.mean, K).at[1].set(state.held)
+        traj = sample_lookahead(spec, params, obs, weights, cphys)
+        return weights, traj.returns
+
+    weights, returns = (np.asarray(a) for a in reference(state, obs))
+    expect = 1 if returns[1] >= returns.max() - hold else int(np.argmax(returns))
+    assert (expect == 1) == (hold > 0), (returns, expect)  # both branches of the rule are seen
+    _, after = jax.jit(planner.step)(state, obs)
+    assert int(after.last_best) == expect
+    np.testing.assert_array_equal(np.asarray(after.held), weights[expect])
+
+
 def test_all_tied_counts_only_steps_whose_returns_rank_nothing():
     t = TIE_TOLERANCE
     assert bool(all_tied(jnp.zeros(4)))
@@ -269,6 +302,11 @@ def test_refinement_finds_better_weights(scenes):
         (dict(search="cem", std_min=-0.1), "std_min: must be a number in"),
         (dict(search="cem", tie_break=True), "tie_break: only for search='sample'"),
         (dict(tie_break="yes"), "tie_break: must be True or False"),
+        (dict(hold=-0.1), "hold: must be None"),
+        (dict(hold="1"), "hold: must be None"),
+        (dict(search="cem", hold=0.01), "hold: only for search='sample'"),
+        (dict(search="sample", keep_best=True, hold=0.01), "hold: only for search='sample' without"),
+        (dict(search="sample", samples=1, hold=0.01), "hold: needs samples >= 2"),
     ],
 )
 def test_bad_settings_name_the_field(scenes, config, field):

@@ -5,7 +5,7 @@ builds the planner of its ``search``, one module per search on one base:
 
 * ``search="sample"`` (:mod:`rmpc_jax.planners.sample`, the paper's RMPC): each control
   step draws K weight vectors around a mean (row 0 the mean itself), rolls them out and
-  executes the first action of the best return; ``keep_best``, ``tie_break`` and the
+  executes the first action of the best return; ``keep_best``, ``tie_break``, ``hold`` and the
   escape from a stall at the hand-over (``escape_after``) are its settings.
 * ``search="cem"`` (:mod:`rmpc_jax.planners.cem`): a warm-started cross-entropy search over
   the flat weight vector, ``iterations`` look-aheads of K per step.

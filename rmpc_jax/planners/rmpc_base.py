@@ -90,6 +90,9 @@ class RmpcConfig:
         (:func:`rmpc_jax.physics.rollout.reward`; 1 is the paper's reward).
       tie_break: rank tied returns by the approach distance of the last look-ahead state
         (``"sample"`` only).
+      hold: None (off) or h >= 0 (m of discounted return): the last step's winner is drawn
+        again and kept unless beaten by more than ``h`` (``"sample"`` only, not with
+        ``keep_best``; :mod:`rmpc_jax.planners.sample`).
       escape_after: N >= 0 control steps of a stall before an escape (0: off; a robot with
         the pose approach, ``"sample"`` only; :mod:`rmpc_jax.planners.escape`).
       escape_steps: M >= 1 control steps of an escape.
@@ -118,6 +121,7 @@ class RmpcConfig:
     quantile: float | None = None
     disturbance: float = 1.0
     tie_break: bool = False
+    hold: float | None = None
     escape_after: int = 0
     escape_steps: int = ESCAPE_STEPS
     escape_stage: float = ESCAPE_STAGE
@@ -146,6 +150,14 @@ class RmpcConfig:
             raise ValueError(f"tie_break: must be True or False, got {self.tie_break!r}")
         if self.tie_break and self.search != "sample":
             raise ValueError("tie_break: only for search='sample'")
+        h = self.hold
+        if h is not None:
+            if not (is_number(h) and h >= 0.0):
+                raise ValueError(f"hold: must be None (off) or a number >= 0, got {h!r}")
+            if self.search != "sample" or self.keep_best:
+                raise ValueError("hold: only for search='sample' without keep_best")
+            if self.samples < 2:
+                raise ValueError(f"hold: needs samples >= 2 (row 1 is the held weights), got {self.samples}")
 
 
 def variant_key(sub: jax.Array) -> jax.Array:

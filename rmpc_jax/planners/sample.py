@@ -17,6 +17,13 @@ lexicographic choice, so unlike shaping it never trades the target's progress or
 obstacle's motion for the approach. Off by default; docs/rccar.md ("Stalls at the
 hand-over") has what it measured.
 
+Hold (``hold = h >= 0``, None: off): the last step's winning weights are drawn again as
+row 1, and they win again unless another sample's return beats theirs by more than ``h``
+(m of discounted return; tied steps keep them too). The field then follows one set of
+weights while no sample is clearly better, instead of switching to whichever of K
+near-equal draws came out on top, which for the car flips the steering between full locks
+from step to step (docs/results/push_plan_dev/README.md, the trace). Row 0 stays the mean.
+
 Escape (``escape_after = N > 0``, a robot with the pose approach): after N control steps
 with the target still and the robot near it, M steps in which every sample has the push off
 and the staging pinned, so that the car comes in again lined up
@@ -54,6 +61,7 @@ class RmpcState:
       still: () control steps since then with the robot near the target (escape).
       tied_count: () control steps so far whose K returns were all tied
         (:func:`rmpc_jax.planners.search.all_tied`): steps at which the look-ahead ranked nothing.
+      held: (W,) the last step's winning weights (``hold``; the mean before the first step).
     """
 
     key: jax.Array
@@ -64,6 +72,7 @@ class RmpcState:
     anchor: jax.Array
     still: jax.Array
     tied_count: jax.Array
+    held: jax.Array
 
 
 def make(spec: Spec, params0: SceneParams, cfg: RmpcConfig, mj_model=None) -> Planner:
@@ -74,26 +83,33 @@ def make(spec: Spec, params0: SceneParams, cfg: RmpcConfig, mj_model=None) -> Pl
     imagine = imagination(spec, params0, cfg, mj_model, "sample")
     escape_after, ranges = cfg.escape_after, cfg.ranges
     window = (escape_after, cfg.escape_steps) if escape_after else (0, 0)
+    hold = None if cfg.hold is None else jnp.float32(cfg.hold)
 
     def init(key, params: SceneParams | None = None) -> RmpcState:
         params = params0 if params is None else params
         anchor = jnp.full(2, jnp.inf, jnp.float32)  # the first observation sets it
-        return RmpcState(key, params, rmp.default_weights(), jnp.int32(0), jnp.int32(0),
-                         anchor, jnp.int32(0), jnp.int32(0))  # fmt: skip
+        w0 = rmp.default_weights()
+        return RmpcState(key, params, w0, jnp.int32(0), jnp.int32(0), anchor, jnp.int32(0),
+                         jnp.int32(0), w0)  # fmt: skip
 
     def step(state: RmpcState, obs):
         key, sub = jax.random.split(state.key)
         weights = sample_around(sub, state.mean, cfg.samples, ranges)  # (K, W)
+        if hold is not None:
+            weights = weights.at[1].set(state.held)
         anchor, still = stall_count(spec, obs, state.anchor, state.still, window)
         if escape_after > 0:
             weights = escape_weights(weights, still >= escape_after, cfg.escape_stage)
         p = state.params
         ret, first, bad, value = imagine(p, obs, weights, variant_key(sub))
         best = choose(ret, value) if cfg.tie_break else jnp.argmax(ret)
+        if hold is not None:
+            best = jnp.where(jnp.isfinite(ret[1]) & (ret[1] >= ret[best] - hold), 1, best)
         action = spec.robot.clip_action(spec.robot_params, first[best])
         mean = weights[best] if cfg.keep_best else state.mean
         nan = state.nan_count + jnp.sum(bad).astype(jnp.int32)
         tied = state.tied_count + all_tied(ret).astype(jnp.int32)
-        return action, RmpcState(key, p, mean, nan, best.astype(jnp.int32), anchor, still, tied)
+        held = weights[best] if hold is not None else state.held
+        return action, RmpcState(key, p, mean, nan, best.astype(jnp.int32), anchor, still, tied, held)
 
     return Planner(init, step, spec)

@@ -38,7 +38,7 @@ SEED_LIMIT = 2**32
 FLAGS = ("scenes", "scenes_file", "scene_seeds", "methods", "seed", "num_objects", "robot",
          "pose_approach", "shaping", "search", "iterations", "elites", "variants", "variation",
          "quantile", "disturbance", "escape_after", "push_plan", "tie_break", "samples", "horizon",
-         "lookahead_substeps", "steps", "world", "perception", "true_yaw", "pose_noise", "batch",
+         "hold", "lookahead_substeps", "steps", "world", "perception", "true_yaw", "pose_noise", "batch",
          "workers", "part", "cluster", "address", "gpus_per_task", "ship_code", "task_timeout",
          "fail_fast", "devices", "single_template", "prune_pairs", "plan_solver", "table_friction",
          "backend", "out", "resume", "allow_code_change", "quick")  # fmt: skip
@@ -195,6 +195,9 @@ class PlannerConfig:
       tie_break: rmpc with ``search="sample"``: rank samples whose returns tie by how near
         their last look-ahead state is to the pre-push pose (``make(tie_break=True)``; with
         ``push_plan``, the pose of the plan's next push).
+      hold: rmpc with ``search="sample"``: keep the last step's winning weights unless a
+        sample's return beats theirs by more than this (m; ``make(hold=h)``,
+        :mod:`rmpc_jax.planners.sample`); None: off.
       lookahead_substeps: S_L, the look-ahead's physics steps per 0.1 s control step, each
         of ``0.1 s / S_L`` (rmpc, mpc, open_loop; :class:`rmpc_jax.planners.base.Spec`);
         None: the world's 5 of 0.02 s. The worlds keep their own timestep.
@@ -224,6 +227,7 @@ class PlannerConfig:
     pose_approach: bool | None = None
     push_plan: bool = False
     tie_break: bool = False
+    hold: float | None = None
     lookahead_substeps: int | None = None
     plan_solver: str | None = None
     prune_pairs: bool = False
@@ -261,6 +265,11 @@ class PlannerConfig:
         _check_bool("--tie-break", self.tie_break)
         if self.tie_break and self.search not in (None, "sample"):
             raise ConfigError("--tie-break: only for rmpc with --search sample")
+        if self.hold is not None:
+            if not self.hold >= 0.0:
+                raise ConfigError(f"--hold: must be >= 0 (m of return), got {self.hold}")
+            if self.search not in (None, "sample"):
+                raise ConfigError("--hold: only for rmpc with --search sample")
         if self.plan_solver is not None:
             from rmpc_jax.scene.compile import PlanSolver  # here only: --help stays light
 

@@ -64,6 +64,7 @@ def planner_config(method: str, cfg: EvalConfig, steps: int | None = None) -> di
                 "disturbance": p.disturbance,
                 "escape_after": p.escape_after,
                 **({"tie_break": True} if p.tie_break else {}),
+                **({"hold": p.hold} if p.hold is not None else {}),
                 **search_config(p.search, p.iterations, p.elites), **robust, **look}  # fmt: skip
     if method == "mpc":
         return {"samples": p.samples, "horizon": p.horizon, **look}
