@@ -105,6 +105,25 @@ def test_escape_is_rmpc_with_the_push_off_and_the_staging_pinned_for_m_steps(car
     assert int(s_esc.still) == 0
 
 
+def test_hold_keeps_the_drawn_weights_not_the_escapes(car):
+    """With ``hold``, an escaping step acts with ``line_gate`` 0, but the held weights keep theirs.
+
+    The car is near the still target for N steps; at the escaping steps every sample has the
+    gate at 0, and the weights held for the next step are the drawn ones (the defaults here:
+    hold = 1e3 keeps row 1 whatever the returns).
+    """
+    planner = make_planner(car, "rmpc", samples=K, horizon=H, backend="c", search="sample",
+                           escape_after=N, escape_steps=M, escape_stage=STAGE, hold=1e3)  # fmt: skip
+    state, obs = planner.init(jax.random.PRNGKey(2), scene_params(car)), observe(car)
+    step = jax.jit(planner.step)
+    default = np.asarray(rmp.default_weights())
+    for _ in range(N + M):
+        _, state = step(state, obs)
+        assert int(state.last_best) == 1
+        np.testing.assert_array_equal(np.asarray(state.held), default)
+    assert int(state.still) == N + M - 1  # the last steps escaped
+
+
 @pytest.mark.parametrize(
     ("config", "field"),
     [

@@ -19,7 +19,8 @@ hand-over") has what it measured.
 
 Hold (``hold = h >= 0``, None: off): the last step's winning weights are drawn again as
 row 1, and they win again unless another sample's return beats theirs by more than ``h``
-(m of discounted return; tied steps keep them too). The field then follows one set of
+(m of discounted return; tied steps keep them too; an escape's changes to the weights
+are not kept). The field then follows one set of
 weights while no sample is clearly better, instead of switching to whichever of K
 near-equal draws came out on top, which for the car flips the steering between full locks
 from step to step (docs/results/push_plan_dev/README.md, the trace). Row 0 stays the mean.
@@ -97,6 +98,7 @@ def make(spec: Spec, params0: SceneParams, cfg: RmpcConfig, mj_model=None) -> Pl
         weights = sample_around(sub, state.mean, cfg.samples, ranges)  # (K, W)
         if hold is not None:
             weights = weights.at[1].set(state.held)
+        drawn = weights  # before an escape's changes: what hold keeps
         anchor, still = stall_count(spec, obs, state.anchor, state.still, window)
         if escape_after > 0:
             weights = escape_weights(weights, still >= escape_after, cfg.escape_stage)
@@ -109,7 +111,7 @@ def make(spec: Spec, params0: SceneParams, cfg: RmpcConfig, mj_model=None) -> Pl
         mean = weights[best] if cfg.keep_best else state.mean
         nan = state.nan_count + jnp.sum(bad).astype(jnp.int32)
         tied = state.tied_count + all_tied(ret).astype(jnp.int32)
-        held = weights[best] if hold is not None else state.held
+        held = drawn[best] if hold is not None else state.held
         return action, RmpcState(key, p, mean, nan, best.astype(jnp.int32), anchor, still, tied, held)
 
     return Planner(init, step, spec)
