@@ -205,6 +205,8 @@ def test_tie_break_ranks_flat_returns_by_the_approach_distance(scenes):
 def test_hold_keeps_the_last_winner_unless_beaten_by_more_than_hold(scenes, hold):
     """``hold=h``: row 1 is the last step's winner, kept unless a return beats it by > h.
 
+    Or unless the returns all tie: then the step chooses as without hold.
+
     On a push (returns that rank), from a state whose held weights are not the defaults:
     the winner is the one the rule written out here picks from the same look-ahead, and it
     becomes the next step's held weights. ``h = 0`` lets the best return win (a different
@@ -227,11 +229,21 @@ def test_hold_keeps_the_last_winner_unless_beaten_by_more_than_hold(scenes, hold
         return weights, traj.returns
 
     weights, returns = (np.asarray(a) for a in reference(state, obs))
+    assert not bool(all_tied(jnp.asarray(returns)))
     expect = 1 if returns[1] >= returns.max() - hold else int(np.argmax(returns))
     assert (expect == 1) == (hold > 0), (returns, expect)  # both branches of the rule are seen
-    _, after = jax.jit(planner.step)(state, obs)
+    step = jax.jit(planner.step)
+    _, after = step(state, obs)
     assert int(after.last_best) == expect
     np.testing.assert_array_equal(np.asarray(after.held), weights[expect])
+    # The robot far from the target: every return 0, tied; the step chooses as without hold
+    # (row 0, the mean), whatever h, and holds that.
+    far = Observation(obs.qpos.at[c.robot_qpos[:2]].set(jnp.array([-0.45, 0.35])), obs.qvel)
+    weights, returns = (np.asarray(a) for a in reference(state, far))
+    assert bool(all_tied(jnp.asarray(returns))), returns
+    _, after = step(state, far)
+    assert int(after.last_best) == 0
+    np.testing.assert_array_equal(np.asarray(after.held), weights[0])
 
 
 def test_all_tied_counts_only_steps_whose_returns_rank_nothing():

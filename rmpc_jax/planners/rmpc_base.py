@@ -91,7 +91,7 @@ class RmpcConfig:
       tie_break: rank tied returns by the approach distance of the last look-ahead state
         (``"sample"`` only).
       hold: None (off) or h >= 0 (m of discounted return): the last step's winner is drawn
-        again and kept unless beaten by more than ``h`` (``"sample"`` only, not with
+        again and kept unless beaten by more than ``h`` or all returns tie (``"sample"`` only, not with
         ``keep_best``; :mod:`rmpc_jax.planners.sample`).
       escape_after: N >= 0 control steps of a stall before an escape (0: off; a robot with
         the pose approach, ``"sample"`` only; :mod:`rmpc_jax.planners.escape`).

@@ -19,11 +19,13 @@ hand-over") has what it measured.
 
 Hold (``hold = h >= 0``, None: off): the last step's winning weights are drawn again as
 row 1, and they win again unless another sample's return beats theirs by more than ``h``
-(m of discounted return; tied steps keep them too; an escape's changes to the weights
-are not kept). The field then follows one set of
-weights while no sample is clearly better, instead of switching to whichever of K
-near-equal draws came out on top, which for the car flips the steering between full locks
-from step to step (docs/results/push_plan_dev/README.md, the trace). Row 0 stays the mean.
+(m of discounted return). The field then follows one set of weights while no sample is
+clearly better, instead of switching to whichever of K near-equal draws came out on top,
+which for the car flips the steering between full locks from step to step
+(docs/results/push_plan_dev/README.md, the trace). A step whose returns are all tied
+(:func:`rmpc_jax.planners.search.all_tied`: nothing moves within H, as in an approach)
+chooses as without hold, and what it chose is held next; an escape's changes to the
+weights are not held. Row 0 stays the mean.
 
 Escape (``escape_after = N > 0``, a robot with the pose approach): after N control steps
 with the target still and the robot near it, M steps in which every sample has the push off
@@ -106,7 +108,8 @@ def make(spec: Spec, params0: SceneParams, cfg: RmpcConfig, mj_model=None) -> Pl
         ret, first, bad, value = imagine(p, obs, weights, variant_key(sub))
         best = choose(ret, value) if cfg.tie_break else jnp.argmax(ret)
         if hold is not None:
-            best = jnp.where(jnp.isfinite(ret[1]) & (ret[1] >= ret[best] - hold), 1, best)
+            kept = jnp.isfinite(ret[1]) & (ret[1] >= ret[best] - hold) & ~all_tied(ret)
+            best = jnp.where(kept, 1, best)
         action = spec.robot.clip_action(spec.robot_params, first[best])
         mean = weights[best] if cfg.keep_best else state.mean
         nan = state.nan_count + jnp.sum(bad).astype(jnp.int32)
