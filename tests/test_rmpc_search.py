@@ -201,25 +201,19 @@ def test_tie_break_ranks_flat_returns_by_the_approach_distance(scenes):
     assert int(state.tied_count) == 1  # the step's returns ranked nothing: counted
 
 
-@pytest.mark.parametrize("hold", [0.0, 1e3])
-def test_hold_keeps_the_last_winner_unless_beaten_by_more_than_hold(scenes, hold):
+def test_hold_keeps_the_last_winner_unless_beaten_by_more_than_hold(scenes):
     """``hold=h``: row 1 is the last step's winner, kept unless a return beats it by > h.
 
     Or unless the returns all tie: then the step chooses as without hold.
 
-    On a push (returns that rank), from a state whose held weights are not the defaults:
-    the winner is the one the rule written out here picks from the same look-ahead, and it
-    becomes the next step's held weights. ``h = 0`` lets the best return win (a different
-    row than 1 on this scene), a huge ``h`` keeps row 1.
+    On a push (returns that rank), two states whose held weights are two of a draw's samples,
+    the runner-up and the worst, and ``h`` between their gaps to the best: the first is kept,
+    the second beaten, and in both the winner is the one the rule written out here picks
+    from the same look-ahead; it becomes the next step's held weights. One planner compiled.
     """
     c = scenes[0]
-    planner = make_planner(c, "rmpc", samples=K, horizon=H, backend="c", search="sample", hold=hold)
     params, obs, key = scene_params(c), behind_target(c), jax.random.PRNGKey(4)
-    spec, cphys = planner.spec, CPhysics(c.lookahead_mj_model)
-    state = planner.init(key, params)
-    np.testing.assert_array_equal(np.asarray(state.held), np.asarray(rmp.default_weights()))
-    held = sample_around(jax.random.PRNGKey(11), rmp.default_weights(), 2)[1]
-    state = sample.RmpcState(**{**vars(state), "held": held})
+    spec, cphys = make_spec(c), CPhysics(c.lookahead_mj_model)
 
     @jax.jit
     def reference(state, obs):
@@ -228,22 +222,38 @@ def test_hold_keeps_the_last_winner_unless_beaten_by_more_than_hold(scenes, hold
         traj = sample_lookahead(spec, params, obs, weights, cphys)
         return weights, traj.returns
 
+    def holding(state, held):
+        return sample.RmpcState(**{**vars(state), "held": jnp.asarray(held)})
+
+    kw = dict(samples=K, horizon=H, backend="c", search="sample")
+    state = make_planner(c, "rmpc", hold=0.0, **kw).init(key, params)  # init compiles nothing
+    np.testing.assert_array_equal(np.asarray(state.held), np.asarray(rmp.default_weights()))
     weights, returns = (np.asarray(a) for a in reference(state, obs))
-    assert not bool(all_tied(jnp.asarray(returns)))
-    expect = 1 if returns[1] >= returns.max() - hold else int(np.argmax(returns))
-    assert (expect == 1) == (hold > 0), (returns, expect)  # both branches of the rule are seen
+    others = np.array([0, *range(2, K)])  # row 1 is replaced by the held weights
+    order = others[np.argsort(-returns[others])]
+    top, second, worst = returns[order[0]], returns[order[1]], returns[order[-1]]
+    assert top > second > worst, returns
+    hold = float(top - second + 0.5 * (second - worst))  # kept: the runner-up; beaten: the worst
+    planner = make_planner(c, "rmpc", hold=hold, **kw)
     step = jax.jit(planner.step)
-    _, after = step(state, obs)
-    assert int(after.last_best) == expect
-    np.testing.assert_array_equal(np.asarray(after.held), weights[expect])
+    for held, kept in ((weights[order[1]], True), (weights[order[-1]], False)):
+        s = holding(state, held)
+        w, r = (np.asarray(a) for a in reference(s, obs))
+        assert not bool(all_tied(jnp.asarray(r)))
+        expect = 1 if r[1] >= r.max() - np.float32(hold) else int(np.argmax(r))
+        assert (expect == 1) == kept, (r, hold)  # both branches of the rule are seen
+        _, after = step(s, obs)
+        assert int(after.last_best) == expect
+        np.testing.assert_array_equal(np.asarray(after.held), w[expect])
     # The robot far from the target: every return 0, tied; the step chooses as without hold
-    # (row 0, the mean), whatever h, and holds that.
+    # (row 0, the mean), and holds that.
     far = Observation(obs.qpos.at[c.robot_qpos[:2]].set(jnp.array([-0.45, 0.35])), obs.qvel)
-    weights, returns = (np.asarray(a) for a in reference(state, far))
-    assert bool(all_tied(jnp.asarray(returns))), returns
-    _, after = step(state, far)
+    s = holding(state, weights[order[1]])
+    w, r = (np.asarray(a) for a in reference(s, far))
+    assert bool(all_tied(jnp.asarray(r))), r
+    _, after = step(s, far)
     assert int(after.last_best) == 0
-    np.testing.assert_array_equal(np.asarray(after.held), weights[0])
+    np.testing.assert_array_equal(np.asarray(after.held), w[0])
 
 
 def test_all_tied_counts_only_steps_whose_returns_rank_nothing():
