@@ -107,13 +107,14 @@ def make(spec: Spec, params0: SceneParams, cfg: RmpcConfig, mj_model=None) -> Pl
         p = state.params
         ret, first, bad, value = imagine(p, obs, weights, variant_key(sub))
         best = choose(ret, value) if cfg.tie_break else jnp.argmax(ret)
+        tied_now = all_tied(ret)
         if hold is not None:
-            kept = jnp.isfinite(ret[1]) & (ret[1] >= ret[best] - hold) & ~all_tied(ret)
+            kept = jnp.isfinite(ret[1]) & (ret[1] >= ret[best] - hold) & ~tied_now
             best = jnp.where(kept, 1, best)
         action = spec.robot.clip_action(spec.robot_params, first[best])
         mean = weights[best] if cfg.keep_best else state.mean
         nan = state.nan_count + jnp.sum(bad).astype(jnp.int32)
-        tied = state.tied_count + all_tied(ret).astype(jnp.int32)
+        tied = state.tied_count + tied_now.astype(jnp.int32)
         held = drawn[best] if hold is not None else state.held
         return action, RmpcState(key, p, mean, nan, best.astype(jnp.int32), anchor, still, tied, held)
 
