@@ -125,6 +125,25 @@ def test_hold_keeps_the_drawn_weights_not_the_escapes(car):
     assert int(state.still) == N + M - 1  # the last steps escaped
 
 
+def test_keep_best_keeps_the_drawn_weights_not_the_escapes(car):
+    """With ``keep_best``, the next draw's mean is the winner as drawn, not as the escape ran it.
+
+    ``line_gate`` and ``stage_distance`` are not sampled (every drawn row has the defaults'),
+    so a mean with the escape's gate 0 or stage would come only from an escaping step's rows.
+    """
+    planner = make_planner(car, "rmpc", samples=K, horizon=H, backend="c", search="sample",
+                           escape_after=N, escape_steps=M, escape_stage=STAGE, keep_best=True)  # fmt: skip
+    state, obs = planner.init(jax.random.PRNGKey(2), scene_params(car)), observe(car)
+    step = jax.jit(planner.step)
+    default = np.asarray(rmp.default_weights())
+    gate, stage = rmp.WEIGHT_NAMES.index("line_gate"), rmp.WEIGHT_NAMES.index("stage_distance")
+    for _ in range(N + M):
+        _, state = step(state, obs)
+        mean = np.asarray(state.mean)
+        assert mean[gate] == default[gate] and mean[stage] == default[stage]
+    assert int(state.still) == N + M - 1  # the last steps escaped
+
+
 @pytest.mark.parametrize(
     ("config", "field"),
     [

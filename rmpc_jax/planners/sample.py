@@ -100,7 +100,7 @@ def make(spec: Spec, params0: SceneParams, cfg: RmpcConfig, mj_model=None) -> Pl
         weights = sample_around(sub, state.mean, cfg.samples, ranges)  # (K, W)
         if hold is not None:
             weights = weights.at[1].set(state.held)
-        drawn = weights  # before an escape's changes: what hold keeps
+        drawn = weights  # before an escape's changes: what hold and keep_best keep
         anchor, still = stall_count(spec, obs, state.anchor, state.still, window)
         if escape_after > 0:
             weights = escape_weights(weights, still >= escape_after, cfg.escape_stage)
@@ -112,7 +112,7 @@ def make(spec: Spec, params0: SceneParams, cfg: RmpcConfig, mj_model=None) -> Pl
             kept = jnp.isfinite(ret[1]) & (ret[1] >= ret[best] - hold) & ~tied_now
             best = jnp.where(kept, 1, best)
         action = spec.robot.clip_action(spec.robot_params, first[best])
-        mean = weights[best] if cfg.keep_best else state.mean
+        mean = drawn[best] if cfg.keep_best else state.mean
         nan = state.nan_count + jnp.sum(bad).astype(jnp.int32)
         tied = state.tied_count + tied_now.astype(jnp.int32)
         held = drawn[best] if hold is not None else state.held
