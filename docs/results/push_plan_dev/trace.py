@@ -30,16 +30,17 @@ from rmpc_jax.rmp.push import push_geometry
 from rmpc_jax.rmp.weights import unpack
 from rmpc_jax.scene import compile_scene
 from rmpc_jax.scene.schema import Scene
-from rmpc_jax.study.config import EvalConfig, method_index, planner_config
+from rmpc_jax.study.config import EvalConfig
+from rmpc_jax.study.methods import method_index, planner_config
 
 scenes_file, idx, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
 method = sys.argv[4] if len(sys.argv) > 4 else 'rmpc'
 T = 450
 raw = json.load(open(scenes_file))[idx]
 scene = Scene.from_dict(raw)
-cfg = EvalConfig(robot='rccar', methods=(method,), push_plan=True, scene_seeds=(0,), scenes=1)
+cfg = EvalConfig.from_flags(robot='rccar', methods=(method,), push_plan=True, scene_seeds=(0,), scenes=1)
 comp = compile_scene(scene)
-planner = make_planner(comp, method, pose_approach=cfg.pose_approach, push_plan=True, **planner_config(method, cfg, T))
+planner = make_planner(comp, method, pose_approach=cfg.planner.pose_approach, push_plan=True, **planner_config(method, cfg, T))
 spec = planner.spec
 params = scene_params(comp)
 key = jax.random.fold_in(jax.random.PRNGKey(0), 1000 * idx + method_index(method))
