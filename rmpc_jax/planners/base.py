@@ -207,6 +207,7 @@ def rmp_inputs(spec: Spec, arrays: SceneArrays, qpos: jax.Array, qvel: jax.Array
         obstacle_pose=objs[1:],
         obstacle_shape=arrays.shapes[1:],
         goal=arrays.goal,
+        via=arrays.via,
     )
     return robot, scene
 

@@ -38,7 +38,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from rmpc_jax.planners.base import Planner, Spec
+from rmpc_jax import rmp
+from rmpc_jax.planners.base import Planner, Spec, field_weights, rmp_inputs
 
 WAYPOINTS_PER_OBSTACLE = 12  # C: waypoints on each regular polygon round an inflated obstacle
 RINGS = (1.0, 1.6)  # the polygons' sizes, of the least that clears the obstacle
@@ -206,11 +207,14 @@ class PlannedState:
       inner: the wrapped planner's state (its ``params`` hold the true goal).
       first: () the last plan's first waypoint (:attr:`LegPlan.first`).
       legs: () the last plan's legs (0: no path; :attr:`LegPlan.legs`).
+      via: () a car's last via pose (:attr:`rmpc_jax.rmp.via.Via.index`; -1: none, and
+        always for a robot without the pose approach).
     """
 
     inner: Any
     first: jax.Array
     legs: jax.Array
+    via: jax.Array
 
     @property
     def params(self):
@@ -236,28 +240,40 @@ def scene_plan(spec: Spec, arrays, qpos: jax.Array, prev: jax.Array | int = -1) 
                      arrays.robot_radius, prev, robot_half=half)  # fmt: skip
 
 
-def with_push_plan(planner: Planner) -> Planner:
+def with_push_plan(planner: Planner, reposition: bool = True) -> Planner:
     """``planner`` run toward the sub-goal of a push plan made at every step (module docstring).
 
-    Scenes of one object (no obstacle) are planned for as they are: the wrapper returns
-    ``planner`` itself.
+    With ``reposition`` a car (``spec.pose_approach``) also gets a via pose every step
+    (:func:`rmpc_jax.rmp.via.choose_via`, the default weights as the robot drives them), in
+    the scene its planner sees (``SceneArrays.via``): where the direct approach to its
+    pre-push pose collides, it drives round through the via. Scenes of one object (no
+    obstacle) are planned for as they are: the wrapper returns ``planner`` itself.
     """
     spec = planner.spec
     if spec.num_objects < 2:
         return planner
+    if not isinstance(reposition, bool):
+        raise ValueError(f"reposition: must be True or False, got {reposition!r}")
+    via_on = reposition and spec.pose_approach
 
     def init(key, params=None) -> PlannedState:
         inner = planner.init(key) if params is None else planner.init(key, params)
-        return PlannedState(inner, jnp.int32(-1), jnp.int32(1))
+        return PlannedState(inner, jnp.int32(-1), jnp.int32(1), jnp.int32(-1))
 
     def step(state: PlannedState, obs):
         params = state.inner.params
         plan = scene_plan(spec, params.arrays, obs.qpos, state.first)
-        toward = dataclasses.replace(params, arrays=dataclasses.replace(params.arrays, goal=plan.aim))
-        inner = dataclasses.replace(state.inner, params=toward)
+        arrays = dataclasses.replace(params.arrays, goal=plan.aim)
+        via = state.via
+        if via_on:
+            robot, scene = rmp_inputs(spec, arrays, obs.qpos, obs.qvel)
+            chosen = rmp.choose_via(robot, scene, field_weights(spec, rmp.default_weights()), via)
+            arrays = dataclasses.replace(arrays, via=chosen.scene_via())
+            via = chosen.index
+        inner = dataclasses.replace(state.inner, params=dataclasses.replace(params, arrays=arrays))
         action, inner = planner.step(inner, obs)
         inner = dataclasses.replace(inner, params=params)  # the true goal stays in the state
-        return action, PlannedState(inner, plan.first, plan.legs)
+        return action, PlannedState(inner, plan.first, plan.legs, via)
 
     return Planner(init, step, spec, planner.observes)
 

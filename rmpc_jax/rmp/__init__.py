@@ -65,6 +65,7 @@ from rmpc_jax.rmp.push import (
     snap_direction,
 )
 from rmpc_jax.rmp.state import RobotState, SceneState
+from rmpc_jax.rmp.via import Via, choose_via, via_poses
 from rmpc_jax.rmp.weights import (
     DEFAULT_RANGES,
     LOG_UNIFORM,
@@ -133,6 +134,9 @@ __all__ = [
     "approach_distance",
     "car_approach",
     "rear_axle_pose",
+    "Via",
+    "choose_via",
+    "via_poses",
     # field
     "rmp_accel",
     "rmp_accel_and_gear",

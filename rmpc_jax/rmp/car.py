@@ -33,6 +33,7 @@ from rmpc_jax.rmp.tuning import (
     RS_SKIP,
     RS_SOFT,
     RS_WORDS,
+    VIA_REACHED,
 )
 from rmpc_jax.rmp.weights import unpack
 from rmpc_jax.vec import perp, safe_norm, smoothstep
@@ -111,29 +112,14 @@ def car_plan(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Arra
     radius, b = robot.turn_radius, robot.axle
     h, start = rear_axle_pose(robot)
     heading = jnp.arctan2(u[1], u[0])[None]
-    # Lined up: behind the contact pose, heading and offset across u within tolerance
-    # (``slack``: how far a bumper wider than the target may sit off the axis).
-    contact = p_pre - b * u
-    rel = start[:2] - contact
-    across = jnp.abs(rel[0] * u[1] - rel[1] * u[0]) - slack
-    cos_head = jnp.dot(h, u)
-    g_line = w["line_gate"] * (
-        smoothstep((LINE_ACROSS_OUT - across) / (LINE_ACROSS_OUT - LINE_ACROSS_IN))
-        * smoothstep((cos_head - LINE_COS_OUT) / (LINE_COS_IN - LINE_COS_OUT))
-        * smoothstep((LINE_AHEAD - jnp.dot(rel, u)) / LINE_AHEAD)
-    )  # scaled by the weight line_gate (1: as measured; 0: never lined up, RMPC's escape)
+    g_line = line_up(robot, p_pre, u, slack, w)
     # Until then it aims stage_distance further back, so that its path ends in a straight run.
     goal = jnp.concatenate([p_pre - (b + w["stage_distance"] * (1.0 - g_line)) * u, heading])
-    words = reeds_shepp.candidates(start, goal, radius)  # (44,) words
-    if RS_WORDS < words.length.shape[0]:  # only the RS_WORDS shortest are checked and chosen from
-        keep = jax.lax.top_k(-words.length, RS_WORDS)[1]
-        words = jax.tree.map(lambda x: x[keep], words)  # (C,) words
-    finite = jnp.isfinite(words.length)
-    safe = reeds_shepp.Path(words.kinds, jnp.where(finite[:, None], words.lengths, 0.0),
-                            jnp.where(finite, words.length, 0.0))  # fmt: skip
-    cost = words.length + RS_COLLISION_COST * collided_length(
-        robot, scene, start, safe, w["obstacle_margin"]
-    )
+    if scene.via is not None:  # a reposition leg first (rmpc_jax.rmp.via), until within reach of it
+        to_via = ((scene.via[3] > 0.5) & (g_line < 0.5)
+                  & (safe_norm(start[:2] - scene.via[:2]) > VIA_REACHED))  # fmt: skip
+        goal = jnp.where(to_via, scene.via[:3], goal)
+    safe, cost = charged_words(robot, scene, start, goal, w["obstacle_margin"])
     # A word that starts in the other gear first has to stop: the car runs on for
     # v^2 / (2 a) while braking and comes back, so charge twice that. With the car's own
     # momentum this also breaks the near-ties between words of opposite first gears.
@@ -141,7 +127,7 @@ def car_plan(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Arra
     gears, kinds, runs = jax.vmap(lambda p: reeds_shepp.first_move(p, RS_SKIP))(safe)  # (C,)
     against = gears * v_along < -0.01  # m/s
     cost = cost + jnp.where(against, v_along**2 / RS_BRAKE + RS_GEAR, 0.0)
-    i = jnp.argmin(jnp.where(finite, cost, jnp.inf))
+    i = jnp.argmin(cost)
     gear, kind, run = gears[i], kinds[i], runs[i]
     speed = jnp.minimum(
         w["approach_gain"] / w["approach_damping"],
@@ -150,6 +136,44 @@ def car_plan(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Arra
     w_des = gear * speed * (h + (b * kind / radius) * perp(h))
     f = w["approach_damping"] * (w_des - robot.vel)
     return f, w["approach_scale"] * jnp.eye(2, dtype=f.dtype), g_line, gear
+
+
+def line_up(robot: RobotState, p_pre: jax.Array, u: jax.Array, slack, w) -> jax.Array:
+    """How lined up the car is behind the pose ``p_pre, u`` (``g_line`` of :func:`car_plan`), ()."""
+    b = robot.axle
+    h, start = rear_axle_pose(robot)
+    contact = p_pre - b * u
+    rel = start[:2] - contact
+    across = jnp.abs(rel[0] * u[1] - rel[1] * u[0]) - slack
+    cos_head = jnp.dot(h, u)
+    return w["line_gate"] * (
+        smoothstep((LINE_ACROSS_OUT - across) / (LINE_ACROSS_OUT - LINE_ACROSS_IN))
+        * smoothstep((cos_head - LINE_COS_OUT) / (LINE_COS_IN - LINE_COS_OUT))
+        * smoothstep((LINE_AHEAD - jnp.dot(rel, u)) / LINE_AHEAD)
+    )  # scaled by the weight line_gate (1: as measured; 0: never lined up, RMPC's escape)
+
+
+def charged_words(robot: RobotState, scene: SceneState, start: jax.Array, goal: jax.Array,
+                  obstacle_margin) -> tuple[reeds_shepp.Path, jax.Array]:  # fmt: skip
+    """The ``RS_WORDS`` shortest Reeds–Shepp words and their lengths charged for collisions.
+
+    From ``start`` to ``goal``, rear-axle poses (3,); the charge is :func:`collided_length`.
+
+    Returns:
+      ``(words, cost)``: (C,) words, with 0 lengths where a word does not exist, and (C,)
+      their costs in metres, ``inf`` where it does not.
+    """
+    words = reeds_shepp.candidates(start, goal, robot.turn_radius)  # (44,) words
+    if RS_WORDS < words.length.shape[0]:  # only the RS_WORDS shortest are checked and chosen from
+        keep = jax.lax.top_k(-words.length, RS_WORDS)[1]
+        words = jax.tree.map(lambda x: x[keep], words)  # (C,) words
+    finite = jnp.isfinite(words.length)
+    safe = reeds_shepp.Path(words.kinds, jnp.where(finite[:, None], words.lengths, 0.0),
+                            jnp.where(finite, words.length, 0.0))  # fmt: skip
+    cost = words.length + RS_COLLISION_COST * collided_length(
+        robot, scene, start, safe, obstacle_margin
+    )
+    return safe, jnp.where(finite, cost, jnp.inf)
 
 
 def collided_length(robot: RobotState, scene: SceneState, start: jax.Array, words: reeds_shepp.Path,

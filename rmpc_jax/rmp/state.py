@@ -61,6 +61,9 @@ class SceneState:
       obstacle_pose: (M, 3) poses of the other objects (M may be 0).
       obstacle_shape: (M, 3) footprints of the other objects.
       goal: (2,) goal of the target centre.
+      via: (4,) ``x, y, yaw, on`` of a car's via pose (:mod:`rmpc_jax.rmp.via`): with
+        ``on`` > 0.5 the approach drives there first, until within ``VIA_REACHED`` of it; or
+        None (no via, the approach of a robot without one).
     """
 
     target_pose: jax.Array
@@ -68,3 +71,4 @@ class SceneState:
     obstacle_pose: jax.Array
     obstacle_shape: jax.Array
     goal: jax.Array
+    via: jax.Array | None = None

@@ -61,6 +61,7 @@ RS_FINAL = 0.02  # m: the path's last stretch may touch the target (it may end i
 RS_GEAR = 0.05  # m: charge to a word that starts against the car's motion, on top of braking
 RS_SKIP = 0.01  # m: a first segment this short counts as done (the cusp is reached)
 RS_CREEP = 0.05  # m/s: least approach speed, so that the car reaches each cusp
+VIA_REACHED = 0.15  # m: a car this close to its via pose drives on to the pre-push pose (rmp.via)
 LINE_ACROSS_IN = 0.02  # m: a car is lined up within this of the push axis (beyond the slack)
 LINE_ACROSS_OUT = 0.05  # m: and not at all beyond this
 LINE_COS_IN = float(np.cos(np.deg2rad(15.0)))  # cosine: and with its heading within 15 deg of u

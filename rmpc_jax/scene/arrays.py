@@ -37,6 +37,9 @@ class SceneArrays:
       robot_radius: () bounding radius of the robot footprint.
       robot_half: (2,) half extents of the robot footprint in the robot's frame.
       robot_yaw: () the robot's yaw in the scene (fixed for the pusher).
+      via: (4,) a car's via pose ``x, y, yaw, on`` for the field (``SceneState.via``), set
+        for one step by the push plan (:func:`rmpc_jax.planners.with_push_plan`); None in
+        a compiled scene.
     """
 
     goal: jax.Array
@@ -46,3 +49,4 @@ class SceneArrays:
     robot_radius: jax.Array
     robot_half: jax.Array
     robot_yaw: jax.Array
+    via: jax.Array | None = None
