@@ -277,3 +277,22 @@ def first_move(path: Path, eps: float = 1e-4) -> tuple[jax.Array, jax.Array, jax
     cusp = jnp.where(jnp.any(other), jnp.argmax(other), _SLOTS)
     run = jnp.sum(jnp.where((idx >= j) & (idx < cusp), jnp.abs(path.lengths), 0.0))
     return gear, kind, run
+
+
+def first_cusp(start: jax.Array, path: Path, radius, eps: float = 1e-4) -> tuple[jax.Array, jax.Array]:
+    """Where ``path`` from ``start`` (3,) first reverses: the end of :func:`first_move`'s run.
+
+    Returns:
+      ``(pose (3,), has ())``: the pose at the first cusp (the path's end where it has none)
+      and whether the path reverses there (a segment longer than ``eps`` in the other gear
+      follows).
+    """
+    gear, _, _ = first_move(path, eps)
+    nonempty = jnp.abs(path.lengths) > eps
+    j = jnp.argmax(nonempty)
+    idx = jnp.arange(_SLOTS)
+    other = nonempty & (jnp.sign(path.lengths) != gear) & (idx >= j)
+    has = jnp.any(other)
+    cusp = jnp.where(has, jnp.argmax(other), _SLOTS)
+    run = Path(path.kinds, jnp.where(idx < cusp, path.lengths, 0.0), path.length)
+    return end_pose(start, run, radius), has

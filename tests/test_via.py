@@ -1,6 +1,5 @@
 """A car's via pose (rmpc_jax.rmp.via): its poses, when it is taken, the route it gives, the field."""
 
-import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -15,7 +14,7 @@ from rmpc_jax.planners import make_planner, observe, scene_params
 from rmpc_jax.planners.push_plan import PlannedState, with_push_plan
 from rmpc_jax.rmp.car import car_plan, charged_words, rear_axle_pose
 from rmpc_jax.rmp.tuning import VIA_REACHED
-from rmpc_jax.rmp.via import VIA_COST, VIA_GAIN, via_numpy
+from rmpc_jax.rmp.via import VIA_COST, VIA_GAIN, VIA_HOLD, via_numpy
 from rmpc_jax.scene import compile_scene
 
 R, AXLE, HALF = 0.48, 0.13, (0.15, 0.095)  # turning radius, rear axle, half extents (m)
@@ -64,7 +63,7 @@ def test_via_poses_match_the_loops():
 
 def test_a_clear_approach_takes_no_via():
     v = CHOOSE(car((-0.9, 0.0), 0.0), scene([(3.0, 3.0)]), W)
-    assert not bool(v.on) and int(v.index) == -1
+    assert not bool(v.on) and int(v.kind) == 0
     # Straight on, rear axle to the staged pose: from 0.9 + AXLE behind the box to 0.19 + AXLE
     # + stage_distance (the box's half-length and the car's, and the staging).
     assert float(v.direct) == pytest.approx(0.9 - 0.19 - 0.05, abs=1e-4)
@@ -96,7 +95,7 @@ def test_a_blocked_approach_goes_round_through_a_via():
     """Beside the box with cans behind it: every direct word hits a can; the via's route does not."""
     sc = scene(CANS)
     v = CHOOSE(BESIDE, sc, W)
-    assert bool(v.on) and int(v.index) >= 0
+    assert bool(v.on) and int(v.kind) == 1  # round the obstacles
     assert float(v.cost) <= float(v.direct) - VIA_GAIN
     _, start = rear_axle_pose(BESIDE)
     staged = jnp.array([-0.19 - AXLE - 0.05, 0.0, 0.0])  # the box's back face, the car's half-length, staged
@@ -116,15 +115,60 @@ def test_a_blocked_approach_goes_round_through_a_via():
     assert float(jnp.min(c1) + jnp.min(c2)) + VIA_COST == pytest.approx(float(v.cost), abs=1e-4)
 
 
-def test_the_last_via_is_held_within_its_margin():
+def test_the_last_via_is_held_within_its_margin_until_reached():
     sc = scene(CANS)
     best = CHOOSE(BESIDE, sc, W)
-    other = (int(best.index) + 1) % 20
-    held = CHOOSE(BESIDE, sc, W, other)
-    # Another via is kept only if its route is within VIA_HOLD of the best's; else the best.
-    assert int(held.index) in (other, int(best.index))
-    assert float(held.cost) <= float(best.cost) + rmp.via.VIA_HOLD + 1e-6
-    assert int(CHOOSE(BESIDE, sc, W, int(best.index)).index) == int(best.index)
+    ring = rmp.via_poses(jnp.array([-0.19 - AXLE - 0.05, 0.0, 0.0]))
+    routes = [CHOOSE(BESIDE, sc, W, jnp.concatenate([p, jnp.ones(1)])) for p in ring]
+    held = [r for r in routes if int(r.kind) == 3]
+    dropped = [r for r in routes if int(r.kind) != 3]
+    # A via is kept exactly while its route costs at most VIA_HOLD more than the best other.
+    assert held and dropped
+    assert all(float(r.cost) <= float(best.cost) + VIA_HOLD + 1e-5 for r in held)
+    assert all(int(r.kind) == 1 and np.allclose(r.pose, best.pose) for r in dropped)
+    # Off, or reached: not held.
+    off = CHOOSE(BESIDE, sc, W, held[0].scene_via().at[3].set(0.0))
+    assert int(off.kind) == 1 and np.allclose(off.pose, best.pose)
+    _, start = rear_axle_pose(BESIDE)
+    at = CHOOSE(BESIDE, sc, W, jnp.concatenate([start + jnp.array([0.05, 0.0, 0.0]), jnp.ones(1)]))
+    assert int(at.kind) != 3
+
+
+def test_first_cusp_is_where_the_word_reverses():
+    word = rs.Path(jnp.zeros(5), jnp.array([0.3, -0.2, 0.0, 0.0, 0.0]), jnp.float32(0.5))
+    pose, has = rs.first_cusp(jnp.zeros(3), word, R)
+    np.testing.assert_allclose(pose, [0.3, 0.0, 0.0], atol=1e-6)
+    assert bool(has)
+    # A left quarter turn forward, then straight back: the cusp is the arc's end.
+    word = rs.Path(jnp.array([1.0, 0.0, 0, 0, 0]), jnp.array([R * np.pi / 2, -0.4, 0, 0, 0]), jnp.float32(1.0))
+    pose, has = rs.first_cusp(jnp.zeros(3), word, R)
+    np.testing.assert_allclose(pose, [R, R, np.pi / 2], atol=1e-5)
+    assert bool(has)
+    # One gear all the way: no cusp, the end.
+    word = rs.Path(jnp.zeros(5), jnp.array([-0.3, -0.2, 0.0, 0.0, 0.0]), jnp.float32(0.5))
+    pose, has = rs.first_cusp(jnp.zeros(3), word, R)
+    np.testing.assert_allclose(pose, [-0.5, 0.0, 0.0], atol=1e-6)
+    assert not bool(has)
+
+
+def test_a_reversing_approach_holds_its_first_move_to_the_cusp():
+    """Facing away behind the pose, the approach turns round and backs: the via is its cusp."""
+    robot = car((-0.9, 0.0), np.pi)
+    v = CHOOSE(robot, scene([(3.0, 3.0)]), W)
+    assert bool(v.on) and int(v.kind) == 2
+    _, start = rear_axle_pose(robot)
+    staged = jnp.array([-0.19 - AXLE - 0.05, 0.0, 0.0])
+    words, cost = charged_words(robot, scene([(3.0, 3.0)]), start, staged, rmp.unpack(W)["obstacle_margin"])
+    word = jax.tree.map(lambda x: x[int(jnp.argmin(cost))], words)
+    gear, _, run = rs.first_move(word)
+    # The cusp lies on the word, ``run`` along it, and is where its gear changes.
+    along = np.asarray(rs.sample_poses(start, word, R, 400))
+    s = (np.arange(400) + 0.5) / 400 * float(word.length)
+    k = int(np.argmin(np.abs(s - float(run))))
+    np.testing.assert_allclose(np.asarray(v.pose)[:2], along[k, :2], atol=0.01)
+    assert float(v.cost) == pytest.approx(float(v.direct))
+    # Held next step from there on, until reached.
+    assert int(CHOOSE(robot, scene([(3.0, 3.0)]), W, v.scene_via()).kind) == 3
 
 
 def test_the_field_drives_to_the_via_until_within_reach():
@@ -178,11 +222,11 @@ def test_the_push_plan_gives_a_car_its_via_and_compiles_once(car_scenes):
         assert isinstance(state, PlannedState)
         assert state.params.arrays.via is None  # the via is the step's, not the state's scene
         ref, _ = plain_step(plain.init(jax.random.PRNGKey(0), scene_params(c)), observe(c))
-        vias.append(int(state.via))
+        vias.append(float(state.via[3]))
         same.append(bool(np.array_equal(np.asarray(action), np.asarray(ref))))
-    assert vias[0] >= 0 and vias[1] == -1  # beside the box among the cans: a via; behind it: none
+    assert vias == [1.0, 0.0]  # beside the box among the cans: a via; behind it: none
     assert same == [False, True]  # without a via the planner is the plan's without reposition
-    assert_step_compiles_once(planner, car_scenes, check_state=lambda s: int(s.via) >= -1)
+    assert_step_compiles_once(planner, car_scenes, check_state=lambda s: s.via.shape == (4,))
     with pytest.raises(ValueError, match="reposition: must be True or False"):
         with_push_plan(make_planner(car_scenes[0], "rmp"), reposition="yes")
 
@@ -195,5 +239,5 @@ def test_a_pusher_gets_no_via():
     c = compile_scene(Scene.from_dict(SCENE))
     planner = make_planner(c, "rmp", push_plan=True)
     _, state = jax.jit(planner.step)(planner.init(jax.random.PRNGKey(0), scene_params(c)), observe(c))
-    assert int(state.via) == -1
-    assert dataclasses.replace(state.params.arrays).via is None
+    np.testing.assert_array_equal(state.via, np.zeros(4))
+    assert state.params.arrays.via is None

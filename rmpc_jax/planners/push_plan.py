@@ -40,6 +40,7 @@ import numpy as np
 
 from rmpc_jax import rmp
 from rmpc_jax.planners.base import Planner, Spec, field_weights, rmp_inputs
+from rmpc_jax.rmp.via import NO_VIA
 
 WAYPOINTS_PER_OBSTACLE = 12  # C: waypoints on each regular polygon round an inflated obstacle
 RINGS = (1.0, 1.6)  # the polygons' sizes, of the least that clears the obstacle
@@ -207,8 +208,8 @@ class PlannedState:
       inner: the wrapped planner's state (its ``params`` hold the true goal).
       first: () the last plan's first waypoint (:attr:`LegPlan.first`).
       legs: () the last plan's legs (0: no path; :attr:`LegPlan.legs`).
-      via: () a car's last via pose (:attr:`rmpc_jax.rmp.via.Via.index`; -1: none, and
-        always for a robot without the pose approach).
+      via: (4,) a car's last via pose ``x, y, yaw, on`` (:meth:`rmpc_jax.rmp.Via.scene_via`);
+        off (:data:`rmpc_jax.rmp.via.NO_VIA`) for a robot without the pose approach.
     """
 
     inner: Any
@@ -246,7 +247,8 @@ def with_push_plan(planner: Planner, reposition: bool = True) -> Planner:
     With ``reposition`` a car (``spec.pose_approach``) also gets a via pose every step
     (:func:`rmpc_jax.rmp.via.choose_via`, the default weights as the robot drives them), in
     the scene its planner sees (``SceneArrays.via``): where the direct approach to its
-    pre-push pose collides, it drives round through the via. Scenes of one object (no
+    pre-push pose collides, it drives round through the via; where that approach reverses,
+    it holds the first move to its cusp. Scenes of one object (no
     obstacle) are planned for as they are: the wrapper returns ``planner`` itself.
     """
     spec = planner.spec
@@ -258,7 +260,7 @@ def with_push_plan(planner: Planner, reposition: bool = True) -> Planner:
 
     def init(key, params=None) -> PlannedState:
         inner = planner.init(key) if params is None else planner.init(key, params)
-        return PlannedState(inner, jnp.int32(-1), jnp.int32(1), jnp.int32(-1))
+        return PlannedState(inner, jnp.int32(-1), jnp.int32(1), jnp.asarray(NO_VIA, jnp.float32))
 
     def step(state: PlannedState, obs):
         params = state.inner.params
@@ -268,8 +270,8 @@ def with_push_plan(planner: Planner, reposition: bool = True) -> Planner:
         if via_on:
             robot, scene = rmp_inputs(spec, arrays, obs.qpos, obs.qvel)
             chosen = rmp.choose_via(robot, scene, field_weights(spec, rmp.default_weights()), via)
-            arrays = dataclasses.replace(arrays, via=chosen.scene_via())
-            via = chosen.index
+            via = chosen.scene_via()
+            arrays = dataclasses.replace(arrays, via=via)
         inner = dataclasses.replace(state.inner, params=dataclasses.replace(params, arrays=arrays))
         action, inner = planner.step(inner, obs)
         inner = dataclasses.replace(inner, params=params)  # the true goal stays in the state

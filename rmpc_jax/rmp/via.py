@@ -5,13 +5,17 @@ The car's approach leaf (:func:`~rmpc_jax.rmp.car.car_plan`) drives the cheapest
 it drives in collision. Beside a target among obstacles every short word may cross the
 target or an obstacle; their costs are then near-equal and the car dithers, its first gear
 flipping every few steps (docs/results/push_plan_dev/README.md, the traces). A longer way
-round is no word of the 12: it is two, through a pose away from the target.
+round is no word of the 12: it is two, through a pose away from the target. And where the
+cheapest word reverses, re-choosing it every step lets the gear flip back and forth (the
+trace of seed 72: 260 steps 0.3-0.4 m from the target on a clear 0.9 m approach).
 
 :func:`choose_via` searches, once per control step, ``V`` via poses round the staged
 pre-push pose (:func:`via_poses`) for the cheapest route ``car -> via -> staged pose``,
 each leg the cheapest charged word, plus :data:`VIA_COST`; it takes the via only where the
-route saves at least :data:`VIA_GAIN` over the direct approach and the car is not lined up,
-and keeps the last step's via while it costs at most :data:`VIA_HOLD` more than the best.
+route saves at least :data:`VIA_GAIN` over the direct approach and the car is not lined up.
+Otherwise, where the direct approach's word reverses, its first cusp is the via: the car
+holds that word's first move to its end. The last step's via is kept while its route costs
+at most :data:`VIA_HOLD` more than the best other, until it is reached.
 The field then drives to the via until within ``VIA_REACHED`` of it (``SceneState.via``),
 and on to the pre-push pose from there; in a look-ahead too, so the imagined rollouts take
 the same route. The push plan runs it for a car (:func:`rmpc_jax.planners.with_push_plan`).
@@ -25,11 +29,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from rmpc_jax import reeds_shepp
 from rmpc_jax.rmp.car import charged_words, line_up, pose_point, rear_axle_pose
 from rmpc_jax.rmp.geometry import robot_footprint
 from rmpc_jax.rmp.push import push_geometry
 from rmpc_jax.rmp.state import RobotState, SceneState
-from rmpc_jax.rmp.tuning import VIA_REACHED
+from rmpc_jax.rmp.tuning import RS_SKIP, VIA_REACHED
 from rmpc_jax.rmp.weights import unpack
 from rmpc_jax.vec import perp
 
@@ -44,22 +49,26 @@ class Via(NamedTuple):
     """A car's via pose for one control step.
 
     Attributes:
-      index: () the via's index in :func:`via_poses` (-1: none, the approach goes direct).
-      pose: (3,) the via pose ``x, y, yaw`` of the rear axle (the best one where ``index`` is -1).
-      on: () bool, whether the approach drives to the via first.
+      pose: (3,) the via pose ``x, y, yaw`` of the rear axle.
+      on: () bool, whether the approach drives to it first.
+      kind: () int32, why: 0 none, 1 round the obstacles (:func:`via_poses`), 2 the first
+        cusp of the direct approach's word, 3 the last step's via, held.
       direct: () the cost of the direct approach (m, charged for collisions).
-      cost: () the route's cost through the via (m; ``inf`` where every via is out of reach).
+      cost: () the cost of the route through the via (m; the direct one's where it is off).
     """
 
-    index: jax.Array
     pose: jax.Array
     on: jax.Array
+    kind: jax.Array
     direct: jax.Array
     cost: jax.Array
 
     def scene_via(self) -> jax.Array:
-        """(4,) ``x, y, yaw, on``: ``SceneState.via``."""
+        """(4,) ``x, y, yaw, on``: ``SceneState.via`` and the push plan's state."""
         return jnp.concatenate([self.pose, self.on.astype(self.pose.dtype)[None]])
+
+
+NO_VIA = (0.0, 0.0, 0.0, 0.0)  # SceneState.via of no via: off
 
 
 def via_poses(staged: jax.Array) -> jax.Array:
@@ -82,15 +91,22 @@ def via_poses(staged: jax.Array) -> jax.Array:
 
 
 def choose_via(robot: RobotState, scene: SceneState, weights: jax.Array,
-               prev: jax.Array | int = -1) -> Via:  # fmt: skip
+               prev: jax.Array | None = None) -> Via:  # fmt: skip
     """The via pose of this control step (module docstring), for a car (``robot.turn_radius``).
+
+    In order: the last step's via while it is on, not reached, and its route costs at most
+    :data:`VIA_HOLD` more than the best other; else the cheapest pose round the obstacles
+    where it saves :data:`VIA_GAIN` over the direct approach; else the first cusp of the
+    direct approach's cheapest word, if it reverses (so that the car drives that word's
+    first move to its end instead of re-choosing its gear every step); else none. Never
+    while the car is lined up.
 
     Args:
       robot: the car, with ``yaw``, ``half``, ``turn_radius`` and ``axle``.
       scene: target, obstacles and the goal the field pushes toward (``via`` is not read).
       weights: (W,) the field's weights (``stage_distance``, ``obstacle_margin``, the push
         geometry's), as the robot drives them.
-      prev: () the last step's :attr:`Via.index` (-1: none), kept within :data:`VIA_HOLD`.
+      prev: (4,) the last step's :meth:`Via.scene_via`, or None (:data:`NO_VIA`).
     """
     w = unpack(weights)
     pose_r, shape_r = robot_footprint(robot)
@@ -101,22 +117,33 @@ def choose_via(robot: RobotState, scene: SceneState, weights: jax.Array,
     heading = jnp.arctan2(u[1], u[0])[None]
     staged = jnp.concatenate([p_pre - (robot.axle + w["stage_distance"]) * u, heading])
     margin = w["obstacle_margin"]
+    prev = jnp.asarray(NO_VIA if prev is None else prev, start.dtype)
 
     def cheapest(a, b):
         return jnp.min(charged_words(robot, scene, a, b, margin)[1])
 
+    def reached(pose):  # (3,) or (4,) pose
+        return jnp.linalg.norm(pose[:2] - start[:2]) <= VIA_REACHED
+
+    words, costs = charged_words(robot, scene, start, staged, margin)
+    i = jnp.argmin(costs)
+    direct = costs[i]
+    cusp, reverses = reeds_shepp.first_cusp(start, jax.tree.map(lambda x: x[i], words),
+                                            robot.turn_radius, RS_SKIP)  # fmt: skip
     vias = via_poses(staged)  # (V, 3)
-    direct = cheapest(start, staged)
     leg1 = jax.vmap(cheapest, (None, 0))(start, vias)  # (V,)
     leg2 = jax.vmap(cheapest, (0, None))(vias, staged)  # (V,)
-    reached = jnp.linalg.norm(vias[:, :2] - start[None, :2], axis=-1) <= VIA_REACHED
-    total = jnp.where(reached, jnp.inf, leg1 + leg2 + VIA_COST)  # (V,)
-    best = jnp.argmin(total)
-    prev = jnp.asarray(prev, jnp.int32)
-    held = (prev >= 0) & (total[jnp.clip(prev, 0, total.shape[0] - 1)] <= total[best] + VIA_HOLD)
-    pick = jnp.where(held, prev, best)
-    on = (total[pick] <= direct - VIA_GAIN) & (g_line < 0.5)
-    return Via(jnp.where(on, pick, -1).astype(jnp.int32), vias[pick], on, direct, total[pick])
+    ring = jnp.where(jax.vmap(reached)(vias), jnp.inf, leg1 + leg2 + VIA_COST)  # (V,)
+    b = jnp.argmin(ring)
+    held = cheapest(start, prev[:3]) + cheapest(prev[:3], staged)
+    keep = (prev[3] > 0.5) & ~reached(prev) & (held <= jnp.minimum(direct, ring[b]) + VIA_HOLD)
+    round_ = ring[b] <= direct - VIA_GAIN
+    at_cusp = reverses & ~reached(cusp)
+    kind = jnp.where(keep, 3, jnp.where(round_, 1, jnp.where(at_cusp, 2, 0)))
+    kind = jnp.where(g_line < 0.5, kind, 0).astype(jnp.int32)
+    pose = jnp.where(kind == 3, prev[:3], jnp.where(kind == 1, vias[b], cusp))
+    cost = jnp.where(kind == 3, held, jnp.where(kind == 1, ring[b], direct))
+    return Via(pose, kind > 0, kind, direct, cost)
 
 
 def via_numpy(staged) -> np.ndarray:
