@@ -120,6 +120,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rmpc, rmp and mpc: push toward the sub-goals of a plan of push legs "
                         "round the obstacles, made every step (rmpc_jax/planners/push_plan.py; "
                         "default off)")
+    p.add_argument("--reposition", action=argparse.BooleanOptionalAction, default=False,
+                   help="with --push-plan, the car: drive through a via pose where the direct "
+                        "approach to the pre-push pose collides or reverses (rmpc_jax/rmp/via.py; "
+                        "default off)")
     p.add_argument("--tie-break", action=argparse.BooleanOptionalAction, default=False,
                    help="rmpc --search sample: rank samples whose look-ahead returns tie by how "
                         "near their last state is to the pre-push pose (with --push-plan, that "

@@ -36,6 +36,8 @@ OLD_RUN = pathlib.Path(__file__).parent.parent / "docs/results/push_plan_dev/cle
         (PlannerConfig, {"samples": 4, "elites": 5}, "--elites"),
         (PlannerConfig, {"search": "cem", "tie_break": True}, "--tie-break"),
         (PlannerConfig, {"hold": -0.01}, "--hold"),
+        (PlannerConfig, {"reposition": True}, "--reposition"),
+        (PlannerConfig, {"push_plan": True, "reposition": "yes"}, "--reposition"),
         (PlannerConfig, {"search": "cem", "hold": 0.01}, "--hold"),
         (PlannerConfig, {"pose_approach": False, "escape_after": 5}, "--escape-after"),
         (PlannerConfig, {"plan_solver": "1,4"}, "--plan-solver"),

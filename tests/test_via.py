@@ -212,8 +212,8 @@ def car_scenes():
 
 
 def test_the_push_plan_gives_a_car_its_via_and_compiles_once(car_scenes):
-    planner = make_planner(car_scenes[0], "rmp", push_plan=True)
-    plain = with_push_plan(make_planner(car_scenes[0], "rmp"), reposition=False)
+    planner = make_planner(car_scenes[0], "rmp", push_plan=True, reposition=True)
+    plain = make_planner(car_scenes[0], "rmp", push_plan=True)  # reposition off: the default
     step, plain_step = jax.jit(planner.step), jax.jit(plain.step)
     vias, same = [], []
     for c in car_scenes:
@@ -229,6 +229,8 @@ def test_the_push_plan_gives_a_car_its_via_and_compiles_once(car_scenes):
     assert_step_compiles_once(planner, car_scenes, check_state=lambda s: s.via.shape == (4,))
     with pytest.raises(ValueError, match="reposition: must be True or False"):
         with_push_plan(make_planner(car_scenes[0], "rmp"), reposition="yes")
+    with pytest.raises(ValueError, match="reposition: only with push_plan"):
+        make_planner(car_scenes[0], "rmp", reposition=True)
 
 
 def test_a_pusher_gets_no_via():
@@ -237,7 +239,32 @@ def test_a_pusher_gets_no_via():
     from rmpc_jax.scene import Scene
 
     c = compile_scene(Scene.from_dict(SCENE))
-    planner = make_planner(c, "rmp", push_plan=True)
+    planner = make_planner(c, "rmp", push_plan=True, reposition=True)
     _, state = jax.jit(planner.step)(planner.init(jax.random.PRNGKey(0), scene_params(c)), observe(c))
     np.testing.assert_array_equal(state.via, np.zeros(4))
     assert state.params.arrays.via is None
+
+
+def test_the_held_move_keeps_its_gear_where_the_pose_wavers():
+    """A held cusp fixes the approach's first gear while the push direction wavers.
+
+    From one state, the push direction turned by up to 6 deg each step (as the plan's aim
+    and the target's pose move it): the leaf's gear flips between steps without the via,
+    and stays the gear of the held move with it.
+    """
+    w = rmp.unpack(W)
+    robot = car((-0.3, 0.2), 0.0)  # beside the pose, facing along it: it backs out, then in
+    free = scene([(3.0, 3.0)])
+    v = CHOOSE(robot, free, W)
+    assert int(v.kind) == 2
+    held = scene([(3.0, 3.0)], v.scene_via())
+    plan = jax.jit(car_plan)
+    rng = np.random.default_rng(0)
+    with_via, without = [], []
+    for a in np.deg2rad(rng.uniform(-6.0, 6.0, 24)):
+        u = jnp.array([np.cos(a), np.sin(a)], jnp.float32)
+        p_pre = -0.19 * u
+        with_via.append(float(plan(robot, held, p_pre, u, 0.0, w)[3]))
+        without.append(float(plan(robot, free, p_pre, u, 0.0, w)[3]))
+    assert len(set(without)) == 2, without  # the check is not vacuous: it flips without the via
+    assert len(set(with_via)) == 1, with_via

@@ -63,7 +63,7 @@ def config_keys(method: str) -> tuple[str, ...]:
 
 def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
                  pose_approach: bool | None = None, lookahead_substeps: int | None = None,
-                 push_plan: bool = False, **config) -> Planner:
+                 push_plan: bool = False, reposition: bool = False, **config) -> Planner:
     """Build planner ``method`` for a compiled scene's template.
 
     Args:
@@ -79,6 +79,7 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
       push_plan: plan push legs round the obstacles every step and run the planner toward
         the first leg's end (:mod:`rmpc_jax.planners.push_plan`; the methods of
         :data:`PLANNED`, the others ignore it).
+      reposition: with ``push_plan``, a car's via poses (:func:`with_push_plan`).
       **config: method settings (:func:`config_keys`), e.g. ``samples`` (K) and
         ``horizon`` (H) for ``rmpc``. Those left out that the robot kind's study settings
         name (:data:`STUDY`: K, H, search, iterations and reward weight of ``rmpc``; K and H
@@ -110,5 +111,9 @@ def make_planner(compiled, method: str, substeps: int = DEFAULT_SUBSTEPS,
         config["mj_model"] = compiled.lookahead_mj_model
     if not isinstance(push_plan, bool):
         raise ValueError(f"push_plan: must be True or False, got {push_plan!r}")
+    if not isinstance(reposition, bool):
+        raise ValueError(f"reposition: must be True or False, got {reposition!r}")
+    if reposition and not push_plan:
+        raise ValueError("reposition: only with push_plan=True")
     planner = _BUILDERS[method][0](spec, scene_params(compiled), **config)
-    return with_push_plan(planner) if push_plan and method in PLANNED else planner
+    return with_push_plan(planner, reposition) if push_plan and method in PLANNED else planner

@@ -241,7 +241,7 @@ def scene_plan(spec: Spec, arrays, qpos: jax.Array, prev: jax.Array | int = -1) 
                      arrays.robot_radius, prev, robot_half=half)  # fmt: skip
 
 
-def with_push_plan(planner: Planner, reposition: bool = True) -> Planner:
+def with_push_plan(planner: Planner, reposition: bool = False) -> Planner:
     """``planner`` run toward the sub-goal of a push plan made at every step (module docstring).
 
     With ``reposition`` a car (``spec.pose_approach``) also gets a via pose every step

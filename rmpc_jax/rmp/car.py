@@ -95,7 +95,9 @@ def car_plan(robot: RobotState, scene: SceneState, p_pre: jax.Array, u: jax.Arra
     ``stage_distance (1 - g_line)`` behind the pose (a weight), so that it ends in a straight
     run clear of the target's corners; the re-plan of an exact pose is poorly conditioned
     near it (short words of opposite gears), and the staged pose keeps the car from
-    shuffling at contact.
+    shuffling at contact. A scene with a via pose on (``scene.via``, :mod:`rmpc_jax.rmp.via`)
+    takes the via as the path's goal instead, until the rear axle is within ``VIA_REACHED``
+    of it or the car is lined up.
 
     Args:
       robot: with ``yaw``, ``half``, ``turn_radius`` and ``axle``.

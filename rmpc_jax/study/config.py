@@ -37,7 +37,7 @@ SEED_LIMIT = 2**32
 # (--num-objects: num_objects), and so a field of one of EvalConfig's groups, but "quick".
 FLAGS = ("scenes", "scenes_file", "scene_seeds", "methods", "seed", "num_objects", "robot",
          "pose_approach", "shaping", "search", "iterations", "elites", "variants", "variation",
-         "quantile", "disturbance", "escape_after", "push_plan", "tie_break", "samples", "horizon",
+         "quantile", "disturbance", "escape_after", "push_plan", "reposition", "tie_break", "samples", "horizon",
          "hold", "lookahead_substeps", "steps", "world", "perception", "true_yaw", "pose_noise", "batch",
          "workers", "part", "cluster", "address", "gpus_per_task", "ship_code", "task_timeout",
          "fail_fast", "devices", "single_template", "prune_pairs", "plan_solver", "table_friction",
@@ -192,6 +192,8 @@ class PlannerConfig:
         default (on for the car).
       push_plan: rmpc, rmp and mpc push toward the sub-goals of a plan of push legs round
         the obstacles (:mod:`rmpc_jax.planners.push_plan`).
+      reposition: with ``push_plan``, a car drives through a via pose where its direct
+        approach to the pre-push pose collides or reverses (:mod:`rmpc_jax.rmp.via`).
       tie_break: rmpc with ``search="sample"``: rank samples whose returns tie by how near
         their last look-ahead state is to the pre-push pose (``make(tie_break=True)``; with
         ``push_plan``, the pose of the plan's next push).
@@ -226,6 +228,7 @@ class PlannerConfig:
     quantile: float | None = None
     pose_approach: bool | None = None
     push_plan: bool = False
+    reposition: bool = False
     tie_break: bool = False
     hold: float | None = None
     lookahead_substeps: int | None = None
@@ -262,6 +265,9 @@ class PlannerConfig:
             raise ConfigError("--escape-after: only for rmpc with --search sample and the car's "
                               "pose approach")  # fmt: skip
         _check_bool("--push-plan", self.push_plan)
+        _check_bool("--reposition", self.reposition)
+        if self.reposition and not self.push_plan:
+            raise ConfigError("--reposition: only with --push-plan")
         _check_bool("--tie-break", self.tie_break)
         if self.tie_break and self.search not in (None, "sample"):
             raise ConfigError("--tie-break: only for rmpc with --search sample")

@@ -39,13 +39,14 @@ RESUME_KEYS = ("scenes_file", "seed", "num_objects", "robot", "samples", "horizo
                "shaping", "backend", "search", "iterations", "elites", "true_yaw",
                "pose_noise", "variants", "variation", "quantile", "table_friction",
                "disturbance", "escape_after", "lookahead_substeps", "push_plan", "scene_seeds", "plan_solver",
-               "tie_break", "hold")  # fmt: skip
+               "tie_break", "hold", "reposition")  # fmt: skip
 # What a config.json written before a key existed ran with (the key's meaning then).
 LEGACY_FLAGS = {"search": "sample", "iterations": 1, "elites": None, "true_yaw": False,
                 "pose_noise": True, "variants": 1, "variation": 0.3, "quantile": None,
                 "table_friction": "axes", "disturbance": 1.0, "escape_after": 0,
                 "lookahead_substeps": None, "push_plan": False, "scene_seeds": None,
-                "plan_solver": None, "tie_break": False, "hold": None}  # fmt: skip
+                "plan_solver": None, "tie_break": False, "hold": None,
+                "reposition": False}  # fmt: skip
 # The perturbed world of a config.json without "world_version" (floor friction 1 for every
 # object; rmpc_jax.loop.host.WORLD_VERSION). It is checked on resume, never restored.
 LEGACY_WORLD_VERSION = 1

@@ -128,7 +128,8 @@ def unit_episodes(cfg: EvalConfig, method: str, group: list[dict], todo: list[di
         planner, fn = planners[method, tkey]
     else:
         planner = make_planner(first, method, pose_approach=cfg.planner.pose_approach,
-                               push_plan=cfg.planner.push_plan, **planner_config(method, cfg, T))  # fmt: skip
+                               push_plan=cfg.planner.push_plan, reposition=cfg.planner.reposition,
+                               **planner_config(method, cfg, T))  # fmt: skip
         status(f"{method} / {len(tkey[1])} objects: compiling")
         if cfg.world.world == "ideal":
             fn = jax.jit(jax.vmap(episode_fn(planner, T)))
