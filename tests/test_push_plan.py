@@ -29,7 +29,7 @@ CAR_HALF = (0.15, 0.095)  # the RC car's half extents (along, across), bounding 
 _PLAN = jax.jit(plan_legs)  # compiled once per obstacle count and footprint
 
 
-def _plan(target, centres, radii, goal, prev=-1, robot_half=None, robot_radius=R_ROBOT):
+def _plan(target, centres, radii, goal, prev=-2, robot_half=None, robot_radius=R_ROBOT):
     f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
     half = None if robot_half is None else f32(robot_half)
     return _PLAN(f32(target), f32(R_T), f32(centres), f32(radii), f32(goal), f32(robot_radius),
@@ -54,6 +54,27 @@ def test_an_obstacle_on_the_line_is_passed_by_a_waypoint_whose_legs_clear_it():
     cost, path = plan_numpy(target, R_T, [centre], [radius], goal, R_ROBOT)
     assert float(plan.cost) == pytest.approx(cost, abs=1e-5) and len(path) == 1
     assert float(plan.cost) > np.linalg.norm(goal - target) + LEG_COST  # a detour, priced
+
+
+def test_a_straight_push_under_way_is_kept_while_its_sweep_clears():
+    """An obstacle within the margin of the line: a new plan goes round, a held push goes on.
+
+    The straight push already chosen is kept while its sweep clears by HELD_MARGIN, with no
+    pre-push pose check (the robot is there).
+    """
+    from rmpc_jax.planners.push_plan import HELD_MARGIN, MARGIN
+
+    target, goal = [0.0, 0.0], [0.4, 0.0]
+    gap = R_T + 0.05 + 0.5 * (MARGIN + HELD_MARGIN)  # between the two clearances
+    centre = [[0.3, gap]]
+    fresh = _plan(target, centre, [0.05], goal)  # no plan before: the margin applies
+    assert int(fresh.legs) >= 2
+    held = _plan(target, centre, [0.05], goal, prev=-1)
+    assert int(held.legs) == 1 and int(held.first) == -1
+    np.testing.assert_allclose(held.aim, goal)
+    # An obstacle that the sweep would touch ends the held push too.
+    touching = _plan(target, [[0.3, R_T + 0.05 - 0.01]], [0.05], goal, prev=-1)
+    assert int(touching.legs) != 1
 
 
 def _clear_push(a, b, centres, radii):

@@ -26,7 +26,9 @@ The plan is made anew every control step from the observed poses, in JAX, with f
 shapes (``M`` obstacles give ``P = M R C`` waypoints and ``1 + P + P^2`` paths); the first
 waypoint of the last step's plan is kept in the planner state and kept on while its path
 costs at most :data:`HOLD` more than the best, so that two near-equal ways round an
-obstacle do not alternate.
+obstacle do not alternate; a straight push to the goal, once chosen, is kept while the
+target's sweep clears the obstacles by :data:`HELD_MARGIN` (not :data:`MARGIN`), so that a
+push that passes an obstacle near the goal is not turned into a detour at its end.
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ RINGS = (1.0, 1.6)  # the polygons' sizes, of the least that clears the obstacle
 MARGIN = 0.03  # m: clearance of the target's swept disc from every obstacle footprint
 LEG_COST = 0.25  # m: the price of a reposition (each leg after the first)
 HOLD = 0.10  # m: the last plan's first waypoint is kept while it costs at most this more
+HELD_MARGIN = 0.0  # m: the straight push, once chosen, is kept while its sweep clears by this
 AIM_POINTS = 16  # points on each later leg tested for a clear push from the target (the aim)
 STANDOFF = 0.02  # m: the pre-push pose's gap between robot and target discs
 
@@ -97,7 +100,8 @@ def segment_distance(a: jax.Array, b: jax.Array, c: jax.Array) -> jax.Array:
     return jnp.linalg.norm(a + t[..., None] * ab - c, axis=-1)
 
 
-def leg_clear(a, b, centres, inflated, start_gap, radii, standoff, robot_radius, robot_half=None):
+def leg_clear(a, b, centres, inflated, start_gap, radii, standoff, robot_radius, robot_half=None,
+              posed_check=True):  # fmt: skip
     """Whether the leg ``a -> b`` (..., 2) may be pushed: swept disc and pre-push pose clear.
 
     Args:
@@ -114,6 +118,7 @@ def leg_clear(a, b, centres, inflated, start_gap, radii, standoff, robot_radius,
         every obstacle disc (a robot whose footprint keeps its yaw).
       robot_half: (2,) or None: the half extents of a robot that turns, which stands at the
         pre-push pose lined up with the leg: that box clears every obstacle disc instead.
+      posed_check: False: the sweep alone (a push under way, its robot already at the pose).
     """
     a, b = jnp.broadcast_arrays(a, b)
     lead = (1,) * (a.ndim - 1)
@@ -132,12 +137,12 @@ def leg_clear(a, b, centres, inflated, start_gap, radii, standoff, robot_radius,
         side = d[..., 1] * ux - d[..., 0] * uy
         out = jnp.stack([jnp.abs(along) - robot_half[0], jnp.abs(side) - robot_half[1]], axis=-1)
         posed = jnp.linalg.norm(jnp.maximum(out, 0.0), axis=-1)  # (..., M): box to centre
-    return jnp.all((swept >= need - 1e-6) & (posed >= r), axis=-1)
+    return jnp.all((swept >= need - 1e-6) & ((posed >= r) | (not posed_check)), axis=-1)
 
 
 def plan_legs(target: jax.Array, target_radius: jax.Array, centres: jax.Array,
               radii: jax.Array, goal: jax.Array, robot_radius: jax.Array,
-              prev: jax.Array | int = -1, margin: float = MARGIN,
+              prev: jax.Array | int = -2, margin: float = MARGIN,
               robot_half: jax.Array | None = None) -> LegPlan:  # fmt: skip
     """The cheapest plan of one to three push legs from ``target`` to ``goal`` (module docstring).
 
@@ -148,7 +153,9 @@ def plan_legs(target: jax.Array, target_radius: jax.Array, centres: jax.Array,
       radii: (M,) their bounding radii.
       goal: (2,) the goal.
       robot_radius: () the robot's bounding radius (its pre-push pose).
-      prev: () the last plan's ``first`` (-1: none or straight), held on within :data:`HOLD`.
+      prev: () the last plan's ``first``, held on within :data:`HOLD` (-1: straight, then
+        kept while its sweep clears the obstacles by :data:`HELD_MARGIN`, with no pre-push
+        pose check: a push under way is not abandoned near the goal; -2: none).
       margin: clearance of the swept target disc (m).
       robot_half: (2,) half extents (along, across) of a robot that turns, lined up with the
         leg at its pre-push pose; None: the robot's disc (:func:`leg_clear`).
@@ -169,6 +176,11 @@ def plan_legs(target: jax.Array, target_radius: jax.Array, centres: jax.Array,
     inf = jnp.float32(jnp.inf)
     # Direct, one waypoint (P,), two waypoints (P, P).
     direct = jnp.where(clear(target, goal, here), length(target, goal), inf)
+    loose = radii + target_radius + HELD_MARGIN
+    held_clear = leg_clear(target, goal, centres, loose, here, radii, standoff,
+                           robot_radius, robot_half, posed_check=False)  # fmt: skip
+    straight_held = jnp.asarray(prev, jnp.int32) == -1
+    direct = jnp.where(straight_held & held_clear, length(target, goal), direct)
     t_w = jnp.where(clear(target[None], w, here), length(target[None], w), inf)  # (P,)
     w_g = jnp.where(clear(w, goal[None], wide), length(w, goal[None]), inf)  # (P,)
     w_w = jnp.where(clear(w[:, None], w[None, :], wide), length(w[:, None], w[None, :]), inf)
@@ -206,7 +218,7 @@ class PlannedState:
 
     Attributes:
       inner: the wrapped planner's state (its ``params`` hold the true goal).
-      first: () the last plan's first waypoint (:attr:`LegPlan.first`).
+      first: () the last plan's first waypoint (:attr:`LegPlan.first`; -2 before the first).
       legs: () the last plan's legs (0: no path; :attr:`LegPlan.legs`).
       via: (4,) a car's last via pose ``x, y, yaw, on`` (:meth:`rmpc_jax.rmp.Via.scene_via`);
         off (:data:`rmpc_jax.rmp.via.NO_VIA`) for a robot without the pose approach.
@@ -233,7 +245,7 @@ class PlannedState:
         return getattr(self.inner, "tied_count", jnp.int32(0))
 
 
-def scene_plan(spec: Spec, arrays, qpos: jax.Array, prev: jax.Array | int = -1) -> LegPlan:
+def scene_plan(spec: Spec, arrays, qpos: jax.Array, prev: jax.Array | int = -2) -> LegPlan:
     """:func:`plan_legs` for an observed joint state of a scene of ``spec``'s template."""
     objs = qpos[spec.oq()]  # (N, 3)
     half = None if spec.robot.FIXED_FACES else arrays.robot_half  # a car lines up with the leg
@@ -260,7 +272,7 @@ def with_push_plan(planner: Planner, reposition: bool = False) -> Planner:
 
     def init(key, params=None) -> PlannedState:
         inner = planner.init(key) if params is None else planner.init(key, params)
-        return PlannedState(inner, jnp.int32(-1), jnp.int32(1), jnp.asarray(NO_VIA, jnp.float32))
+        return PlannedState(inner, jnp.int32(-2), jnp.int32(1), jnp.asarray(NO_VIA, jnp.float32))
 
     def step(state: PlannedState, obs):
         params = state.inner.params
