@@ -99,6 +99,7 @@ SLOW_TESTS = {
         "test_stage_distance_moves_only_the_cars_approach",
     ),
     "test_push_plan.py": ("test_the_planner_pushes_toward_the_aim_and_keeps_the_true_goal",),
+    "test_via.py": ("test_the_push_plan_gives_a_car_its_via_and_compiles_once", "test_a_pusher_gets_no_via"),
     "test_reeds_shepp.py": (
         "test_car_approach_drives_the_first_segment_of_the_chosen_path",
         "test_car_plan_over_the_shortest_words_chooses_as_over_all",

@@ -14,13 +14,20 @@ from rmpc_jax.planners import make_planner, observe, scene_params
 from rmpc_jax.planners.push_plan import PlannedState, with_push_plan
 from rmpc_jax.rmp.car import car_plan, charged_words, rear_axle_pose
 from rmpc_jax.rmp.tuning import VIA_REACHED
-from rmpc_jax.rmp.via import VIA_COST, VIA_GAIN, VIA_HOLD, via_numpy
+from rmpc_jax.rmp.via import NO_VIA, VIA_COST, VIA_GAIN, VIA_HOLD, via_numpy
 from rmpc_jax.scene import compile_scene
 
 R, AXLE, HALF = 0.48, 0.13, (0.15, 0.095)  # turning radius, rear axle, half extents (m)
 CAN = 0.035  # the obstacles' radius (m)
 W = rmp.default_weights()
-CHOOSE = jax.jit(rmp.choose_via)
+_CHOOSE = jax.jit(rmp.choose_via)
+WORDS = jax.jit(charged_words)  # compiled once per scene shape
+SAMPLE = jax.jit(rs.sample_poses, static_argnums=3)
+
+
+def CHOOSE(robot, scene_, weights, prev=None):  # noqa: N802
+    """``choose_via``, jitted, the state ``prev`` always an array (one compile)."""
+    return _CHOOSE(robot, scene_, weights, jnp.asarray(NO_VIA if prev is None else prev, jnp.float32))
 
 
 def _wrap(a):
@@ -71,9 +78,9 @@ def test_a_clear_approach_takes_no_via():
 
 def _poses(start, goal, scene_):
     """Poses along the cheapest charged word from ``start`` to ``goal`` (rear axle, (S, 3))."""
-    words, cost = charged_words(BESIDE, scene_, start, goal, rmp.unpack(W)["obstacle_margin"])
+    words, cost = WORDS(BESIDE, scene_, start, goal, rmp.unpack(W)["obstacle_margin"])
     best = jax.tree.map(lambda x: x[int(jnp.argmin(cost))], words)
-    return np.asarray(rs.sample_poses(start, best, R, 64)), words, cost
+    return np.asarray(SAMPLE(start, best, R, 64)), words, cost
 
 
 def _closest(poses, centres):
@@ -101,8 +108,8 @@ def test_a_blocked_approach_goes_round_through_a_via():
     staged = jnp.array([-0.19 - AXLE - 0.05, 0.0, 0.0])  # the box's back face, the car's half-length, staged
     # The direct words: the ones that keep the car's footprint clear of cans and box are all
     # longer than the route through the via; the shorter ones hit something.
-    words, cost = charged_words(BESIDE, sc, start, staged, rmp.unpack(W)["obstacle_margin"])
-    direct = [(float(words.length[i]), _closest(np.asarray(rs.sample_poses(
+    words, cost = WORDS(BESIDE, sc, start, staged, rmp.unpack(W)["obstacle_margin"])
+    direct = [(float(words.length[i]), _closest(np.asarray(SAMPLE(
         start, jax.tree.map(lambda x, i=i: x[i], words), R, 64)), CANS))
         for i in range(len(cost)) if np.isfinite(float(cost[i]))]  # fmt: skip
     clear = [length for length, gap in direct if gap > 0.0]
@@ -158,11 +165,11 @@ def test_a_reversing_approach_holds_its_first_move_to_the_cusp():
     assert bool(v.on) and int(v.kind) == 2
     _, start = rear_axle_pose(robot)
     staged = jnp.array([-0.19 - AXLE - 0.05, 0.0, 0.0])
-    words, cost = charged_words(robot, scene([(3.0, 3.0)]), start, staged, rmp.unpack(W)["obstacle_margin"])
+    words, cost = WORDS(robot, scene([(3.0, 3.0)]), start, staged, rmp.unpack(W)["obstacle_margin"])
     word = jax.tree.map(lambda x: x[int(jnp.argmin(cost))], words)
     gear, _, run = rs.first_move(word)
     # The cusp lies on the word, ``run`` along it, and is where its gear changes.
-    along = np.asarray(rs.sample_poses(start, word, R, 400))
+    along = np.asarray(SAMPLE(start, word, R, 400))
     s = (np.arange(400) + 0.5) / 400 * float(word.length)
     k = int(np.argmin(np.abs(s - float(run))))
     np.testing.assert_allclose(np.asarray(v.pose)[:2], along[k, :2], atol=0.01)
