@@ -7,8 +7,18 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from backend_cases import (
+    MJX_TOLERANCE,
+    H,
+    K,
+    assert_push_returns_match,
+    at,
+    behind_target,
+    lookahead_of,
+    scene_pair,
+    small_scene,
+)
 from jit_check import assert_step_compiles_once
-from scene_dicts import make_scene
 
 from rmpc_jax import rmp
 from rmpc_jax.physics import rollout
@@ -23,10 +33,9 @@ from rmpc_jax.planners.base import (
     start_data,
     task,
 )
-from rmpc_jax.scene import Scene, compile_scene
+from rmpc_jax.scene import compile_scene
 
-K, H = 6, 5
-# Planning-solver settings whose look-ahead returns stay within _MJX_TOLERANCE of the full
+# Planning-solver settings whose look-ahead returns stay within MJX_TOLERANCE of the full
 # settings' on both test pushes (test_plan_solver_returns_against_full_settings).
 SETTINGS_WITHIN = ("6,10,1e-4",)
 # m, rad: the backend against mj_step on the scene's own MjModel; the backend rounds the
@@ -34,57 +43,17 @@ SETTINGS_WITHIN = ("6,10,1e-4",)
 _C_TOLERANCE = 1e-6
 # m, rad: float32 MJX against float64 C without contact (measured 9e-8 over H = 5).
 _FREE_TOLERANCE = 1e-6
-# m of return: in contact MJX and C MuJoCo solve the push differently (MJX in float64 is as
-# far from C as in float32: the target's yaw parts by ~5e-3 rad over H = 5); measured 4.4e-4.
-_MJX_TOLERANCE = 2e-3
 
 
-def small_scene(target="sugar_box", obstacles=((0.25, 0.05),), **target_overrides) -> Scene:
-    """The target at the origin, cans at ``obstacles``, the goal 0.5 m along +x."""
-    cans = [{"category": "tomato_soup_can", "x": x, "y": y} for x, y in obstacles]
-    objects = [{"category": target, "x": 0.0, "y": 0.0, "yaw": 0.0, **target_overrides}, *cans]
-    return make_scene("pusher", (-0.3, 0.3, 0.0), objects, goal=(0.5, 0.0), workspace=((-0.6, 0.9), (-0.6, 0.6)))
-
-
-@pytest.fixture(scope="module")
-def scenes():
-    """Two scenes of one template: other masses, sizes, frictions and poses."""
-    a = compile_scene(small_scene())
-    b = compile_scene(small_scene("cracker_box", ((0.3, -0.08),), mass=0.3, friction=0.8))
-    assert a.template == b.template
-    return a, b
-
-
-def at(compiled, robot_xy) -> Observation:
-    """The scene's initial observation with the robot moved to ``robot_xy``."""
-    obs = observe(compiled)
-    return Observation(obs.qpos.at[compiled.robot_qpos[:2]].set(jnp.asarray(robot_xy)), obs.qvel)
-
-
-def behind_target(compiled) -> tuple[float, float]:
-    """A robot position touching the target's -x face: the field pushes from the first step."""
-    hx = float(compiled.arrays.shapes[0, 0])
-    return (-hx - float(compiled.arrays.robot_half[0]) - 0.003, 0.0)
+scenes = pytest.fixture(scope="module")(scene_pair)  # two scenes of one template
 
 
 @pytest.fixture(scope="module")
 def lookaheads(scenes):
     """Jitted RMPC look-aheads ``(params, obs) -> Trajectory`` for both backends."""
-    spec = make_spec(scenes[0])
-    w = rmp.sample_weights(jax.random.PRNGKey(1), K, include_default=True)
-
-    def build(physics):
-        def f(params, obs):
-            return rollout.lookahead(
-                rollout.LookaheadConfig(H, spec.substeps, physics=physics),
-                params.lookahead_model()[0], start_data(params, obs),
-                rmp_policy(spec, params.arrays), controller(spec), w, task(spec, params.arrays),
-            )  # fmt: skip
-
-        return f
-
-    c = build(CPhysics(scenes[0].mj_model))
-    return {"mjx": jax.jit(build(physics_step)), "c": jax.jit(c), "c_raw": c}
+    c = lookahead_of(scenes[0], CPhysics(scenes[0].mj_model), lambda p: p.lookahead_model()[0])
+    mjx = lookahead_of(scenes[0], physics_step, lambda p: p.lookahead_model()[0])
+    return {"mjx": jax.jit(mjx), "c": jax.jit(c), "c_raw": c}
 
 
 def c_mujoco_replay(compiled, obs: Observation, traj: rollout.Trajectory):
@@ -136,14 +105,7 @@ def test_push_matches_c_mujoco(scene, scenes, lookaheads):
 
 @pytest.mark.parametrize("scene", [0, 1])
 def test_push_returns_match_mjx(scene, scenes, lookaheads):
-    c = scenes[scene]
-    obs = at(c, behind_target(c))
-    a = lookaheads["mjx"](scene_params(c), obs)
-    b = lookaheads["c"](scene_params(c), obs)
-    np.testing.assert_allclose(np.asarray(b.returns), np.asarray(a.returns), atol=_MJX_TOLERANCE,
-                               rtol=0)  # fmt: skip
-    assert np.ptp(np.asarray(b.returns)) > 10 * _MJX_TOLERANCE  # the returns rank the samples
-    assert not np.any(np.asarray(a.nan)) and not np.any(np.asarray(b.nan))
+    assert_push_returns_match(lookaheads, "c", scenes[scene])
 
 
 def test_vmap_over_scenes_matches_each_scene(scenes, lookaheads):
@@ -359,7 +321,7 @@ def test_plan_solver_reaches_both_engines():
 
 
 # Of the look-ahead's returns at a planning solver setting against the full settings (6, 10,
-# 1e-8) on these pushes: as far as MJX and C MuJoCo part at full settings (_MJX_TOLERANCE).
+# 1e-8) on these pushes: as far as MJX and C MuJoCo part at full settings (MJX_TOLERANCE).
 @pytest.mark.parametrize("setting", SETTINGS_WITHIN)
 @pytest.mark.parametrize("scene", [0, 1])
 def test_plan_solver_returns_against_full_settings(setting, scene, scenes):
@@ -388,5 +350,5 @@ def test_plan_solver_returns_against_full_settings(setting, scene, scenes):
 
     ref = returns(full)
     got = returns(compile_scene(full.scene, plan_solver=PlanSolver.parse(setting)))
-    np.testing.assert_allclose(got, ref, atol=_MJX_TOLERANCE, rtol=0)
-    assert np.ptp(ref) > 10 * _MJX_TOLERANCE and np.argmax(got) == np.argmax(ref)
+    np.testing.assert_allclose(got, ref, atol=MJX_TOLERANCE, rtol=0)
+    assert np.ptp(ref) > 10 * MJX_TOLERANCE and np.argmax(got) == np.argmax(ref)

@@ -10,23 +10,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from backend_cases import (
+    K,
+    assert_push_returns_match,
+    at,
+    behind_target,
+    lookahead_of,
+    scene_pair,
+)
 from jit_check import assert_step_compiles_once
-from test_c_backend import K, at, behind_target, small_scene
 
-from rmpc_jax import rmp
-from rmpc_jax.physics import rollout
 from rmpc_jax.physics.backend import fastest_backend, physics_backend
 from rmpc_jax.physics.mjx import physics_step
 from rmpc_jax.planners import make_planner, observe, scene_params
-from rmpc_jax.planners.base import (
-    controller,
-    lookahead_model,
-    make_spec,
-    rmp_policy,
-    start_data,
-    task,
-)
-from rmpc_jax.scene import compile_scene
+from rmpc_jax.planners.base import lookahead_model, make_spec
 
 warp_lookahead = pytest.importorskip("rmpc_jax.physics.warp")
 if not warp_lookahead.available():
@@ -35,39 +32,21 @@ if not (warp_lookahead.gpu_available() or os.environ.get("RMPC_WARP_ON_CPU") == 
     pytest.skip("no GPU for Warp (RMPC_WARP_ON_CPU=1 runs these on Warp's CPU back end)",
                 allow_module_level=True)  # fmt: skip
 
-H = 5
-# m of return: MuJoCo Warp and MJX-JAX are two float32 engines solving the same contacts,
-# with the tolerance of the C backend's comparison with MJX (tests/test_c_backend.py).
-_MJX_TOLERANCE = 2e-3
 # m, rad: without contact both integrate the same free motion in float32.
 _FREE_TOLERANCE = 1e-5
 
 
-@pytest.fixture(scope="module")
-def scenes():
-    """Two scenes of one template: other masses, sizes, frictions and poses."""
-    a = compile_scene(small_scene())
-    b = compile_scene(small_scene("cracker_box", ((0.3, -0.08),), mass=0.3, friction=0.8))
-    assert a.template == b.template
-    return a, b
+scenes = pytest.fixture(scope="module")(scene_pair)  # two scenes of one template
 
 
 @pytest.fixture(scope="module")
 def lookaheads(scenes):
     """Jitted look-aheads ``(params, obs) -> Trajectory``: MJX-JAX, and Warp built on scene a."""
     spec = make_spec(scenes[0])
-    w = rmp.sample_weights(jax.random.PRNGKey(1), K, include_default=True)
     warp = physics_backend("warp", scenes[0].mj_model, scene_params(scenes[0]).lookahead_model()[0])
 
     def build(physics):
-        def f(params, obs):
-            return rollout.lookahead(
-                rollout.LookaheadConfig(H, spec.substeps, physics=physics),
-                lookahead_model(spec, params), start_data(params, obs),
-                rmp_policy(spec, params.arrays), controller(spec), w, task(spec, params.arrays),
-            )  # fmt: skip
-
-        return jax.jit(f)
+        return jax.jit(lookahead_of(scenes[0], physics, lambda p: lookahead_model(spec, p)))
 
     return {"mjx": build(physics_step), "warp": build(warp), "physics": warp}
 
@@ -114,14 +93,7 @@ def test_free_motion_matches_mjx(scene, scenes, lookaheads):
 @pytest.mark.parametrize("scene", [0, 1])
 def test_push_returns_match_mjx(scene, scenes, lookaheads):
     """Scene 1 runs on the Warp model put from scene 0: its values come from the traced model."""
-    c = scenes[scene]
-    obs = at(c, behind_target(c))
-    a = lookaheads["mjx"](scene_params(c), obs)
-    b = lookaheads["warp"](scene_params(c), obs)
-    np.testing.assert_allclose(np.asarray(b.returns), np.asarray(a.returns), atol=_MJX_TOLERANCE,
-                               rtol=0)  # fmt: skip
-    assert np.ptp(np.asarray(b.returns)) > 10 * _MJX_TOLERANCE  # the returns rank the samples
-    assert not np.any(np.asarray(b.nan))
+    assert_push_returns_match(lookaheads, "warp", scenes[scene])
 
 
 def test_repeated_calls_are_the_same(scenes, lookaheads):
@@ -152,15 +124,11 @@ def test_per_rollout_model_fields_are_refused(scenes, lookaheads):
     c = scenes[0]
     spec = make_spec(c)
     params = scene_params(c)
-    w = rmp.sample_weights(jax.random.PRNGKey(1), K, include_default=True)
     mass = jnp.tile(params.model.body_mass[None], (K, 1))
+    f = lookahead_of(c, lookaheads["physics"], lambda p: lookahead_model(spec, p), horizon=2,
+                     model_fields={"body_mass": mass})  # fmt: skip
     with pytest.raises(Exception, match="one model per call"):
-        jax.block_until_ready(rollout.lookahead(
-            rollout.LookaheadConfig(2, spec.substeps, physics=lookaheads["physics"]),
-            lookahead_model(spec, params), start_data(params, observe(c)),
-            rmp_policy(spec, params.arrays), controller(spec), w, task(spec, params.arrays),
-            model_fields={"body_mass": mass},
-        ).returns)  # fmt: skip
+        jax.block_until_ready(f(params, observe(c)).returns)
 
 
 def test_planner_step_jits_once(scenes):

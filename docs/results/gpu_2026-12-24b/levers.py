@@ -52,15 +52,8 @@ from rmpc_jax.bench.throughput import DEFAULT_SEED, timed
 from rmpc_jax.physics.backend import BACKENDS, physics_backend
 from rmpc_jax.physics.rollout import DEFAULT_SUBSTEPS, LookaheadConfig, lookahead
 from rmpc_jax.planners import Observation, make_planner, observe
-from rmpc_jax.planners.base import (
-    controller,
-    lookahead_model,
-    make_spec,
-    rmp_policy,
-    scene_params,
-    start_data,
-    task,
-)
+from rmpc_jax.planners.base import controller, lookahead_model, make_spec, rmp_policy  # noqa: E501
+from rmpc_jax.planners.base import scene_params, start_data, task
 from rmpc_jax.scene import WARP_WORLDS, compile_scene, random_scene
 
 # name: (opt settings of the planning model, MuJoCo Warp's iteration-cap prints)

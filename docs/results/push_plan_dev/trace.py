@@ -1,6 +1,6 @@
 """Per-step trace of one car episode with the push plan: the plan, the lined-up gate, the gear.
 
-``PYTHONPATH=. python docs/results/push_plan_dev/trace.py SCENES.json INDEX OUT.json [METHOD]``
+``PYTHONPATH=. python docs/results/push_plan_dev/trace.py SCENES.json INDEX OUT.json [METHOD] [--via]``
 runs scene INDEX of a run's ``scenes.json`` (its planner key as ``sim_eval``'s for that
 index, the MJX world, T = 450) with ``--push-plan`` and writes one row per control step: the
 robot and target poses, the action, RMPC's stall count and chosen sample, the plan (first
@@ -8,6 +8,12 @@ waypoint, legs, aim, cost) and, for the default weights at the plan's aim, the c
 ``g_line``, gear, offset across the push axis, heading cosine and push direction.
 ``trace_table.py OUT.json`` prints it as a table (``P``: the target moved > 0.5 mm).
 The trace of seed 17 (index 7 of ``obstacle48_rmpc_soft/scenes.json``) is ``trace17.txt.gz``.
+
+``--via`` adds ``--reposition`` (``reposition=True``) and, per row, the planner state's via
+(``x, y, yaw, on``) and the via the default weights choose without the last one (``v_*``).
+``trace72_via.json.gz`` is seed 72 (index 32) at ``5cf78c6``, where the via was an index
+(``via``: -1 none) and on for every ``--push-plan`` car run; it was written by a copy of this
+script with ``--via`` built in (``trace_via.py``, merged here on 2026-12-25).
 """
 import dataclasses as dc
 import json
@@ -33,14 +39,16 @@ from rmpc_jax.scene.schema import Scene
 from rmpc_jax.study.config import EvalConfig
 from rmpc_jax.study.methods import method_index, planner_config
 
-scenes_file, idx, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
-method = sys.argv[4] if len(sys.argv) > 4 else 'rmpc'
+args = [a for a in sys.argv[1:] if a != '--via']
+via = '--via' in sys.argv[1:]
+scenes_file, idx, out = args[0], int(args[1]), args[2]
+method = args[3] if len(args) > 3 else 'rmpc'
 T = 450
 raw = json.load(open(scenes_file))[idx]
 scene = Scene.from_dict(raw)
 cfg = EvalConfig.from_flags(robot='rccar', methods=(method,), push_plan=True, scene_seeds=(0,), scenes=1)
 comp = compile_scene(scene)
-planner = make_planner(comp, method, pose_approach=cfg.planner.pose_approach, push_plan=True, **planner_config(method, cfg, T))
+planner = make_planner(comp, method, pose_approach=cfg.planner.pose_approach, push_plan=True, reposition=via, **planner_config(method, cfg, T))
 spec = planner.spec
 params = scene_params(comp)
 key = jax.random.fold_in(jax.random.PRNGKey(0), 1000 * idx + method_index(method))
@@ -63,7 +71,11 @@ def probe(q, qd, goal):
     contact = p_pre - robot.axle * geo.u
     rel = start[:2] - contact
     across = jnp.abs(rel[0] * geo.u[1] - rel[1] * geo.u[0]) - geo.slack
-    return dict(g_line=g_line, gear=gear, across=across, cos_head=jnp.dot(h, geo.u), along=jnp.dot(rel, geo.u), pu=geo.u)
+    res = dict(g_line=g_line, gear=gear, across=across, cos_head=jnp.dot(h, geo.u), along=jnp.dot(rel, geo.u), pu=geo.u)
+    if via:
+        v = rmp.choose_via(robot, sc, field_weights(spec, rmp.default_weights()))
+        res.update(v_direct=v.direct, v_cost=v.cost, v_on=v.on.astype(jnp.float32), v_kind=v.kind, v_pose=v.pose)
+    return res
 
 d = params.data
 oq, rq = spec.oq(), spec.rq()
@@ -78,7 +90,7 @@ for t in range(T):
     q = np.asarray(d.qpos)
     inner = state.inner
     row = dict(t=t, robot=q[rq].tolist(), target=q[oq[0]].tolist(), u=np.asarray(u).tolist(),
-               still=int(getattr(inner, 'still', -1)), best=int(getattr(inner, 'last_best', -1)),
+               **({'via': np.asarray(state.via).tolist()} if via else {}), still=int(getattr(inner, 'still', -1)), best=int(getattr(inner, 'last_best', -1)),
                first=int(lp.first), legs=int(lp.legs), aim=np.asarray(lp.aim).tolist(), cost=float(lp.cost), **pr)
     rows.append(row)
     if np.linalg.norm(q[oq[0, :2]] - np.asarray(params.arrays.goal)) <= float(params.arrays.tolerance):
