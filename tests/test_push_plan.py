@@ -10,9 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from jit_check import assert_step_compiles_once
 
-from rmpc_jax.planners import make_planner, observe, scene_params
+from rmpc_jax.planners import Observation, make_planner, observe, scene_params
+from rmpc_jax.planners.base import Planner
 from rmpc_jax.planners.push_plan import (
     LEG_COST,
+    PATIENCE,
     PlannedState,
     plan_legs,
     plan_numpy,
@@ -239,6 +241,54 @@ def state_aim(c):
 def test_the_step_compiles_once_with_the_plan_in_the_state(scenes):
     planner = with_push_plan(make_planner(scenes[0], "rmp"))
     assert_step_compiles_once(planner, scenes, check_state=lambda s: int(s.legs) >= 1)
+
+
+def test_a_stalled_pusher_drops_the_plan_after_the_patience_once_its_target_has_moved(scenes):
+    """The goal the wrapped planner sees: the plan's aim, then the true goal for good.
+
+    A probe planner returns, as the first two numbers of its action, the goal it was given.
+    The target does not move for longer than PATIENCE while the robot approaches (the plan
+    stays), then moves 2 cm once, then stalls with the robot near it: after PATIENCE steps
+    the plan is dropped, and stays dropped when the target moves again.
+    """
+    c = scenes[0]
+    rmp_planner = make_planner(c, "rmp")
+
+    def probe_step(state, obs):
+        u, state2 = rmp_planner.step(state, obs)
+        return jnp.concatenate([state.params.arrays.goal, u[2:]]), state2
+
+    probe = Planner(rmp_planner.init, probe_step, rmp_planner.spec, rmp_planner.observes)
+    planned = with_push_plan(probe)
+    step = jax.jit(planned.step)
+    state = planned.init(jax.random.PRNGKey(0), scene_params(c))
+    obs0 = observe(c)
+    ix = np.asarray(planned.spec.oq())[0, :2]
+    aim0 = np.asarray(state_aim(c))
+    goal = np.asarray(c.arrays.goal)
+    assert np.linalg.norm(aim0 - goal) > 0.05  # the can on the line: the plan aims elsewhere
+
+    def at(dx):
+        return Observation(obs0.qpos.at[ix[0]].add(dx), obs0.qvel)
+
+    seen = []
+    for t in range(2 * PATIENCE + 10):  # the robot approaching, the target still
+        u, state = step(state, obs0)
+        seen.append(np.asarray(u[:2]))
+    assert not bool(state.dropped) and not bool(state.pushed)
+    np.testing.assert_allclose(seen[-1], aim0, atol=1e-6)
+    u, state = step(state, at(0.02))  # pushed 2 cm
+    assert bool(state.pushed) and int(state.still) == 0
+    for t in range(PATIENCE - 1):  # stalled there, the robot near
+        u, state = step(state, at(0.02))
+        assert not bool(state.dropped), t
+        assert np.linalg.norm(np.asarray(u[:2]) - goal) > 0.05, t  # still the plan's sub-goal
+    u, state = step(state, at(0.02))
+    assert bool(state.dropped) and int(state.still) == PATIENCE
+    np.testing.assert_allclose(np.asarray(u[:2]), goal, atol=1e-6)
+    u, state = step(state, at(0.05))  # moving again: the plan stays dropped
+    assert bool(state.dropped)
+    np.testing.assert_allclose(np.asarray(u[:2]), goal, atol=1e-6)
 
 
 def test_a_scene_without_obstacles_is_planned_for_as_it_is(scenes):

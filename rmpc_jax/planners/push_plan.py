@@ -29,6 +29,15 @@ costs at most :data:`HOLD` more than the best, so that two near-equal ways round
 obstacle do not alternate; a straight push to the goal, once chosen, is kept while the
 target's sweep clears the obstacles by :data:`HELD_MARGIN` (not :data:`MARGIN`), so that a
 push that passes an obstacle near the goal is not turned into a detour at its end.
+
+A robot without the pose approach (the pusher) drops the plan for the rest of the episode
+once its target, after it first moved, has stalled for :data:`PATIENCE` control steps
+(longer than a reposition round it at the pusher's 0.3 m/s; not moved by
+:data:`rmpc_jax.planners.escape.ESCAPE_MOVED` with the robot near it,
+:func:`rmpc_jax.planners.escape.stall_count`): a target pushed into an obstacle's margin may
+by the leg rule only move away from it, and where the robot cannot reach that leg's pre-push
+pose the push stops; without the plan the planner is today's, which pushes the target past
+the obstacle. A car keeps its plan: its stalls are re-approaches, and it has the escape.
 """
 
 from __future__ import annotations
@@ -42,6 +51,7 @@ import numpy as np
 
 from rmpc_jax import rmp
 from rmpc_jax.planners.base import Planner, Spec, field_weights, rmp_inputs
+from rmpc_jax.planners.escape import stall_count
 from rmpc_jax.rmp.via import NO_VIA
 
 WAYPOINTS_PER_OBSTACLE = 12  # C: waypoints on each regular polygon round an inflated obstacle
@@ -52,6 +62,7 @@ HOLD = 0.10  # m: the last plan's first waypoint is kept while it costs at most 
 HELD_MARGIN = 0.0  # m: the straight push, once chosen, is kept while its sweep clears by this
 AIM_POINTS = 16  # points on each later leg tested for a clear push from the target (the aim)
 STANDOFF = 0.02  # m: the pre-push pose's gap between robot and target discs
+PATIENCE = 30  # control steps (3 s) of a stalled target, once pushed, after which the plan is dropped
 
 
 class LegPlan(NamedTuple):
@@ -222,12 +233,20 @@ class PlannedState:
       legs: () the last plan's legs (0: no path; :attr:`LegPlan.legs`).
       via: (4,) a car's last via pose ``x, y, yaw, on`` (:meth:`rmpc_jax.rmp.Via.scene_via`);
         off (:data:`rmpc_jax.rmp.via.NO_VIA`) for a robot without the pose approach.
+      anchor: (2,) where the target was when it last moved (the stall count's).
+      still: () control steps since then with the robot near it.
+      pushed: () whether the target has moved since the episode began.
+      dropped: () whether the plan is dropped for the rest of the episode (:data:`PATIENCE`).
     """
 
     inner: Any
     first: jax.Array
     legs: jax.Array
     via: jax.Array
+    anchor: jax.Array
+    still: jax.Array
+    pushed: jax.Array
+    dropped: jax.Array
 
     @property
     def params(self):
@@ -269,15 +288,22 @@ def with_push_plan(planner: Planner, reposition: bool = False) -> Planner:
     if not isinstance(reposition, bool):
         raise ValueError(f"reposition: must be True or False, got {reposition!r}")
     via_on = reposition and spec.pose_approach
+    patient = not spec.pose_approach  # a car keeps its plan (module docstring)
 
     def init(key, params=None) -> PlannedState:
         inner = planner.init(key) if params is None else planner.init(key, params)
-        return PlannedState(inner, jnp.int32(-2), jnp.int32(1), jnp.asarray(NO_VIA, jnp.float32))
+        anchor = jnp.full(2, jnp.inf, jnp.float32)  # the first observation sets it
+        return PlannedState(inner, jnp.int32(-2), jnp.int32(1), jnp.asarray(NO_VIA, jnp.float32),
+                            anchor, jnp.int32(0), jnp.bool_(False), jnp.bool_(False))  # fmt: skip
 
     def step(state: PlannedState, obs):
         params = state.inner.params
+        anchor, still = stall_count(spec, obs, state.anchor, state.still)
+        moved = jnp.any(anchor != state.anchor) & jnp.all(jnp.isfinite(state.anchor))
+        pushed = state.pushed | moved
+        dropped = state.dropped | (patient & pushed & (still >= PATIENCE))
         plan = scene_plan(spec, params.arrays, obs.qpos, state.first)
-        arrays = dataclasses.replace(params.arrays, goal=plan.aim)
+        arrays = dataclasses.replace(params.arrays, goal=jnp.where(dropped, params.arrays.goal, plan.aim))
         via = state.via
         if via_on:
             robot, scene = rmp_inputs(spec, arrays, obs.qpos, obs.qvel)
@@ -287,7 +313,7 @@ def with_push_plan(planner: Planner, reposition: bool = False) -> Planner:
         inner = dataclasses.replace(state.inner, params=dataclasses.replace(params, arrays=arrays))
         action, inner = planner.step(inner, obs)
         inner = dataclasses.replace(inner, params=params)  # the true goal stays in the state
-        return action, PlannedState(inner, plan.first, plan.legs, via)
+        return action, PlannedState(inner, plan.first, plan.legs, via, anchor, still, pushed, dropped)
 
     return Planner(init, step, spec, planner.observes)
 
