@@ -1,6 +1,7 @@
 """The push plan of legs (rmpc_jax.planners.push_plan) against analytic cases and a brute force."""
 
 import dataclasses
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -243,22 +244,32 @@ def test_the_step_compiles_once_with_the_plan_in_the_state(scenes):
     assert_step_compiles_once(planner, scenes, check_state=lambda s: int(s.legs) >= 1)
 
 
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class ProbeState:
+    """A probe planner's state: only the scene params that the push plan rewrites."""
+
+    params: Any
+
+
 def test_a_stalled_pusher_drops_the_plan_after_the_patience_once_its_target_has_moved(scenes):
     """The goal the wrapped planner sees: the plan's aim, then the true goal for good.
 
-    A probe planner returns, as the first two numbers of its action, the goal it was given.
-    The target does not move for longer than PATIENCE while the robot approaches (the plan
-    stays), then moves 2 cm once, then stalls with the robot near it: after PATIENCE steps
-    the plan is dropped, and stays dropped when the target moves again.
+    A probe planner (of the pusher's spec) returns, as the first two numbers of its action,
+    the goal it was given. The target does not move for longer than PATIENCE while the robot
+    approaches (the plan stays), then moves 2 cm once, then stalls with the robot near it:
+    after PATIENCE steps the plan is dropped, and stays dropped when the target moves again.
     """
     c = scenes[0]
     rmp_planner = make_planner(c, "rmp")
 
-    def probe_step(state, obs):
-        u, state2 = rmp_planner.step(state, obs)
-        return jnp.concatenate([state.params.arrays.goal, u[2:]]), state2
+    def probe_init(key, params=None):
+        return ProbeState(scene_params(c) if params is None else params)
 
-    probe = Planner(rmp_planner.init, probe_step, rmp_planner.spec, rmp_planner.observes)
+    def probe_step(state, obs):
+        return jnp.concatenate([state.params.arrays.goal, jnp.zeros(2)]), state
+
+    probe = Planner(probe_init, probe_step, rmp_planner.spec, rmp_planner.observes)
     planned = with_push_plan(probe)
     step = jax.jit(planned.step)
     state = planned.init(jax.random.PRNGKey(0), scene_params(c))
